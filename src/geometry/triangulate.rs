@@ -1,0 +1,121 @@
+//! Linear (DLT) triangulation over any number of views, weighted by keypoint confidence.
+
+use super::projection::{project_pose, undistort_pixel};
+use crate::scene::{Camera, Pose};
+use nalgebra::{DMatrix, Vector2, Vector3};
+
+/// One observation of a point: the camera, its pose at that instant, the pixel and a weight.
+#[derive(Debug, Clone, Copy)]
+pub struct View<'a> {
+    pub camera: &'a Camera,
+    pub pose: &'a Pose,
+    pub pixel: Vector2<f64>,
+    pub weight: f64,
+}
+
+/// Triangulates by the homogeneous DLT on undistorted normalised coordinates, each view's two rows
+/// scaled by its weight. `None` with fewer than two usable views or a point behind a camera.
+pub fn triangulate_dlt(views: &[View]) -> Option<Vector3<f64>> {
+    let usable: Vec<&View> = views.iter().filter(|v| v.weight > 0.0).collect();
+    if usable.len() < 2 {
+        return None;
+    }
+    let mut a = DMatrix::<f64>::zeros(2 * usable.len(), 4);
+    for (i, v) in usable.iter().enumerate() {
+        let n = undistort_pixel(v.camera, v.pixel);
+        // P = [R | t] in normalised coordinates
+        let p = |r: usize, c: usize| if c < 3 { v.pose.r[(r, c)] } else { v.pose.t[r] };
+        for c in 0..4 {
+            a[(2 * i, c)] = v.weight * (n.x * p(2, c) - p(0, c));
+            a[(2 * i + 1, c)] = v.weight * (n.y * p(2, c) - p(1, c));
+        }
+    }
+    // null vector of A = eigenvector of AᵀA with the smallest eigenvalue
+    let ata = a.transpose() * &a;
+    let eig = ata.symmetric_eigen();
+    let (imin, _) = eig
+        .eigenvalues
+        .iter()
+        .enumerate()
+        .min_by(|x, y| x.1.total_cmp(y.1))?;
+    let h = eig.eigenvectors.column(imin);
+    if h[3].abs() < 1e-12 {
+        return None;
+    }
+    let x = Vector3::new(h[0] / h[3], h[1] / h[3], h[2] / h[3]);
+    let in_front = usable.iter().all(|v| (v.pose.r * x + v.pose.t).z > 0.0);
+    (in_front && x.iter().all(|c| c.is_finite())).then_some(x)
+}
+
+/// Pixel reprojection error of a point in each view (`None` where it falls behind the camera).
+pub fn reprojection_errors(x: Vector3<f64>, views: &[View]) -> Vec<Option<f64>> {
+    views
+        .iter()
+        .map(|v| project_pose(v.camera, v.pose, x).map(|p| (p - v.pixel).norm()))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::{Distortion, Extrinsics};
+    use nalgebra::Matrix3;
+
+    fn ring_camera(i: usize, n: usize) -> Camera {
+        let a = i as f64 / n as f64 * std::f64::consts::TAU;
+        let centre = Vector3::new(5.0 * a.cos(), 5.0 * a.sin(), 1.6);
+        // look at the origin, world z up
+        let fwd = (-centre).normalize();
+        let right = fwd.cross(&Vector3::z()).normalize();
+        let down = fwd.cross(&right);
+        let r = Matrix3::from_rows(&[right.transpose(), down.transpose(), fwd.transpose()]);
+        Camera {
+            name: format!("cam{i}"),
+            width: 1920,
+            height: 1080,
+            fps: Some(30.0),
+            k: Matrix3::new(1000.0, 0.0, 960.0, 0.0, 1000.0, 540.0, 0.0, 0.0, 1.0),
+            distortion: Distortion {
+                coeffs: [-0.1, 0.02, 0.001, 0.0, 0.0],
+                fisheye: false,
+            },
+            extrinsics: Extrinsics::Static(Pose {
+                r,
+                t: -(r * centre),
+            }),
+            calibrated: true,
+        }
+    }
+
+    #[test]
+    fn exact_projections_triangulate_exactly() {
+        let cams: Vec<Camera> = (0..4).map(|i| ring_camera(i, 4)).collect();
+        let x = Vector3::new(0.3, -0.4, 1.2);
+        let views: Vec<View> = cams
+            .iter()
+            .map(|c| View {
+                camera: c,
+                pose: c.pose(0),
+                pixel: project_pose(c, c.pose(0), x).unwrap(),
+                weight: 1.0,
+            })
+            .collect();
+        let y = triangulate_dlt(&views).unwrap();
+        assert!((y - x).norm() < 1e-9, "{y:?}");
+        assert!(reprojection_errors(y, &views)
+            .iter()
+            .all(|e| e.unwrap() < 1e-6));
+    }
+
+    #[test]
+    fn one_view_is_not_enough() {
+        let c = ring_camera(0, 4);
+        let v = View {
+            camera: &c,
+            pose: c.pose(0),
+            pixel: Vector2::new(900.0, 500.0),
+            weight: 1.0,
+        };
+        assert!(triangulate_dlt(&[v]).is_none());
+    }
+}

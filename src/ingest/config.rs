@@ -1,0 +1,82 @@
+//! `troupe.toml`: what a scene folder cannot say by itself.
+//!
+//! ```toml
+//! fps = 30                 # for cameras whose footage has no frame rate (JSON-only scenes)
+//! layout = "COCO_18"       # skeleton layout of the pose files
+//! calibration = "calibration/Calib.toml"   # which calibration file, when there are several
+//!
+//! [cameras.cam01]
+//! video = "videos/GOPR0042.mp4"  # or images = "images/left"
+//! pose = "pose/left_json"
+//! calibration_name = "cam_01"    # the camera's name in the calibration file
+//! fps = 59.94
+//! poses = "calibration/cam01_poses.csv"  # per-frame poses of a moving camera
+//! ```
+
+use crate::io::error::{line_of, read_text, FormatError, Result};
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneConfig {
+    pub fps: Option<f64>,
+    pub layout: Option<String>,
+    pub calibration: Option<PathBuf>,
+    #[serde(default)]
+    pub cameras: BTreeMap<String, CameraConfig>,
+}
+
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraConfig {
+    pub video: Option<PathBuf>,
+    pub images: Option<PathBuf>,
+    pub pose: Option<PathBuf>,
+    pub calibration_name: Option<String>,
+    pub fps: Option<f64>,
+    pub poses: Option<PathBuf>,
+}
+
+pub const CONFIG_FILE: &str = "troupe.toml";
+
+/// Reads `<root>/troupe.toml`, or the defaults when there is none.
+pub fn read_config(root: &Path) -> Result<SceneConfig> {
+    let path = root.join(CONFIG_FILE);
+    if !path.exists() {
+        return Ok(SceneConfig::default());
+    }
+    let text = read_text(&path)?;
+    let cfg: SceneConfig = toml::from_str(&text).map_err(|e| {
+        let line = e
+            .span()
+            .map(|s| format!("line {}", line_of(&text, s.start)))
+            .unwrap_or_else(|| "TOML".into());
+        FormatError::at(&path, line, e.message().to_string())
+    })?;
+    if let Some(f) = cfg.fps.filter(|f| !(f.is_finite() && *f > 0.0)) {
+        return Err(FormatError::at(
+            &path,
+            "fps",
+            format!("{f} is not a frame rate"),
+        ));
+    }
+    for (name, c) in &cfg.cameras {
+        if let Some(f) = c.fps.filter(|f| !(f.is_finite() && *f > 0.0)) {
+            return Err(FormatError::at(
+                &path,
+                format!("[cameras.{name}] fps"),
+                format!("{f} is not a frame rate"),
+            ));
+        }
+        if c.video.is_some() && c.images.is_some() {
+            return Err(FormatError::at(
+                &path,
+                format!("[cameras.{name}]"),
+                "give `video` or `images`, not both",
+            ));
+        }
+    }
+    Ok(cfg)
+}

@@ -1,0 +1,14 @@
+//! Readers and writers of outside formats. Every reader names the file and the record on error.
+
+pub mod calib_toml;
+pub mod error;
+pub mod images;
+pub mod opencv_xml;
+pub mod openpose;
+pub mod panoptic;
+pub mod poses_csv;
+pub mod qualisys;
+pub mod video;
+pub mod wildtrack;
+
+pub use error::{FormatError, Result};

@@ -1,0 +1,78 @@
+//! WILDTRACK / MultiviewX identity annotations: `annotations_positions/<frame:05>.json`, a list of
+//! `{personID, positionID, views: [{viewNum, xmin, ymin, xmax, ymax}]}` with −1 where not visible.
+
+use super::error::{read_text, FormatError, Result};
+use crate::scene::BBox;
+use serde::Deserialize;
+use std::path::Path;
+
+#[derive(Deserialize)]
+struct RawPerson {
+    #[serde(rename = "personID")]
+    person: i64,
+    #[serde(rename = "positionID")]
+    position: i64,
+    views: Vec<RawView>,
+}
+#[derive(Deserialize)]
+struct RawView {
+    #[serde(rename = "viewNum")]
+    view: usize,
+    xmin: f32,
+    ymin: f32,
+    xmax: f32,
+    ymax: f32,
+}
+
+/// One annotated person of a frame.
+#[derive(Debug, Clone)]
+pub struct AnnotatedPerson {
+    pub person: i64,
+    /// Index into the dataset's ground-plane grid.
+    pub position: i64,
+    /// Box per view, `None` where the person is not visible.
+    pub boxes: Vec<Option<BBox>>,
+}
+
+pub fn read_position_annotations(path: &Path) -> Result<Vec<AnnotatedPerson>> {
+    let text = read_text(path)?;
+    let raw: Vec<RawPerson> = serde_json::from_str(&text).map_err(|e| {
+        FormatError::at(
+            path,
+            format!("line {}", e.line()),
+            format!("not a WILDTRACK annotation: {e}"),
+        )
+    })?;
+    Ok(raw
+        .into_iter()
+        .map(|p| {
+            let n = p.views.iter().map(|v| v.view + 1).max().unwrap_or(0);
+            let mut boxes = vec![None; n];
+            for v in p.views {
+                if v.xmin >= 0.0 && v.xmax > v.xmin {
+                    boxes[v.view] = Some(BBox {
+                        left: v.xmin,
+                        top: v.ymin,
+                        right: v.xmax,
+                        bottom: v.ymax,
+                    });
+                }
+            }
+            AnnotatedPerson {
+                person: p.person,
+                position: p.position,
+                boxes,
+            }
+        })
+        .collect())
+}
+
+/// Ground position (metres, z = 0) of a MultiviewX grid index: a 1000 × 640 grid of 2.5 cm cells
+/// (MultiviewX `datasetParameters.py`: MAP_WIDTH 25 m, MAP_HEIGHT 16 m, MAP_EXPAND 40).
+pub fn multiviewx_ground_position(position: i64) -> [f64; 3] {
+    [
+        (position % 1000) as f64 / 40.0,
+        (position / 1000) as f64 / 40.0,
+        0.0,
+    ]
+}

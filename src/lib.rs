@@ -1,0 +1,9 @@
+//! Troupe: multi-view person association (Vo et al., "Self-supervised Multi-view Person Association
+//! and Its Applications", TPAMI), 3D skeleton tracking and multi-angle cuts. See ARCHITECTURE.md.
+
+pub mod geometry;
+pub mod info;
+pub mod ingest;
+pub mod io;
+pub mod scene;
+pub mod store;
