@@ -101,11 +101,7 @@ mod tests {
             },
         ];
         for d in models {
-            for p in [
-                Vector2::new(0.3, -0.2),
-                Vector2::new(-0.5, 0.4),
-                Vector2::new(0.0, 0.0),
-            ] {
+            for p in [Vector2::new(0.3, -0.2), Vector2::new(-0.5, 0.4), Vector2::new(0.0, 0.0)] {
                 let back = undistort(&d, distort(&d, p));
                 assert!((back - p).norm() < 1e-10, "{d:?} {p:?} -> {back:?}");
             }

@@ -38,10 +38,7 @@ mod tests {
             assert!((m * m.transpose() - Matrix3::identity()).norm() < 1e-12);
             assert!((m.determinant() - 1.0).abs() < 1e-12);
             let back = matrix_to_rodrigues(&m);
-            assert!(
-                (rodrigues_to_matrix(back) - m).norm() < 1e-9,
-                "{r:?} -> {back:?}"
-            );
+            assert!((rodrigues_to_matrix(back) - m).norm() < 1e-9, "{r:?} -> {back:?}");
         }
     }
 

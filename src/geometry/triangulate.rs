@@ -33,11 +33,7 @@ pub fn triangulate_dlt(views: &[View]) -> Option<Vector3<f64>> {
     // null vector of A = eigenvector of AᵀA with the smallest eigenvalue
     let ata = a.transpose() * &a;
     let eig = ata.symmetric_eigen();
-    let (imin, _) = eig
-        .eigenvalues
-        .iter()
-        .enumerate()
-        .min_by(|x, y| x.1.total_cmp(y.1))?;
+    let (imin, _) = eig.eigenvalues.iter().enumerate().min_by(|x, y| x.1.total_cmp(y.1))?;
     let h = eig.eigenvectors.column(imin);
     if h[3].abs() < 1e-12 {
         return None;
@@ -79,10 +75,7 @@ mod tests {
                 coeffs: [-0.1, 0.02, 0.001, 0.0, 0.0],
                 fisheye: false,
             },
-            extrinsics: Extrinsics::Static(Pose {
-                r,
-                t: -(r * centre),
-            }),
+            extrinsics: Extrinsics::Static(Pose { r, t: -(r * centre) }),
             calibrated: true,
         }
     }
@@ -102,9 +95,7 @@ mod tests {
             .collect();
         let y = triangulate_dlt(&views).unwrap();
         assert!((y - x).norm() < 1e-9, "{y:?}");
-        assert!(reprojection_errors(y, &views)
-            .iter()
-            .all(|e| e.unwrap() < 1e-6));
+        assert!(reprojection_errors(y, &views).iter().all(|e| e.unwrap() < 1e-6));
     }
 
     #[test]

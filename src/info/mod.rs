@@ -42,9 +42,7 @@ pub fn report(scene: &Scene) -> SceneReport {
                 Some(MediaSource::Video(p)) => ("video", Some(p.display().to_string())),
                 Some(MediaSource::Images(v)) => (
                     "images",
-                    v.first()
-                        .and_then(|p| p.parent())
-                        .map(|p| p.display().to_string()),
+                    v.first().and_then(|p| p.parent()).map(|p| p.display().to_string()),
                 ),
                 None => ("none", None),
             };
@@ -59,21 +57,14 @@ pub fn report(scene: &Scene) -> SceneReport {
                 calibrated: c.calibrated,
                 moving: c.is_moving(),
                 detections: scene.poses[i].detection_count(),
-                frames_with_detections: scene.poses[i]
-                    .frames
-                    .iter()
-                    .filter(|f| !f.is_empty())
-                    .count(),
+                frames_with_detections: scene.poses[i].frames.iter().filter(|f| !f.is_empty()).count(),
                 gt_reprojection_px: None,
             }
         })
         .collect();
     SceneReport {
         root: scene.root.display().to_string(),
-        calibration: scene
-            .calibration_source
-            .as_ref()
-            .map(|p| p.display().to_string()),
+        calibration: scene.calibration_source.as_ref().map(|p| p.display().to_string()),
         layout: scene.layout.map(|l| l.name().to_string()),
         cameras,
         detections: scene.detection_count(),
@@ -92,11 +83,7 @@ impl SceneReport {
             "calibration  {}",
             self.calibration.as_deref().unwrap_or("none (uncalibrated)")
         );
-        let _ = writeln!(
-            s,
-            "layout       {}",
-            self.layout.as_deref().unwrap_or("no poses")
-        );
+        let _ = writeln!(s, "layout       {}", self.layout.as_deref().unwrap_or("no poses"));
         let _ = writeln!(s, "detections   {}", self.detections);
         let _ = writeln!(s);
         let _ = writeln!(

@@ -15,7 +15,7 @@ pub fn find_calibration(
 ) -> Result<Option<(PathBuf, Vec<Camera>)>> {
     if let Some(p) = &cfg.calibration {
         let p = root.join(p);
-        return read_any(&p).map(|c| Some((p, c)));
+        return read_any(&p, warnings).map(|c| Some((p, c)));
     }
     let dir = root.join("calibration");
     if !dir.is_dir() {
@@ -40,15 +40,14 @@ pub fn find_calibration(
                     first.display()
                 ));
             }
-            return read_any(first).map(|c| Some((first.clone(), c)));
+            return read_any(first, warnings).map(|c| Some((first.clone(), c)));
         }
     }
-    if let Some(cams) = read_xml_pairs(&dir)? {
+    if let Some(cams) = read_xml_pairs(&dir, warnings)? {
         return Ok(Some((dir, cams)));
     }
     if let Some(first) = jsons.first() {
-        return panoptic::read_panoptic_calibration(first, &["hd"])
-            .map(|c| Some((first.clone(), c)));
+        return panoptic::read_panoptic_calibration(first, &["hd"]).map(|c| Some((first.clone(), c)));
     }
     Ok(None)
 }
@@ -63,7 +62,7 @@ fn list(dir: &Path) -> Result<Vec<PathBuf>> {
     Ok(v)
 }
 
-fn read_any(p: &Path) -> Result<Vec<Camera>> {
+fn read_any(p: &Path, warnings: &mut Vec<String>) -> Result<Vec<Camera>> {
     let name = p.file_name().and_then(|n| n.to_str()).unwrap_or_default();
     if name.ends_with(".toml") {
         calib_toml::read_calibration_toml(p)
@@ -72,16 +71,19 @@ fn read_any(p: &Path) -> Result<Vec<Camera>> {
     } else if name.ends_with(".json") {
         panoptic::read_panoptic_calibration(p, &["hd"])
     } else if p.is_dir() {
-        read_xml_pairs(p)?.ok_or_else(|| FormatError::new(p, "no intr_*.xml / extr_*.xml pairs"))
+        read_xml_pairs(p, warnings)?.ok_or_else(|| FormatError::new(p, "no intr_*.xml / extr_*.xml pairs"))
     } else {
-        Err(FormatError::new(p, "unknown calibration format (expected .toml, .qca.txt, Panoptic .json or a folder of OpenCV XML)"))
+        Err(FormatError::new(
+            p,
+            "unknown calibration format (expected .toml, .qca.txt, Panoptic .json or a folder of OpenCV XML)",
+        ))
     }
 }
 
 /// WILDTRACK / MultiviewX: `intr_<Cam>.xml` and `extr_<Cam>.xml`, flat or in `intrinsic/` and
 /// `extrinsic/`. Their world is in metres (MultiviewX) — WILDTRACK's cm scenes set their scale by
 /// a `.cm` marker file (`calibration/.cm`). The image size comes from the footage.
-fn read_xml_pairs(dir: &Path) -> Result<Option<Vec<Camera>>> {
+fn read_xml_pairs(dir: &Path, warnings: &mut Vec<String>) -> Result<Option<Vec<Camera>>> {
     let intr_dir = if dir.join("intrinsic").is_dir() {
         dir.join("intrinsic")
     } else {
@@ -105,18 +107,15 @@ fn read_xml_pairs(dir: &Path) -> Result<Option<Vec<Camera>>> {
         };
         let extr = extr_dir.join(format!("extr_{name}.xml"));
         if !extr.is_file() {
-            return Err(FormatError::new(
-                &p,
-                format!("no matching {}", extr.display()),
-            ));
+            return Err(FormatError::new(&p, format!("no matching {}", extr.display())));
         }
-        cams.push(opencv_xml::read_opencv_camera(
-            name,
-            &p,
-            &extr,
-            (0, 0),
-            scale,
-        )?);
+        cams.push(opencv_xml::read_opencv_camera(name, &p, &extr, (0, 0), scale)?);
+    }
+    if opencv_xml::fix_mirrored_world(&mut cams) {
+        warnings.push(format!(
+            "{}: the calibration's world is left-handed (e.g. Unity's); read with its y axis mirrored",
+            dir.display()
+        ));
     }
     Ok((!cams.is_empty()).then_some(cams))
 }

@@ -56,11 +56,7 @@ pub fn read_config(root: &Path) -> Result<SceneConfig> {
         FormatError::at(&path, line, e.message().to_string())
     })?;
     if let Some(f) = cfg.fps.filter(|f| !(f.is_finite() && *f > 0.0)) {
-        return Err(FormatError::at(
-            &path,
-            "fps",
-            format!("{f} is not a frame rate"),
-        ));
+        return Err(FormatError::at(&path, "fps", format!("{f} is not a frame rate")));
     }
     for (name, c) in &cfg.cameras {
         if let Some(f) = c.fps.filter(|f| !(f.is_finite() && *f > 0.0)) {

@@ -11,9 +11,7 @@ pub use names::match_names;
 
 use crate::io::error::{FormatError, Result};
 use crate::io::{images, openpose, poses_csv, video};
-use crate::scene::{
-    Camera, Distortion, Extrinsics, Layout, MediaSource, Pose, PoseTrack, Scene, Timeline,
-};
+use crate::scene::{Camera, Distortion, Extrinsics, Layout, MediaSource, Pose, PoseTrack, Scene, Timeline};
 use nalgebra::Matrix3;
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
@@ -129,7 +127,8 @@ pub fn open_scene(root: &Path) -> Result<Scene> {
         pose_paths.push(pose_dir);
     }
     if calib.is_none() {
-        warnings.push("no calibration found: cameras are uncalibrated (geometry will be estimated from keypoints)".into());
+        warnings
+            .push("no calibration found: cameras are uncalibrated (geometry will be estimated from keypoints)".into());
     }
     if let Some((path, cams)) = &calib {
         let unused: Vec<&str> = (0..cams.len())
@@ -166,11 +165,7 @@ pub fn open_scene(root: &Path) -> Result<Scene> {
                     (info.width, info.height)
                 };
                 if info.rotation != 0 {
-                    warnings.push(format!(
-                        "{}: displayed rotated by {}°",
-                        p.display(),
-                        info.rotation
-                    ));
+                    warnings.push(format!("{}: displayed rotated by {}°", p.display(), info.rotation));
                 }
                 (w, h)
             }
@@ -248,10 +243,7 @@ pub fn open_scene(root: &Path) -> Result<Scene> {
         .iter()
         .map(|f| f.or(cfg.fps).unwrap_or_else(|| DEFAULT_FPS))
         .collect();
-    if sources.iter().any(Option::is_none)
-        && cfg.fps.is_none()
-        && cfg.cameras.values().all(|c| c.fps.is_none())
-    {
+    if sources.iter().any(Option::is_none) && cfg.fps.is_none() && cfg.cameras.values().all(|c| c.fps.is_none()) {
         warnings.push(format!(
             "cameras without footage assume {DEFAULT_FPS} fps (set `fps` in troupe.toml)"
         ));
@@ -261,10 +253,7 @@ pub fn open_scene(root: &Path) -> Result<Scene> {
     }
     for (c, n) in cameras.iter().zip(&frames) {
         if *n == 0 {
-            warnings.push(format!(
-                "camera {}: no frames (no footage and no pose files)",
-                c.name
-            ));
+            warnings.push(format!("camera {}: no frames (no footage and no pose files)", c.name));
         }
     }
     let timeline = Timeline {
@@ -297,11 +286,7 @@ fn source_path(s: &MediaSource) -> PathBuf {
 }
 
 /// Folds names that `match_names` pairs (a video `cam01` and a pose folder `cam_01`) into one.
-fn merge_aliases(
-    names: Vec<String>,
-    media: &[(String, MediaSource)],
-    poses: &[(String, PathBuf)],
-) -> Vec<String> {
+fn merge_aliases(names: Vec<String>, media: &[(String, MediaSource)], poses: &[(String, PathBuf)]) -> Vec<String> {
     if media.is_empty() || poses.is_empty() {
         return names;
     }
@@ -333,17 +318,7 @@ fn uncalibrated_camera(name: &str) -> Camera {
 /// A pinhole guess for an uncalibrated camera: focal length ≈ the larger image side, centred.
 fn guessed_k(w: u32, h: u32) -> Matrix3<f64> {
     let f = w.max(h) as f64;
-    Matrix3::new(
-        f,
-        0.0,
-        w as f64 / 2.0,
-        0.0,
-        f,
-        h as f64 / 2.0,
-        0.0,
-        0.0,
-        1.0,
-    )
+    Matrix3::new(f, 0.0, w as f64 / 2.0, 0.0, f, h as f64 / 2.0, 0.0, 0.0, 1.0)
 }
 
 /// `videos/<cam>.<ext>` and `images/<cam>/`, plus what troupe.toml names.
@@ -361,10 +336,7 @@ fn find_media(root: &Path, cfg: &SceneConfig) -> Result<Vec<(String, MediaSource
             }
             out.push((name.clone(), MediaSource::Video(p)));
         } else if let Some(d) = &c.images {
-            out.push((
-                name.clone(),
-                MediaSource::Images(images::list_images(&root.join(d))?),
-            ));
+            out.push((name.clone(), MediaSource::Images(images::list_images(&root.join(d))?)));
         }
     }
     if !cfg.cameras.is_empty() && !out.is_empty() {
@@ -374,16 +346,9 @@ fn find_media(root: &Path, cfg: &SceneConfig) -> Result<Vec<(String, MediaSource
     if videos.is_dir() {
         for e in std::fs::read_dir(&videos).map_err(|e| FormatError::io(&videos, e))? {
             let p = e.map_err(|e| FormatError::io(&videos, e))?.path();
-            let ext = p
-                .extension()
-                .and_then(|e| e.to_str())
-                .map(str::to_ascii_lowercase);
+            let ext = p.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
             if p.is_file() && ext.is_some_and(|e| VIDEO_EXTENSIONS.contains(&e.as_str())) {
-                let stem = p
-                    .file_stem()
-                    .and_then(|s| s.to_str())
-                    .unwrap_or_default()
-                    .to_string();
+                let stem = p.file_stem().and_then(|s| s.to_str()).unwrap_or_default().to_string();
                 out.push((stem, MediaSource::Video(p)));
             }
         }
@@ -395,11 +360,7 @@ fn find_media(root: &Path, cfg: &SceneConfig) -> Result<Vec<(String, MediaSource
             if p.is_dir() {
                 let list = images::list_images(&p)?;
                 if !list.is_empty() {
-                    let name = p
-                        .file_name()
-                        .and_then(|s| s.to_str())
-                        .unwrap_or_default()
-                        .to_string();
+                    let name = p.file_name().and_then(|s| s.to_str()).unwrap_or_default().to_string();
                     out.push((name, MediaSource::Images(list)));
                 }
             }

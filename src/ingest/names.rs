@@ -22,10 +22,7 @@ fn trailing_number(s: &str) -> Option<u64> {
 /// For each name in `wanted`, the index of its match in `available` (or `None`).
 /// Each stage of matching only applies where it is unambiguous.
 pub fn match_names(wanted: &[String], available: &[String]) -> Vec<Option<usize>> {
-    let mut out: Vec<Option<usize>> = wanted
-        .iter()
-        .map(|w| available.iter().position(|a| a == w))
-        .collect();
+    let mut out: Vec<Option<usize>> = wanted.iter().map(|w| available.iter().position(|a| a == w)).collect();
     let taken = |out: &[Option<usize>], j: usize| out.contains(&Some(j));
     type Key = dyn Fn(&str) -> Option<String>;
     let keys: [Box<Key>; 2] = [
@@ -64,10 +61,7 @@ mod tests {
 
     #[test]
     fn exact_loose_and_numbered() {
-        let m = match_names(
-            &s(&["cam01", "cam_02", "C3", "x"]),
-            &s(&["Camera3", "Cam02", "cam01"]),
-        );
+        let m = match_names(&s(&["cam01", "cam_02", "C3", "x"]), &s(&["Camera3", "Cam02", "cam01"]));
         assert_eq!(m, vec![Some(2), Some(1), Some(0), None]);
     }
 

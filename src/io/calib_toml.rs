@@ -45,9 +45,7 @@ pub fn parse_calibration_toml(path: &Path, text: &str) -> Result<Vec<Camera>> {
         };
         let size = numbers(table, "size", &err)?;
         if size.len() != 2 || size.iter().any(|v| *v <= 0.0) {
-            return Err(err(format!(
-                "`size` must be [width, height] in pixels, found {size:?}"
-            )));
+            return Err(err(format!("`size` must be [width, height] in pixels, found {size:?}")));
         }
         let m = numbers(table, "matrix", &err)?;
         if m.len() != 9 {
@@ -56,19 +54,13 @@ pub fn parse_calibration_toml(path: &Path, text: &str) -> Result<Vec<Camera>> {
                 m.len()
             )));
         }
-        let fisheye = table
-            .get("fisheye")
-            .and_then(|v| v.as_bool())
-            .unwrap_or(false);
+        let fisheye = table.get("fisheye").and_then(|v| v.as_bool()).unwrap_or(false);
         let d = match table.get("distortions") {
             Some(_) => numbers(table, "distortions", &err)?,
             None => vec![0.0; 4],
         };
         if !(4..=5).contains(&d.len()) {
-            return Err(err(format!(
-                "`distortions` must have 4 or 5 values, found {}",
-                d.len()
-            )));
+            return Err(err(format!("`distortions` must have 4 or 5 values, found {}", d.len())));
         }
         let mut coeffs = [0.0; 5];
         coeffs[..d.len()].copy_from_slice(&d);
@@ -76,7 +68,7 @@ pub fn parse_calibration_toml(path: &Path, text: &str) -> Result<Vec<Camera>> {
         let t = numbers(table, "translation", &err)?;
         if r.len() != 3 || t.len() != 3 {
             return Err(err(
-                "`rotation` (Rodrigues) and `translation` must have 3 values each".into(),
+                "`rotation` (Rodrigues) and `translation` must have 3 values each".into()
             ));
         }
         cams.push(Camera {
@@ -103,14 +95,8 @@ pub fn parse_calibration_toml(path: &Path, text: &str) -> Result<Vec<Camera>> {
 }
 
 /// A key's numbers, flattening nested arrays; every value must be a finite number.
-fn numbers(
-    table: &toml::Table,
-    key: &str,
-    err: &dyn Fn(String) -> FormatError,
-) -> Result<Vec<f64>> {
-    let v = table
-        .get(key)
-        .ok_or_else(|| err(format!("missing `{key}`")))?;
+fn numbers(table: &toml::Table, key: &str, err: &dyn Fn(String) -> FormatError) -> Result<Vec<f64>> {
+    let v = table.get(key).ok_or_else(|| err(format!("missing `{key}`")))?;
     let mut out = Vec::new();
     flatten(v, &mut out).map_err(|m| err(format!("`{key}`: {m}")))?;
     if let Some(i) = out.iter().position(|x| !x.is_finite()) {
@@ -164,11 +150,7 @@ pub fn calibration_toml(cameras: &[Camera]) -> String {
                 d[0], d[1], d[2], d[3], d[4]
             );
         } else {
-            let _ = writeln!(
-                s,
-                "distortions = [ {:?}, {:?}, {:?}, {:?}]",
-                d[0], d[1], d[2], d[3]
-            );
+            let _ = writeln!(s, "distortions = [ {:?}, {:?}, {:?}, {:?}]", d[0], d[1], d[2], d[3]);
         }
         let _ = writeln!(s, "rotation = [ {:?}, {:?}, {:?}]", r.x, r.y, r.z);
         let _ = writeln!(s, "translation = [ {:?}, {:?}, {:?}]", p.t.x, p.t.y, p.t.z);
@@ -222,9 +204,7 @@ error = 0.0
             .unwrap_err()
             .to_string();
         assert!(
-            e.contains("calibration/Calib.toml")
-                && e.contains("[cam_01] (line 2)")
-                && e.contains("missing `matrix`"),
+            e.contains("calibration/Calib.toml") && e.contains("[cam_01] (line 2)") && e.contains("missing `matrix`"),
             "{e}"
         );
     }

@@ -18,11 +18,7 @@ impl FormatError {
             message: message.into(),
         }
     }
-    pub fn at(
-        path: impl AsRef<Path>,
-        record: impl Into<String>,
-        message: impl Into<String>,
-    ) -> Self {
+    pub fn at(path: impl AsRef<Path>, record: impl Into<String>, message: impl Into<String>) -> Self {
         FormatError {
             path: path.as_ref().to_path_buf(),
             record: Some(record.into()),
@@ -55,9 +51,5 @@ pub fn read_text(path: &Path) -> Result<String> {
 
 /// 1-based line number of a byte offset.
 pub fn line_of(text: &str, offset: usize) -> usize {
-    text[..offset.min(text.len())]
-        .bytes()
-        .filter(|b| *b == b'\n')
-        .count()
-        + 1
+    text[..offset.min(text.len())].bytes().filter(|b| *b == b'\n').count() + 1
 }

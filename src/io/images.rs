@@ -23,8 +23,7 @@ pub fn list_images(dir: &Path) -> Result<Vec<PathBuf>> {
 
 /// Size of an image without decoding it.
 pub fn image_size(path: &Path) -> Result<(u32, u32)> {
-    image::image_dimensions(path)
-        .map_err(|e| FormatError::new(path, format!("not a readable image: {e}")))
+    image::image_dimensions(path).map_err(|e| FormatError::new(path, format!("not a readable image: {e}")))
 }
 
 pub fn read_image(path: &Path, index: usize) -> Result<RgbFrame> {

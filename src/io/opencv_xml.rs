@@ -20,23 +20,15 @@ pub struct CvMat {
 /// Every `opencv-matrix` node of a FileStorage XML file, by name.
 pub fn read_opencv_matrices(path: &Path) -> Result<BTreeMap<String, CvMat>> {
     let text = read_text(path)?;
-    let doc = roxmltree::Document::parse(&text).map_err(|e| {
-        FormatError::at(
-            path,
-            format!("line {}", e.pos().row),
-            format!("not valid XML: {e}"),
-        )
-    })?;
+    let doc = roxmltree::Document::parse(&text)
+        .map_err(|e| FormatError::at(path, format!("line {}", e.pos().row), format!("not valid XML: {e}")))?;
     let mut out = BTreeMap::new();
     for node in doc
         .descendants()
         .filter(|n| n.attribute("type_id") == Some("opencv-matrix"))
     {
         let name = node.tag_name().name().to_string();
-        let record = format!(
-            "<{name}> (line {})",
-            doc.text_pos_at(node.range().start).row
-        );
+        let record = format!("<{name}> (line {})", doc.text_pos_at(node.range().start).row);
         let err = |m: String| FormatError::at(path, record.clone(), m);
         let field = |tag: &str| {
             node.children()
@@ -59,10 +51,7 @@ pub fn read_opencv_matrices(path: &Path) -> Result<BTreeMap<String, CvMat>> {
             })
             .collect::<Result<_>>()?;
         if data.len() != rows * cols {
-            return Err(err(format!(
-                "{} values for a {rows}×{cols} matrix",
-                data.len()
-            )));
+            return Err(err(format!("{} values for a {rows}×{cols} matrix", data.len())));
         }
         if let Some(v) = data.iter().find(|v| !v.is_finite()) {
             return Err(err(format!("value {v} is not finite")));
@@ -74,13 +63,7 @@ pub fn read_opencv_matrices(path: &Path) -> Result<BTreeMap<String, CvMat>> {
 
 /// One camera from an intrinsic + extrinsic file pair. `world_scale` converts the extrinsics'
 /// unit to metres (1 for MultiviewX, whose world is in metres; 0.01 for WILDTRACK's cm).
-pub fn read_opencv_camera(
-    name: &str,
-    intr: &Path,
-    extr: &Path,
-    size: (u32, u32),
-    world_scale: f64,
-) -> Result<Camera> {
+pub fn read_opencv_camera(name: &str, intr: &Path, extr: &Path, size: (u32, u32), world_scale: f64) -> Result<Camera> {
     let im = read_opencv_matrices(intr)?;
     let em = read_opencv_matrices(extr)?;
     let get = |m: &BTreeMap<String, CvMat>, p: &Path, key: &str, n: &[usize]| -> Result<Vec<f64>> {
@@ -109,14 +92,39 @@ pub fn read_opencv_camera(
         height: size.1,
         fps: None,
         k: Matrix3::from_row_slice(&k),
-        distortion: Distortion {
-            coeffs,
-            fisheye: false,
-        },
+        distortion: Distortion { coeffs, fisheye: false },
         extrinsics: Extrinsics::Static(Pose {
             r: rodrigues_to_matrix(Vector3::new(rvec[0], rvec[1], rvec[2])),
             t: Vector3::new(tvec[0], tvec[1], tvec[2]) * world_scale,
         }),
         calibrated: true,
     })
+}
+
+/// Cameras calibrated against a left-handed world (MultiviewX comes from Unity) fit their pixels with
+/// the scene *behind* them: projection cannot tell (x, y, z) from (−x, −y, −z) in camera coordinates,
+/// and only that point reflection makes a proper rotation out of a mirrored world. Detects it (the
+/// ground below the cameras' mean centre lies behind most cameras) and mirrors the world's y axis so
+/// that R' = −R·diag(1, −1, 1), t' = −t: the same pixels, a right-handed world, z still up.
+/// Returns whether it did.
+pub fn fix_mirrored_world(cams: &mut [Camera]) -> bool {
+    if cams.len() < 2 {
+        return false;
+    }
+    let centres: Vec<Vector3<f64>> = cams.iter().map(|c| c.pose(0).centre()).collect();
+    let mut target = centres.iter().sum::<Vector3<f64>>() / cams.len() as f64;
+    target.z = 0.0;
+    let behind = cams
+        .iter()
+        .filter(|c| (c.pose(0).r * target + c.pose(0).t).z < 0.0)
+        .count();
+    if behind * 2 <= cams.len() {
+        return false;
+    }
+    let d = Matrix3::from_diagonal(&Vector3::new(1.0, -1.0, 1.0));
+    for c in cams.iter_mut() {
+        let p = *c.pose(0);
+        c.extrinsics = Extrinsics::Static(Pose { r: -(p.r * d), t: -p.t });
+    }
+    true
 }

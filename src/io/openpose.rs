@@ -26,11 +26,7 @@ struct Person {
 pub fn frame_of_file_name(path: &Path) -> Option<usize> {
     let stem = path.file_name()?.to_str()?.strip_suffix(".json")?;
     let stem = stem.strip_suffix("_keypoints").unwrap_or(stem);
-    let digits: String = stem
-        .chars()
-        .rev()
-        .take_while(|c| c.is_ascii_digit())
-        .collect();
+    let digits: String = stem.chars().rev().take_while(|c| c.is_ascii_digit()).collect();
     let before = stem[..stem.len() - digits.len()].chars().last();
     if digits.is_empty() || before.is_some_and(|c| c.is_ascii_alphanumeric()) {
         return None;
@@ -67,19 +63,10 @@ pub fn list_pose_files(dir: &Path) -> Result<Vec<(usize, PathBuf)>> {
 
 /// Reads one frame file; `layout` is the scene's (when known) and every person must fit it.
 /// Returns the detections and the layout found.
-pub fn read_frame(
-    path: &Path,
-    frame: usize,
-    layout: Option<Layout>,
-) -> Result<(Vec<Detection>, Option<Layout>)> {
+pub fn read_frame(path: &Path, frame: usize, layout: Option<Layout>) -> Result<(Vec<Detection>, Option<Layout>)> {
     let text = read_text(path)?;
-    let file: FrameFile = serde_json::from_str(&text).map_err(|e| {
-        FormatError::at(
-            path,
-            format!("line {}", e.line()),
-            format!("not OpenPose JSON: {e}"),
-        )
-    })?;
+    let file: FrameFile = serde_json::from_str(&text)
+        .map_err(|e| FormatError::at(path, format!("line {}", e.line()), format!("not OpenPose JSON: {e}")))?;
     let mut layout = layout;
     let mut dets = Vec::with_capacity(file.people.len());
     for (i, p) in file.people.iter().enumerate() {
@@ -88,7 +75,10 @@ pub fn read_frame(
         let l = match (layout, found) {
             (Some(l), _) if l.joint_count() * 3 == n => l,
             (Some(l), _) => {
-                return Err(FormatError::at(path, format!("person {i}"), format!("has {n} values, {} needs {}", l, l.joint_count() * 3)))
+                return Err(FormatError::at(path, format!("person {i}"), {
+                    let fits = found.map(|f| format!(" ({f})")).unwrap_or_default();
+                    format!("has {n} values{fits}, the scene's {} needs {}", l, l.joint_count() * 3)
+                }))
             }
             (None, Some(f)) => f,
             (None, None) => {

@@ -51,11 +51,7 @@ pub fn read_panoptic_calibration(path: &Path, kinds: &[&str]) -> Result<Vec<Came
         }
         let k = Matrix3::from_fn(|i, j| raw.k[i][j]);
         let r = Matrix3::from_fn(|i, j| raw.r[i][j]);
-        if k.iter()
-            .chain(r.iter())
-            .chain(t.iter())
-            .any(|v| !v.is_finite())
-        {
+        if k.iter().chain(r.iter()).chain(t.iter()).any(|v| !v.is_finite()) {
             return Err(err("non-finite value in K, R or t".into()));
         }
         let mut coeffs = [0.0; 5];
@@ -68,10 +64,7 @@ pub fn read_panoptic_calibration(path: &Path, kinds: &[&str]) -> Result<Vec<Came
             height: raw.resolution[1],
             fps: None,
             k,
-            distortion: Distortion {
-                coeffs,
-                fisheye: false,
-            },
+            distortion: Distortion { coeffs, fisheye: false },
             extrinsics: Extrinsics::Static(Pose {
                 r,
                 t: Vector3::new(t[0], t[1], t[2]) / 100.0,

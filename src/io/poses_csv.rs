@@ -34,11 +34,7 @@ pub fn read_poses_csv(path: &Path) -> Result<Vec<Pose>> {
             return Err(err("non-finite value".into()));
         }
         if v[0] as usize != poses.len() {
-            return Err(err(format!(
-                "frame {} out of order (expected {})",
-                v[0],
-                poses.len()
-            )));
+            return Err(err(format!("frame {} out of order (expected {})", v[0], poses.len())));
         }
         poses.push(Pose {
             r: rodrigues_to_matrix(Vector3::new(v[1], v[2], v[3])),
@@ -46,10 +42,7 @@ pub fn read_poses_csv(path: &Path) -> Result<Vec<Pose>> {
         });
     }
     if poses.is_empty() {
-        return Err(FormatError::new(
-            path,
-            format!("no poses (expected rows of {HEADER})"),
-        ));
+        return Err(FormatError::new(path, format!("no poses (expected rows of {HEADER})")));
     }
     Ok(poses)
 }

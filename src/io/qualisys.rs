@@ -16,19 +16,10 @@ pub fn read_qualisys(path: &Path) -> Result<Vec<Camera>> {
 }
 
 pub fn parse_qualisys(path: &Path, text: &str) -> Result<Vec<Camera>> {
-    let doc = roxmltree::Document::parse(text).map_err(|e| {
-        FormatError::at(
-            path,
-            format!("line {}", e.pos().row),
-            format!("not valid XML: {e}"),
-        )
-    })?;
+    let doc = roxmltree::Document::parse(text)
+        .map_err(|e| FormatError::at(path, format!("line {}", e.pos().row), format!("not valid XML: {e}")))?;
     let mut cams = Vec::new();
-    for (i, node) in doc
-        .descendants()
-        .filter(|n| n.has_tag_name("camera"))
-        .enumerate()
-    {
+    for (i, node) in doc.descendants().filter(|n| n.has_tag_name("camera")).enumerate() {
         let line = doc.text_pos_at(node.range().start).row;
         let name = node
             .attribute("serial")
@@ -99,10 +90,7 @@ pub fn parse_qualisys(path: &Path, text: &str) -> Result<Vec<Camera>> {
             height: (bottom - top + 1.0).round() as u32,
             fps: None,
             k: Matrix3::new(fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0),
-            distortion: Distortion {
-                coeffs,
-                fisheye: false,
-            },
+            distortion: Distortion { coeffs, fisheye: false },
             extrinsics: Extrinsics::Static(Pose { r, t: -(r * c) }),
             calibrated: true,
         });

@@ -38,10 +38,7 @@ fn init() {
 }
 
 fn ff_err(path: &Path, what: &str, e: ff::Error) -> FormatError {
-    FormatError::new(
-        path,
-        format!("{what}: {e} (expected a readable video file)"),
-    )
+    FormatError::new(path, format!("{what}: {e} (expected a readable video file)"))
 }
 
 pub fn probe(path: &Path) -> Result<VideoInfo> {
@@ -81,10 +78,7 @@ impl VideoReader {
             count: 0,
             ..Default::default()
         });
-        let decoder = ctx
-            .decoder()
-            .video()
-            .map_err(|e| ff_err(path, "no decoder", e))?;
+        let decoder = ctx.decoder().video().map_err(|e| ff_err(path, "no decoder", e))?;
         let tb = st.time_base();
         let time_base = tb.numerator() as f64 / tb.denominator().max(1) as f64;
         let rate = if st.avg_frame_rate().numerator() > 0 {
@@ -109,10 +103,7 @@ impl VideoReader {
             (input.duration().max(0) as f64 / ff::ffi::AV_TIME_BASE as f64 * fps).round() as usize
         };
         let rotation = display_rotation(&st);
-        let codec = decoder
-            .codec()
-            .map(|c| c.name().to_string())
-            .unwrap_or_default();
+        let codec = decoder.codec().map(|c| c.name().to_string()).unwrap_or_default();
         let (width, height) = (decoder.width(), decoder.height());
         if width == 0 || height == 0 {
             return Err(FormatError::new(path, "the video stream has no frame size"));
@@ -182,8 +173,7 @@ impl VideoReader {
     /// Seeks to a frame and decodes it (dropping the frames before it from the key frame on).
     pub fn seek_frame(&mut self, n: usize) -> Result<Option<RgbFrame>> {
         // container-level timestamps are in AV_TIME_BASE when the stream index is -1
-        let ts = ((n as f64 / self.info.fps + self.info.start_time) * ff::ffi::AV_TIME_BASE as f64)
-            as i64;
+        let ts = ((n as f64 / self.info.fps + self.info.start_time) * ff::ffi::AV_TIME_BASE as f64) as i64;
         self.input
             .seek(ts, ..ts)
             .map_err(|e| ff_err(&self.path, &format!("cannot seek to frame {n}"), e))?;
@@ -249,19 +239,12 @@ fn display_rotation(st: &ff::format::stream::Stream) -> i32 {
             return (deg.round() as i32).rem_euclid(360);
         }
     }
-    st.metadata()
-        .get("rotate")
-        .and_then(|r| r.parse().ok())
-        .unwrap_or(0)
+    st.metadata().get("rotate").and_then(|r| r.parse().ok()).unwrap_or(0)
 }
 
 /// Decodes frame `n` of a video.
 pub fn decode_frame(path: &Path, n: usize) -> Result<RgbFrame> {
     let mut r = VideoReader::open(path, None)?;
-    r.seek_frame(n)?.ok_or_else(|| {
-        FormatError::new(
-            path,
-            format!("no frame {n} (the video has {} frames)", r.info.frames),
-        )
-    })
+    r.seek_frame(n)?
+        .ok_or_else(|| FormatError::new(path, format!("no frame {n} (the video has {} frames)", r.info.frames)))
 }

@@ -68,11 +68,9 @@ pub fn read_position_annotations(path: &Path) -> Result<Vec<AnnotatedPerson>> {
 }
 
 /// Ground position (metres, z = 0) of a MultiviewX grid index: a 1000 × 640 grid of 2.5 cm cells
-/// (MultiviewX `datasetParameters.py`: MAP_WIDTH 25 m, MAP_HEIGHT 16 m, MAP_EXPAND 40).
+/// (MultiviewX `datasetParameters.py`: MAP_WIDTH 25 m, MAP_HEIGHT 16 m, MAP_EXPAND 40), with y
+/// negated: Troupe reads MultiviewX's left-handed Unity world mirrored to a right-handed one
+/// (see `opencv_xml::fix_mirrored_world`).
 pub fn multiviewx_ground_position(position: i64) -> [f64; 3] {
-    [
-        (position % 1000) as f64 / 40.0,
-        (position / 1000) as f64 / 40.0,
-        0.0,
-    ]
+    [(position % 1000) as f64 / 40.0, -((position / 1000) as f64) / 40.0, 0.0]
 }

@@ -226,12 +226,7 @@ const HALPE_26_LIMBS: &[(&str, &str)] = &[
 ];
 
 impl Layout {
-    pub const ALL: [Layout; 4] = [
-        Layout::Body25,
-        Layout::Coco18,
-        Layout::Coco17,
-        Layout::Halpe26,
-    ];
+    pub const ALL: [Layout; 4] = [Layout::Body25, Layout::Coco18, Layout::Coco17, Layout::Halpe26];
 
     /// The layout's file name (`BODY_25`, `COCO_18`, …).
     pub fn name(self) -> &'static str {
@@ -388,9 +383,7 @@ mod tests {
         for &(a, b) in &s.mirror_limbs {
             let (p, q) = s.limbs[a];
             let (mp, mq) = s.limbs[b];
-            let names = |i: usize, j: usize| {
-                format!("{}-{}", s.joints[i], s.joints[j]).replace(['L', 'R'], "")
-            };
+            let names = |i: usize, j: usize| format!("{}-{}", s.joints[i], s.joints[j]).replace(['L', 'R'], "");
             assert_eq!(names(p, q), names(mp, mq));
         }
         assert!(Layout::Body25.spec().mirror_limbs.len() >= 11);

@@ -25,10 +25,7 @@ pub struct Store {
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
     #[error("{path}: {source}")]
-    Io {
-        path: PathBuf,
-        source: std::io::Error,
-    },
+    Io { path: PathBuf, source: std::io::Error },
     #[error("{path}: corrupt manifest: {message}")]
     Manifest { path: PathBuf, message: String },
 }
@@ -66,14 +63,12 @@ impl Store {
     /// The record of an artifact, when it was written by this schema and all its files exist.
     pub fn existing(&self, name: &str) -> Option<&ArtifactRecord> {
         let r = self.manifest.artifacts.get(name)?;
-        (r.schema == SCHEMA_VERSION && r.files.iter().all(|f| self.dir.join(f).exists()))
-            .then_some(r)
+        (r.schema == SCHEMA_VERSION && r.files.iter().all(|f| self.dir.join(f).exists())).then_some(r)
     }
 
     /// True when the artifact exists and was made from the same inputs and parameters.
     pub fn is_fresh(&self, name: &str, inputs_hash: &str) -> bool {
-        self.existing(name)
-            .is_some_and(|r| r.inputs_hash == inputs_hash)
+        self.existing(name).is_some_and(|r| r.inputs_hash == inputs_hash)
     }
 
     /// Writes one file of an artifact atomically (temp + fsync + rename).
@@ -119,11 +114,7 @@ mod tests {
         let h = hash_parts([b"a".as_slice(), b"b".as_slice()]);
         s.record(
             "sync",
-            ArtifactRecord::new(
-                vec!["sync.json".into()],
-                h.clone(),
-                serde_json::json!({"tau": 8}),
-            ),
+            ArtifactRecord::new(vec!["sync.json".into()], h.clone(), serde_json::json!({"tau": 8})),
         )
         .unwrap();
         let s2 = Store::open(dir.path()).unwrap();
