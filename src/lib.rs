@@ -7,3 +7,4 @@ pub mod ingest;
 pub mod io;
 pub mod scene;
 pub mod store;
+pub mod synth;

@@ -25,6 +25,8 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Write a synthetic scene with ground truth (Pose2Sim layout + gt/), deterministic for a seed.
+    Synth(SynthArgs),
     /// Run the demo: open the bundled sample scene and show what Troupe reads from it.
     Demo {
         /// Where to put the demo scene (default: a fresh temporary folder).
@@ -44,6 +46,7 @@ fn main() -> ExitCode {
         }
         Some(Command::Info { scene, json }) => cmd_info(&scene, json),
         Some(Command::Demo { dir }) => cmd_demo(dir),
+        Some(Command::Synth(a)) => cmd_synth(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -68,4 +71,95 @@ fn cmd_info(scene: &std::path::Path, json: bool) -> anyhow::Result<()> {
 fn cmd_demo(dir: Option<PathBuf>) -> anyhow::Result<()> {
     let _ = dir;
     anyhow::bail!("demo comes with the synthetic scenes")
+}
+
+#[derive(clap::Args)]
+struct SynthArgs {
+    /// Folder to write (must be empty or absent unless --force).
+    dir: PathBuf,
+    /// Actors moving through the area.
+    #[arg(long, default_value_t = 10)]
+    people: usize,
+    /// People standing or drifting at the edges (the camera holders).
+    #[arg(long, default_value_t = 2)]
+    bystanders: usize,
+    /// Cameras around the area.
+    #[arg(long, default_value_t = 6)]
+    cams: usize,
+    /// Frames per camera.
+    #[arg(long, default_value_t = 300)]
+    frames: usize,
+    /// Frame rate; a comma list gives each camera its own (e.g. 30,60,30).
+    #[arg(long, default_value = "30", value_delimiter = ',')]
+    fps: Vec<f64>,
+    /// Each camera starts up to this many frames late (unsynchronised cameras).
+    #[arg(long, default_value_t = 0)]
+    max_offset: usize,
+    /// Hand-held cameras that pan and sway (per-frame poses in calibration/<cam>_poses.csv).
+    #[arg(long)]
+    moving: bool,
+    /// Joint set: coco18 (the paper's) or body25.
+    #[arg(long, default_value = "coco18")]
+    layout: String,
+    /// Image size, WIDTHxHEIGHT.
+    #[arg(long, default_value = "960x540")]
+    size: String,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Write into a folder that is not empty.
+    #[arg(long)]
+    force: bool,
+}
+
+fn cmd_synth(a: SynthArgs) -> anyhow::Result<()> {
+    use anyhow::Context as _;
+    let layout = troupe::scene::Layout::parse(&a.layout)
+        .filter(|l| matches!(l, troupe::scene::Layout::Coco18 | troupe::scene::Layout::Body25))
+        .with_context(|| format!("--layout {}: expected coco18 or body25", a.layout))?;
+    let (w, h) = a
+        .size
+        .split_once('x')
+        .and_then(|(w, h)| Some((w.parse::<u32>().ok()?, h.parse::<u32>().ok()?)))
+        .filter(|(w, h)| *w >= 64 && *h >= 64)
+        .with_context(|| format!("--size {}: expected WIDTHxHEIGHT, e.g. 960x540", a.size))?;
+    anyhow::ensure!(a.cams >= 1 && a.frames >= 2, "need at least one camera and two frames");
+    anyhow::ensure!(
+        a.fps.iter().all(|f| f.is_finite() && *f > 0.0),
+        "--fps must be positive"
+    );
+    anyhow::ensure!(
+        a.fps.len() == 1 || a.fps.len() == a.cams,
+        "--fps takes one value or one per camera ({})",
+        a.cams
+    );
+    if a.dir.exists() && std::fs::read_dir(&a.dir)?.next().is_some() && !a.force {
+        anyhow::bail!("{} is not empty (use --force to write into it)", a.dir.display());
+    }
+    let params = troupe::synth::SynthParams {
+        seed: a.seed,
+        people: a.people,
+        bystanders: a.bystanders,
+        cameras: a.cams,
+        frames: a.frames,
+        fps: a.fps,
+        max_offset: a.max_offset,
+        moving: a.moving,
+        layout,
+        width: w,
+        height: h,
+        ..Default::default()
+    };
+    let scene = troupe::synth::generate(&params);
+    troupe::synth::write_scene(&scene, &a.dir).with_context(|| format!("writing {}", a.dir.display()))?;
+    let dets: usize = scene.detections.iter().map(|d| d.detection_count()).sum();
+    println!(
+        "wrote {}: {} cameras × {} frames, {} people + {} bystanders, {} detections",
+        a.dir.display(),
+        a.cams,
+        a.frames,
+        a.people,
+        a.bystanders,
+        dets
+    );
+    Ok(())
 }

@@ -8,6 +8,7 @@ pub mod openpose;
 pub mod panoptic;
 pub mod poses_csv;
 pub mod qualisys;
+pub mod truth_csv;
 pub mod video;
 pub mod wildtrack;
 

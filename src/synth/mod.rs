@@ -1,0 +1,262 @@
+//! Synthetic scenes with ground truth: the test bed of every stage, the benchmarks and the demo.
+//! `generate` simulates people and cameras; `write_scene` lays the result out in the Pose2Sim layout
+//! with `gt/` beside it, in the same formats the pipeline writes.
+
+mod body;
+mod detector;
+mod motion;
+mod rig;
+mod rng;
+
+pub use body::{pose_joints, Body, PoseState};
+pub use detector::{project_capsules, Capsule2d, NoiseModel, CAPSULES};
+pub use motion::{Person, Role};
+pub use rng::Rng;
+
+use crate::io::truth_csv::{identities_csv, skeletons_csv, IdentityRow, SkeletonRow};
+use crate::io::{calib_toml, openpose, poses_csv};
+use crate::scene::{Camera, Layout, PoseTrack};
+use rayon::prelude::*;
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// What `troupe synth` makes.
+#[derive(Debug, Clone)]
+pub struct SynthParams {
+    pub seed: u64,
+    pub people: usize,
+    pub bystanders: usize,
+    pub cameras: usize,
+    pub frames: usize,
+    /// Frame rate of each camera (one value: all the same).
+    pub fps: Vec<f64>,
+    /// Each camera starts up to this many reference frames after the earliest one.
+    pub max_offset: usize,
+    pub moving: bool,
+    pub layout: Layout,
+    pub width: u32,
+    pub height: u32,
+    pub noise: NoiseModel,
+}
+
+impl Default for SynthParams {
+    fn default() -> Self {
+        SynthParams {
+            seed: 1,
+            people: 10,
+            bystanders: 2,
+            cameras: 6,
+            frames: 300,
+            fps: vec![30.0],
+            max_offset: 0,
+            moving: false,
+            layout: Layout::Coco18,
+            width: 960,
+            height: 540,
+            noise: NoiseModel::default(),
+        }
+    }
+}
+
+/// A generated scene and its truth.
+pub struct SynthScene {
+    pub params: SynthParams,
+    pub cameras: Vec<Camera>,
+    pub people: Vec<Person>,
+    /// World time (s) of each camera's frame 0.
+    pub starts: Vec<f64>,
+    /// Offsets on the reference timeline (camera 0's frames): camera frame = t − offset.
+    pub offsets: Vec<i64>,
+    pub detections: Vec<PoseTrack>,
+    /// Who each detection is (−1 spurious), `[camera][frame][detection]`.
+    pub truth: Vec<Vec<Vec<i64>>>,
+}
+
+impl SynthScene {
+    pub fn fps(&self, cam: usize) -> f64 {
+        self.params.fps[cam.min(self.params.fps.len() - 1)]
+    }
+
+    /// Reference frames covered by any camera.
+    pub fn reference_range(&self) -> (i64, i64) {
+        let f0 = self.fps(0);
+        let lo = self.offsets.iter().copied().min().unwrap_or(0);
+        let hi = (0..self.cameras.len())
+            .map(|c| self.offsets[c] + ((self.params.frames as f64 - 1.0) * f0 / self.fps(c)).floor() as i64)
+            .max()
+            .unwrap_or(0);
+        (lo, hi)
+    }
+
+    /// World time of a reference frame.
+    pub fn reference_time(&self, t: i64) -> f64 {
+        self.starts[0] + t as f64 / self.fps(0)
+    }
+}
+
+/// Simulates a scene.
+pub fn generate(params: &SynthParams) -> SynthScene {
+    let root = Rng::new(params.seed);
+    let mut rng = root.fork(1);
+    let n_cams = params.cameras.max(1);
+    let fps: Vec<f64> = (0..n_cams).map(|c| params.fps[c.min(params.fps.len() - 1)]).collect();
+    let area_radius = 2.5 + 0.18 * params.people as f64;
+    // unknown start offsets, whole reference frames
+    let ks: Vec<i64> = (0..n_cams).map(|_| rng.below(params.max_offset + 1) as i64).collect();
+    let starts: Vec<f64> = ks.iter().map(|k| *k as f64 / fps[0]).collect();
+    let offsets: Vec<i64> = ks.iter().map(|k| k - ks[0]).collect();
+    let duration =
+        params.max_offset as f64 / fps[0] + fps.iter().map(|f| params.frames as f64 / f).fold(0.0, f64::max) + 1.0;
+    let frames = vec![params.frames; n_cams];
+    let rig = rig::RigParams {
+        cameras: n_cams,
+        width: params.width,
+        height: params.height,
+        area_radius,
+        moving: params.moving,
+    };
+    let cameras = rig::make_rig(&mut root.fork(2), &rig, &frames, &fps);
+    // bystanders stand beside the cameras, between them and the area
+    let spots: Vec<(f64, f64)> = (0..params.bystanders)
+        .map(|b| {
+            let c = cameras[b % n_cams].pose(0).centre();
+            let side = if b / n_cams % 2 == 0 { 0.9 } else { -0.9 };
+            let (r, a) = (
+                (c.x * c.x + c.y * c.y).sqrt() - 1.2,
+                c.y.atan2(c.x) + side / area_radius,
+            );
+            (r * a.cos(), r * a.sin())
+        })
+        .collect();
+    let people = motion::simulate(&mut root.fork(3), params.people, &spots, area_radius, duration);
+    let per_cam: Vec<detector::CameraDetections> = (0..n_cams)
+        .into_par_iter()
+        .map(|c| {
+            let mut r = root.fork(100 + c as u64);
+            detector::detect_camera(
+                &mut r,
+                &cameras[c],
+                &people,
+                starts[c],
+                params.frames,
+                params.layout,
+                &params.noise,
+            )
+        })
+        .collect();
+    let (detections, truth) = per_cam.into_iter().map(|d| (d.track, d.truth)).unzip();
+    SynthScene {
+        params: params.clone(),
+        cameras,
+        people,
+        starts,
+        offsets,
+        detections,
+        truth,
+    }
+}
+
+/// Writes the scene folder: calibration, troupe.toml, pose JSON, gt/.
+pub fn write_scene(scene: &SynthScene, dir: &Path) -> std::io::Result<()> {
+    let p = &scene.params;
+    std::fs::create_dir_all(dir.join("calibration"))?;
+    std::fs::create_dir_all(dir.join("gt"))?;
+    std::fs::write(
+        dir.join("calibration/Calib_synth.toml"),
+        calib_toml::calibration_toml(&scene.cameras),
+    )?;
+    let mut cfg = format!(
+        "# troupe synth --seed {} --people {} --bystanders {} --cams {} --frames {}\nfps = {:?}\nlayout = \"{}\"\n",
+        p.seed,
+        p.people,
+        p.bystanders,
+        p.cameras,
+        p.frames,
+        scene.fps(0),
+        p.layout.name()
+    );
+    let mixed_fps = (0..scene.cameras.len()).any(|c| scene.fps(c) != scene.fps(0));
+    for (c, cam) in scene.cameras.iter().enumerate() {
+        if !(mixed_fps || p.moving) {
+            break;
+        }
+        let _ = writeln!(cfg, "\n[cameras.{}]\npose = \"pose/{}_json\"", cam.name, cam.name);
+        if mixed_fps {
+            let _ = writeln!(cfg, "fps = {:?}", scene.fps(c));
+        }
+        if let crate::scene::Extrinsics::PerFrame(poses) = &cam.extrinsics {
+            let rel = format!("calibration/{}_poses.csv", cam.name);
+            std::fs::write(dir.join(&rel), poses_csv::poses_csv(poses))?;
+            let _ = writeln!(cfg, "poses = \"{rel}\"");
+        }
+    }
+    std::fs::write(dir.join("troupe.toml"), cfg)?;
+    scene
+        .cameras
+        .par_iter()
+        .zip(&scene.detections)
+        .try_for_each(|(cam, track)| {
+            let pd = dir.join(format!("pose/{}_json", cam.name));
+            std::fs::create_dir_all(&pd)?;
+            for (f, dets) in track.frames.iter().enumerate() {
+                std::fs::write(
+                    pd.join(openpose::pose_file_name(&cam.name, f)),
+                    openpose::frame_json(dets),
+                )?;
+            }
+            Ok::<(), std::io::Error>(())
+        })?;
+    write_truth(scene, &dir.join("gt"))
+}
+
+fn write_truth(scene: &SynthScene, gt: &Path) -> std::io::Result<()> {
+    let names: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();
+    let mut rows = Vec::new();
+    for (c, frames) in scene.truth.iter().enumerate() {
+        for (f, dets) in frames.iter().enumerate() {
+            for (d, person) in dets.iter().enumerate() {
+                rows.push(IdentityRow {
+                    camera: c,
+                    frame: f,
+                    detection: d,
+                    person: *person,
+                });
+            }
+        }
+    }
+    std::fs::write(gt.join("identities.csv"), identities_csv(&names, &rows))?;
+    let offsets: serde_json::Map<String, serde_json::Value> = names
+        .iter()
+        .zip(&scene.offsets)
+        .map(|(n, o)| (n.clone(), serde_json::json!(o)))
+        .collect();
+    std::fs::write(
+        gt.join("offsets.json"),
+        serde_json::to_string_pretty(&serde_json::json!({ "offsets": offsets }))? + "\n",
+    )?;
+    let layout = scene.params.layout;
+    let joint_names = layout.spec().joints;
+    let (lo, hi) = scene.reference_range();
+    let mut sk = Vec::new();
+    for (pi, person) in scene.people.iter().enumerate() {
+        for t in lo..=hi {
+            let j = pose_joints(&person.body, &person.at(scene.reference_time(t))).for_layout(layout);
+            for (name, x) in joint_names.iter().zip(j) {
+                sk.push(SkeletonRow {
+                    person: pi as i64,
+                    frame: t,
+                    joint: name.to_string(),
+                    xyz: [x.x, x.y, x.z],
+                });
+            }
+        }
+    }
+    std::fs::write(gt.join("skeletons3d.csv"), skeletons_csv(&sk))?;
+    let roles: Vec<serde_json::Value> = scene
+        .people
+        .iter()
+        .enumerate()
+        .map(|(i, p)| serde_json::json!({"person": i, "role": if p.role == Role::Actor { "actor" } else { "bystander" }, "height": p.body.height}))
+        .collect();
+    std::fs::write(gt.join("people.json"), serde_json::to_string_pretty(&roles)? + "\n")
+}
