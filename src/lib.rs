@@ -1,10 +1,14 @@
 //! Troupe: multi-view person association (Vo et al., "Self-supervised Multi-view Person Association
 //! and Its Applications", TPAMI), 3D skeleton tracking and multi-angle cuts. See ARCHITECTURE.md.
 
+pub mod eval;
 pub mod geometry;
 pub mod info;
 pub mod ingest;
 pub mod io;
+pub mod job;
+pub mod pipeline;
 pub mod scene;
 pub mod store;
 pub mod synth;
+pub mod track2d;

@@ -1,3 +1,5 @@
+mod run_cmd;
+
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -25,6 +27,18 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Run the pipeline's stages on a scene (those it allows, in order; up-to-date ones are reused).
+    Run(run_cmd::RunArgs),
+    /// Compare what the pipeline wrote with the scene's gt/ (association, tracklets, sync, 3D, …).
+    Eval {
+        scene: PathBuf,
+        /// The pipeline's output folder (default: <scene>/troupe).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Print JSON instead of the table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Write a synthetic scene with ground truth (Pose2Sim layout + gt/), deterministic for a seed.
     Synth(SynthArgs),
     /// Run the demo: open the bundled sample scene and show what Troupe reads from it.
@@ -47,6 +61,8 @@ fn main() -> ExitCode {
         Some(Command::Info { scene, json }) => cmd_info(&scene, json),
         Some(Command::Demo { dir }) => cmd_demo(dir),
         Some(Command::Synth(a)) => cmd_synth(a),
+        Some(Command::Run(a)) => run_cmd::run(a),
+        Some(Command::Eval { scene, out, json }) => cmd_eval(&scene, out, json),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -161,5 +177,17 @@ fn cmd_synth(a: SynthArgs) -> anyhow::Result<()> {
         a.bystanders,
         dets
     );
+    Ok(())
+}
+
+fn cmd_eval(scene: &std::path::Path, out: Option<PathBuf>, json: bool) -> anyhow::Result<()> {
+    let s = troupe::ingest::open_scene(scene)?;
+    let out = out.unwrap_or_else(|| troupe::store::default_out_dir(scene));
+    let report = troupe::eval::evaluate(&s, &out)?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print!("{}", report.to_text());
+    }
     Ok(())
 }

@@ -1,0 +1,143 @@
+//! The pipeline runner: the stage graph, cache keys from inputs + parameters (a re-run recomputes
+//! only what changed), progress and cancellation reported over a channel — the same runner drives
+//! `troupe run` and the GUI's background work.
+
+mod fingerprint;
+mod stages;
+
+pub use fingerprint::scene_fingerprint;
+pub use stages::{Params, StageOutputs};
+
+use crate::job::{Cancelled, Job};
+use crate::scene::Scene;
+use crate::store::{Store, StoreError};
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
+use std::sync::mpsc::Sender;
+use std::sync::Arc;
+
+/// The stages in the order they run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize)]
+pub enum Stage {
+    Tracklets,
+    Sync,
+    Cluster,
+}
+
+impl Stage {
+    pub const ALL: [Stage; 3] = [Stage::Tracklets, Stage::Sync, Stage::Cluster];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Stage::Tracklets => "tracklets",
+            Stage::Sync => "sync",
+            Stage::Cluster => "cluster",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<Stage> {
+        Stage::ALL.into_iter().find(|st| st.name() == s.trim())
+    }
+
+    /// Stages whose artifacts this one reads.
+    pub fn needs(self) -> &'static [Stage] {
+        match self {
+            Stage::Tracklets => &[],
+            Stage::Sync => &[Stage::Tracklets],
+            Stage::Cluster => &[Stage::Tracklets, Stage::Sync],
+        }
+    }
+}
+
+/// What the runner tells whoever listens.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Event {
+    Started(Stage),
+    Progress {
+        stage: Stage,
+        fraction: f64,
+        message: String,
+    },
+    /// `cached`: the artifact was up to date and was not recomputed.
+    Finished {
+        stage: Stage,
+        cached: bool,
+        summary: String,
+    },
+    Failed {
+        stage: Stage,
+        error: String,
+    },
+    Cancelled(Stage),
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum PipelineError {
+    #[error(transparent)]
+    Store(#[from] StoreError),
+    #[error("{stage}: {message}")]
+    Stage { stage: &'static str, message: String },
+    #[error("cancelled during {0}; finished artifacts are kept")]
+    Cancelled(&'static str),
+}
+
+/// Runs `wanted` stages (and the stages they need) on a scene, writing to `out`.
+pub fn run(
+    scene: &Scene,
+    out: &Path,
+    wanted: &[Stage],
+    params: &Params,
+    events: &Sender<Event>,
+    cancel: Arc<AtomicBool>,
+) -> Result<StageOutputs, PipelineError> {
+    let mut store = Store::open(out)?;
+    let mut todo: Vec<Stage> = Vec::new();
+    for &s in wanted {
+        for &n in s.needs() {
+            if !todo.contains(&n) {
+                todo.push(n);
+            }
+        }
+        if !todo.contains(&s) {
+            todo.push(s);
+        }
+    }
+    todo.sort();
+    let fingerprint = scene_fingerprint(scene);
+    let mut outputs = StageOutputs::default();
+    for stage in todo {
+        let _ = events.send(Event::Started(stage));
+        let tx = events.clone();
+        let job = Job::new(
+            cancel.clone(),
+            Arc::new(move |fraction, message: &str| {
+                let _ = tx.send(Event::Progress {
+                    stage,
+                    fraction,
+                    message: message.to_string(),
+                });
+            }),
+        );
+        match stages::run_stage(stage, scene, &mut store, params, &fingerprint, &mut outputs, &job) {
+            Ok((cached, summary)) => {
+                let _ = events.send(Event::Finished { stage, cached, summary });
+            }
+            Err(stages::StageError::Cancelled(Cancelled)) => {
+                let _ = events.send(Event::Cancelled(stage));
+                return Err(PipelineError::Cancelled(stage.name()));
+            }
+            Err(e) => {
+                let message = e.to_string();
+                let _ = events.send(Event::Failed {
+                    stage,
+                    error: message.clone(),
+                });
+                return Err(PipelineError::Stage {
+                    stage: stage.name(),
+                    message,
+                });
+            }
+        }
+    }
+    Ok(outputs)
+}

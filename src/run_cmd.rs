@@ -1,0 +1,107 @@
+//! `troupe run`: the pipeline with progress bars; Ctrl-C cancels cleanly.
+
+use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use troupe::pipeline::{self, Event, Params, Stage};
+
+#[derive(clap::Args)]
+pub struct RunArgs {
+    /// The scene folder.
+    scene: PathBuf,
+    /// Output folder (default: <scene>/troupe).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Comma-separated stages to run (with what they need): tracklets, sync, cluster. Default: all.
+    #[arg(long, value_delimiter = ',')]
+    stages: Vec<String>,
+    /// The number of people, when known: clusters with k-means instead of discovering the count.
+    #[arg(long)]
+    people: Option<usize>,
+}
+
+pub fn run(a: RunArgs) -> anyhow::Result<()> {
+    let scene = troupe::ingest::open_scene(&a.scene)?;
+    for w in &scene.warnings {
+        eprintln!("warning: {w}");
+    }
+    let stages: Vec<Stage> = if a.stages.is_empty() {
+        Stage::ALL.to_vec()
+    } else {
+        a.stages
+            .iter()
+            .map(|s| {
+                Stage::parse(s).ok_or_else(|| anyhow::anyhow!("unknown stage `{s}` (stages: tracklets, sync, cluster)"))
+            })
+            .collect::<anyhow::Result<_>>()?
+    };
+    let out = a.out.unwrap_or_else(|| troupe::store::default_out_dir(&a.scene));
+    let params = Params {
+        people: a.people,
+        ..Default::default()
+    };
+    let cancel = Arc::new(AtomicBool::new(false));
+    {
+        let c = cancel.clone();
+        let _ = ctrlc::set_handler(move || {
+            eprintln!("\ncancelling… (finished artifacts are kept)");
+            c.store(true, Ordering::Relaxed);
+        });
+    }
+    let (tx, rx) = std::sync::mpsc::channel();
+    let worker = {
+        let out = out.clone();
+        std::thread::spawn(move || pipeline::run(&scene, &out, &stages, &params, &tx, cancel))
+    };
+    let bars = MultiProgress::new();
+    let style = ProgressStyle::with_template("{prefix:>10} [{bar:30}] {percent:>3}% {msg}")
+        .expect("template")
+        .progress_chars("=> ");
+    let mut open: HashMap<Stage, ProgressBar> = HashMap::new();
+    for ev in rx {
+        match ev {
+            Event::Started(s) => {
+                let b = bars.add(ProgressBar::new(1000).with_style(style.clone()).with_prefix(s.name()));
+                open.insert(s, b);
+            }
+            Event::Progress {
+                stage,
+                fraction,
+                message,
+            } => {
+                if let Some(b) = open.get(&stage) {
+                    b.set_position((fraction * 1000.0) as u64);
+                    b.set_message(message);
+                }
+            }
+            Event::Finished { stage, cached, summary } => {
+                if let Some(b) = open.remove(&stage) {
+                    b.finish_and_clear();
+                }
+                let _ = bars.println(format!(
+                    "{:>10} {} {}",
+                    stage.name(),
+                    if cached { "up to date:" } else { "done:" },
+                    summary
+                ));
+            }
+            Event::Failed { stage, error } => {
+                if let Some(b) = open.remove(&stage) {
+                    b.abandon_with_message(format!("failed: {error}"));
+                }
+            }
+            Event::Cancelled(stage) => {
+                if let Some(b) = open.remove(&stage) {
+                    b.abandon_with_message("cancelled");
+                }
+            }
+        }
+    }
+    worker
+        .join()
+        .map_err(|_| anyhow::anyhow!("the pipeline thread panicked"))??;
+    println!("outputs in {}", out.display());
+    Ok(())
+}

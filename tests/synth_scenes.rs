@@ -1,0 +1,146 @@
+//! `troupe synth`: deterministic, its ground truth consistent with its detections, offsets real.
+
+mod common;
+
+use common::median;
+use nalgebra::Vector3;
+use std::collections::HashMap;
+use std::path::Path;
+use troupe::geometry::project;
+use troupe::io::truth_csv::{read_identities, read_offsets, read_skeletons};
+use troupe::synth::{generate, write_scene, SynthParams};
+
+fn params(seed: u64) -> SynthParams {
+    SynthParams {
+        seed,
+        people: 8,
+        bystanders: 2,
+        cameras: 4,
+        frames: 60,
+        max_offset: 20,
+        ..Default::default()
+    }
+}
+
+fn all_files(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.push((
+                    p.strip_prefix(dir).unwrap().display().to_string(),
+                    std::fs::read(&p).unwrap(),
+                ));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn same_seed_same_bytes_other_seed_other_scene() {
+    let (a, b, c) = (
+        tempfile::tempdir().unwrap(),
+        tempfile::tempdir().unwrap(),
+        tempfile::tempdir().unwrap(),
+    );
+    write_scene(&generate(&params(11)), a.path()).unwrap();
+    write_scene(&generate(&params(11)), b.path()).unwrap();
+    write_scene(&generate(&params(12)), c.path()).unwrap();
+    let (fa, fb, fc) = (all_files(a.path()), all_files(b.path()), all_files(c.path()));
+    assert!(fa.len() > 200);
+    assert!(fa == fb, "same seed, different bytes");
+    assert!(fa != fc);
+}
+
+/// Projecting gt/skeletons3d.csv through the written calibration lands on the JSON keypoints of the
+/// detections gt/identities.csv assigns, within the noise model, at the offset gt/offsets.json gives.
+#[test]
+fn ground_truth_agrees_with_detections_and_offsets_shift_the_footage() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = SynthParams {
+        moving: true,
+        ..params(5)
+    };
+    write_scene(&generate(&p), dir.path()).unwrap();
+    let scene = troupe::ingest::open_scene(dir.path()).unwrap();
+    assert!(scene.cameras.iter().all(|c| c.is_moving()));
+    let names: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();
+    let ids = read_identities(&dir.path().join("gt/identities.csv"), &names).unwrap();
+    let offsets = read_offsets(&dir.path().join("gt/offsets.json")).unwrap();
+    let layout = scene.layout.unwrap();
+    let mut skel: HashMap<(i64, i64), Vec<Vector3<f64>>> = HashMap::new();
+    for r in read_skeletons(&dir.path().join("gt/skeletons3d.csv")).unwrap() {
+        let v = skel
+            .entry((r.person, r.frame))
+            .or_insert_with(|| vec![Vector3::zeros(); layout.joint_count()]);
+        v[layout.joint_index(&r.joint).unwrap()] = Vector3::from(r.xyz);
+    }
+    assert!(offsets.values().any(|o| o.unwrap() != 0.0), "the scene has offsets");
+    let (mut right, mut shifted) = (Vec::new(), Vec::new());
+    for r in ids.iter().filter(|r| r.person >= 0) {
+        let cam = &scene.cameras[r.camera];
+        let off = offsets[&cam.name].unwrap() as i64;
+        let det = &scene.poses[r.camera].at(r.frame)[r.detection];
+        for (shift, errs) in [(0i64, &mut right), (off, &mut shifted)] {
+            // the right reference frame is camera frame + offset; "shifted" ignores the offset
+            let t = r.frame as i64 + off - shift;
+            let Some(joints) = skel.get(&(r.person, t)) else {
+                continue;
+            };
+            for (k, x) in det.keypoints.iter().zip(joints) {
+                if k.c > 0.4 {
+                    let px = project(cam, r.frame, *x).unwrap();
+                    errs.push(((px.x - k.x as f64).powi(2) + (px.y - k.y as f64).powi(2)).sqrt());
+                }
+            }
+        }
+    }
+    let m = median(right.clone());
+    let mut sorted = right.clone();
+    sorted.sort_by(f64::total_cmp);
+    let p95 = sorted[sorted.len() * 95 / 100];
+    eprintln!(
+        "gt reprojection: median {m:.2} px, p95 {p95:.2} px over {} joints; ignoring offsets: median {:.2}",
+        right.len(),
+        median(shifted.clone())
+    );
+    assert!(right.len() > 5000);
+    // noise σ = 0.8 + 0.3·depth px per axis at 6–10 m: a radial median of about 3.5 px
+    assert!(
+        m < 5.0 && p95 < 12.0,
+        "ground truth off the detections: median {m}, p95 {p95}"
+    );
+    assert!(median(shifted) > 2.0 * m, "offsets do not shift the footage");
+}
+
+#[test]
+fn a_real_detector_s_imperfections_are_there() {
+    let s = generate(&params(9));
+    let n_dets: usize = s.detections.iter().map(|d| d.detection_count()).sum();
+    let spurious = s.truth.iter().flatten().flatten().filter(|p| **p < 0).count();
+    assert!(spurious > 0 && spurious * 20 < n_dets, "{spurious} of {n_dets}");
+    // joints go missing (occlusion, frame edges) but most are there
+    let (mut vis, mut all) = (0, 0);
+    for d in s.detections.iter().flat_map(|t| t.iter()) {
+        vis += d.visible_count();
+        all += d.keypoints.len();
+    }
+    let frac = vis as f64 / all as f64;
+    assert!(frac > 0.6 && frac < 0.99, "{frac}");
+    // order within a frame is not the person order
+    let ordered = s
+        .truth
+        .iter()
+        .flatten()
+        .filter(|f| f.len() > 3)
+        .filter(|f| f.windows(2).all(|w| w[0] < w[1]))
+        .count();
+    let multi = s.truth.iter().flatten().filter(|f| f.len() > 3).count();
+    assert!(ordered * 4 < multi, "{ordered} of {multi} frames in person order");
+}
