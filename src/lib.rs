@@ -10,5 +10,6 @@ pub mod job;
 pub mod pipeline;
 pub mod scene;
 pub mod store;
+pub mod sync;
 pub mod synth;
 pub mod track2d;

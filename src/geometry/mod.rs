@@ -1,9 +1,12 @@
-//! Multi-view geometry: rotations, the OpenCV camera model, triangulation.
+//! Multi-view geometry: rotations, the OpenCV camera model, two-view (epipolar) geometry,
+//! triangulation.
 
+mod epipolar;
 mod projection;
 mod rotation;
 mod triangulate;
 
+pub use epipolar::{epipolar_distance, fundamental_from_poses, sampson_distance, undistort_track, UndistortedTrack};
 pub use projection::{distort, project, project_pose, undistort, undistort_pixel};
 pub use rotation::{matrix_to_rodrigues, rodrigues_to_matrix};
 pub use triangulate::{reprojection_errors, triangulate_dlt, View};

@@ -5,6 +5,7 @@ use crate::io::truth_csv::{read_tracklets, tracklets_csv, Tracklet};
 use crate::job::{Cancelled, Job};
 use crate::scene::Scene;
 use crate::store::{hash_parts, ArtifactRecord, Store, StoreError};
+use crate::sync::{self, SyncParams, SyncResult};
 use crate::track2d::{self, LinkParams};
 use std::collections::BTreeMap;
 
@@ -12,6 +13,7 @@ use std::collections::BTreeMap;
 #[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct Params {
     pub link: LinkParams,
+    pub sync: SyncParams,
     /// The number of people when the user knows it (`--people N`): k-means instead of RCC.
     pub people: Option<usize>,
 }
@@ -20,6 +22,7 @@ pub struct Params {
 #[derive(Debug, Default)]
 pub struct StageOutputs {
     pub tracklets: Option<Vec<Tracklet>>,
+    pub sync: Option<SyncResult>,
     /// Cache keys of the finished stages (downstream keys include them).
     pub keys: BTreeMap<&'static str, String>,
 }
@@ -35,7 +38,13 @@ pub enum StageError {
 }
 
 fn stage_key(stage: Stage, fingerprint: &str, params: &serde_json::Value, outputs: &StageOutputs) -> String {
-    let mut parts: Vec<Vec<u8>> = vec![stage.name().into(), fingerprint.into(), params.to_string().into()];
+    // the program's version is part of the key: another build may compute another answer
+    let mut parts: Vec<Vec<u8>> = vec![
+        stage.name().into(),
+        env!("CARGO_PKG_VERSION").into(),
+        fingerprint.into(),
+        params.to_string().into(),
+    ];
     for n in stage.needs() {
         parts.push(outputs.keys.get(n.name()).cloned().unwrap_or_default().into());
     }
@@ -86,6 +95,35 @@ pub fn run_stage(
             outputs.keys.insert(stage.name(), key);
             Ok((fresh, format!("{n} tracklets, mean length {mean:.1} frames")))
         }
-        Stage::Sync | Stage::Cluster => Err(StageError::Input(format!("stage {} is not built yet", stage.name()))),
+        Stage::Sync => {
+            let p = serde_json::to_value(&params.sync).expect("params serialise");
+            let key = stage_key(stage, fingerprint, &p, outputs);
+            let fresh = store.is_fresh(stage.name(), &key);
+            let result: SyncResult = if fresh {
+                let bytes = store.read_file("sync.json")?;
+                serde_json::from_slice(&bytes)
+                    .map_err(|e| StageError::Input(format!("{}: {e}", store.path("sync.json").display())))?
+            } else {
+                let tracklets = outputs.tracklets.as_deref().unwrap_or_default();
+                let r = sync::synchronise(scene, tracklets, &params.sync, job)?;
+                let text = serde_json::to_string_pretty(&r).expect("sync result serialises");
+                store.write_file("sync.json", text.as_bytes())?;
+                store.record(
+                    stage.name(),
+                    ArtifactRecord::new(vec!["sync.json".into()], key.clone(), p),
+                )?;
+                r
+            };
+            let known = result.offsets.values().filter(|o| o.is_some()).count();
+            let summary = format!(
+                "{known}/{} cameras aligned, {} tracklet matches",
+                result.offsets.len(),
+                result.matches.len()
+            );
+            outputs.sync = Some(result);
+            outputs.keys.insert(stage.name(), key);
+            Ok((fresh, summary))
+        }
+        Stage::Cluster => Err(StageError::Input(format!("stage {} is not built yet", stage.name()))),
     }
 }

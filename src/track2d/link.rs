@@ -30,8 +30,8 @@ impl Default for LinkParams {
     fn default() -> Self {
         LinkParams {
             gate: 0.2,
-            ratio: 1.6,
-            ratio_crowded: 2.5,
+            ratio: 1.3,
+            ratio_crowded: 1.7,
             crowd_iou: 0.2,
             speed_jump: 3.0,
             max_gap: 2,
@@ -179,7 +179,11 @@ pub fn link_camera(camera: usize, track: &PoseTrack, p: &LinkParams) -> Vec<Trac
                         let (vx, vy) = a.vel[j].unwrap_or((0.0, 0.0));
                         let (px, py) = (p.x + vx * gap, p.y + vy * gap);
                         let (rx, ry) = (q.x - px, q.y - py);
-                        est.push(Keypoint { x: px + alpha * rx, y: py + alpha * ry, c: q.c });
+                        est.push(Keypoint {
+                            x: px + alpha * rx,
+                            y: py + alpha * ry,
+                            c: q.c,
+                        });
                         a.vel[j] = Some((vx + beta * rx / gap, vy + beta * ry / gap));
                     }
                     (_, true) => {

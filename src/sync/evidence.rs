@@ -1,0 +1,134 @@
+//! Epipolar evidence between the tracklets of two cameras at one time offset: which detection pairs
+//! are consistent (their keypoints near each other's epipolar lines), summed per tracklet pair.
+
+use crate::geometry::{fundamental_from_poses, UndistortedTrack};
+use crate::scene::Camera;
+use nalgebra::{Matrix3, Vector3};
+use std::collections::HashMap;
+
+/// What is compared, per camera: undistorted keypoints and the tracklet of each detection.
+pub struct CameraView<'a> {
+    pub camera: &'a Camera,
+    pub points: &'a UndistortedTrack,
+    /// `[frame][detection]` → tracklet index (within the camera), `usize::MAX` for none.
+    pub tracklet_of: &'a [Vec<usize>],
+}
+
+#[derive(Debug, Clone, Copy)]
+pub struct EvidenceParams {
+    /// Epipolar distance (px) under which a joint agrees.
+    pub tau: f64,
+    /// Joints two detections must share to be compared.
+    pub min_joints: usize,
+    /// Share of shared joints that must agree for the detection pair to be consistent.
+    pub joint_frac: f64,
+    /// Compare every `stride`-th frame of the first camera.
+    pub stride: usize,
+}
+
+/// Per tracklet pair (ta, tb): (frames compared, frames consistent).
+pub type PairCounts = HashMap<(usize, usize), (u32, u32)>;
+
+/// Per-joint lines: the epipolar line of each keypoint (homogeneous) and its inverse norm.
+fn lines(f: &Matrix3<f64>, pts: &[Option<nalgebra::Vector2<f64>>]) -> Vec<Option<(Vector3<f64>, f64)>> {
+    pts.iter()
+        .map(|p| {
+            p.map(|p| {
+                let l = f * Vector3::new(p.x, p.y, 1.0);
+                (l, 1.0 / (l.x * l.x + l.y * l.y).sqrt().max(1e-12))
+            })
+        })
+        .collect()
+}
+
+/// Is the detection pair consistent? Each shared joint's bidirectional epipolar distance is
+/// 0.5·|x_bᵀ F x_a|·(1/‖F x_a‖ + 1/‖Fᵀ x_b‖).
+fn consistent(
+    la: &[Option<(Vector3<f64>, f64)>],
+    lb: &[Option<(Vector3<f64>, f64)>],
+    pb: &[Option<nalgebra::Vector2<f64>>],
+    p: &EvidenceParams,
+) -> Option<bool> {
+    let (mut shared, mut good) = (0usize, 0usize);
+    let n = la.len().min(lb.len());
+    for j in 0..n {
+        if let (Some((l, ia)), Some((_, ib)), Some(x)) = (la[j], lb[j], pb[j]) {
+            let e = (l.x * x.x + l.y * x.y + l.z).abs();
+            shared += 1;
+            if 0.5 * e * (ia + ib) < p.tau {
+                good += 1;
+            }
+            // early out: too many disagreeing joints already
+            if (shared - good) as f64 > (1.0 - p.joint_frac) * n as f64 + 0.5 {
+                return Some(false);
+            }
+        }
+    }
+    (shared >= p.min_joints).then(|| good as f64 >= p.joint_frac * shared as f64)
+}
+
+/// Evidence for camera b running `w` frames after camera a (camera b frame = a frame − w), scaled
+/// to camera frames of equal rate.
+pub fn pair_evidence(a: &CameraView, b: &CameraView, w: i64, p: &EvidenceParams) -> PairCounts {
+    let mut counts = PairCounts::new();
+    let static_f = (!a.camera.is_moving() && !b.camera.is_moving())
+        .then(|| fundamental_from_poses(&a.camera.k, a.camera.pose(0), &b.camera.k, b.camera.pose(0)));
+    let nb = b.points.len() as i64;
+    for fa in (0..a.points.len()).step_by(p.stride.max(1)) {
+        let fb = fa as i64 - w;
+        if fb < 0 || fb >= nb {
+            continue;
+        }
+        let fb = fb as usize;
+        let (da, db) = (&a.points[fa], &b.points[fb]);
+        if da.is_empty() || db.is_empty() {
+            continue;
+        }
+        let f = static_f
+            .unwrap_or_else(|| fundamental_from_poses(&a.camera.k, a.camera.pose(fa), &b.camera.k, b.camera.pose(fb)));
+        let ft = f.transpose();
+        let la: Vec<_> = da.iter().map(|pts| lines(&f, pts)).collect();
+        let lb: Vec<_> = db.iter().map(|pts| lines(&ft, pts)).collect();
+        for (i, l_a) in la.iter().enumerate() {
+            let ta = a.tracklet_of[fa][i];
+            if ta == usize::MAX {
+                continue;
+            }
+            for (j, l_b) in lb.iter().enumerate() {
+                let tb = b.tracklet_of[fb][j];
+                if tb == usize::MAX {
+                    continue;
+                }
+                if let Some(ok) = consistent(l_a, l_b, &db[j], p) {
+                    let e = counts.entry((ta, tb)).or_insert((0, 0));
+                    e.0 += 1;
+                    e.1 += ok as u32;
+                }
+            }
+        }
+    }
+    counts
+}
+
+/// One-to-one tracklet matches from evidence: pairs seen in ≥ `min_frames` compared frames and
+/// consistent in ≥ `frac` of them, taken greedily by consistent count. Returns (ta, tb, consistent).
+pub fn matches(counts: &PairCounts, min_frames: u32, frac: f64) -> Vec<(usize, usize, u32)> {
+    let mut cands: Vec<(usize, usize, u32)> = counts
+        .iter()
+        .filter(|(_, &(n, c))| n >= min_frames && c as f64 >= frac * n as f64)
+        .map(|(&(a, b), &(_, c))| (a, b, c))
+        .collect();
+    cands.sort_by(|x, y| y.2.cmp(&x.2).then(x.0.cmp(&y.0)).then(x.1.cmp(&y.1)));
+    let (mut ua, mut ub) = (std::collections::HashSet::new(), std::collections::HashSet::new());
+    cands
+        .into_iter()
+        .filter(|(a, b, _)| {
+            let free = !ua.contains(a) && !ub.contains(b);
+            if free {
+                ua.insert(*a);
+                ub.insert(*b);
+            }
+            free
+        })
+        .collect()
+}

@@ -1,0 +1,259 @@
+//! Automatic synchronisation of unsynchronised cameras (paper §3.2.1 "Multi-view triplets"): for
+//! each camera pair, every offset in [−2W, 2W] is scored by the number of geometrically consistent
+//! tracklet matches; pairwise offsets are combined by robust least squares over the camera graph
+//! (rejecting pairs that break cycle consistency); the matched tracklet pairs are kept as the
+//! multi-view positives and must-links of the later stages.
+
+mod evidence;
+mod scan;
+mod solve;
+
+pub use evidence::{matches, pair_evidence, CameraView, EvidenceParams, PairCounts};
+pub use scan::{scan_pair, PairScan};
+pub use solve::{solve_offsets, PairOffset};
+
+use crate::geometry::{undistort_track, UndistortedTrack};
+use crate::io::truth_csv::Tracklet;
+use crate::job::{Cancelled, Job};
+use crate::scene::Scene;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, Serialize)]
+pub struct SyncParams {
+    /// Search half-window W in frames (offsets in [−2W, 2W]); default 2 × fps.
+    pub window: Option<i64>,
+    /// Epipolar agreement threshold in px at 960 px image width (scaled with the image).
+    pub tau_px: f64,
+    pub min_joints: usize,
+    pub joint_frac: f64,
+    pub stride: usize,
+    /// A tracklet pair is a match when compared in ≥ this many frames …
+    pub min_pair_frames: u32,
+    /// … and consistent in this share of them.
+    pub match_frac: f64,
+    /// A pair's best offset must beat the best one ≥ 3 frames away by this ratio.
+    pub peak_ratio: f64,
+    /// Minimum score (consistent frames of matched tracklets) of a usable pair.
+    pub min_score: f64,
+}
+
+impl Default for SyncParams {
+    fn default() -> Self {
+        SyncParams {
+            window: None,
+            tau_px: 8.0,
+            min_joints: 6,
+            joint_frac: 0.75,
+            stride: 2,
+            min_pair_frames: 3,
+            match_frac: 0.6,
+            peak_ratio: 1.5,
+            min_score: 12.0,
+        }
+    }
+}
+
+/// Tracklets matched across two cameras at the final offsets.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct TrackletMatch {
+    pub camera_a: String,
+    pub tracklet_a: usize,
+    pub camera_b: String,
+    pub tracklet_b: usize,
+    /// Frames where they agreed.
+    pub frames: u32,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct PairReport {
+    pub cameras: [String; 2],
+    /// o_b − o_a in reference frames, `None` when the pair gave no reliable peak.
+    pub offset: Option<f64>,
+    pub score: f64,
+    pub runner_up: f64,
+    pub used: bool,
+}
+
+/// `sync.json`.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct SyncResult {
+    pub offsets: std::collections::BTreeMap<String, Option<f64>>,
+    pub confidence: std::collections::BTreeMap<String, f64>,
+    pub pairs: Vec<PairReport>,
+    pub matches: Vec<TrackletMatch>,
+    /// Per camera pair, row-major F for static calibrated cameras (`null` for moving ones).
+    pub fundamental: std::collections::BTreeMap<String, Option<[f64; 9]>>,
+    pub messages: Vec<String>,
+}
+
+/// Per camera: `[frame][detection]` → index of its tracklet in `tracklets` of that camera.
+fn tracklet_index(scene: &Scene, cam: usize, tracklets: &[&Tracklet]) -> Vec<Vec<usize>> {
+    let mut idx: Vec<Vec<usize>> = scene.poses[cam]
+        .frames
+        .iter()
+        .map(|d| vec![usize::MAX; d.len()])
+        .collect();
+    for (k, t) in tracklets.iter().enumerate() {
+        for &(f, d) in &t.members {
+            idx[f][d] = k;
+        }
+    }
+    idx
+}
+
+pub fn synchronise(scene: &Scene, tracklets: &[Tracklet], p: &SyncParams, job: &Job) -> Result<SyncResult, Cancelled> {
+    let n = scene.cameras.len();
+    let names: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();
+    let mut messages = Vec::new();
+    let per_cam: Vec<Vec<&Tracklet>> = (0..n)
+        .map(|c| tracklets.iter().filter(|t| t.camera == c).collect())
+        .collect();
+    let points: Vec<UndistortedTrack> = (0..n)
+        .into_par_iter()
+        .map(|c| undistort_track(&scene.cameras[c], &scene.poses[c], 0.3))
+        .collect();
+    let index: Vec<Vec<Vec<usize>>> = (0..n).map(|c| tracklet_index(scene, c, &per_cam[c])).collect();
+    let views: Vec<CameraView> = (0..n)
+        .map(|c| CameraView {
+            camera: &scene.cameras[c],
+            points: &points[c],
+            tracklet_of: &index[c],
+        })
+        .collect();
+    let fps = scene.timeline.reference_fps;
+    let window = p.window.unwrap_or((2.0 * fps).round() as i64);
+    for c in 0..n {
+        if scene.poses[c].detection_count() == 0 {
+            messages.push(format!("{}: no detections, its offset stays unknown", names[c]));
+        }
+        if !scene.cameras[c].calibrated {
+            messages.push(format!(
+                "{}: uncalibrated; estimating F from keypoints is not built yet, its offset stays unknown",
+                names[c]
+            ));
+        }
+        if (scene.timeline.fps[c] - fps).abs() > 1e-6 {
+            messages.push(format!(
+                "{}: runs at {} fps, the reference at {fps}; mixed rates are not searched yet",
+                names[c], scene.timeline.fps[c]
+            ));
+        }
+    }
+    let usable = |c: usize| {
+        scene.poses[c].detection_count() > 0
+            && scene.cameras[c].calibrated
+            && (scene.timeline.fps[c] - fps).abs() < 1e-6
+    };
+    let pairs: Vec<(usize, usize)> = (0..n)
+        .flat_map(|a| ((a + 1)..n).map(move |b| (a, b)))
+        .filter(|&(a, b)| usable(a) && usable(b))
+        .collect();
+    let tau = |a: usize| p.tau_px * scene.cameras[a].width as f64 / 960.0;
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let scans: Vec<Option<(usize, usize, PairScan)>> = pairs
+        .par_iter()
+        .map(|&(a, b)| {
+            if job.is_cancelled() {
+                return None;
+            }
+            let scan = scan_pair(&views[a], &views[b], window, tau(a).max(tau(b)), p);
+            let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+            job.progress(
+                0.9 * k as f64 / pairs.len() as f64,
+                &format!("scanned {k}/{} camera pairs", pairs.len()),
+            );
+            Some((a, b, scan))
+        })
+        .collect();
+    job.check()?;
+    let mut estimates = Vec::new();
+    let mut reports = Vec::new();
+    for (a, b, scan) in scans.into_iter().flatten() {
+        if let Some(o) = scan.offset {
+            let weight = (1.0 - scan.runner_up / scan.score).max(0.05) * scan.score.sqrt();
+            estimates.push(PairOffset {
+                a,
+                b,
+                offset: o,
+                weight,
+            });
+        }
+        reports.push(PairReport {
+            cameras: [names[a].clone(), names[b].clone()],
+            offset: scan.offset,
+            score: scan.score,
+            runner_up: scan.runner_up,
+            used: false,
+        });
+    }
+    let solved = solve_offsets(n, &estimates, 1.0);
+    for r in reports.iter_mut() {
+        let (a, b) = (
+            names.iter().position(|x| *x == r.cameras[0]).unwrap(),
+            names.iter().position(|x| *x == r.cameras[1]).unwrap(),
+        );
+        r.used = solved.inliers.iter().any(|&(x, y)| (x, y) == (a, b));
+    }
+    for (c, o) in solved.offsets.iter().enumerate() {
+        if o.is_none() && usable(c) {
+            messages.push(format!("{}: no camera pair aligned it reliably (views may not overlap, or too little motion); its offset stays unknown", names[c]));
+        }
+    }
+    // the matched tracklets at the final offsets: multi-view positives and must-links
+    job.progress(0.92, "matching tracklets at the found offsets");
+    let known: Vec<(usize, usize)> = pairs
+        .iter()
+        .copied()
+        .filter(|&(a, b)| solved.offsets[a].is_some() && solved.offsets[b].is_some())
+        .collect();
+    let found: Vec<Vec<TrackletMatch>> = known
+        .par_iter()
+        .map(|&(a, b)| {
+            let w = (solved.offsets[b].unwrap() - solved.offsets[a].unwrap()).round() as i64;
+            let ep = EvidenceParams {
+                tau: tau(a).max(tau(b)),
+                min_joints: p.min_joints,
+                joint_frac: p.joint_frac,
+                stride: 1,
+            };
+            let counts = pair_evidence(&views[a], &views[b], w, &ep);
+            matches(&counts, 2 * p.min_pair_frames, p.match_frac)
+                .into_iter()
+                .map(|(ta, tb, frames)| TrackletMatch {
+                    camera_a: names[a].clone(),
+                    tracklet_a: per_cam[a][ta].id,
+                    camera_b: names[b].clone(),
+                    tracklet_b: per_cam[b][tb].id,
+                    frames,
+                })
+                .collect()
+        })
+        .collect();
+    let mut fundamental = std::collections::BTreeMap::new();
+    for &(a, b) in &pairs {
+        let (ca, cb) = (&scene.cameras[a], &scene.cameras[b]);
+        let f = (!ca.is_moving() && !cb.is_moving()).then(|| {
+            let f = crate::geometry::fundamental_from_poses(&ca.k, ca.pose(0), &cb.k, cb.pose(0));
+            let mut v = [0.0; 9];
+            for (i, x) in v.iter_mut().enumerate() {
+                *x = f[(i / 3, i % 3)];
+            }
+            v
+        });
+        fundamental.insert(format!("{}-{}", names[a], names[b]), f);
+    }
+    job.progress(1.0, "done");
+    Ok(SyncResult {
+        offsets: names
+            .iter()
+            .cloned()
+            .zip(solved.offsets.iter().map(|o| o.map(|v| (v * 100.0).round() / 100.0)))
+            .collect(),
+        confidence: names.iter().cloned().zip(solved.confidence.iter().copied()).collect(),
+        pairs: reports,
+        matches: found.into_iter().flatten().collect(),
+        fundamental,
+        messages,
+    })
+}
