@@ -1,6 +1,7 @@
 //! Troupe: multi-view person association (Vo et al., "Self-supervised Multi-view Person Association
 //! and Its Applications", TPAMI), 3D skeleton tracking and multi-angle cuts. See ARCHITECTURE.md.
 
+pub mod cluster;
 pub mod eval;
 pub mod geometry;
 pub mod info;

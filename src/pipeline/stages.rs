@@ -1,19 +1,21 @@
 //! Each stage: its cache key, the plain function that computes it, and how its artifact is stored.
 
 use super::Stage;
-use crate::io::truth_csv::{read_tracklets, tracklets_csv, Tracklet};
+use crate::cluster::{self, ClusterParams};
+use crate::io::truth_csv::{identities_csv, read_identities, read_tracklets, tracklets_csv, Tracklet};
 use crate::job::{Cancelled, Job};
 use crate::scene::Scene;
 use crate::store::{hash_parts, ArtifactRecord, Store, StoreError};
 use crate::sync::{self, SyncParams, SyncResult};
 use crate::track2d::{self, LinkParams};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 
 /// Parameters of every stage (part of each stage's cache key).
 #[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct Params {
     pub link: LinkParams,
     pub sync: SyncParams,
+    pub cluster: ClusterParams,
     /// The number of people when the user knows it (`--people N`): k-means instead of RCC.
     pub people: Option<usize>,
 }
@@ -124,6 +126,68 @@ pub fn run_stage(
             outputs.keys.insert(stage.name(), key);
             Ok((fresh, summary))
         }
-        Stage::Cluster => Err(StageError::Input(format!("stage {} is not built yet", stage.name()))),
+        Stage::Cluster => {
+            let p = serde_json::to_value(&params.cluster).expect("params serialise");
+            let key = stage_key(stage, fingerprint, &p, outputs);
+            let fresh = store.is_fresh(stage.name(), &key);
+            let rows = if fresh {
+                read_identities(&store.path("identities.csv"), &names).map_err(|e| StageError::Input(e.to_string()))?
+            } else {
+                let tracklets = outputs.tracklets.as_deref().unwrap_or_default();
+                let synced = with_sync_offsets(scene, outputs.sync.as_ref());
+                let rows = cluster::identities_from_geometry(&synced, tracklets, &params.cluster, job)?;
+                let mut files = vec!["identities.csv".to_string(), "tracks/all.txt".to_string()];
+                store.write_file("identities.csv", identities_csv(&names, &rows).as_bytes())?;
+                let person: HashMap<(usize, usize, usize), i64> = rows
+                    .iter()
+                    .map(|r| ((r.camera, r.frame, r.detection), r.person))
+                    .collect();
+                let mut all = String::new();
+                for (c, name) in names.iter().enumerate() {
+                    // one MOT track per (tracklet, person): a person's id on every box of theirs
+                    let mine: Vec<&Tracklet> = tracklets.iter().filter(|t| t.camera == c).collect();
+                    let label = |t: &Tracklet| {
+                        t.members
+                            .first()
+                            .and_then(|&(f, d)| person.get(&(c, f, d)))
+                            .map_or(-1, |p| p + 1)
+                    };
+                    let text = track2d::mot_lines(&mine, &scene.poses[c], &label);
+                    for line in text.lines() {
+                        all.push_str(name);
+                        all.push(',');
+                        all.push_str(line);
+                        all.push('\n');
+                    }
+                    let rel = format!("tracks/{name}.txt");
+                    store.write_file(&rel, text.as_bytes())?;
+                    files.push(rel);
+                }
+                store.write_file("tracks/all.txt", all.as_bytes())?;
+                store.record(stage.name(), ArtifactRecord::new(files, key.clone(), p))?;
+                rows
+            };
+            let people: std::collections::HashSet<i64> =
+                rows.iter().filter(|r| r.person >= 0).map(|r| r.person).collect();
+            let assigned = rows.iter().filter(|r| r.person >= 0).count();
+            outputs.keys.insert(stage.name(), key);
+            Ok((
+                fresh,
+                format!("{} people, {assigned}/{} detections assigned", people.len(), rows.len()),
+            ))
+        }
     }
+}
+
+/// The scene with the offsets sync found (cameras it could not align keep theirs unknown).
+fn with_sync_offsets(scene: &Scene, sync: Option<&SyncResult>) -> Scene {
+    let mut s = scene.clone();
+    if let Some(r) = sync {
+        for (c, cam) in scene.cameras.iter().enumerate() {
+            if let Some(o) = r.offsets.get(&cam.name) {
+                s.timeline.offsets[c] = *o;
+            }
+        }
+    }
+    s
 }
