@@ -41,7 +41,7 @@ enum Command {
     },
     /// Write a synthetic scene with ground truth (Pose2Sim layout + gt/), deterministic for a seed.
     Synth(SynthArgs),
-    /// Run the demo: open the bundled sample scene and show what Troupe reads from it.
+    /// Run the demo: make a synthetic scene with ground truth, run the pipeline on it, evaluate.
     Demo {
         /// Where to put the demo scene (default: a fresh temporary folder).
         #[arg(long)]
@@ -84,9 +84,27 @@ fn cmd_info(scene: &std::path::Path, json: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The demo: a synthetic scene with ground truth (10 people, 2 bystanders, 6 unsynchronised
+/// cameras), every pipeline stage, and the evaluation against the truth.
 fn cmd_demo(dir: Option<PathBuf>) -> anyhow::Result<()> {
-    let _ = dir;
-    anyhow::bail!("demo comes with the synthetic scenes")
+    let dir = dir.unwrap_or_else(|| std::env::temp_dir().join(format!("troupe-demo-{}", std::process::id())));
+    if dir.exists() && std::fs::read_dir(&dir)?.next().is_some() {
+        anyhow::bail!("{} is not empty: give --dir an empty or new folder", dir.display());
+    }
+    let params = troupe::synth::SynthParams { max_offset: 30, ..Default::default() };
+    println!(
+        "demo scene: {} people + {} bystanders, {} cameras × {} frames, unsynchronised (up to {} frames)",
+        params.people, params.bystanders, params.cameras, params.frames, params.max_offset
+    );
+    troupe::synth::write_scene(&troupe::synth::generate(&params), &dir)?;
+    let scene = troupe::ingest::open_scene(&dir)?;
+    let out = troupe::store::default_out_dir(&dir);
+    run_cmd::run_with_progress(scene, &out, troupe::pipeline::Stage::ALL.to_vec(), Default::default())?;
+    let scene = troupe::ingest::open_scene(&dir)?;
+    println!("\nagainst the ground truth (troupe eval {}):", dir.display());
+    print!("{}", troupe::eval::evaluate(&scene, &out)?.to_text());
+    println!("\nscene in {}, outputs in {}", dir.display(), out.display());
+    Ok(())
 }
 
 #[derive(clap::Args)]
@@ -139,15 +157,8 @@ fn cmd_synth(a: SynthArgs) -> anyhow::Result<()> {
         .filter(|(w, h)| *w >= 64 && *h >= 64)
         .with_context(|| format!("--size {}: expected WIDTHxHEIGHT, e.g. 960x540", a.size))?;
     anyhow::ensure!(a.cams >= 1 && a.frames >= 2, "need at least one camera and two frames");
-    anyhow::ensure!(
-        a.fps.iter().all(|f| f.is_finite() && *f > 0.0),
-        "--fps must be positive"
-    );
-    anyhow::ensure!(
-        a.fps.len() == 1 || a.fps.len() == a.cams,
-        "--fps takes one value or one per camera ({})",
-        a.cams
-    );
+    anyhow::ensure!(a.fps.iter().all(|f| f.is_finite() && *f > 0.0), "--fps must be positive");
+    anyhow::ensure!(a.fps.len() == 1 || a.fps.len() == a.cams, "--fps takes one value or one per camera ({})", a.cams);
     if a.dir.exists() && std::fs::read_dir(&a.dir)?.next().is_some() && !a.force {
         anyhow::bail!("{} is not empty (use --force to write into it)", a.dir.display());
     }

@@ -38,10 +38,19 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
             .collect::<anyhow::Result<_>>()?
     };
     let out = a.out.unwrap_or_else(|| troupe::store::default_out_dir(&a.scene));
-    let params = Params {
-        people: a.people,
-        ..Default::default()
-    };
+    let params = Params { people: a.people, ..Default::default() };
+    run_with_progress(scene, &out, stages, params)?;
+    println!("outputs in {}", out.display());
+    Ok(())
+}
+
+/// Runs the pipeline on a worker thread, drawing its progress; Ctrl-C cancels.
+pub fn run_with_progress(
+    scene: troupe::scene::Scene,
+    out: &std::path::Path,
+    stages: Vec<Stage>,
+    params: Params,
+) -> anyhow::Result<()> {
     let cancel = Arc::new(AtomicBool::new(false));
     {
         let c = cancel.clone();
@@ -52,7 +61,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
     }
     let (tx, rx) = std::sync::mpsc::channel();
     let worker = {
-        let out = out.clone();
+        let out = out.to_path_buf();
         std::thread::spawn(move || pipeline::run(&scene, &out, &stages, &params, &tx, cancel))
     };
     let bars = MultiProgress::new();
@@ -66,11 +75,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
                 let b = bars.add(ProgressBar::new(1000).with_style(style.clone()).with_prefix(s.name()));
                 open.insert(s, b);
             }
-            Event::Progress {
-                stage,
-                fraction,
-                message,
-            } => {
+            Event::Progress { stage, fraction, message } => {
                 if let Some(b) = open.get(&stage) {
                     b.set_position((fraction * 1000.0) as u64);
                     b.set_message(message);
@@ -80,28 +85,23 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
                 if let Some(b) = open.remove(&stage) {
                     b.finish_and_clear();
                 }
-                let _ = bars.println(format!(
-                    "{:>10} {} {}",
-                    stage.name(),
-                    if cached { "up to date:" } else { "done:" },
-                    summary
-                ));
+                let verdict = if cached { "up to date:" } else { "done:" };
+                bars.suspend(|| eprintln!("{:>10} {verdict} {summary}", stage.name()));
             }
             Event::Failed { stage, error } => {
                 if let Some(b) = open.remove(&stage) {
-                    b.abandon_with_message(format!("failed: {error}"));
+                    b.finish_and_clear();
                 }
+                bars.suspend(|| eprintln!("{:>10} failed: {error}", stage.name()));
             }
             Event::Cancelled(stage) => {
                 if let Some(b) = open.remove(&stage) {
-                    b.abandon_with_message("cancelled");
+                    b.finish_and_clear();
                 }
+                bars.suspend(|| eprintln!("{:>10} cancelled", stage.name()));
             }
         }
     }
-    worker
-        .join()
-        .map_err(|_| anyhow::anyhow!("the pipeline thread panicked"))??;
-    println!("outputs in {}", out.display());
+    worker.join().map_err(|_| anyhow::anyhow!("the pipeline thread panicked"))??;
     Ok(())
 }

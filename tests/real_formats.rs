@@ -21,9 +21,7 @@ fn qualisys_calibration_triangulates_real_detections() {
     let dets: Vec<_> = cams
         .iter()
         .map(|c| {
-            let p = root
-                .join("pose_frame30_movenet")
-                .join(openpose::pose_file_name(&c.name, 30));
+            let p = root.join("pose_frame30_movenet").join(openpose::pose_file_name(&c.name, 30));
             openpose::read_frame(&p, 30, Some(Layout::Coco17)).unwrap().0
         })
         .collect();
@@ -33,11 +31,7 @@ fn qualisys_calibration_triangulates_real_detections() {
         let cams: Vec<Camera> = cams
             .iter()
             .map(|c| Camera {
-                distortion: if with_distortion {
-                    c.distortion
-                } else {
-                    Distortion::none()
-                },
+                distortion: if with_distortion { c.distortion } else { Distortion::none() },
                 ..c.clone()
             })
             .collect();
@@ -69,10 +63,7 @@ fn qualisys_calibration_triangulates_real_detections() {
                 errors.len()
             );
             assert!(errors.len() > 30, "too few joints triangulated");
-            assert!(
-                m < bound,
-                "median reprojection {m:.1} px: the Qualisys conversion is wrong"
-            );
+            assert!(m < bound, "median reprojection {m:.1} px: the Qualisys conversion is wrong");
         }
     }
 }
@@ -89,19 +80,13 @@ fn multiviewx_ground_positions_project_to_box_bottoms() {
     std::os::unix::fs::symlink(root.join("calibrations"), scene_dir.join("calibration")).unwrap();
     std::fs::create_dir(scene_dir.join("images")).unwrap();
     for c in 1..=6 {
-        std::os::unix::fs::symlink(
-            root.join(format!("Image_subsets/C{c}")),
-            scene_dir.join(format!("images/C{c}")),
-        )
-        .unwrap();
+        std::os::unix::fs::symlink(root.join(format!("Image_subsets/C{c}")), scene_dir.join(format!("images/C{c}")))
+            .unwrap();
     }
     let scene = troupe::ingest::open_scene(scene_dir).unwrap();
     let names: Vec<&str> = scene.cameras.iter().map(|c| c.name.as_str()).collect();
     assert_eq!(names, ["C1", "C2", "C3", "C4", "C5", "C6"]);
-    assert!(scene
-        .cameras
-        .iter()
-        .all(|c| (c.width, c.height) == (1920, 1080) && c.calibrated));
+    assert!(scene.cameras.iter().all(|c| (c.width, c.height) == (1920, 1080) && c.calibrated));
     assert_eq!(scene.frames, vec![10; 6]);
     for (c, cam) in scene.cameras.iter().enumerate() {
         let (mut errs, mut behind) = (Vec::new(), 0);
@@ -127,11 +112,7 @@ fn multiviewx_ground_positions_project_to_box_bottoms() {
         let m = median(errs.clone());
         eprintln!("{}: median {m:.1} px over {} boxes", cam.name, errs.len());
         assert!(errs.len() > 50);
-        assert!(
-            m < 10.0,
-            "{}: ground positions land {m:.1} px from the box bottoms",
-            cam.name
-        );
+        assert!(m < 10.0, "{}: ground positions land {m:.1} px from the box bottoms", cam.name);
     }
 }
 
@@ -144,10 +125,8 @@ fn panoptic_ground_truth_projects_into_hd_cameras() {
     let cams = panoptic::read_panoptic_calibration(&root.join("calibration_160906_band1.json"), &["hd"]).unwrap();
     assert_eq!(cams.len(), 31);
     assert!(cams.iter().all(|c| (c.width, c.height) == (1920, 1080)));
-    let mut files: Vec<_> = std::fs::read_dir(root.join("hdPose3d_stage1_coco19"))
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .collect();
+    let mut files: Vec<_> =
+        std::fs::read_dir(root.join("hdPose3d_stage1_coco19")).unwrap().map(|e| e.unwrap().path()).collect();
     files.sort();
     let (mut inside, mut total) = (0usize, 0usize);
     for f in &files {
@@ -168,10 +147,7 @@ fn panoptic_ground_truth_projects_into_hd_cameras() {
         }
     }
     let frac = inside as f64 / total as f64;
-    eprintln!(
-        "{inside}/{total} ground-truth joints fall inside the HD images ({:.1} %)",
-        100.0 * frac
-    );
+    eprintln!("{inside}/{total} ground-truth joints fall inside the HD images ({:.1} %)", 100.0 * frac);
     // the dome's HD cameras all look at the centre: most joints are seen by most cameras
     assert!(frac > 0.8, "{frac}");
 }
@@ -187,10 +163,7 @@ fn pose2sim_video_decodes_and_seeks() {
     assert_eq!((info.width, info.height, info.frames), (1088, 1920, 100));
     assert!((info.fps - 60.0).abs() < 1e-9);
     let f30 = video::decode_frame(&p, 30).unwrap();
-    assert_eq!(
-        (f30.index, f30.width, f30.height, f30.data.len()),
-        (30, 1088, 1920, 1088 * 1920 * 3)
-    );
+    assert_eq!((f30.index, f30.width, f30.height, f30.data.len()), (30, 1088, 1920, 1088 * 1920 * 3));
     let mut r = video::VideoReader::open(&p, None).unwrap();
     let mut seq = None;
     let mut count = 0;
@@ -203,18 +176,10 @@ fn pose2sim_video_decodes_and_seeks() {
     }
     assert_eq!(count, 100);
     let seq = seq.unwrap();
-    assert_eq!(
-        seq.data, f30.data,
-        "seeking and reading from the start give the same frame 30"
-    );
+    assert_eq!(seq.data, f30.data, "seeking and reading from the start give the same frame 30");
     // frame 30 differs from frame 0 (it is really another frame)
     let f0 = video::decode_frame(&p, 0).unwrap();
-    let diff: u64 = f0
-        .data
-        .iter()
-        .zip(&f30.data)
-        .map(|(a, b)| (*a as i32 - *b as i32).unsigned_abs() as u64)
-        .sum();
+    let diff: u64 = f0.data.iter().zip(&f30.data).map(|(a, b)| (*a as i32 - *b as i32).unsigned_abs() as u64).sum();
     assert!(diff > 1000);
     // scaled decoding for proxies / display
     let mut small = video::VideoReader::open(&p, Some((272, 480))).unwrap();

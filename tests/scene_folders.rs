@@ -21,10 +21,7 @@ fn ring_camera(name: &str, i: usize, n: usize) -> Camera {
         height: 720,
         fps: None,
         k: Matrix3::new(900.0, 0.0, 640.0, 0.0, 900.0, 360.0, 0.0, 0.0, 1.0),
-        distortion: Distortion {
-            coeffs: [-0.05, 0.01, 0.0, 0.0, 0.0],
-            fisheye: false,
-        },
+        distortion: Distortion { coeffs: [-0.05, 0.01, 0.0, 0.0, 0.0], fisheye: false },
         extrinsics: Extrinsics::Static(Pose { r, t: -(r * centre) }),
         calibrated: true,
     }
@@ -33,17 +30,9 @@ fn ring_camera(name: &str, i: usize, n: usize) -> Camera {
 /// Writes a scene of `cams` cameras and `frames` frames with one person whose 17 joints stand on a
 /// vertical line drifting in x, projected exactly.
 fn write_scene(dir: &Path, cams: &[&str], frames: usize) -> Vec<Camera> {
-    let cameras: Vec<Camera> = cams
-        .iter()
-        .enumerate()
-        .map(|(i, n)| ring_camera(n, i, cams.len()))
-        .collect();
+    let cameras: Vec<Camera> = cams.iter().enumerate().map(|(i, n)| ring_camera(n, i, cams.len())).collect();
     std::fs::create_dir_all(dir.join("calibration")).unwrap();
-    std::fs::write(
-        dir.join("calibration/Calib_scene.toml"),
-        calib_toml::calibration_toml(&cameras),
-    )
-    .unwrap();
+    std::fs::write(dir.join("calibration/Calib_scene.toml"), calib_toml::calibration_toml(&cameras)).unwrap();
     for c in &cameras {
         let pd = dir.join(format!("pose/{}_json", c.name));
         std::fs::create_dir_all(&pd).unwrap();
@@ -52,23 +41,11 @@ fn write_scene(dir: &Path, cams: &[&str], frames: usize) -> Vec<Camera> {
                 .map(|j| {
                     let x = Vector3::new(0.01 * f as f64, 0.1 * (j % 3) as f64, 0.1 * j as f64);
                     let p = project(c, f, x).unwrap();
-                    Keypoint {
-                        x: p.x as f32,
-                        y: p.y as f32,
-                        c: 0.9,
-                    }
+                    Keypoint { x: p.x as f32, y: p.y as f32, c: 0.9 }
                 })
                 .collect();
-            let d = Detection {
-                frame: f,
-                index: 0,
-                keypoints,
-            };
-            std::fs::write(
-                pd.join(openpose::pose_file_name(&c.name, f)),
-                openpose::frame_json(&[d]),
-            )
-            .unwrap();
+            let d = Detection { frame: f, index: 0, keypoints };
+            std::fs::write(pd.join(openpose::pose_file_name(&c.name, f)), openpose::frame_json(&[d])).unwrap();
         }
     }
     cameras
@@ -115,33 +92,21 @@ fn pose_folder_without_calibration_is_a_clear_error() {
     let extra = dir.path().join("pose/gopro7_json");
     std::fs::create_dir_all(&extra).unwrap();
     std::fs::copy(
-        dir.path()
-            .join("pose/cam01_json")
-            .join(openpose::pose_file_name("cam01", 0)),
+        dir.path().join("pose/cam01_json").join(openpose::pose_file_name("cam01", 0)),
         extra.join(openpose::pose_file_name("gopro7", 0)),
     )
     .unwrap();
     let e = troupe::ingest::open_scene(dir.path()).unwrap_err().to_string();
-    assert!(
-        e.contains("gopro7_json") && e.contains("has no calibration") && e.contains("cam01, cam02"),
-        "{e}"
-    );
+    assert!(e.contains("gopro7_json") && e.contains("has no calibration") && e.contains("cam01, cam02"), "{e}");
 }
 
 #[test]
 fn person_with_wrong_value_count_names_file_and_person() {
     let dir = tempfile::tempdir().unwrap();
     write_scene(dir.path(), &["cam01", "cam02"], 3);
-    let f = dir
-        .path()
-        .join("pose/cam02_json")
-        .join(openpose::pose_file_name("cam02", 2));
+    let f = dir.path().join("pose/cam02_json").join(openpose::pose_file_name("cam02", 2));
     let vals: Vec<String> = (0..50).map(|i| i.to_string()).collect();
-    std::fs::write(
-        &f,
-        format!("{{\"people\":[{{\"pose_keypoints_2d\":[{}]}}]}}", vals.join(",")),
-    )
-    .unwrap();
+    std::fs::write(&f, format!("{{\"people\":[{{\"pose_keypoints_2d\":[{}]}}]}}", vals.join(","))).unwrap();
     let e = troupe::ingest::open_scene(dir.path()).unwrap_err().to_string();
     assert!(
         e.contains("cam02_000000000002_keypoints.json") && e.contains("person 0") && e.contains("50 values"),
@@ -149,11 +114,7 @@ fn person_with_wrong_value_count_names_file_and_person() {
     );
     // a person of another layout than the scene's
     let vals: Vec<String> = (0..75).map(|i| i.to_string()).collect();
-    std::fs::write(
-        &f,
-        format!("{{\"people\":[{{\"pose_keypoints_2d\":[{}]}}]}}", vals.join(",")),
-    )
-    .unwrap();
+    std::fs::write(&f, format!("{{\"people\":[{{\"pose_keypoints_2d\":[{}]}}]}}", vals.join(","))).unwrap();
     let e = troupe::ingest::open_scene(dir.path()).unwrap_err().to_string();
     assert!(e.contains("BODY_25") && e.contains("COCO_17"), "{e}");
 }
@@ -162,39 +123,21 @@ fn person_with_wrong_value_count_names_file_and_person() {
 fn info_prints_cameras_as_json() {
     let dir = tempfile::tempdir().unwrap();
     write_scene(dir.path(), &["cam01", "cam02", "cam03"], 4);
-    let out = Command::new(env!("CARGO_BIN_EXE_troupe"))
-        .arg("info")
-        .arg(dir.path())
-        .arg("--json")
-        .output()
-        .unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_troupe")).arg("info").arg(dir.path()).arg("--json").output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let cams = v["cameras"].as_array().unwrap();
     assert_eq!(cams.len(), 3);
     assert_eq!(cams[1]["name"], "cam02");
-    assert_eq!(
-        (cams[1]["width"].as_u64(), cams[1]["height"].as_u64()),
-        (Some(1280), Some(720))
-    );
+    assert_eq!((cams[1]["width"].as_u64(), cams[1]["height"].as_u64()), (Some(1280), Some(720)));
     assert_eq!(cams[1]["frames"].as_u64(), Some(4));
     assert_eq!(cams[1]["detections"].as_u64(), Some(4));
     assert_eq!(v["layout"], "COCO_17");
     // a broken folder: non-zero exit and the file named on stderr, no panic
-    std::fs::write(
-        dir.path().join("calibration/Calib_scene.toml"),
-        "[cam_01]\nname = \"cam01\"\nsize = [1.0, 1.0]\n",
-    )
-    .unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_troupe"))
-        .arg("info")
-        .arg(dir.path())
-        .output()
+    std::fs::write(dir.path().join("calibration/Calib_scene.toml"), "[cam_01]\nname = \"cam01\"\nsize = [1.0, 1.0]\n")
         .unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_troupe")).arg("info").arg(dir.path()).output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        !out.status.success() && err.contains("Calib_scene.toml") && err.contains("missing `matrix`"),
-        "{err}"
-    );
+    assert!(!out.status.success() && err.contains("Calib_scene.toml") && err.contains("missing `matrix`"), "{err}");
     assert!(!err.contains("panicked"));
 }

@@ -11,15 +11,7 @@ use troupe::io::truth_csv::{read_identities, read_offsets, read_skeletons};
 use troupe::synth::{generate, write_scene, SynthParams};
 
 fn params(seed: u64) -> SynthParams {
-    SynthParams {
-        seed,
-        people: 8,
-        bystanders: 2,
-        cameras: 4,
-        frames: 60,
-        max_offset: 20,
-        ..Default::default()
-    }
+    SynthParams { seed, people: 8, bystanders: 2, cameras: 4, frames: 60, max_offset: 20, ..Default::default() }
 }
 
 fn all_files(dir: &Path) -> Vec<(String, Vec<u8>)> {
@@ -31,10 +23,7 @@ fn all_files(dir: &Path) -> Vec<(String, Vec<u8>)> {
             if p.is_dir() {
                 stack.push(p);
             } else {
-                out.push((
-                    p.strip_prefix(dir).unwrap().display().to_string(),
-                    std::fs::read(&p).unwrap(),
-                ));
+                out.push((p.strip_prefix(dir).unwrap().display().to_string(), std::fs::read(&p).unwrap()));
             }
         }
     }
@@ -44,11 +33,7 @@ fn all_files(dir: &Path) -> Vec<(String, Vec<u8>)> {
 
 #[test]
 fn same_seed_same_bytes_other_seed_other_scene() {
-    let (a, b, c) = (
-        tempfile::tempdir().unwrap(),
-        tempfile::tempdir().unwrap(),
-        tempfile::tempdir().unwrap(),
-    );
+    let (a, b, c) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
     write_scene(&generate(&params(11)), a.path()).unwrap();
     write_scene(&generate(&params(11)), b.path()).unwrap();
     write_scene(&generate(&params(12)), c.path()).unwrap();
@@ -63,10 +48,7 @@ fn same_seed_same_bytes_other_seed_other_scene() {
 #[test]
 fn ground_truth_agrees_with_detections_and_offsets_shift_the_footage() {
     let dir = tempfile::tempdir().unwrap();
-    let p = SynthParams {
-        moving: true,
-        ..params(5)
-    };
+    let p = SynthParams { moving: true, ..params(5) };
     write_scene(&generate(&p), dir.path()).unwrap();
     let scene = troupe::ingest::open_scene(dir.path()).unwrap();
     assert!(scene.cameras.iter().all(|c| c.is_moving()));
@@ -76,9 +58,7 @@ fn ground_truth_agrees_with_detections_and_offsets_shift_the_footage() {
     let layout = scene.layout.unwrap();
     let mut skel: HashMap<(i64, i64), Vec<Vector3<f64>>> = HashMap::new();
     for r in read_skeletons(&dir.path().join("gt/skeletons3d.csv")).unwrap() {
-        let v = skel
-            .entry((r.person, r.frame))
-            .or_insert_with(|| vec![Vector3::zeros(); layout.joint_count()]);
+        let v = skel.entry((r.person, r.frame)).or_insert_with(|| vec![Vector3::zeros(); layout.joint_count()]);
         v[layout.joint_index(&r.joint).unwrap()] = Vector3::from(r.xyz);
     }
     assert!(offsets.values().any(|o| o.unwrap() != 0.0), "the scene has offsets");
@@ -112,10 +92,7 @@ fn ground_truth_agrees_with_detections_and_offsets_shift_the_footage() {
     );
     assert!(right.len() > 5000);
     // noise σ = 0.8 + 0.3·depth px per axis at 6–10 m: a radial median of about 3.5 px
-    assert!(
-        m < 5.0 && p95 < 12.0,
-        "ground truth off the detections: median {m}, p95 {p95}"
-    );
+    assert!(m < 5.0 && p95 < 12.0, "ground truth off the detections: median {m}, p95 {p95}");
     assert!(median(shifted) > 2.0 * m, "offsets do not shift the footage");
 }
 
@@ -134,13 +111,8 @@ fn a_real_detector_s_imperfections_are_there() {
     let frac = vis as f64 / all as f64;
     assert!(frac > 0.6 && frac < 0.99, "{frac}");
     // order within a frame is not the person order
-    let ordered = s
-        .truth
-        .iter()
-        .flatten()
-        .filter(|f| f.len() > 3)
-        .filter(|f| f.windows(2).all(|w| w[0] < w[1]))
-        .count();
+    let ordered =
+        s.truth.iter().flatten().filter(|f| f.len() > 3).filter(|f| f.windows(2).all(|w| w[0] < w[1])).count();
     let multi = s.truth.iter().flatten().filter(|f| f.len() > 3).count();
     assert!(ordered * 4 < multi, "{ordered} of {multi} frames in person order");
 }

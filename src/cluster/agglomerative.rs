@@ -15,10 +15,7 @@ pub struct Span {
 }
 
 fn conflict(a: &[Span], b: &[Span]) -> bool {
-    a.iter().any(|x| {
-        b.iter()
-            .any(|y| x.camera == y.camera && x.first <= y.last && y.first <= x.last)
-    })
+    a.iter().any(|x| b.iter().any(|y| x.camera == y.camera && x.first <= y.last && y.first <= x.last))
 }
 
 /// Clusters `spans.len()` nodes; `must` pairs are merged first (human links, if allowed), `cannot`
@@ -110,26 +107,10 @@ mod tests {
     fn merges_positive_keeps_exclusion() {
         // 0 and 1 are one camera at the same time: never together, even though both like 2
         let spans = [
-            Span {
-                camera: 0,
-                first: 0,
-                last: 10,
-            },
-            Span {
-                camera: 0,
-                first: 5,
-                last: 15,
-            },
-            Span {
-                camera: 1,
-                first: 0,
-                last: 15,
-            },
-            Span {
-                camera: 2,
-                first: 0,
-                last: 15,
-            },
+            Span { camera: 0, first: 0, last: 10 },
+            Span { camera: 0, first: 5, last: 15 },
+            Span { camera: 1, first: 0, last: 15 },
+            Span { camera: 2, first: 0, last: 15 },
         ];
         let mut e = HashMap::new();
         e.insert((0, 2), 10.0);
@@ -145,15 +126,7 @@ mod tests {
 
     #[test]
     fn cannot_links_hold_and_must_links_join() {
-        let spans: Vec<Vec<Span>> = (0..4)
-            .map(|c| {
-                vec![Span {
-                    camera: c,
-                    first: 0,
-                    last: 1,
-                }]
-            })
-            .collect();
+        let spans: Vec<Vec<Span>> = (0..4).map(|c| vec![Span { camera: c, first: 0, last: 1 }]).collect();
         let mut e = HashMap::new();
         e.insert((0, 1), 5.0);
         let l = merge(&spans, &e, &[(2, 3)], &[(0, 1)]);

@@ -22,12 +22,7 @@ pub struct GraphParams {
 
 impl Default for GraphParams {
     fn default() -> Self {
-        GraphParams {
-            tau_px: 8.0,
-            min_joints: 5,
-            joint_frac: 0.7,
-            disagree_weight: 2.0,
-        }
+        GraphParams { tau_px: 8.0, min_joints: 5, joint_frac: 0.7, disagree_weight: 2.0 }
     }
 }
 
@@ -38,27 +33,17 @@ pub type SignedEdges = HashMap<(usize, usize), f64>;
 pub fn multiview_edges(scene: &Scene, tracklets: &[Tracklet], p: &GraphParams) -> SignedEdges {
     let n = scene.cameras.len();
     // global tracklet index of each (camera, frame, detection)
-    let mut index: Vec<Vec<Vec<usize>>> = scene
-        .poses
-        .iter()
-        .map(|t| t.frames.iter().map(|d| vec![usize::MAX; d.len()]).collect())
-        .collect();
+    let mut index: Vec<Vec<Vec<usize>>> =
+        scene.poses.iter().map(|t| t.frames.iter().map(|d| vec![usize::MAX; d.len()]).collect()).collect();
     for (k, t) in tracklets.iter().enumerate() {
         for &(f, d) in &t.members {
             index[t.camera][f][d] = k;
         }
     }
-    let points: Vec<UndistortedTrack> = (0..n)
-        .into_par_iter()
-        .map(|c| undistort_track(&scene.cameras[c], &scene.poses[c], 0.3))
-        .collect();
-    let views: Vec<CameraView> = (0..n)
-        .map(|c| CameraView {
-            camera: &scene.cameras[c],
-            points: &points[c],
-            tracklet_of: &index[c],
-        })
-        .collect();
+    let points: Vec<UndistortedTrack> =
+        (0..n).into_par_iter().map(|c| undistort_track(&scene.cameras[c], &scene.poses[c], 0.3)).collect();
+    let views: Vec<CameraView> =
+        (0..n).map(|c| CameraView { camera: &scene.cameras[c], points: &points[c], tracklet_of: &index[c] }).collect();
     let pairs: Vec<(usize, usize)> = (0..n)
         .flat_map(|a| ((a + 1)..n).map(move |b| (a, b)))
         .filter(|&(a, b)| scene.timeline.offsets[a].is_some() && scene.timeline.offsets[b].is_some())
@@ -69,12 +54,7 @@ pub fn multiview_edges(scene: &Scene, tracklets: &[Tracklet], p: &GraphParams) -
         .map(|&(a, b)| {
             let w = (scene.timeline.offsets[b].unwrap() - scene.timeline.offsets[a].unwrap()).round() as i64;
             let tau = p.tau_px * scene.cameras[a].width.max(scene.cameras[b].width) as f64 / 960.0;
-            let ep = EvidenceParams {
-                tau,
-                min_joints: p.min_joints,
-                joint_frac: p.joint_frac,
-                stride: 1,
-            };
+            let ep = EvidenceParams { tau, min_joints: p.min_joints, joint_frac: p.joint_frac, stride: 1 };
             pair_evidence(&views[a], &views[b], w, &ep)
                 .into_iter()
                 .map(|((ta, tb), (seen, agree))| {

@@ -24,13 +24,7 @@ pub struct TrajectoryParams {
 
 impl Default for TrajectoryParams {
     fn default() -> Self {
-        TrajectoryParams {
-            together: 0.3,
-            apart: 0.8,
-            max_gap_s: 1.0,
-            bridge_base: 0.35,
-            bridge_per_s: 0.6,
-        }
+        TrajectoryParams { together: 0.3, apart: 0.8, max_gap_s: 1.0, bridge_base: 0.35, bridge_per_s: 0.6 }
     }
 }
 
@@ -77,9 +71,7 @@ fn trajectories(scene: &Scene, clusters: &[Vec<Member>]) -> Vec<BTreeMap<i64, Ve
             .collect();
         let x = triangulate_dlt(&views)?;
         // a wrong pairing triangulates far from its rays: keep only consistent points
-        let ok = views
-            .iter()
-            .all(|v| project_pose(v.camera, v.pose, x).is_some_and(|p| (p - v.pixel).norm() < 25.0));
+        let ok = views.iter().all(|v| project_pose(v.camera, v.pose, x).is_some_and(|p| (p - v.pixel).norm() < 25.0));
         ok.then_some(x)
     };
     // the ground: where multi-view ankles are
@@ -94,20 +86,13 @@ fn trajectories(scene: &Scene, clusters: &[Vec<Member>]) -> Vec<BTreeMap<i64, Ve
         }
     }
     ankle_z.sort_by(f64::total_cmp);
-    let ground = if ankle_z.is_empty() {
-        0.0
-    } else {
-        ankle_z[ankle_z.len() / 2]
-    };
+    let ground = if ankle_z.is_empty() { 0.0 } else { ankle_z[ankle_z.len() / 2] };
     let on_ground = |&(c, f, d): &Member| -> Option<Vector2<f64>> {
         let det = scene.poses[c].at(f).get(d)?;
         let pts: Vec<Vector2<f64>> = ankles
             .iter()
             .filter_map(|&j| {
-                det.keypoints
-                    .get(j)
-                    .filter(|k| k.visible() && k.c > 0.3)
-                    .map(|k| Vector2::new(k.x as f64, k.y as f64))
+                det.keypoints.get(j).filter(|k| k.visible() && k.c > 0.3).map(|k| Vector2::new(k.x as f64, k.y as f64))
             })
             .collect();
         if pts.is_empty() {
@@ -133,11 +118,8 @@ fn trajectories(scene: &Scene, clusters: &[Vec<Member>]) -> Vec<BTreeMap<i64, Ve
         .map(|m| {
             m.iter()
                 .filter_map(|(t, ms)| {
-                    let multi: Vec<Vector3<f64>> = if ms.len() >= 2 {
-                        hips.iter().filter_map(|&j| tri(ms, j)).collect()
-                    } else {
-                        vec![]
-                    };
+                    let multi: Vec<Vector3<f64>> =
+                        if ms.len() >= 2 { hips.iter().filter_map(|&j| tri(ms, j)).collect() } else { vec![] };
                     let p = if !multi.is_empty() {
                         let x = multi.iter().sum::<Vector3<f64>>() / multi.len() as f64;
                         Some(Vector2::new(x.x, x.y))
@@ -172,10 +154,7 @@ pub fn join_by_trajectory(
             let (Some((&b0, _)), Some((&b1, _))) = (traj[b].first_key_value(), traj[b].last_key_value()) else {
                 continue;
             };
-            let shared: Vec<f64> = traj[a]
-                .iter()
-                .filter_map(|(t, x)| traj[b].get(t).map(|y| (x - y).norm()))
-                .collect();
+            let shared: Vec<f64> = traj[a].iter().filter_map(|(t, x)| traj[b].get(t).map(|y| (x - y).norm())).collect();
             let w = if shared.len() >= 3 {
                 let mut s = shared.clone();
                 s.sort_by(f64::total_cmp);
@@ -201,13 +180,8 @@ pub fn join_by_trajectory(
                 }
                 let (end_t, end_p) = traj[first].last_key_value().map(|(t, x)| (*t, *x)).expect("non-empty");
                 let start_p = traj[later].first_key_value().map(|(_, x)| *x).expect("non-empty");
-                let back = traj[first]
-                    .range(..=end_t - 5)
-                    .next_back()
-                    .map(|(t, x)| (end_t - t, *x));
-                let v = back
-                    .map(|(dt, x)| (end_p - x) / dt as f64)
-                    .unwrap_or_else(Vector2::zeros);
+                let back = traj[first].range(..=end_t - 5).next_back().map(|(t, x)| (end_t - t, *x));
+                let v = back.map(|(dt, x)| (end_p - x) / dt as f64).unwrap_or_else(Vector2::zeros);
                 let predicted = end_p + v * gap as f64;
                 let miss = (predicted - start_p).norm();
                 if miss < p.bridge_base + p.bridge_per_s * gap as f64 / fps {

@@ -88,10 +88,7 @@ mod tests {
         // index = C(2,2)+C(4,2) = 1 + 6 = 7; rows 2,4,4 → 1+6+6 = 13; cols 2,3,5 → 1+3+10 = 14; C(10,2) = 45
         // expected = 13·14/45 = 4.0444…, max = 13.5 → ARI = (7 − 4.0444)/(13.5 − 4.0444) = 0.31257…
         let ari = adjusted_rand_index(&a, &b);
-        assert!(
-            (ari - (7.0 - 13.0 * 14.0 / 45.0) / (13.5 - 13.0 * 14.0 / 45.0)).abs() < 1e-12,
-            "{ari}"
-        );
+        assert!((ari - (7.0 - 13.0 * 14.0 / 45.0) / (13.5 - 13.0 * 14.0 / 45.0)).abs() < 1e-12, "{ari}");
         assert!((ari - 0.312573).abs() < 1e-5);
         // accuracy: best matching 0→1 (1) … rows→cols: (0,0)=1,(1,1)=2,(2,2)=4 → 7/10
         assert!((clustering_accuracy(&a, &b) - 0.7).abs() < 1e-12);

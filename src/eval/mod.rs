@@ -56,17 +56,12 @@ fn missing(dir: &Path, file: &str) -> String {
 pub fn evaluate(scene: &Scene, out: &Path) -> Result<EvalReport> {
     let gt = scene.root.join("gt");
     if !gt.is_dir() {
-        return Err(FormatError::new(
-            &gt,
-            "no ground truth folder (eval needs gt/ as `troupe synth` writes it)",
-        ));
+        return Err(FormatError::new(&gt, "no ground truth folder (eval needs gt/ as `troupe synth` writes it)"));
     }
     let names: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();
     let truth_rows = read_identities(&gt.join("identities.csv"), &names)?;
-    let truth: HashMap<(usize, usize, usize), i64> = truth_rows
-        .iter()
-        .map(|r| ((r.camera, r.frame, r.detection), r.person))
-        .collect();
+    let truth: HashMap<(usize, usize, usize), i64> =
+        truth_rows.iter().map(|r| ((r.camera, r.frame, r.detection), r.person)).collect();
 
     let association = if out.join("identities.csv").exists() {
         let pred = read_identities(&out.join("identities.csv"), &names)?;
@@ -75,10 +70,7 @@ pub fn evaluate(scene: &Scene, out: &Path) -> Result<EvalReport> {
         Err(missing(out, "identities.csv"))
     };
     let tracklets = if out.join("tracklets.csv").exists() {
-        Ok(tracklet_metrics(
-            &read_tracklets(&out.join("tracklets.csv"), &names)?,
-            &truth,
-        ))
+        Ok(tracklet_metrics(&read_tracklets(&out.join("tracklets.csv"), &names)?, &truth))
     } else {
         Err(missing(out, "tracklets.csv"))
     };
@@ -98,22 +90,15 @@ pub fn evaluate(scene: &Scene, out: &Path) -> Result<EvalReport> {
         (true, None) => Err("the scene has no layout".into()),
         (false, _) => Err(missing(out, "skeletons3d.csv")),
     };
-    Ok(EvalReport {
-        association,
-        tracklets,
-        sync,
-        skeletons,
-    })
+    Ok(EvalReport { association, tracklets, sync, skeletons })
 }
 
 fn association(
     truth: &[crate::io::truth_csv::IdentityRow],
     pred: &[crate::io::truth_csv::IdentityRow],
 ) -> AssociationMetrics {
-    let p: HashMap<(usize, usize, usize), i64> = pred
-        .iter()
-        .map(|r| ((r.camera, r.frame, r.detection), r.person))
-        .collect();
+    let p: HashMap<(usize, usize, usize), i64> =
+        pred.iter().map(|r| ((r.camera, r.frame, r.detection), r.person)).collect();
     // unassigned detections (and spurious ones in the truth) are singletons: unique negative labels
     let (mut a, mut b) = (Vec::with_capacity(truth.len()), Vec::with_capacity(truth.len()));
     let mut next = -2i64;
@@ -201,11 +186,7 @@ impl EvalReport {
         }
         match &self.sync {
             Ok(m) => {
-                let _ = write!(
-                    s,
-                    "sync          max error {:.2} frames   mean {:.2}",
-                    m.max_error, m.mean_error
-                );
+                let _ = write!(s, "sync          max error {:.2} frames   mean {:.2}", m.max_error, m.mean_error);
                 if !m.unknown.is_empty() {
                     let _ = write!(s, "   unknown: {}", m.unknown.join(", "));
                 }

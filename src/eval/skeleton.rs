@@ -23,11 +23,7 @@ type Track = BTreeMap<i64, HashMap<String, [f64; 3]>>;
 fn by_person(rows: &[SkeletonRow]) -> BTreeMap<i64, Track> {
     let mut m: BTreeMap<i64, Track> = BTreeMap::new();
     for r in rows {
-        m.entry(r.person)
-            .or_default()
-            .entry(r.frame)
-            .or_default()
-            .insert(r.joint.clone(), r.xyz);
+        m.entry(r.person).or_default().entry(r.frame).or_default().insert(r.joint.clone(), r.xyz);
     }
     m
 }
@@ -56,18 +52,12 @@ pub fn skeleton_accuracy(pred: &[SkeletonRow], truth: &[SkeletonRow], layout: La
     let (p, t) = (by_person(pred), by_person(truth));
     let pk: Vec<i64> = p.keys().copied().collect();
     let tk: Vec<i64> = t.keys().copied().collect();
-    let errors: Vec<Vec<(f64, usize)>> = pk
-        .iter()
-        .map(|a| tk.iter().map(|b| mean_error(&p[a], &t[b])).collect())
-        .collect();
+    let errors: Vec<Vec<(f64, usize)>> =
+        pk.iter().map(|a| tk.iter().map(|b| mean_error(&p[a], &t[b])).collect()).collect();
     // weight: closeness, only for plausible matches (within 0.5 m on average)
     let w: Vec<Vec<f64>> = errors
         .iter()
-        .map(|row| {
-            row.iter()
-                .map(|(e, _)| if *e < 0.5 { 1.0 / (0.01 + e) } else { 0.0 })
-                .collect()
-        })
+        .map(|row| row.iter().map(|(e, _)| if *e < 0.5 { 1.0 / (0.01 + e) } else { 0.0 }).collect())
         .collect();
     let spec = layout.spec();
     max_weight_assignment(&w)

@@ -21,11 +21,8 @@ pub fn tracklet_metrics(tracklets: &[Tracklet], truth: &HashMap<(usize, usize, u
     let mut per_track: HashMap<(usize, i64), HashSet<usize>> = HashMap::new();
     let mut total_len = 0;
     for (k, t) in tracklets.iter().enumerate() {
-        let people: HashSet<i64> = t
-            .members
-            .iter()
-            .filter_map(|(f, d)| truth.get(&(t.camera, *f, *d)).copied())
-            .collect();
+        let people: HashSet<i64> =
+            t.members.iter().filter_map(|(f, d)| truth.get(&(t.camera, *f, *d)).copied()).collect();
         if people.len() >= 2 {
             impure += 1;
         }

@@ -65,10 +65,7 @@ pub fn undistort_track(cam: &Camera, track: &PoseTrack, min_conf: f32) -> Undist
                         .map(|kp| {
                             (kp.visible() && kp.c >= min_conf).then(|| {
                                 let n = undistort_pixel(cam, Vector2::new(kp.x as f64, kp.y as f64));
-                                Vector2::new(
-                                    k[(0, 0)] * n.x + k[(0, 1)] * n.y + k[(0, 2)],
-                                    k[(1, 1)] * n.y + k[(1, 2)],
-                                )
+                                Vector2::new(k[(0, 0)] * n.x + k[(0, 1)] * n.y + k[(0, 2)], k[(1, 1)] * n.y + k[(1, 2)])
                             })
                         })
                         .collect()
@@ -105,15 +102,8 @@ mod tests {
     fn true_correspondences_lie_on_epipolar_lines() {
         let (a, b) = (cam(Vector3::new(5.0, 0.0, 1.5)), cam(Vector3::new(0.0, 6.0, 1.2)));
         let f = fundamental_from_poses(&a.k, a.pose(0), &b.k, b.pose(0));
-        for x in [
-            Vector3::new(0.1, 0.2, 1.0),
-            Vector3::new(-0.5, 0.4, 0.2),
-            Vector3::new(0.3, -0.7, 1.8),
-        ] {
-            let (pa, pb) = (
-                project_pose(&a, a.pose(0), x).unwrap(),
-                project_pose(&b, b.pose(0), x).unwrap(),
-            );
+        for x in [Vector3::new(0.1, 0.2, 1.0), Vector3::new(-0.5, 0.4, 0.2), Vector3::new(0.3, -0.7, 1.8)] {
+            let (pa, pb) = (project_pose(&a, a.pose(0), x).unwrap(), project_pose(&b, b.pose(0), x).unwrap());
             assert!(epipolar_distance(&f, pa, pb) < 1e-8);
             assert!(sampson_distance(&f, pa, pb) < 1e-8);
             // moving the point in b by 10 px across the line gives about 10 px (in b's half of the mean)

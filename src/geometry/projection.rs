@@ -61,10 +61,7 @@ pub fn project_pose(cam: &Camera, pose: &Pose, x: Vector3<f64>) -> Option<Vector
     }
     let n = distort(&cam.distortion, Vector2::new(xc.x / xc.z, xc.y / xc.z));
     let k = &cam.k;
-    Some(Vector2::new(
-        k[(0, 0)] * n.x + k[(0, 1)] * n.y + k[(0, 2)],
-        k[(1, 1)] * n.y + k[(1, 2)],
-    ))
+    Some(Vector2::new(k[(0, 0)] * n.x + k[(0, 1)] * n.y + k[(0, 2)], k[(1, 1)] * n.y + k[(1, 2)]))
 }
 
 /// Projects a world point into a camera at one of its frames (moving cameras use that frame's pose).
@@ -87,18 +84,9 @@ mod tests {
     #[test]
     fn undistort_inverts_distort() {
         let models = [
-            Distortion {
-                coeffs: [-0.3, 0.1, 0.001, -0.002, 0.03],
-                fisheye: false,
-            },
-            Distortion {
-                coeffs: [-0.046, 0.14, 0.0006, 0.0007, 0.0],
-                fisheye: false,
-            },
-            Distortion {
-                coeffs: [0.05, -0.01, 0.002, -0.001, 0.0],
-                fisheye: true,
-            },
+            Distortion { coeffs: [-0.3, 0.1, 0.001, -0.002, 0.03], fisheye: false },
+            Distortion { coeffs: [-0.046, 0.14, 0.0006, 0.0007, 0.0], fisheye: false },
+            Distortion { coeffs: [0.05, -0.01, 0.002, -0.001, 0.0], fisheye: true },
         ];
         for d in models {
             for p in [Vector2::new(0.3, -0.2), Vector2::new(-0.5, 0.4), Vector2::new(0.0, 0.0)] {
@@ -111,10 +99,7 @@ mod tests {
     #[test]
     fn known_radial_value() {
         // x = 0.5, y = 0: r² = 0.25, radial = 1 + 0.1·0.25 = 1.025
-        let d = Distortion {
-            coeffs: [0.1, 0.0, 0.0, 0.0, 0.0],
-            fisheye: false,
-        };
+        let d = Distortion { coeffs: [0.1, 0.0, 0.0, 0.0, 0.0], fisheye: false };
         let p = distort(&d, Vector2::new(0.5, 0.0));
         assert!((p.x - 0.5125).abs() < 1e-15 && p.y == 0.0);
     }

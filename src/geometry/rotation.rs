@@ -28,12 +28,9 @@ mod tests {
 
     #[test]
     fn round_trip() {
-        for r in [
-            Vector3::new(0.1, -0.2, 0.3),
-            Vector3::new(1.2, -1.1, 1.1),
-            Vector3::new(0.0, 3.1, 0.0),
-            Vector3::zeros(),
-        ] {
+        for r in
+            [Vector3::new(0.1, -0.2, 0.3), Vector3::new(1.2, -1.1, 1.1), Vector3::new(0.0, 3.1, 0.0), Vector3::zeros()]
+        {
             let m = rodrigues_to_matrix(r);
             assert!((m * m.transpose() - Matrix3::identity()).norm() < 1e-12);
             assert!((m.determinant() - 1.0).abs() < 1e-12);

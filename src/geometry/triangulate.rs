@@ -45,10 +45,7 @@ pub fn triangulate_dlt(views: &[View]) -> Option<Vector3<f64>> {
 
 /// Pixel reprojection error of a point in each view (`None` where it falls behind the camera).
 pub fn reprojection_errors(x: Vector3<f64>, views: &[View]) -> Vec<Option<f64>> {
-    views
-        .iter()
-        .map(|v| project_pose(v.camera, v.pose, x).map(|p| (p - v.pixel).norm()))
-        .collect()
+    views.iter().map(|v| project_pose(v.camera, v.pose, x).map(|p| (p - v.pixel).norm())).collect()
 }
 
 #[cfg(test)]
@@ -71,10 +68,7 @@ mod tests {
             height: 1080,
             fps: Some(30.0),
             k: Matrix3::new(1000.0, 0.0, 960.0, 0.0, 1000.0, 540.0, 0.0, 0.0, 1.0),
-            distortion: Distortion {
-                coeffs: [-0.1, 0.02, 0.001, 0.0, 0.0],
-                fisheye: false,
-            },
+            distortion: Distortion { coeffs: [-0.1, 0.02, 0.001, 0.0, 0.0], fisheye: false },
             extrinsics: Extrinsics::Static(Pose { r, t: -(r * centre) }),
             calibrated: true,
         }
@@ -86,12 +80,7 @@ mod tests {
         let x = Vector3::new(0.3, -0.4, 1.2);
         let views: Vec<View> = cams
             .iter()
-            .map(|c| View {
-                camera: c,
-                pose: c.pose(0),
-                pixel: project_pose(c, c.pose(0), x).unwrap(),
-                weight: 1.0,
-            })
+            .map(|c| View { camera: c, pose: c.pose(0), pixel: project_pose(c, c.pose(0), x).unwrap(), weight: 1.0 })
             .collect();
         let y = triangulate_dlt(&views).unwrap();
         assert!((y - x).norm() < 1e-9, "{y:?}");
@@ -101,12 +90,7 @@ mod tests {
     #[test]
     fn one_view_is_not_enough() {
         let c = ring_camera(0, 4);
-        let v = View {
-            camera: &c,
-            pose: c.pose(0),
-            pixel: Vector2::new(900.0, 500.0),
-            weight: 1.0,
-        };
+        let v = View { camera: &c, pose: c.pose(0), pixel: Vector2::new(900.0, 500.0), weight: 1.0 };
         assert!(triangulate_dlt(&[v]).is_none());
     }
 }

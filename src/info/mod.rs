@@ -40,10 +40,9 @@ pub fn report(scene: &Scene) -> SceneReport {
         .map(|(i, c)| {
             let (media, media_path) = match &scene.media[i] {
                 Some(MediaSource::Video(p)) => ("video", Some(p.display().to_string())),
-                Some(MediaSource::Images(v)) => (
-                    "images",
-                    v.first().and_then(|p| p.parent()).map(|p| p.display().to_string()),
-                ),
+                Some(MediaSource::Images(v)) => {
+                    ("images", v.first().and_then(|p| p.parent()).map(|p| p.display().to_string()))
+                }
                 None => ("none", None),
             };
             CameraReport {
@@ -78,11 +77,7 @@ impl SceneReport {
         use std::fmt::Write as _;
         let mut s = String::new();
         let _ = writeln!(s, "scene        {}", self.root);
-        let _ = writeln!(
-            s,
-            "calibration  {}",
-            self.calibration.as_deref().unwrap_or("none (uncalibrated)")
-        );
+        let _ = writeln!(s, "calibration  {}", self.calibration.as_deref().unwrap_or("none (uncalibrated)"));
         let _ = writeln!(s, "layout       {}", self.layout.as_deref().unwrap_or("no poses"));
         let _ = writeln!(s, "detections   {}", self.detections);
         let _ = writeln!(s);
@@ -99,10 +94,7 @@ impl SceneReport {
             if c.moving {
                 notes.push("moving");
             }
-            let reproj = c
-                .gt_reprojection_px
-                .map(|e| format!("{e:.2} px"))
-                .unwrap_or_else(|| "-".into());
+            let reproj = c.gt_reprojection_px.map(|e| format!("{e:.2} px")).unwrap_or_else(|| "-".into());
             let _ = writeln!(
                 s,
                 "{:<12} {:>11} {:>7.2} {:>7} {:>7} {:>11} {:>10}  {}",

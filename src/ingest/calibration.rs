@@ -23,11 +23,7 @@ pub fn find_calibration(
     }
     let files = list(&dir)?;
     let pick = |pred: &dyn Fn(&str) -> bool| -> Vec<PathBuf> {
-        files
-            .iter()
-            .filter(|p| p.file_name().and_then(|n| n.to_str()).is_some_and(pred))
-            .cloned()
-            .collect()
+        files.iter().filter(|p| p.file_name().and_then(|n| n.to_str()).is_some_and(pred)).cloned().collect()
     };
     let tomls = pick(&|n| n.ends_with(".toml"));
     let qcas = pick(&|n| n.ends_with(".qca.txt"));
@@ -84,16 +80,8 @@ fn read_any(p: &Path, warnings: &mut Vec<String>) -> Result<Vec<Camera>> {
 /// `extrinsic/`. Their world is in metres (MultiviewX) — WILDTRACK's cm scenes set their scale by
 /// a `.cm` marker file (`calibration/.cm`). The image size comes from the footage.
 fn read_xml_pairs(dir: &Path, warnings: &mut Vec<String>) -> Result<Option<Vec<Camera>>> {
-    let intr_dir = if dir.join("intrinsic").is_dir() {
-        dir.join("intrinsic")
-    } else {
-        dir.to_path_buf()
-    };
-    let extr_dir = if dir.join("extrinsic").is_dir() {
-        dir.join("extrinsic")
-    } else {
-        dir.to_path_buf()
-    };
+    let intr_dir = if dir.join("intrinsic").is_dir() { dir.join("intrinsic") } else { dir.to_path_buf() };
+    let extr_dir = if dir.join("extrinsic").is_dir() { dir.join("extrinsic") } else { dir.to_path_buf() };
     let scale = if dir.join(".cm").exists() { 0.01 } else { 1.0 };
     let mut cams = Vec::new();
     for p in list(&intr_dir)? {

@@ -49,10 +49,7 @@ pub fn read_config(root: &Path) -> Result<SceneConfig> {
     }
     let text = read_text(&path)?;
     let cfg: SceneConfig = toml::from_str(&text).map_err(|e| {
-        let line = e
-            .span()
-            .map(|s| format!("line {}", line_of(&text, s.start)))
-            .unwrap_or_else(|| "TOML".into());
+        let line = e.span().map(|s| format!("line {}", line_of(&text, s.start))).unwrap_or_else(|| "TOML".into());
         FormatError::at(&path, line, e.message().to_string())
     })?;
     if let Some(f) = cfg.fps.filter(|f| !(f.is_finite() && *f > 0.0)) {
@@ -60,18 +57,10 @@ pub fn read_config(root: &Path) -> Result<SceneConfig> {
     }
     for (name, c) in &cfg.cameras {
         if let Some(f) = c.fps.filter(|f| !(f.is_finite() && *f > 0.0)) {
-            return Err(FormatError::at(
-                &path,
-                format!("[cameras.{name}] fps"),
-                format!("{f} is not a frame rate"),
-            ));
+            return Err(FormatError::at(&path, format!("[cameras.{name}] fps"), format!("{f} is not a frame rate")));
         }
         if c.video.is_some() && c.images.is_some() {
-            return Err(FormatError::at(
-                &path,
-                format!("[cameras.{name}]"),
-                "give `video` or `images`, not both",
-            ));
+            return Err(FormatError::at(&path, format!("[cameras.{name}]"), "give `video` or `images`, not both"));
         }
     }
     Ok(cfg)

@@ -23,10 +23,7 @@ pub const DEFAULT_FPS: f64 = 30.0;
 /// Opens a scene folder.
 pub fn open_scene(root: &Path) -> Result<Scene> {
     if !root.is_dir() {
-        return Err(FormatError::new(
-            root,
-            "not a folder (expected a scene folder in Pose2Sim layout)",
-        ));
+        return Err(FormatError::new(root, "not a folder (expected a scene folder in Pose2Sim layout)"));
     }
     let cfg = read_config(root)?;
     let mut warnings = Vec::new();
@@ -38,11 +35,8 @@ pub fn open_scene(root: &Path) -> Result<Scene> {
     let mut names: Vec<String> = if !cfg.cameras.is_empty() {
         cfg.cameras.keys().cloned().collect()
     } else {
-        let mut v: Vec<String> = media
-            .iter()
-            .map(|m| m.0.clone())
-            .chain(pose_dirs.iter().map(|p| p.0.clone()))
-            .collect();
+        let mut v: Vec<String> =
+            media.iter().map(|m| m.0.clone()).chain(pose_dirs.iter().map(|p| p.0.clone())).collect();
         v.sort();
         v.dedup();
         v
@@ -61,36 +55,21 @@ pub fn open_scene(root: &Path) -> Result<Scene> {
         }
     }
 
-    let calib_names: Vec<String> = calib
-        .as_ref()
-        .map(|(_, c)| c.iter().map(|c| c.name.clone()).collect())
-        .unwrap_or_default();
+    let calib_names: Vec<String> =
+        calib.as_ref().map(|(_, c)| c.iter().map(|c| c.name.clone()).collect()).unwrap_or_default();
     let wanted_calib: Vec<String> = names
         .iter()
-        .map(|n| {
-            cfg.cameras
-                .get(n)
-                .and_then(|c| c.calibration_name.clone())
-                .unwrap_or_else(|| n.clone())
-        })
+        .map(|n| cfg.cameras.get(n).and_then(|c| c.calibration_name.clone()).unwrap_or_else(|| n.clone()))
         .collect();
     let calib_match = match_names(&wanted_calib, &calib_names);
     let media_names: Vec<String> = media.iter().map(|m| m.0.clone()).collect();
     let media_match = match_names(&names, &media_names);
     let pose_names: Vec<String> = pose_dirs.iter().map(|p| p.0.clone()).collect();
     let pose_match = match_names(&names, &pose_names);
-    if let Some((j, _)) = pose_names
-        .iter()
-        .enumerate()
-        .find(|(j, _)| !pose_match.contains(&Some(*j)))
-    {
+    if let Some((j, _)) = pose_names.iter().enumerate().find(|(j, _)| !pose_match.contains(&Some(*j))) {
         return Err(FormatError::new(
             &pose_dirs[j].1,
-            format!(
-                "pose folder of camera `{}` matches no camera of the scene ({})",
-                pose_names[j],
-                names.join(", ")
-            ),
+            format!("pose folder of camera `{}` matches no camera of the scene ({})", pose_names[j], names.join(", ")),
         ));
     }
 
@@ -101,15 +80,10 @@ pub fn open_scene(root: &Path) -> Result<Scene> {
         let source = media_match[i].map(|j| media[j].1.clone());
         let pose_dir = pose_match[i].map(|j| pose_dirs[j].1.clone());
         let cam = match (&calib, calib_match[i]) {
-            (Some((_, cams)), Some(j)) => Camera {
-                name: name.clone(),
-                ..cams[j].clone()
-            },
+            (Some((_, cams)), Some(j)) => Camera { name: name.clone(), ..cams[j].clone() },
             (Some((path, _)), None) => {
-                let what = pose_dir
-                    .clone()
-                    .or_else(|| source.as_ref().map(source_path))
-                    .unwrap_or_else(|| root.to_path_buf());
+                let what =
+                    pose_dir.clone().or_else(|| source.as_ref().map(source_path)).unwrap_or_else(|| root.to_path_buf());
                 return Err(FormatError::new(
                     what,
                     format!(
@@ -131,22 +105,12 @@ pub fn open_scene(root: &Path) -> Result<Scene> {
             .push("no calibration found: cameras are uncalibrated (geometry will be estimated from keypoints)".into());
     }
     if let Some((path, cams)) = &calib {
-        let unused: Vec<&str> = (0..cams.len())
-            .filter(|j| !calib_match.contains(&Some(*j)))
-            .map(|j| cams[j].name.as_str())
-            .collect();
+        let unused: Vec<&str> =
+            (0..cams.len()).filter(|j| !calib_match.contains(&Some(*j))).map(|j| cams[j].name.as_str()).collect();
         if !unused.is_empty() && unused.len() < 20 {
-            warnings.push(format!(
-                "{}: cameras without footage or poses: {}",
-                path.display(),
-                unused.join(", ")
-            ));
+            warnings.push(format!("{}: cameras without footage or poses: {}", path.display(), unused.join(", ")));
         } else if !unused.is_empty() {
-            warnings.push(format!(
-                "{}: {} cameras without footage or poses",
-                path.display(),
-                unused.len()
-            ));
+            warnings.push(format!("{}: {} cameras without footage or poses", path.display(), unused.len()));
         }
     }
 
@@ -159,11 +123,8 @@ pub fn open_scene(root: &Path) -> Result<Scene> {
                 let info = video::probe(p)?;
                 fps[i] = Some(info.fps);
                 frames[i] = info.frames;
-                let (w, h) = if info.rotation % 180 == 90 {
-                    (info.height, info.width)
-                } else {
-                    (info.width, info.height)
-                };
+                let (w, h) =
+                    if info.rotation % 180 == 90 { (info.height, info.width) } else { (info.width, info.height) };
                 if info.rotation != 0 {
                     warnings.push(format!("{}: displayed rotated by {}°", p.display(), info.rotation));
                 }
@@ -239,14 +200,9 @@ pub fn open_scene(root: &Path) -> Result<Scene> {
             c.extrinsics = Extrinsics::PerFrame(per_frame);
         }
     }
-    let fps: Vec<f64> = fps
-        .iter()
-        .map(|f| f.or(cfg.fps).unwrap_or_else(|| DEFAULT_FPS))
-        .collect();
+    let fps: Vec<f64> = fps.iter().map(|f| f.or(cfg.fps).unwrap_or_else(|| DEFAULT_FPS)).collect();
     if sources.iter().any(Option::is_none) && cfg.fps.is_none() && cfg.cameras.values().all(|c| c.fps.is_none()) {
-        warnings.push(format!(
-            "cameras without footage assume {DEFAULT_FPS} fps (set `fps` in troupe.toml)"
-        ));
+        warnings.push(format!("cameras without footage assume {DEFAULT_FPS} fps (set `fps` in troupe.toml)"));
     }
     for (c, f) in cameras.iter_mut().zip(&fps) {
         c.fps = Some(*f);
@@ -277,11 +233,7 @@ pub fn open_scene(root: &Path) -> Result<Scene> {
 fn source_path(s: &MediaSource) -> PathBuf {
     match s {
         MediaSource::Video(p) => p.clone(),
-        MediaSource::Images(v) => v
-            .first()
-            .and_then(|p| p.parent())
-            .map(Path::to_path_buf)
-            .unwrap_or_default(),
+        MediaSource::Images(v) => v.first().and_then(|p| p.parent()).map(Path::to_path_buf).unwrap_or_default(),
     }
 }
 
@@ -372,11 +324,8 @@ fn find_media(root: &Path, cfg: &SceneConfig) -> Result<Vec<(String, MediaSource
 
 /// `pose/<cam>_json/` folders (or `pose/<cam>/`), plus what troupe.toml names.
 fn find_pose_dirs(root: &Path, cfg: &SceneConfig) -> Result<Vec<(String, PathBuf)>> {
-    let mut out: Vec<(String, PathBuf)> = cfg
-        .cameras
-        .iter()
-        .filter_map(|(n, c)| c.pose.as_ref().map(|p| (n.clone(), root.join(p))))
-        .collect();
+    let mut out: Vec<(String, PathBuf)> =
+        cfg.cameras.iter().filter_map(|(n, c)| c.pose.as_ref().map(|p| (n.clone(), root.join(p)))).collect();
     if !out.is_empty() {
         return Ok(out);
     }

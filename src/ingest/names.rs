@@ -4,10 +4,7 @@
 
 /// Lowercase alphanumerics only.
 fn loose(s: &str) -> String {
-    s.chars()
-        .filter(|c| c.is_ascii_alphanumeric())
-        .collect::<String>()
-        .to_ascii_lowercase()
+    s.chars().filter(|c| c.is_ascii_alphanumeric()).collect::<String>().to_ascii_lowercase()
 }
 
 /// The number a name ends with (`cam03` → 3).
@@ -25,10 +22,7 @@ pub fn match_names(wanted: &[String], available: &[String]) -> Vec<Option<usize>
     let mut out: Vec<Option<usize>> = wanted.iter().map(|w| available.iter().position(|a| a == w)).collect();
     let taken = |out: &[Option<usize>], j: usize| out.contains(&Some(j));
     type Key = dyn Fn(&str) -> Option<String>;
-    let keys: [Box<Key>; 2] = [
-        Box::new(|s| Some(loose(s))),
-        Box::new(|s| trailing_number(s).map(|n| n.to_string())),
-    ];
+    let keys: [Box<Key>; 2] = [Box::new(|s| Some(loose(s))), Box::new(|s| trailing_number(s).map(|n| n.to_string()))];
     for key in keys.iter() {
         for i in 0..wanted.len() {
             if out[i].is_some() {

@@ -17,10 +17,7 @@ pub fn read_calibration_toml(path: &Path) -> Result<Vec<Camera>> {
 
 pub fn parse_calibration_toml(path: &Path, text: &str) -> Result<Vec<Camera>> {
     let doc: toml::Table = text.parse().map_err(|e: toml::de::Error| {
-        let line = e
-            .span()
-            .map(|s| format!("line {}", line_of(text, s.start)))
-            .unwrap_or_else(|| "TOML".into());
+        let line = e.span().map(|s| format!("line {}", line_of(text, s.start))).unwrap_or_else(|| "TOML".into());
         FormatError::at(path, line, e.message().to_string())
     })?;
     let mut cams = Vec::new();
@@ -37,10 +34,7 @@ pub fn parse_calibration_toml(path: &Path, text: &str) -> Result<Vec<Camera>> {
         };
         let err = |m: String| FormatError::at(path, record.clone(), m);
         let name = match table.get("name") {
-            Some(v) => v
-                .as_str()
-                .ok_or_else(|| err("`name` must be a string".into()))?
-                .to_string(),
+            Some(v) => v.as_str().ok_or_else(|| err("`name` must be a string".into()))?.to_string(),
             None => key.clone(),
         };
         let size = numbers(table, "size", &err)?;
@@ -49,10 +43,7 @@ pub fn parse_calibration_toml(path: &Path, text: &str) -> Result<Vec<Camera>> {
         }
         let m = numbers(table, "matrix", &err)?;
         if m.len() != 9 {
-            return Err(err(format!(
-                "`matrix` must be a 3×3 intrinsic matrix, found {} values",
-                m.len()
-            )));
+            return Err(err(format!("`matrix` must be a 3×3 intrinsic matrix, found {} values", m.len())));
         }
         let fisheye = table.get("fisheye").and_then(|v| v.as_bool()).unwrap_or(false);
         let d = match table.get("distortions") {
@@ -67,9 +58,7 @@ pub fn parse_calibration_toml(path: &Path, text: &str) -> Result<Vec<Camera>> {
         let r = numbers(table, "rotation", &err)?;
         let t = numbers(table, "translation", &err)?;
         if r.len() != 3 || t.len() != 3 {
-            return Err(err(
-                "`rotation` (Rodrigues) and `translation` must have 3 values each".into()
-            ));
+            return Err(err("`rotation` (Rodrigues) and `translation` must have 3 values each".into()));
         }
         cams.push(Camera {
             name,
@@ -86,10 +75,7 @@ pub fn parse_calibration_toml(path: &Path, text: &str) -> Result<Vec<Camera>> {
         });
     }
     if cams.is_empty() {
-        return Err(FormatError::new(
-            path,
-            "no camera tables (expected `[cam_01]` … with `matrix`, `rotation`, …)",
-        ));
+        return Err(FormatError::new(path, "no camera tables (expected `[cam_01]` … with `matrix`, `rotation`, …)"));
     }
     Ok(cams)
 }
@@ -100,11 +86,7 @@ fn numbers(table: &toml::Table, key: &str, err: &dyn Fn(String) -> FormatError) 
     let mut out = Vec::new();
     flatten(v, &mut out).map_err(|m| err(format!("`{key}`: {m}")))?;
     if let Some(i) = out.iter().position(|x| !x.is_finite()) {
-        return Err(err(format!(
-            "`{key}` value {} is {} (expected a finite number)",
-            i + 1,
-            out[i]
-        )));
+        return Err(err(format!("`{key}` value {} is {} (expected a finite number)", i + 1, out[i])));
     }
     Ok(out)
 }
@@ -144,11 +126,7 @@ pub fn calibration_toml(cameras: &[Camera]) -> String {
             k[(2, 2)]
         );
         if d[4] != 0.0 && !c.distortion.fisheye {
-            let _ = writeln!(
-                s,
-                "distortions = [ {:?}, {:?}, {:?}, {:?}, {:?}]",
-                d[0], d[1], d[2], d[3], d[4]
-            );
+            let _ = writeln!(s, "distortions = [ {:?}, {:?}, {:?}, {:?}, {:?}]", d[0], d[1], d[2], d[3], d[4]);
         } else {
             let _ = writeln!(s, "distortions = [ {:?}, {:?}, {:?}, {:?}]", d[0], d[1], d[2], d[3]);
         }
@@ -196,13 +174,8 @@ error = 0.0
 
     #[test]
     fn missing_matrix_names_camera_and_line() {
-        let text = ONE.replace(
-            "matrix = [ [ 1681.2, 0.0, 532.9], [ 0.0, 1681.0, 948.1], [ 0.0, 0.0, 1.0]]\n",
-            "",
-        );
-        let e = parse_calibration_toml(Path::new("calibration/Calib.toml"), &text)
-            .unwrap_err()
-            .to_string();
+        let text = ONE.replace("matrix = [ [ 1681.2, 0.0, 532.9], [ 0.0, 1681.0, 948.1], [ 0.0, 0.0, 1.0]]\n", "");
+        let e = parse_calibration_toml(Path::new("calibration/Calib.toml"), &text).unwrap_err().to_string();
         assert!(
             e.contains("calibration/Calib.toml") && e.contains("[cam_01] (line 2)") && e.contains("missing `matrix`"),
             "{e}"
@@ -212,17 +185,13 @@ error = 0.0
     #[test]
     fn nan_rotation_is_refused() {
         let text = ONE.replace("rotation = [ 1.2,", "rotation = [ nan,");
-        let e = parse_calibration_toml(Path::new("c.toml"), &text)
-            .unwrap_err()
-            .to_string();
+        let e = parse_calibration_toml(Path::new("c.toml"), &text).unwrap_err().to_string();
         assert!(e.contains("`rotation` value 1 is NaN"), "{e}");
     }
 
     #[test]
     fn syntax_error_has_a_line() {
-        let e = parse_calibration_toml(Path::new("c.toml"), "[cam_01]\nname = \n")
-            .unwrap_err()
-            .to_string();
+        let e = parse_calibration_toml(Path::new("c.toml"), "[cam_01]\nname = \n").unwrap_err().to_string();
         assert!(e.contains("c.toml: line 2"), "{e}");
     }
 }

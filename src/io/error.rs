@@ -12,18 +12,10 @@ pub struct FormatError {
 
 impl FormatError {
     pub fn new(path: impl AsRef<Path>, message: impl Into<String>) -> Self {
-        FormatError {
-            path: path.as_ref().to_path_buf(),
-            record: None,
-            message: message.into(),
-        }
+        FormatError { path: path.as_ref().to_path_buf(), record: None, message: message.into() }
     }
     pub fn at(path: impl AsRef<Path>, record: impl Into<String>, message: impl Into<String>) -> Self {
-        FormatError {
-            path: path.as_ref().to_path_buf(),
-            record: Some(record.into()),
-            message: message.into(),
-        }
+        FormatError { path: path.as_ref().to_path_buf(), record: Some(record.into()), message: message.into() }
     }
     pub fn io(path: impl AsRef<Path>, e: std::io::Error) -> Self {
         FormatError::new(path, format!("cannot read: {e}"))

@@ -27,13 +27,6 @@ pub fn image_size(path: &Path) -> Result<(u32, u32)> {
 }
 
 pub fn read_image(path: &Path, index: usize) -> Result<RgbFrame> {
-    let img = image::open(path)
-        .map_err(|e| FormatError::new(path, format!("not a readable image: {e}")))?
-        .to_rgb8();
-    Ok(RgbFrame {
-        index,
-        width: img.width(),
-        height: img.height(),
-        data: img.into_raw(),
-    })
+    let img = image::open(path).map_err(|e| FormatError::new(path, format!("not a readable image: {e}")))?.to_rgb8();
+    Ok(RgbFrame { index, width: img.width(), height: img.height(), data: img.into_raw() })
 }

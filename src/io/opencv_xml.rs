@@ -23,10 +23,7 @@ pub fn read_opencv_matrices(path: &Path) -> Result<BTreeMap<String, CvMat>> {
     let doc = roxmltree::Document::parse(&text)
         .map_err(|e| FormatError::at(path, format!("line {}", e.pos().row), format!("not valid XML: {e}")))?;
     let mut out = BTreeMap::new();
-    for node in doc
-        .descendants()
-        .filter(|n| n.attribute("type_id") == Some("opencv-matrix"))
-    {
+    for node in doc.descendants().filter(|n| n.attribute("type_id") == Some("opencv-matrix")) {
         let name = node.tag_name().name().to_string();
         let record = format!("<{name}> (line {})", doc.text_pos_at(node.range().start).row);
         let err = |m: String| FormatError::at(path, record.clone(), m);
@@ -37,18 +34,11 @@ pub fn read_opencv_matrices(path: &Path) -> Result<BTreeMap<String, CvMat>> {
                 .map(str::trim)
                 .ok_or_else(|| err(format!("missing <{tag}>")))
         };
-        let rows: usize = field("rows")?
-            .parse()
-            .map_err(|_| err("<rows> is not a count".into()))?;
-        let cols: usize = field("cols")?
-            .parse()
-            .map_err(|_| err("<cols> is not a count".into()))?;
+        let rows: usize = field("rows")?.parse().map_err(|_| err("<rows> is not a count".into()))?;
+        let cols: usize = field("cols")?.parse().map_err(|_| err("<cols> is not a count".into()))?;
         let data: Vec<f64> = field("data")?
             .split_whitespace()
-            .map(|t| {
-                t.parse::<f64>()
-                    .map_err(|_| err(format!("`{t}` in <data> is not a number")))
-            })
+            .map(|t| t.parse::<f64>().map_err(|_| err(format!("`{t}` in <data> is not a number"))))
             .collect::<Result<_>>()?;
         if data.len() != rows * cols {
             return Err(err(format!("{} values for a {rows}×{cols} matrix", data.len())));
@@ -67,14 +57,9 @@ pub fn read_opencv_camera(name: &str, intr: &Path, extr: &Path, size: (u32, u32)
     let im = read_opencv_matrices(intr)?;
     let em = read_opencv_matrices(extr)?;
     let get = |m: &BTreeMap<String, CvMat>, p: &Path, key: &str, n: &[usize]| -> Result<Vec<f64>> {
-        let v = m
-            .get(key)
-            .ok_or_else(|| FormatError::new(p, format!("no `{key}` matrix")))?;
+        let v = m.get(key).ok_or_else(|| FormatError::new(p, format!("no `{key}` matrix")))?;
         if !n.contains(&v.data.len()) {
-            return Err(FormatError::new(
-                p,
-                format!("`{key}` has {} values, expected {n:?}", v.data.len()),
-            ));
+            return Err(FormatError::new(p, format!("`{key}` has {} values, expected {n:?}", v.data.len())));
         }
         Ok(v.data.clone())
     };
@@ -114,10 +99,7 @@ pub fn fix_mirrored_world(cams: &mut [Camera]) -> bool {
     let centres: Vec<Vector3<f64>> = cams.iter().map(|c| c.pose(0).centre()).collect();
     let mut target = centres.iter().sum::<Vector3<f64>>() / cams.len() as f64;
     target.z = 0.0;
-    let behind = cams
-        .iter()
-        .filter(|c| (c.pose(0).r * target + c.pose(0).t).z < 0.0)
-        .count();
+    let behind = cams.iter().filter(|c| (c.pose(0).r * target + c.pose(0).t).z < 0.0).count();
     if behind * 2 <= cams.len() {
         return false;
     }

@@ -44,19 +44,13 @@ pub fn list_pose_files(dir: &Path) -> Result<Vec<(usize, PathBuf)>> {
             continue;
         }
         let frame = frame_of_file_name(&p).ok_or_else(|| {
-            FormatError::new(
-                &p,
-                "no frame number in the file name (expected <cam>_<frame:012>_keypoints.json)",
-            )
+            FormatError::new(&p, "no frame number in the file name (expected <cam>_<frame:012>_keypoints.json)")
         })?;
         files.push((frame, p));
     }
     files.sort();
     if let Some(w) = files.windows(2).find(|w| w[0].0 == w[1].0) {
-        return Err(FormatError::new(
-            &w[1].1,
-            format!("frame {} also in {}", w[1].0, w[0].1.display()),
-        ));
+        return Err(FormatError::new(&w[1].1, format!("frame {} also in {}", w[1].0, w[0].1.display())));
     }
     Ok(files)
 }
@@ -103,11 +97,7 @@ pub fn read_frame(path: &Path, frame: usize, layout: Option<Layout>) -> Result<(
                 }
             })
             .collect();
-        dets.push(Detection {
-            frame,
-            index: i,
-            keypoints,
-        });
+        dets.push(Detection { frame, index: i, keypoints });
     }
     Ok((dets, layout))
 }
@@ -141,13 +131,7 @@ pub fn frame_json(dets: &[Detection]) -> String {
             pose_keypoints_2d: d
                 .keypoints
                 .iter()
-                .flat_map(|k| {
-                    if k.visible() {
-                        [round2(k.x), round2(k.y), round3(k.c)]
-                    } else {
-                        [0.0; 3]
-                    }
-                })
+                .flat_map(|k| if k.visible() { [round2(k.x), round2(k.y), round3(k.c)] } else { [0.0; 3] })
                 .collect(),
         })
         .collect();
@@ -167,47 +151,23 @@ mod tests {
 
     #[test]
     fn frame_numbers_from_names() {
-        assert_eq!(
-            frame_of_file_name(Path::new("cam01_000000000042_keypoints.json")),
-            Some(42)
-        );
-        assert_eq!(
-            frame_of_file_name(Path::new("a/b/cam_3.000012_keypoints.json")),
-            Some(12)
-        );
+        assert_eq!(frame_of_file_name(Path::new("cam01_000000000042_keypoints.json")), Some(42));
+        assert_eq!(frame_of_file_name(Path::new("a/b/cam_3.000012_keypoints.json")), Some(12));
         assert_eq!(frame_of_file_name(Path::new("cam01_keypoints.json")), None);
     }
 
     #[test]
     fn json_round_trip_keeps_missing_joints_missing() {
-        let mut kp = vec![
-            Keypoint {
-                x: 10.5,
-                y: 20.25,
-                c: 0.9
-            };
-            17
-        ];
+        let mut kp = vec![Keypoint { x: 10.5, y: 20.25, c: 0.9 }; 17];
         kp[3] = Keypoint::default();
-        let d = Detection {
-            frame: 7,
-            index: 0,
-            keypoints: kp,
-        };
+        let d = Detection { frame: 7, index: 0, keypoints: kp };
         let dir = std::env::temp_dir().join(format!("troupe-op-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let p = dir.join(pose_file_name("cam01", 7));
         std::fs::write(&p, frame_json(std::slice::from_ref(&d))).unwrap();
         let (back, layout) = read_frame(&p, 7, None).unwrap();
         assert_eq!(layout, Some(Layout::Coco17));
-        assert_eq!(
-            back[0].keypoints[0],
-            Keypoint {
-                x: 10.5,
-                y: 20.25,
-                c: 0.9
-            }
-        );
+        assert_eq!(back[0].keypoints[0], Keypoint { x: 10.5, y: 20.25, c: 0.9 });
         assert!(!back[0].keypoints[3].visible());
         std::fs::remove_dir_all(dir).ok();
     }

@@ -32,13 +32,8 @@ struct RawCam {
 /// (all when empty). Units become metres.
 pub fn read_panoptic_calibration(path: &Path, kinds: &[&str]) -> Result<Vec<Camera>> {
     let text = read_text(path)?;
-    let file: CalibFile = serde_json::from_str(&text).map_err(|e| {
-        FormatError::at(
-            path,
-            format!("line {}", e.line()),
-            format!("not a Panoptic calibration: {e}"),
-        )
-    })?;
+    let file: CalibFile = serde_json::from_str(&text)
+        .map_err(|e| FormatError::at(path, format!("line {}", e.line()), format!("not a Panoptic calibration: {e}")))?;
     let mut cams = Vec::new();
     for raw in file.cameras {
         if !kinds.is_empty() && !kinds.contains(&raw.kind.as_str()) {
@@ -65,10 +60,7 @@ pub fn read_panoptic_calibration(path: &Path, kinds: &[&str]) -> Result<Vec<Came
             fps: None,
             k,
             distortion: Distortion { coeffs, fisheye: false },
-            extrinsics: Extrinsics::Static(Pose {
-                r,
-                t: Vector3::new(t[0], t[1], t[2]) / 100.0,
-            }),
+            extrinsics: Extrinsics::Static(Pose { r, t: Vector3::new(t[0], t[1], t[2]) / 100.0 }),
             calibrated: true,
         });
     }
@@ -117,13 +109,8 @@ pub const PANOPTIC_COCO19: [&str; 19] = [
 
 pub fn read_panoptic_bodies(path: &Path) -> Result<Vec<PanopticBody>> {
     let text = read_text(path)?;
-    let file: BodyFile = serde_json::from_str(&text).map_err(|e| {
-        FormatError::at(
-            path,
-            format!("line {}", e.line()),
-            format!("not a Panoptic body file: {e}"),
-        )
-    })?;
+    let file: BodyFile = serde_json::from_str(&text)
+        .map_err(|e| FormatError::at(path, format!("line {}", e.line()), format!("not a Panoptic body file: {e}")))?;
     file.bodies
         .into_iter()
         .map(|b| {
@@ -134,11 +121,8 @@ pub fn read_panoptic_bodies(path: &Path) -> Result<Vec<PanopticBody>> {
                     format!("{} values, expected 76", b.joints19.len()),
                 ));
             }
-            let joints = b
-                .joints19
-                .chunks(4)
-                .map(|j| (j[3] > 0.0).then(|| Vector3::new(j[0], j[1], j[2]) / 100.0))
-                .collect();
+            let joints =
+                b.joints19.chunks(4).map(|j| (j[3] > 0.0).then(|| Vector3::new(j[0], j[1], j[2]) / 100.0)).collect();
             Ok(PanopticBody { id: b.id, joints })
         })
         .collect()

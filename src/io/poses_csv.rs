@@ -21,11 +21,7 @@ pub fn read_poses_csv(path: &Path) -> Result<Vec<Pose>> {
         let err = |m: String| FormatError::at(path, format!("line {}", i + 1), m);
         let v: Vec<f64> = line
             .split(',')
-            .map(|t| {
-                t.trim()
-                    .parse::<f64>()
-                    .map_err(|_| err(format!("`{t}` is not a number")))
-            })
+            .map(|t| t.trim().parse::<f64>().map_err(|_| err(format!("`{t}` is not a number"))))
             .collect::<Result<_>>()?;
         if v.len() != 7 {
             return Err(err(format!("{} values, expected 7 ({HEADER})", v.len())));
@@ -36,10 +32,7 @@ pub fn read_poses_csv(path: &Path) -> Result<Vec<Pose>> {
         if v[0] as usize != poses.len() {
             return Err(err(format!("frame {} out of order (expected {})", v[0], poses.len())));
         }
-        poses.push(Pose {
-            r: rodrigues_to_matrix(Vector3::new(v[1], v[2], v[3])),
-            t: Vector3::new(v[4], v[5], v[6]),
-        });
+        poses.push(Pose { r: rodrigues_to_matrix(Vector3::new(v[1], v[2], v[3])), t: Vector3::new(v[4], v[5], v[6]) });
     }
     if poses.is_empty() {
         return Err(FormatError::new(path, format!("no poses (expected rows of {HEADER})")));
@@ -52,11 +45,7 @@ pub fn poses_csv(poses: &[Pose]) -> String {
     s.push('\n');
     for (f, p) in poses.iter().enumerate() {
         let r = matrix_to_rodrigues(&p.r);
-        let _ = writeln!(
-            s,
-            "{f},{:?},{:?},{:?},{:?},{:?},{:?}",
-            r.x, r.y, r.z, p.t.x, p.t.y, p.t.z
-        );
+        let _ = writeln!(s, "{f},{:?},{:?},{:?},{:?},{:?},{:?}", r.x, r.y, r.z, p.t.x, p.t.y, p.t.z);
     }
     s
 }

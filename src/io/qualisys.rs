@@ -21,10 +21,7 @@ pub fn parse_qualisys(path: &Path, text: &str) -> Result<Vec<Camera>> {
     let mut cams = Vec::new();
     for (i, node) in doc.descendants().filter(|n| n.has_tag_name("camera")).enumerate() {
         let line = doc.text_pos_at(node.range().start).row;
-        let name = node
-            .attribute("serial")
-            .map(str::to_string)
-            .unwrap_or_else(|| format!("cam{:02}", i + 1));
+        let name = node.attribute("serial").map(str::to_string).unwrap_or_else(|| format!("cam{:02}", i + 1));
         let record = format!("camera {name} (line {line})");
         let err = |m: String| FormatError::at(path, record.clone(), m);
         if node.attribute("active") == Some("0") {
@@ -32,23 +29,13 @@ pub fn parse_qualisys(path: &Path, text: &str) -> Result<Vec<Camera>> {
         }
         let view_rotation = node.attribute("viewrotation").unwrap_or("0");
         if view_rotation != "0" {
-            return Err(err(format!(
-                "viewrotation=\"{view_rotation}\" is not supported (expected 0)"
-            )));
+            return Err(err(format!("viewrotation=\"{view_rotation}\" is not supported (expected 0)")));
         }
-        let child = |tag: &str| {
-            node.children()
-                .find(|c| c.has_tag_name(tag))
-                .ok_or_else(|| err(format!("missing <{tag}>")))
-        };
+        let child =
+            |tag: &str| node.children().find(|c| c.has_tag_name(tag)).ok_or_else(|| err(format!("missing <{tag}>")));
         let num = |n: roxmltree::Node, attr: &str| -> Result<f64> {
-            let raw = n
-                .attribute(attr)
-                .ok_or_else(|| err(format!("<{}> has no `{attr}`", n.tag_name().name())))?;
-            let v: f64 = raw
-                .trim()
-                .parse()
-                .map_err(|_| err(format!("`{attr}`=\"{raw}\" is not a number")))?;
+            let raw = n.attribute(attr).ok_or_else(|| err(format!("<{}> has no `{attr}`", n.tag_name().name())))?;
+            let v: f64 = raw.trim().parse().map_err(|_| err(format!("`{attr}`=\"{raw}\" is not a number")))?;
             if !v.is_finite() {
                 return Err(err(format!("`{attr}` is {v} (expected a finite number)")));
             }
@@ -66,10 +53,7 @@ pub fn parse_qualisys(path: &Path, text: &str) -> Result<Vec<Camera>> {
         let c = Vector3::new(num(tr, "x")?, num(tr, "y")?, num(tr, "z")?) / 1000.0;
         let r = Matrix3::from_diagonal(&Vector3::new(1.0, -1.0, -1.0)) * m;
         if (r.determinant() - 1.0).abs() > 1e-3 {
-            return Err(err(format!(
-                "transform is not a rotation (det = {:.4})",
-                m.determinant()
-            )));
+            return Err(err(format!("transform is not a rotation (det = {:.4})", m.determinant())));
         }
         let intr = child("intrinsic")?;
         let fx = num(intr, "focalLengthU")? / 64.0;
@@ -96,10 +80,7 @@ pub fn parse_qualisys(path: &Path, text: &str) -> Result<Vec<Camera>> {
         });
     }
     if cams.is_empty() {
-        return Err(FormatError::new(
-            path,
-            "no active <camera> elements (expected a Qualisys .qca.txt export)",
-        ));
+        return Err(FormatError::new(path, "no active <camera> elements (expected a Qualisys .qca.txt export)"));
     }
     Ok(cams)
 }

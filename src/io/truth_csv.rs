@@ -39,24 +39,13 @@ pub fn read_identities(path: &Path, cameras: &[String]) -> Result<Vec<IdentityRo
         if f.len() != 4 {
             return Err(err(format!("{} fields, expected 4 ({IDENTITIES_HEADER})", f.len())));
         }
-        let camera = cameras
-            .iter()
-            .position(|c| c == f[0])
-            .ok_or_else(|| err(format!("unknown camera `{}`", f[0])))?;
-        let num = |s: &str, what: &str| {
-            s.parse::<i64>()
-                .map_err(|_| err(format!("{what} `{s}` is not an integer")))
-        };
+        let camera = cameras.iter().position(|c| c == f[0]).ok_or_else(|| err(format!("unknown camera `{}`", f[0])))?;
+        let num = |s: &str, what: &str| s.parse::<i64>().map_err(|_| err(format!("{what} `{s}` is not an integer")));
         let (frame, det, person) = (num(f[1], "frame")?, num(f[2], "detection")?, num(f[3], "person")?);
         if frame < 0 || det < 0 || person < -1 {
             return Err(err("negative frame or detection, or person below −1".into()));
         }
-        rows.push(IdentityRow {
-            camera,
-            frame: frame as usize,
-            detection: det as usize,
-            person,
-        });
+        rows.push(IdentityRow { camera, frame: frame as usize, detection: det as usize, person });
     }
     Ok(rows)
 }
@@ -85,11 +74,7 @@ pub fn skeletons_csv(rows: &[SkeletonRow]) -> String {
     s.push_str(SKELETONS_HEADER);
     s.push('\n');
     for r in rows {
-        let _ = writeln!(
-            s,
-            "{},{},{},{:.5},{:.5},{:.5}",
-            r.person, r.frame, r.joint, r.xyz[0], r.xyz[1], r.xyz[2]
-        );
+        let _ = writeln!(s, "{},{},{},{:.5},{:.5},{:.5}", r.person, r.frame, r.joint, r.xyz[0], r.xyz[1], r.xyz[2]);
     }
     s
 }
@@ -168,10 +153,7 @@ pub fn read_tracklets(path: &Path, cameras: &[String]) -> Result<Vec<Tracklet>> 
         if f.len() != 4 {
             return Err(err(format!("{} fields, expected 4 ({TRACKLETS_HEADER})", f.len())));
         }
-        let camera = cameras
-            .iter()
-            .position(|c| c == f[0])
-            .ok_or_else(|| err(format!("unknown camera `{}`", f[0])))?;
+        let camera = cameras.iter().position(|c| c == f[0]).ok_or_else(|| err(format!("unknown camera `{}`", f[0])))?;
         let n = |s: &str| s.parse::<usize>().map_err(|_| err(format!("`{s}` is not a count")));
         map.entry((camera, n(f[1])?)).or_default().push((n(f[2])?, n(f[3])?));
     }

@@ -65,10 +65,8 @@ impl VideoReader {
     pub fn open(path: &Path, out_size: Option<(u32, u32)>) -> Result<Self> {
         init();
         let input = ff::format::input(path).map_err(|e| ff_err(path, "cannot open", e))?;
-        let st = input
-            .streams()
-            .best(ff::media::Type::Video)
-            .ok_or_else(|| FormatError::new(path, "no video stream"))?;
+        let st =
+            input.streams().best(ff::media::Type::Video).ok_or_else(|| FormatError::new(path, "no video stream"))?;
         let stream = st.index();
         let mut ctx = ff::codec::context::Context::from_parameters(st.parameters())
             .map_err(|e| ff_err(path, "bad codec parameters", e))?;
@@ -81,20 +79,12 @@ impl VideoReader {
         let decoder = ctx.decoder().video().map_err(|e| ff_err(path, "no decoder", e))?;
         let tb = st.time_base();
         let time_base = tb.numerator() as f64 / tb.denominator().max(1) as f64;
-        let rate = if st.avg_frame_rate().numerator() > 0 {
-            st.avg_frame_rate()
-        } else {
-            st.rate()
-        };
+        let rate = if st.avg_frame_rate().numerator() > 0 { st.avg_frame_rate() } else { st.rate() };
         if rate.numerator() <= 0 || rate.denominator() <= 0 {
             return Err(FormatError::new(path, "the video stream has no frame rate"));
         }
         let fps = rate.numerator() as f64 / rate.denominator() as f64;
-        let start_pts = if st.start_time() == ff::ffi::AV_NOPTS_VALUE {
-            0
-        } else {
-            st.start_time()
-        };
+        let start_pts = if st.start_time() == ff::ffi::AV_NOPTS_VALUE { 0 } else { st.start_time() };
         let frames = if st.frames() > 0 {
             st.frames() as usize
         } else if st.duration() > 0 {
@@ -108,15 +98,7 @@ impl VideoReader {
         if width == 0 || height == 0 {
             return Err(FormatError::new(path, "the video stream has no frame size"));
         }
-        let info = VideoInfo {
-            width,
-            height,
-            fps,
-            frames,
-            rotation,
-            codec,
-            start_time: start_pts as f64 * time_base,
-        };
+        let info = VideoInfo { width, height, fps, frames, rotation, codec, start_time: start_pts as f64 * time_base };
         Ok(VideoReader {
             path: path.to_path_buf(),
             input,
@@ -132,9 +114,7 @@ impl VideoReader {
     }
 
     fn frame_index(&self, pts: i64) -> usize {
-        (((pts - self.start_pts) as f64 * self.time_base) * self.info.fps)
-            .round()
-            .max(0.0) as usize
+        (((pts - self.start_pts) as f64 * self.time_base) * self.info.fps).round().max(0.0) as usize
     }
 
     /// The next frame in decode order (presentation order for the decoder's output), or `None` at the end.
@@ -142,11 +122,7 @@ impl VideoReader {
         let mut decoded = ff::frame::Video::empty();
         loop {
             if self.decoder.receive_frame(&mut decoded).is_ok() {
-                let idx = decoded
-                    .timestamp()
-                    .or(decoded.pts())
-                    .map(|p| self.frame_index(p))
-                    .unwrap_or(0);
+                let idx = decoded.timestamp().or(decoded.pts()).map(|p| self.frame_index(p)).unwrap_or(0);
                 return self.to_rgb(&decoded, idx).map(Some);
             }
             if self.eof_sent {
@@ -156,9 +132,7 @@ impl VideoReader {
             let mut fed = false;
             for (s, packet) in self.input.packets() {
                 if s.index() == self.stream {
-                    self.decoder
-                        .send_packet(&packet)
-                        .map_err(|e| ff_err(&self.path, "corrupt packet", e))?;
+                    self.decoder.send_packet(&packet).map_err(|e| ff_err(&self.path, "corrupt packet", e))?;
                     fed = true;
                     break;
                 }
@@ -174,9 +148,7 @@ impl VideoReader {
     pub fn seek_frame(&mut self, n: usize) -> Result<Option<RgbFrame>> {
         // container-level timestamps are in AV_TIME_BASE when the stream index is -1
         let ts = ((n as f64 / self.info.fps + self.info.start_time) * ff::ffi::AV_TIME_BASE as f64) as i64;
-        self.input
-            .seek(ts, ..ts)
-            .map_err(|e| ff_err(&self.path, &format!("cannot seek to frame {n}"), e))?;
+        self.input.seek(ts, ..ts).map_err(|e| ff_err(&self.path, &format!("cannot seek to frame {n}"), e))?;
         self.decoder.flush();
         self.eof_sent = false;
         while let Some(f) = self.next_frame()? {
@@ -215,12 +187,7 @@ impl VideoReader {
         for y in 0..h as usize {
             data.extend_from_slice(&src[y * stride..y * stride + row]);
         }
-        Ok(RgbFrame {
-            index,
-            width: w,
-            height: h,
-            data,
-        })
+        Ok(RgbFrame { index, width: w, height: h, data })
     }
 }
 

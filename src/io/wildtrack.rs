@@ -36,13 +36,8 @@ pub struct AnnotatedPerson {
 
 pub fn read_position_annotations(path: &Path) -> Result<Vec<AnnotatedPerson>> {
     let text = read_text(path)?;
-    let raw: Vec<RawPerson> = serde_json::from_str(&text).map_err(|e| {
-        FormatError::at(
-            path,
-            format!("line {}", e.line()),
-            format!("not a WILDTRACK annotation: {e}"),
-        )
-    })?;
+    let raw: Vec<RawPerson> = serde_json::from_str(&text)
+        .map_err(|e| FormatError::at(path, format!("line {}", e.line()), format!("not a WILDTRACK annotation: {e}")))?;
     Ok(raw
         .into_iter()
         .map(|p| {
@@ -50,19 +45,10 @@ pub fn read_position_annotations(path: &Path) -> Result<Vec<AnnotatedPerson>> {
             let mut boxes = vec![None; n];
             for v in p.views {
                 if v.xmin >= 0.0 && v.xmax > v.xmin {
-                    boxes[v.view] = Some(BBox {
-                        left: v.xmin,
-                        top: v.ymin,
-                        right: v.xmax,
-                        bottom: v.ymax,
-                    });
+                    boxes[v.view] = Some(BBox { left: v.xmin, top: v.ymin, right: v.xmax, bottom: v.ymax });
                 }
             }
-            AnnotatedPerson {
-                person: p.person,
-                position: p.position,
-                boxes,
-            }
+            AnnotatedPerson { person: p.person, position: p.position, boxes }
         })
         .collect())
 }

@@ -49,10 +49,7 @@ impl Job {
     /// A job reporting a sub-range `[lo, hi]` of this one's progress.
     pub fn part(&self, lo: f64, hi: f64) -> Job {
         let parent = self.progress.clone();
-        Job {
-            cancel: self.cancel.clone(),
-            progress: Arc::new(move |f, m| parent(lo + (hi - lo) * f, m)),
-        }
+        Job { cancel: self.cancel.clone(), progress: Arc::new(move |f, m| parent(lo + (hi - lo) * f, m)) }
     }
 }
 

@@ -7,11 +7,8 @@ pub fn scene_fingerprint(scene: &Scene) -> String {
     let mut bytes: Vec<u8> = Vec::with_capacity(scene.detection_count() * 80);
     for (c, cam) in scene.cameras.iter().enumerate() {
         bytes.extend(
-            format!(
-                "{}|{}x{}|{:?}|{:?}|{:?}|",
-                cam.name, cam.width, cam.height, cam.k, cam.distortion, cam.extrinsics
-            )
-            .bytes(),
+            format!("{}|{}x{}|{:?}|{:?}|{:?}|", cam.name, cam.width, cam.height, cam.k, cam.distortion, cam.extrinsics)
+                .bytes(),
         );
         bytes.extend(format!("{:?}|{:?}|", scene.timeline.fps[c], scene.timeline.offsets[c]).bytes());
         for (f, dets) in scene.poses[c].frames.iter().enumerate() {

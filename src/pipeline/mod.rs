@@ -111,11 +111,7 @@ pub fn run(
         let job = Job::new(
             cancel.clone(),
             Arc::new(move |fraction, message: &str| {
-                let _ = tx.send(Event::Progress {
-                    stage,
-                    fraction,
-                    message: message.to_string(),
-                });
+                let _ = tx.send(Event::Progress { stage, fraction, message: message.to_string() });
             }),
         );
         match stages::run_stage(stage, scene, &mut store, params, &fingerprint, &mut outputs, &job) {
@@ -128,14 +124,8 @@ pub fn run(
             }
             Err(e) => {
                 let message = e.to_string();
-                let _ = events.send(Event::Failed {
-                    stage,
-                    error: message.clone(),
-                });
-                return Err(PipelineError::Stage {
-                    stage: stage.name(),
-                    message,
-                });
+                let _ = events.send(Event::Failed { stage, error: message.clone() });
+                return Err(PipelineError::Stage { stage: stage.name(), message });
             }
         }
     }

@@ -41,12 +41,8 @@ pub enum StageError {
 
 fn stage_key(stage: Stage, fingerprint: &str, params: &serde_json::Value, outputs: &StageOutputs) -> String {
     // the program's version is part of the key: another build may compute another answer
-    let mut parts: Vec<Vec<u8>> = vec![
-        stage.name().into(),
-        env!("CARGO_PKG_VERSION").into(),
-        fingerprint.into(),
-        params.to_string().into(),
-    ];
+    let mut parts: Vec<Vec<u8>> =
+        vec![stage.name().into(), env!("CARGO_PKG_VERSION").into(), fingerprint.into(), params.to_string().into()];
     for n in stage.needs() {
         parts.push(outputs.keys.get(n.name()).cloned().unwrap_or_default().into());
     }
@@ -110,18 +106,12 @@ pub fn run_stage(
                 let r = sync::synchronise(scene, tracklets, &params.sync, job)?;
                 let text = serde_json::to_string_pretty(&r).expect("sync result serialises");
                 store.write_file("sync.json", text.as_bytes())?;
-                store.record(
-                    stage.name(),
-                    ArtifactRecord::new(vec!["sync.json".into()], key.clone(), p),
-                )?;
+                store.record(stage.name(), ArtifactRecord::new(vec!["sync.json".into()], key.clone(), p))?;
                 r
             };
             let known = result.offsets.values().filter(|o| o.is_some()).count();
-            let summary = format!(
-                "{known}/{} cameras aligned, {} tracklet matches",
-                result.offsets.len(),
-                result.matches.len()
-            );
+            let summary =
+                format!("{known}/{} cameras aligned, {} tracklet matches", result.offsets.len(), result.matches.len());
             outputs.sync = Some(result);
             outputs.keys.insert(stage.name(), key);
             Ok((fresh, summary))
@@ -138,19 +128,14 @@ pub fn run_stage(
                 let rows = cluster::identities_from_geometry(&synced, tracklets, &params.cluster, job)?;
                 let mut files = vec!["identities.csv".to_string(), "tracks/all.txt".to_string()];
                 store.write_file("identities.csv", identities_csv(&names, &rows).as_bytes())?;
-                let person: HashMap<(usize, usize, usize), i64> = rows
-                    .iter()
-                    .map(|r| ((r.camera, r.frame, r.detection), r.person))
-                    .collect();
+                let person: HashMap<(usize, usize, usize), i64> =
+                    rows.iter().map(|r| ((r.camera, r.frame, r.detection), r.person)).collect();
                 let mut all = String::new();
                 for (c, name) in names.iter().enumerate() {
                     // one MOT track per (tracklet, person): a person's id on every box of theirs
                     let mine: Vec<&Tracklet> = tracklets.iter().filter(|t| t.camera == c).collect();
                     let label = |t: &Tracklet| {
-                        t.members
-                            .first()
-                            .and_then(|&(f, d)| person.get(&(c, f, d)))
-                            .map_or(-1, |p| p + 1)
+                        t.members.first().and_then(|&(f, d)| person.get(&(c, f, d))).map_or(-1, |p| p + 1)
                     };
                     let text = track2d::mot_lines(&mine, &scene.poses[c], &label);
                     for line in text.lines() {
@@ -171,10 +156,7 @@ pub fn run_stage(
                 rows.iter().filter(|r| r.person >= 0).map(|r| r.person).collect();
             let assigned = rows.iter().filter(|r| r.person >= 0).count();
             outputs.keys.insert(stage.name(), key);
-            Ok((
-                fresh,
-                format!("{} people, {assigned}/{} detections assigned", people.len(), rows.len()),
-            ))
+            Ok((fresh, format!("{} people, {assigned}/{} detections assigned", people.len(), rows.len())))
         }
     }
 }

@@ -26,10 +26,7 @@ pub struct Pose {
 
 impl Pose {
     pub fn identity() -> Self {
-        Pose {
-            r: Matrix3::identity(),
-            t: Vector3::zeros(),
-        }
+        Pose { r: Matrix3::identity(), t: Vector3::zeros() }
     }
     /// Camera centre in world coordinates: `C = −Rᵀ t`.
     pub fn centre(&self) -> Vector3<f64> {

@@ -53,12 +53,7 @@ impl Detection {
     pub fn bbox(&self) -> Option<BBox> {
         let mut it = self.keypoints.iter().filter(|k| k.visible());
         let first = it.next()?;
-        let mut b = BBox {
-            left: first.x,
-            top: first.y,
-            right: first.x,
-            bottom: first.y,
-        };
+        let mut b = BBox { left: first.x, top: first.y, right: first.x, bottom: first.y };
         let mut n = 1;
         for k in it {
             b.left = b.left.min(k.x);

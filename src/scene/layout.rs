@@ -244,14 +244,8 @@ impl Layout {
 
     /// Parses `BODY_25`, `body25`, `coco18`, `COCO-17`, `halpe_26`, ….
     pub fn parse(s: &str) -> Option<Layout> {
-        let key: String = s
-            .chars()
-            .filter(|c| c.is_ascii_alphanumeric())
-            .collect::<String>()
-            .to_ascii_lowercase();
-        Layout::ALL
-            .into_iter()
-            .find(|l| l.name().replace('_', "").to_ascii_lowercase() == key)
+        let key: String = s.chars().filter(|c| c.is_ascii_alphanumeric()).collect::<String>().to_ascii_lowercase();
+        Layout::ALL.into_iter().find(|l| l.name().replace('_', "").to_ascii_lowercase() == key)
     }
 
     pub fn joint_index(self, name: &str) -> Option<usize> {
@@ -293,12 +287,7 @@ fn mirror_name(name: &str) -> Option<String> {
 
 impl LayoutSpec {
     fn build(name: &'static str, joints: &'static [&'static str], limbs: &[(&str, &str)]) -> Self {
-        let idx = |j: &str| {
-            joints
-                .iter()
-                .position(|n| *n == j)
-                .unwrap_or_else(|| panic!("{name}: no joint {j}"))
-        };
+        let idx = |j: &str| joints.iter().position(|n| *n == j).unwrap_or_else(|| panic!("{name}: no joint {j}"));
         let limbs: Vec<(usize, usize)> = limbs.iter().map(|(a, b)| (idx(a), idx(b))).collect();
         let mut mirror_joints = Vec::new();
         for (i, j) in joints.iter().enumerate() {
@@ -329,22 +318,13 @@ impl LayoutSpec {
                 continue; // a central limb
             }
             let left_side = joints[p].starts_with('L') || joints[q].starts_with('L');
-            if let Some(b) = limbs
-                .iter()
-                .position(|&(x, y)| (x, y) == (mp, mq) || (y, x) == (mp, mq))
-            {
+            if let Some(b) = limbs.iter().position(|&(x, y)| (x, y) == (mp, mq) || (y, x) == (mp, mq)) {
                 if left_side && !mirror_limbs.iter().any(|&(x, y)| x == b || y == b) {
                     mirror_limbs.push((a, b));
                 }
             }
         }
-        LayoutSpec {
-            name,
-            joints,
-            limbs,
-            mirror_joints,
-            mirror_limbs,
-        }
+        LayoutSpec { name, joints, limbs, mirror_joints, mirror_limbs }
     }
 }
 

@@ -16,11 +16,7 @@ pub struct Timeline {
 impl Timeline {
     /// All cameras at the same rate and offset 0 (assumed synchronised).
     pub fn synchronised(n: usize, fps: f64) -> Self {
-        Timeline {
-            reference_fps: fps,
-            offsets: vec![Some(0.0); n],
-            fps: vec![fps; n],
-        }
+        Timeline { reference_fps: fps, offsets: vec![Some(0.0); n], fps: vec![fps; n] }
     }
 
     /// The camera frame (possibly fractional) shown at reference frame `t`.

@@ -28,17 +28,9 @@ pub struct ArtifactRecord {
 
 impl ArtifactRecord {
     pub fn new(files: Vec<String>, inputs_hash: String, params: serde_json::Value) -> Self {
-        let written_at = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map(|d| d.as_secs())
-            .unwrap_or(0);
-        ArtifactRecord {
-            files,
-            schema: SCHEMA_VERSION,
-            inputs_hash,
-            params,
-            written_at,
-        }
+        let written_at =
+            std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+        ArtifactRecord { files, schema: SCHEMA_VERSION, inputs_hash, params, written_at }
     }
 }
 
@@ -46,18 +38,12 @@ impl Manifest {
     /// Reads a manifest; a missing file is an empty manifest, an unreadable one an error.
     pub fn read(path: &Path) -> Result<Manifest, StoreError> {
         match std::fs::read(path) {
-            Ok(bytes) => serde_json::from_slice(&bytes).map_err(|e| StoreError::Manifest {
-                path: path.to_path_buf(),
-                message: e.to_string(),
-            }),
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(Manifest {
-                schema_version: SCHEMA_VERSION,
-                artifacts: BTreeMap::new(),
-            }),
-            Err(source) => Err(StoreError::Io {
-                path: path.to_path_buf(),
-                source,
-            }),
+            Ok(bytes) => serde_json::from_slice(&bytes)
+                .map_err(|e| StoreError::Manifest { path: path.to_path_buf(), message: e.to_string() }),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                Ok(Manifest { schema_version: SCHEMA_VERSION, artifacts: BTreeMap::new() })
+            }
+            Err(source) => Err(StoreError::Io { path: path.to_path_buf(), source }),
         }
     }
 }

@@ -31,10 +31,7 @@ pub enum StoreError {
 }
 
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> StoreError + '_ {
-    move |source| StoreError::Io {
-        path: path.to_path_buf(),
-        source,
-    }
+    move |source| StoreError::Io { path: path.to_path_buf(), source }
 }
 
 impl Store {
@@ -42,10 +39,7 @@ impl Store {
     pub fn open(dir: &Path) -> Result<Store, StoreError> {
         std::fs::create_dir_all(dir).map_err(io_err(dir))?;
         let manifest = Manifest::read(&dir.join(MANIFEST_FILE))?;
-        Ok(Store {
-            dir: dir.to_path_buf(),
-            manifest,
-        })
+        Ok(Store { dir: dir.to_path_buf(), manifest })
     }
 
     pub fn dir(&self) -> &Path {
@@ -112,19 +106,13 @@ mod tests {
         let mut s = Store::open(dir.path()).unwrap();
         s.write_file("sync.json", b"{}").unwrap();
         let h = hash_parts([b"a".as_slice(), b"b".as_slice()]);
-        s.record(
-            "sync",
-            ArtifactRecord::new(vec!["sync.json".into()], h.clone(), serde_json::json!({"tau": 8})),
-        )
-        .unwrap();
+        s.record("sync", ArtifactRecord::new(vec!["sync.json".into()], h.clone(), serde_json::json!({"tau": 8})))
+            .unwrap();
         let s2 = Store::open(dir.path()).unwrap();
         assert!(s2.is_fresh("sync", &h));
         assert!(!s2.is_fresh("sync", &hash_parts([b"ab".as_slice()])));
         std::fs::remove_file(dir.path().join("sync.json")).unwrap();
-        assert!(
-            s2.existing("sync").is_none(),
-            "a record whose file is gone is not an artifact"
-        );
+        assert!(s2.existing("sync").is_none(), "a record whose file is gone is not an artifact");
     }
 
     #[test]

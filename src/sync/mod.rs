@@ -89,11 +89,7 @@ pub struct SyncResult {
 
 /// Per camera: `[frame][detection]` → index of its tracklet in `tracklets` of that camera.
 fn tracklet_index(scene: &Scene, cam: usize, tracklets: &[&Tracklet]) -> Vec<Vec<usize>> {
-    let mut idx: Vec<Vec<usize>> = scene.poses[cam]
-        .frames
-        .iter()
-        .map(|d| vec![usize::MAX; d.len()])
-        .collect();
+    let mut idx: Vec<Vec<usize>> = scene.poses[cam].frames.iter().map(|d| vec![usize::MAX; d.len()]).collect();
     for (k, t) in tracklets.iter().enumerate() {
         for &(f, d) in &t.members {
             idx[f][d] = k;
@@ -106,21 +102,12 @@ pub fn synchronise(scene: &Scene, tracklets: &[Tracklet], p: &SyncParams, job: &
     let n = scene.cameras.len();
     let names: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();
     let mut messages = Vec::new();
-    let per_cam: Vec<Vec<&Tracklet>> = (0..n)
-        .map(|c| tracklets.iter().filter(|t| t.camera == c).collect())
-        .collect();
-    let points: Vec<UndistortedTrack> = (0..n)
-        .into_par_iter()
-        .map(|c| undistort_track(&scene.cameras[c], &scene.poses[c], 0.3))
-        .collect();
+    let per_cam: Vec<Vec<&Tracklet>> = (0..n).map(|c| tracklets.iter().filter(|t| t.camera == c).collect()).collect();
+    let points: Vec<UndistortedTrack> =
+        (0..n).into_par_iter().map(|c| undistort_track(&scene.cameras[c], &scene.poses[c], 0.3)).collect();
     let index: Vec<Vec<Vec<usize>>> = (0..n).map(|c| tracklet_index(scene, c, &per_cam[c])).collect();
-    let views: Vec<CameraView> = (0..n)
-        .map(|c| CameraView {
-            camera: &scene.cameras[c],
-            points: &points[c],
-            tracklet_of: &index[c],
-        })
-        .collect();
+    let views: Vec<CameraView> =
+        (0..n).map(|c| CameraView { camera: &scene.cameras[c], points: &points[c], tracklet_of: &index[c] }).collect();
     let fps = scene.timeline.reference_fps;
     let window = p.window.unwrap_or((2.0 * fps).round() as i64);
     for c in 0..n {
@@ -145,10 +132,8 @@ pub fn synchronise(scene: &Scene, tracklets: &[Tracklet], p: &SyncParams, job: &
             && scene.cameras[c].calibrated
             && (scene.timeline.fps[c] - fps).abs() < 1e-6
     };
-    let pairs: Vec<(usize, usize)> = (0..n)
-        .flat_map(|a| ((a + 1)..n).map(move |b| (a, b)))
-        .filter(|&(a, b)| usable(a) && usable(b))
-        .collect();
+    let pairs: Vec<(usize, usize)> =
+        (0..n).flat_map(|a| ((a + 1)..n).map(move |b| (a, b))).filter(|&(a, b)| usable(a) && usable(b)).collect();
     let tau = |a: usize| p.tau_px * scene.cameras[a].width as f64 / 960.0;
     let done = std::sync::atomic::AtomicUsize::new(0);
     let scans: Vec<Option<(usize, usize, PairScan)>> = pairs
@@ -159,10 +144,7 @@ pub fn synchronise(scene: &Scene, tracklets: &[Tracklet], p: &SyncParams, job: &
             }
             let scan = scan_pair(&views[a], &views[b], window, tau(a).max(tau(b)), p);
             let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-            job.progress(
-                0.9 * k as f64 / pairs.len() as f64,
-                &format!("scanned {k}/{} camera pairs", pairs.len()),
-            );
+            job.progress(0.9 * k as f64 / pairs.len() as f64, &format!("scanned {k}/{} camera pairs", pairs.len()));
             Some((a, b, scan))
         })
         .collect();
@@ -172,12 +154,7 @@ pub fn synchronise(scene: &Scene, tracklets: &[Tracklet], p: &SyncParams, job: &
     for (a, b, scan) in scans.into_iter().flatten() {
         if let Some(o) = scan.offset {
             let weight = (1.0 - scan.runner_up / scan.score).max(0.05) * scan.score.sqrt();
-            estimates.push(PairOffset {
-                a,
-                b,
-                offset: o,
-                weight,
-            });
+            estimates.push(PairOffset { a, b, offset: o, weight });
         }
         reports.push(PairReport {
             cameras: [names[a].clone(), names[b].clone()],
@@ -202,11 +179,8 @@ pub fn synchronise(scene: &Scene, tracklets: &[Tracklet], p: &SyncParams, job: &
     }
     // the matched tracklets at the final offsets: multi-view positives and must-links
     job.progress(0.92, "matching tracklets at the found offsets");
-    let known: Vec<(usize, usize)> = pairs
-        .iter()
-        .copied()
-        .filter(|&(a, b)| solved.offsets[a].is_some() && solved.offsets[b].is_some())
-        .collect();
+    let known: Vec<(usize, usize)> =
+        pairs.iter().copied().filter(|&(a, b)| solved.offsets[a].is_some() && solved.offsets[b].is_some()).collect();
     let found: Vec<Vec<TrackletMatch>> = known
         .par_iter()
         .map(|&(a, b)| {

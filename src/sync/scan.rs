@@ -24,35 +24,20 @@ fn curve(
 ) -> Vec<(i64, f64)> {
     ws.map(|w| {
         let counts = pair_evidence(a, b, w, ep);
-        (
-            w,
-            matches(&counts, p.min_pair_frames, p.match_frac)
-                .iter()
-                .map(|m| m.2 as f64)
-                .sum(),
-        )
+        (w, matches(&counts, p.min_pair_frames, p.match_frac).iter().map(|m| m.2 as f64).sum())
     })
     .collect()
 }
 
 pub fn scan_pair(a: &CameraView, b: &CameraView, window: i64, tau: f64, p: &SyncParams) -> PairScan {
-    let coarse = EvidenceParams {
-        tau,
-        min_joints: p.min_joints,
-        joint_frac: p.joint_frac,
-        stride: p.stride,
-    };
+    let coarse = EvidenceParams { tau, min_joints: p.min_joints, joint_frac: p.joint_frac, stride: p.stride };
     let raw = curve(a, b, -2 * window..=2 * window, &coarse, p);
     // people standing still agree at every offset: measure what rises above the curve's median
     let mut sorted: Vec<f64> = raw.iter().map(|x| x.1).collect();
     sorted.sort_by(f64::total_cmp);
     let baseline = sorted[sorted.len() / 2];
     let s: Vec<f64> = raw.iter().map(|x| (x.1 - baseline).max(0.0)).collect();
-    let (best, &s0) = s
-        .iter()
-        .enumerate()
-        .max_by(|x, y| x.1.total_cmp(y.1))
-        .expect("window is not empty");
+    let (best, &s0) = s.iter().enumerate().max_by(|x, y| x.1.total_cmp(y.1)).expect("window is not empty");
     // the peak's lobe: where the curve stays above half the peak, plus a margin
     let (mut lo, mut hi) = (best, best);
     while lo > 0 && s[lo - 1] > 0.5 * s0 {
@@ -62,32 +47,15 @@ pub fn scan_pair(a: &CameraView, b: &CameraView, window: i64, tau: f64, p: &Sync
         hi += 1;
     }
     let (lo, hi) = (lo.saturating_sub(3), (hi + 3).min(s.len() - 1));
-    let runner_up = s
-        .iter()
-        .enumerate()
-        .filter(|(i, _)| *i < lo || *i > hi)
-        .map(|(_, v)| *v)
-        .fold(0.0, f64::max);
+    let runner_up = s.iter().enumerate().filter(|(i, _)| *i < lo || *i > hi).map(|(_, v)| *v).fold(0.0, f64::max);
     if s0 < p.min_score || s0 < p.peak_ratio * runner_up {
-        return PairScan {
-            offset: None,
-            score: s0,
-            runner_up,
-        };
+        return PairScan { offset: None, score: s0, runner_up };
     }
     // fine: every frame, half the threshold, around the coarse peak
     let w_best = raw[best].0;
-    let fine = EvidenceParams {
-        tau: 0.5 * tau,
-        stride: 1,
-        ..coarse
-    };
+    let fine = EvidenceParams { tau: 0.5 * tau, stride: 1, ..coarse };
     let f = curve(a, b, (w_best - 6)..=(w_best + 6), &fine, p);
-    let (k, &(wf, sf)) = f
-        .iter()
-        .enumerate()
-        .max_by(|x, y| x.1 .1.total_cmp(&y.1 .1))
-        .expect("not empty");
+    let (k, &(wf, sf)) = f.iter().enumerate().max_by(|x, y| x.1 .1.total_cmp(&y.1 .1)).expect("not empty");
     let refine = if k > 0 && k + 1 < f.len() {
         let (l, r) = (f[k - 1].1, f[k + 1].1);
         let den = l - 2.0 * sf + r;
@@ -99,9 +67,5 @@ pub fn scan_pair(a: &CameraView, b: &CameraView, window: i64, tau: f64, p: &Sync
     } else {
         0.0
     };
-    PairScan {
-        offset: Some(wf as f64 + refine),
-        score: s0,
-        runner_up,
-    }
+    PairScan { offset: Some(wf as f64 + refine), score: s0, runner_up }
 }

@@ -63,19 +63,13 @@ pub fn solve_offsets(n: usize, pairs: &[PairOffset], tolerance: f64) -> Solved {
             }
             let ata = a.transpose() * &a;
             let atb = a.transpose() * &rhs;
-            let x = ata
-                .cholesky()
-                .map(|c| c.solve(&atb))
-                .unwrap_or_else(|| DVector::zeros(vars.len()));
+            let x = ata.cholesky().map(|c| c.solve(&atb)).unwrap_or_else(|| DVector::zeros(vars.len()));
             for (j, &c) in vars.iter().enumerate() {
                 offsets[c] = Some(x[j]);
             }
         }
         let residual = |p: &PairOffset| (offsets[p.b].unwrap_or(0.0) - offsets[p.a].unwrap_or(0.0) - p.offset).abs();
-        let worst = eqs
-            .iter()
-            .enumerate()
-            .max_by(|x, y| residual(x.1).total_cmp(&residual(y.1)));
+        let worst = eqs.iter().enumerate().max_by(|x, y| residual(x.1).total_cmp(&residual(y.1)));
         match worst {
             Some((_, w)) if residual(w) > tolerance => {
                 let (wa, wb) = (w.a, w.b);
@@ -98,11 +92,7 @@ pub fn solve_offsets(n: usize, pairs: &[PairOffset], tolerance: f64) -> Solved {
                             .product::<f64>()
                     })
                     .collect();
-                return Solved {
-                    offsets,
-                    confidence,
-                    inliers: eqs.iter().map(|p| (p.a, p.b)).collect(),
-                };
+                return Solved { offsets, confidence, inliers: eqs.iter().map(|p| (p.a, p.b)).collect() };
             }
         }
     }
@@ -118,12 +108,7 @@ mod tests {
         let mut pairs = Vec::new();
         for a in 0..4 {
             for b in (a + 1)..4 {
-                pairs.push(PairOffset {
-                    a,
-                    b,
-                    offset: truth[b] - truth[a],
-                    weight: 4.0,
-                });
+                pairs.push(PairOffset { a, b, offset: truth[b] - truth[a], weight: 4.0 });
             }
         }
         pairs[2].offset += 25.0; // (0, 3) is wrong
@@ -136,12 +121,7 @@ mod tests {
 
     #[test]
     fn an_unconnected_camera_stays_unknown() {
-        let pairs = [PairOffset {
-            a: 0,
-            b: 1,
-            offset: 3.0,
-            weight: 1.0,
-        }];
+        let pairs = [PairOffset { a: 0, b: 1, offset: 3.0, weight: 1.0 }];
         let s = solve_offsets(3, &pairs, 1.0);
         assert_eq!(s.offsets[2], None);
         assert_eq!(s.confidence[2], 0.0);

@@ -27,14 +27,7 @@ pub struct NoiseModel {
 
 impl Default for NoiseModel {
     fn default() -> Self {
-        NoiseModel {
-            sigma_px: 0.8,
-            sigma_per_m: 0.3,
-            miss: 0.02,
-            spurious: 0.03,
-            swap: 0.01,
-            hallucinate: 0.3,
-        }
+        NoiseModel { sigma_px: 0.8, sigma_per_m: 0.3, miss: 0.02, spurious: 0.03, swap: 0.01, hallucinate: 0.3 }
     }
 }
 
@@ -162,14 +155,7 @@ pub fn detect_frame(
                 kps.swap(l, r);
             }
         }
-        out.push((
-            Detection {
-                frame,
-                index: 0,
-                keypoints: kps,
-            },
-            pi as i64,
-        ));
+        out.push((Detection { frame, index: 0, keypoints: kps }, pi as i64));
     }
     let mut spurious = 0;
     while rng.chance(noise.spurious / (1.0 + noise.spurious)) && spurious < 3 {
@@ -182,37 +168,21 @@ pub fn detect_frame(
         d.index = i;
         d
     });
-    FrameDetections {
-        detections: detections.collect(),
-        truth,
-    }
+    FrameDetections { detections: detections.collect(), truth }
 }
 
 fn keypoint(p: Vector2<f64>, c: f64) -> Keypoint {
-    Keypoint {
-        x: p.x as f32,
-        y: p.y as f32,
-        c: c as f32,
-    }
+    Keypoint { x: p.x as f32, y: p.y as f32, c: c as f32 }
 }
 
 /// A fragment of a person-shaped thing where there is none: a few joints of an upright template at a
 /// random place and size, low confidence.
 fn spurious_detection(rng: &mut Rng, cam: &Camera, layout: Layout, frame: usize) -> Detection {
     let body = super::body::Body::random(rng);
-    let state = super::body::PoseState {
-        x: 0.0,
-        y: 0.0,
-        heading: rng.range(0.0, 6.28),
-        speed: 0.0,
-        phase: 0.0,
-    };
+    let state = super::body::PoseState { x: 0.0, y: 0.0, heading: rng.range(0.0, 6.28), speed: 0.0, phase: 0.0 };
     let template = pose_joints(&body, &state).for_layout(layout);
     let size = rng.range(40.0, 160.0) * cam.width as f64 / 960.0;
-    let centre = Vector2::new(
-        rng.range(0.05, 0.95) * cam.width as f64,
-        rng.range(0.2, 0.9) * cam.height as f64,
-    );
+    let centre = Vector2::new(rng.range(0.05, 0.95) * cam.width as f64, rng.range(0.2, 0.9) * cam.height as f64);
     let keep = rng.range(0.3, 0.7);
     let keypoints = template
         .iter()
@@ -227,11 +197,7 @@ fn spurious_detection(rng: &mut Rng, cam: &Camera, layout: Layout, frame: usize)
             }
         })
         .collect();
-    Detection {
-        frame,
-        index: 0,
-        keypoints,
-    }
+    Detection { frame, index: 0, keypoints }
 }
 
 /// Detections of a whole camera and their truth, frame by frame.
@@ -250,9 +216,7 @@ pub fn detect_camera(
     noise: &NoiseModel,
 ) -> CameraDetections {
     let fps = cam.fps.unwrap_or(30.0);
-    let mut track = PoseTrack {
-        frames: Vec::with_capacity(frames),
-    };
+    let mut track = PoseTrack { frames: Vec::with_capacity(frames) };
     let mut truth = Vec::with_capacity(frames);
     for f in 0..frames {
         let fd = detect_frame(rng, cam, cam.pose(f), people, start + f as f64 / fps, f, layout, noise);

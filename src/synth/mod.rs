@@ -121,10 +121,7 @@ pub fn generate(params: &SynthParams) -> SynthScene {
         .map(|b| {
             let c = cameras[b % n_cams].pose(0).centre();
             let side = if b / n_cams % 2 == 0 { 0.9 } else { -0.9 };
-            let (r, a) = (
-                (c.x * c.x + c.y * c.y).sqrt() - 1.2,
-                c.y.atan2(c.x) + side / area_radius,
-            );
+            let (r, a) = ((c.x * c.x + c.y * c.y).sqrt() - 1.2, c.y.atan2(c.x) + side / area_radius);
             (r * a.cos(), r * a.sin())
         })
         .collect();
@@ -145,15 +142,7 @@ pub fn generate(params: &SynthParams) -> SynthScene {
         })
         .collect();
     let (detections, truth) = per_cam.into_iter().map(|d| (d.track, d.truth)).unzip();
-    SynthScene {
-        params: params.clone(),
-        cameras,
-        people,
-        starts,
-        offsets,
-        detections,
-        truth,
-    }
+    SynthScene { params: params.clone(), cameras, people, starts, offsets, detections, truth }
 }
 
 /// Writes the scene folder: calibration, troupe.toml, pose JSON, gt/.
@@ -161,10 +150,7 @@ pub fn write_scene(scene: &SynthScene, dir: &Path) -> std::io::Result<()> {
     let p = &scene.params;
     std::fs::create_dir_all(dir.join("calibration"))?;
     std::fs::create_dir_all(dir.join("gt"))?;
-    std::fs::write(
-        dir.join("calibration/Calib_synth.toml"),
-        calib_toml::calibration_toml(&scene.cameras),
-    )?;
+    std::fs::write(dir.join("calibration/Calib_synth.toml"), calib_toml::calibration_toml(&scene.cameras))?;
     let mut cfg = format!(
         "# troupe synth --seed {} --people {} --bystanders {} --cams {} --frames {}\nfps = {:?}\nlayout = \"{}\"\n",
         p.seed,
@@ -191,21 +177,14 @@ pub fn write_scene(scene: &SynthScene, dir: &Path) -> std::io::Result<()> {
         }
     }
     std::fs::write(dir.join("troupe.toml"), cfg)?;
-    scene
-        .cameras
-        .par_iter()
-        .zip(&scene.detections)
-        .try_for_each(|(cam, track)| {
-            let pd = dir.join(format!("pose/{}_json", cam.name));
-            std::fs::create_dir_all(&pd)?;
-            for (f, dets) in track.frames.iter().enumerate() {
-                std::fs::write(
-                    pd.join(openpose::pose_file_name(&cam.name, f)),
-                    openpose::frame_json(dets),
-                )?;
-            }
-            Ok::<(), std::io::Error>(())
-        })?;
+    scene.cameras.par_iter().zip(&scene.detections).try_for_each(|(cam, track)| {
+        let pd = dir.join(format!("pose/{}_json", cam.name));
+        std::fs::create_dir_all(&pd)?;
+        for (f, dets) in track.frames.iter().enumerate() {
+            std::fs::write(pd.join(openpose::pose_file_name(&cam.name, f)), openpose::frame_json(dets))?;
+        }
+        Ok::<(), std::io::Error>(())
+    })?;
     write_truth(scene, &dir.join("gt"))
 }
 
@@ -215,21 +194,13 @@ fn write_truth(scene: &SynthScene, gt: &Path) -> std::io::Result<()> {
     for (c, frames) in scene.truth.iter().enumerate() {
         for (f, dets) in frames.iter().enumerate() {
             for (d, person) in dets.iter().enumerate() {
-                rows.push(IdentityRow {
-                    camera: c,
-                    frame: f,
-                    detection: d,
-                    person: *person,
-                });
+                rows.push(IdentityRow { camera: c, frame: f, detection: d, person: *person });
             }
         }
     }
     std::fs::write(gt.join("identities.csv"), identities_csv(&names, &rows))?;
-    let offsets: serde_json::Map<String, serde_json::Value> = names
-        .iter()
-        .zip(&scene.offsets)
-        .map(|(n, o)| (n.clone(), serde_json::json!(o)))
-        .collect();
+    let offsets: serde_json::Map<String, serde_json::Value> =
+        names.iter().zip(&scene.offsets).map(|(n, o)| (n.clone(), serde_json::json!(o))).collect();
     std::fs::write(
         gt.join("offsets.json"),
         serde_json::to_string_pretty(&serde_json::json!({ "offsets": offsets }))? + "\n",
@@ -242,12 +213,7 @@ fn write_truth(scene: &SynthScene, gt: &Path) -> std::io::Result<()> {
         for t in lo..=hi {
             let j = pose_joints(&person.body, &person.at(scene.reference_time(t))).for_layout(layout);
             for (name, x) in joint_names.iter().zip(j) {
-                sk.push(SkeletonRow {
-                    person: pi as i64,
-                    frame: t,
-                    joint: name.to_string(),
-                    xyz: [x.x, x.y, x.z],
-                });
+                sk.push(SkeletonRow { person: pi as i64, frame: t, joint: name.to_string(), xyz: [x.x, x.y, x.z] });
             }
         }
     }

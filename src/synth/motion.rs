@@ -92,26 +92,9 @@ pub fn simulate(
                 let (hx, hy) = bystander_spots[i - actors];
                 (hx, hy, (hx, hy))
             };
-            let heading = if i < actors {
-                rng.range(0.0, TAU)
-            } else {
-                (-y).atan2(-x)
-            };
-            let s = PoseState {
-                x,
-                y,
-                heading,
-                speed: 0.0,
-                phase: rng.range(0.0, TAU),
-            };
-            Agent {
-                s,
-                mode: Mode::Stop,
-                timer: rng.range(0.0, 1.0),
-                target: (x, y),
-                target_speed: 0.0,
-                home,
-            }
+            let heading = if i < actors { rng.range(0.0, TAU) } else { (-y).atan2(-x) };
+            let s = PoseState { x, y, heading, speed: 0.0, phase: rng.range(0.0, TAU) };
+            Agent { s, mode: Mode::Stop, timer: rng.range(0.0, 1.0), target: (x, y), target_speed: 0.0, home }
         })
         .collect();
     let mut tracks: Vec<Vec<PoseState>> = vec![Vec::with_capacity(steps); n];
@@ -199,11 +182,8 @@ mod tests {
         let people = simulate(&mut rng, 6, &[(6.0, 0.0), (0.0, -6.0)], 4.0, 20.0);
         assert_eq!(people.len(), 8);
         for p in &people {
-            let travelled: f64 = p
-                .states
-                .windows(2)
-                .map(|w| ((w[1].x - w[0].x).powi(2) + (w[1].y - w[0].y).powi(2)).sqrt())
-                .sum();
+            let travelled: f64 =
+                p.states.windows(2).map(|w| ((w[1].x - w[0].x).powi(2) + (w[1].y - w[0].y).powi(2)).sqrt()).sum();
             match p.role {
                 Role::Actor => assert!(travelled > 5.0, "{travelled}"),
                 Role::Bystander => assert!(travelled < 0.5, "{travelled}"),
@@ -212,10 +192,7 @@ mod tests {
             assert!(p.states.iter().all(|s| (s.x * s.x + s.y * s.y).sqrt() < 7.0));
         }
         let any_fast = people.iter().any(|p| p.states.iter().any(|s| s.speed > 2.3));
-        let any_stop = people
-            .iter()
-            .filter(|p| p.role == Role::Actor)
-            .any(|p| p.states.iter().any(|s| s.speed < 0.01));
+        let any_stop = people.iter().filter(|p| p.role == Role::Actor).any(|p| p.states.iter().any(|s| s.speed < 0.01));
         assert!(any_fast && any_stop);
     }
 }

@@ -47,10 +47,8 @@ pub fn make_rig(rng: &mut Rng, p: &RigParams, frames: &[usize], fps: &[f64]) -> 
                 0.0,
                 1.0,
             );
-            let distortion = Distortion {
-                coeffs: [rng.range(-0.06, 0.02), rng.range(-0.01, 0.02), 0.0, 0.0, 0.0],
-                fisheye: false,
-            };
+            let distortion =
+                Distortion { coeffs: [rng.range(-0.06, 0.02), rng.range(-0.01, 0.02), 0.0, 0.0, 0.0], fisheye: false };
             let extrinsics = if p.moving {
                 // a hand-held operator: slow pans, a little tilt, body sway
                 let (pan_amp, pan_hz, pan_ph) = (rng.range(0.05, 0.14), rng.range(0.04, 0.12), rng.range(0.0, TAU));
@@ -69,11 +67,8 @@ pub fn make_rig(rng: &mut Rng, p: &RigParams, frames: &[usize], fps: &[f64]) -> 
                             );
                         let dir = target - centre;
                         let (cs, sn) = (pan.cos(), pan.sin());
-                        let panned = Vector3::new(
-                            cs * dir.x - sn * dir.y,
-                            sn * dir.x + cs * dir.y,
-                            dir.z + tilt * dir.norm(),
-                        );
+                        let panned =
+                            Vector3::new(cs * dir.x - sn * dir.y, sn * dir.x + cs * dir.y, dir.z + tilt * dir.norm());
                         look_at(c, c + panned, roll)
                     })
                     .collect();

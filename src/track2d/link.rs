@@ -93,13 +93,7 @@ pub fn link_camera(camera: usize, track: &PoseTrack, p: &LinkParams) -> Vec<Trac
     let mut done: Vec<Tracklet> = Vec::new();
     let mut active: Vec<Active> = Vec::new();
     let mut next_id = 0usize;
-    let close = |a: Active, done: &mut Vec<Tracklet>| {
-        done.push(Tracklet {
-            camera,
-            id: a.id,
-            members: a.members,
-        })
-    };
+    let close = |a: Active, done: &mut Vec<Tracklet>| done.push(Tracklet { camera, id: a.id, members: a.members });
     for (f, dets) in track.frames.iter().enumerate() {
         // tracklets too old to continue end here
         let (keep, old): (Vec<Active>, Vec<Active>) =
@@ -110,27 +104,18 @@ pub fn link_camera(camera: usize, track: &PoseTrack, p: &LinkParams) -> Vec<Trac
         let crowded: Vec<bool> = (0..dets.len())
             .map(|j| {
                 boxes[j].is_some_and(|b| {
-                    boxes
-                        .iter()
-                        .enumerate()
-                        .any(|(k, o)| k != j && o.is_some_and(|o| iou(&b, &o) as f64 > p.crowd_iou))
+                    boxes.iter().enumerate().any(|(k, o)| k != j && o.is_some_and(|o| iou(&b, &o) as f64 > p.crowd_iou))
                 })
             })
             .collect();
         let costs: Vec<Vec<Option<(f64, f64)>>> = active
             .iter()
-            .map(|a| {
-                dets.iter()
-                    .map(|d| motion_cost(a, d, f - a.last_frame, p.min_shared_joints))
-                    .collect()
-            })
+            .map(|a| dets.iter().map(|d| motion_cost(a, d, f - a.last_frame, p.min_shared_joints)).collect())
             .collect();
         let weight: Vec<Vec<f64>> = costs
             .iter()
             .map(|row| {
-                row.iter()
-                    .map(|c| c.filter(|c| c.0 < p.gate).map(|c| p.gate - c.0 + 1e-6).unwrap_or(0.0))
-                    .collect()
+                row.iter().map(|c| c.filter(|c| c.0 < p.gate).map(|c| p.gate - c.0 + 1e-6).unwrap_or(0.0)).collect()
             })
             .collect();
         let assignment = if active.is_empty() || dets.is_empty() {
@@ -179,11 +164,7 @@ pub fn link_camera(camera: usize, track: &PoseTrack, p: &LinkParams) -> Vec<Trac
                         let (vx, vy) = a.vel[j].unwrap_or((0.0, 0.0));
                         let (px, py) = (p.x + vx * gap, p.y + vy * gap);
                         let (rx, ry) = (q.x - px, q.y - py);
-                        est.push(Keypoint {
-                            x: px + alpha * rx,
-                            y: py + alpha * ry,
-                            c: q.c,
-                        });
+                        est.push(Keypoint { x: px + alpha * rx, y: py + alpha * ry, c: q.c });
                         a.vel[j] = Some((vx + beta * rx / gap, vy + beta * ry / gap));
                     }
                     (_, true) => {

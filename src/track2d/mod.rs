@@ -14,11 +14,7 @@ use rayon::prelude::*;
 
 /// Tracklets of every camera (in parallel), ids unique within each camera.
 pub fn tracklets(scene: &Scene, params: &LinkParams) -> Vec<Tracklet> {
-    let per_cam: Vec<Vec<Tracklet>> = scene
-        .poses
-        .par_iter()
-        .enumerate()
-        .map(|(c, track)| link_camera(c, track, params))
-        .collect();
+    let per_cam: Vec<Vec<Tracklet>> =
+        scene.poses.par_iter().enumerate().map(|(c, track)| link_camera(c, track, params)).collect();
     per_cam.into_iter().flatten().collect()
 }
