@@ -132,3 +132,40 @@ pub fn matches(counts: &PairCounts, min_frames: u32, frac: f64) -> Vec<(usize, u
         })
         .collect()
 }
+
+/// Mean truncated epipolar distance (px) over the keypoints of the given tracklet pairs, with camera
+/// b `w` frames behind camera a: low where the pairs line up in time. Continuous in the offset, it
+/// places a peak more precisely than counting agreeing frames.
+pub fn pair_residual(a: &CameraView, b: &CameraView, w: i64, pairs: &[(usize, usize)], truncate: f64) -> Option<f64> {
+    let wanted: std::collections::HashSet<(usize, usize)> = pairs.iter().copied().collect();
+    let static_f = (!a.camera.is_moving() && !b.camera.is_moving())
+        .then(|| fundamental_from_poses(&a.camera.k, a.camera.pose(0), &b.camera.k, b.camera.pose(0)));
+    let (mut sum, mut n) = (0.0f64, 0usize);
+    for fa in 0..a.points.len() {
+        let fb = fa as i64 - w;
+        if fb < 0 || fb >= b.points.len() as i64 {
+            continue;
+        }
+        let fb = fb as usize;
+        let mut f = None;
+        for (i, pa) in a.points[fa].iter().enumerate() {
+            for (j, pb) in b.points[fb].iter().enumerate() {
+                if !wanted.contains(&(a.tracklet_of[fa][i], b.tracklet_of[fb][j])) {
+                    continue;
+                }
+                let f = *f.get_or_insert_with(|| {
+                    static_f.unwrap_or_else(|| {
+                        fundamental_from_poses(&a.camera.k, a.camera.pose(fa), &b.camera.k, b.camera.pose(fb))
+                    })
+                });
+                for (x, y) in pa.iter().zip(pb) {
+                    if let (Some(x), Some(y)) = (x, y) {
+                        sum += crate::geometry::epipolar_distance(&f, *x, *y).min(truncate);
+                        n += 1;
+                    }
+                }
+            }
+        }
+    }
+    (n > 0).then(|| sum / n as f64)
+}

@@ -8,7 +8,7 @@ mod evidence;
 mod scan;
 mod solve;
 
-pub use evidence::{matches, pair_evidence, CameraView, EvidenceParams, PairCounts};
+pub use evidence::{matches, pair_evidence, pair_residual, CameraView, EvidenceParams, PairCounts};
 pub use scan::{scan_pair, PairScan};
 pub use solve::{solve_offsets, PairOffset};
 

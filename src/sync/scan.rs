@@ -2,7 +2,7 @@
 //! reliability test on its peak, then a fine re-scoring around the peak with a stricter epipolar
 //! threshold on every frame to place it to the frame (and below, by a parabola).
 
-use super::evidence::{matches, pair_evidence, CameraView, EvidenceParams};
+use super::evidence::{matches, pair_evidence, pair_residual, CameraView, EvidenceParams};
 use super::SyncParams;
 
 #[derive(Debug, Clone)]
@@ -51,15 +51,23 @@ pub fn scan_pair(a: &CameraView, b: &CameraView, window: i64, tau: f64, p: &Sync
     if s0 < p.min_score || s0 < p.peak_ratio * runner_up {
         return PairScan { offset: None, score: s0, runner_up };
     }
-    // fine: every frame, half the threshold, around the coarse peak
+    // fine: the tracklets matched at the peak, their mean epipolar residual over every frame of a
+    // ±6-frame neighbourhood; its minimum (and the parabola through it) is the offset
     let w_best = raw[best].0;
-    let fine = EvidenceParams { tau: 0.5 * tau, stride: 1, ..coarse };
-    let f = curve(a, b, (w_best - 6)..=(w_best + 6), &fine, p);
-    let (k, &(wf, sf)) = f.iter().enumerate().max_by(|x, y| x.1 .1.total_cmp(&y.1 .1)).expect("not empty");
-    let refine = if k > 0 && k + 1 < f.len() {
+    let pairs: Vec<(usize, usize)> = matches(&pair_evidence(a, b, w_best, &coarse), p.min_pair_frames, p.match_frac)
+        .iter()
+        .map(|m| (m.0, m.1))
+        .collect();
+    let f: Vec<(i64, f64)> = ((w_best - 6)..=(w_best + 6))
+        .filter_map(|w| pair_residual(a, b, w, &pairs, 2.0 * tau).map(|r| (w, r)))
+        .collect();
+    let Some((k, &(wf, rf))) = f.iter().enumerate().min_by(|x, y| x.1 .1.total_cmp(&y.1 .1)) else {
+        return PairScan { offset: Some(w_best as f64), score: s0, runner_up };
+    };
+    let refine = if k > 0 && k + 1 < f.len() && f[k - 1].0 == wf - 1 && f[k + 1].0 == wf + 1 {
         let (l, r) = (f[k - 1].1, f[k + 1].1);
-        let den = l - 2.0 * sf + r;
-        if den < 0.0 {
+        let den = l - 2.0 * rf + r;
+        if den > 0.0 {
             (0.5 * (l - r) / den).clamp(-0.5, 0.5)
         } else {
             0.0

@@ -1,0 +1,134 @@
+//! The headless pipeline on synthetic scenes: numbers the stages reach, caching, cancellation and
+//! the scenes sync must refuse to guess on.
+
+use std::sync::atomic::AtomicBool;
+use std::sync::mpsc::channel;
+use std::sync::Arc;
+use troupe::pipeline::{run, Event, Params, Stage};
+use troupe::synth::{generate, write_scene, SynthParams};
+
+fn scene(dir: &std::path::Path, p: &SynthParams) -> troupe::scene::Scene {
+    write_scene(&generate(p), dir).unwrap();
+    troupe::ingest::open_scene(dir).unwrap()
+}
+
+fn run_all(s: &troupe::scene::Scene, out: &std::path::Path, stages: &[Stage]) -> Vec<Event> {
+    let (tx, rx) = channel();
+    run(s, out, stages, &Params::default(), &tx, Arc::new(AtomicBool::new(false))).unwrap();
+    drop(tx);
+    rx.into_iter().collect()
+}
+
+/// Unsynchronised hand-held cameras: every camera within 1 frame, pure tracklets, people found.
+#[test]
+fn unsynchronised_moving_scene_end_to_end() {
+    for seed in [21, 22] {
+        let dir = tempfile::tempdir().unwrap();
+        let p = SynthParams {
+            seed,
+            people: 10,
+            bystanders: 2,
+            cameras: 6,
+            frames: 240,
+            max_offset: 60,
+            moving: seed == 22,
+            ..Default::default()
+        };
+        let s = scene(dir.path(), &p);
+        let out = dir.path().join("troupe");
+        run_all(&s, &out, &Stage::ALL);
+        let report = troupe::eval::evaluate(&s, &out).unwrap();
+        eprintln!("seed {seed}:\n{}", report.to_text());
+        let sync = report.sync.as_ref().unwrap();
+        assert!(sync.unknown.is_empty() && sync.max_error <= 1.0, "sync {sync:?}");
+        let t = report.tracklets.as_ref().unwrap();
+        assert!(t.noise_pct <= 1.0, "tracklet noise {} %", t.noise_pct);
+        assert!(t.mean_length >= 10.0, "tracklets of {} frames", t.mean_length);
+        let a = report.association.as_ref().unwrap();
+        // where geometry-only clustering stands today (issue 7 asks for 0.97 with descriptors)
+        assert!(a.ari > 0.85 && a.assigned_pct > 90.0, "{a:?}");
+    }
+}
+
+#[test]
+fn synchronised_scene_estimates_zero_and_reruns_are_cached() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = scene(dir.path(), &SynthParams { seed: 3, people: 6, cameras: 4, frames: 150, ..Default::default() });
+    let out = dir.path().join("troupe");
+    run_all(&s, &out, &[Stage::Sync]);
+    let sync: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("sync.json")).unwrap()).unwrap();
+    for (cam, o) in sync["offsets"].as_object().unwrap() {
+        assert!(o.as_f64().unwrap().abs() < 0.5, "{cam}: {o}");
+    }
+    let before = std::fs::metadata(out.join("sync.json")).unwrap().modified().unwrap();
+    let events = run_all(&s, &out, &[Stage::Sync]);
+    let cached: Vec<bool> = events
+        .iter()
+        .filter_map(|e| if let Event::Finished { cached, .. } = e { Some(*cached) } else { None })
+        .collect();
+    assert_eq!(cached, vec![true, true], "tracklets and sync are up to date: {events:?}");
+    assert_eq!(before, std::fs::metadata(out.join("sync.json")).unwrap().modified().unwrap());
+    // a changed parameter recomputes
+    let (tx, rx) = channel();
+    let mut p = Params::default();
+    p.sync.tau_px = 7.0;
+    run(&s, &out, &[Stage::Sync], &p, &tx, Arc::new(AtomicBool::new(false))).unwrap();
+    drop(tx);
+    let cached: Vec<bool> = rx
+        .into_iter()
+        .filter_map(|e| if let Event::Finished { cached, .. } = e { Some(cached) } else { None })
+        .collect();
+    assert_eq!(cached, vec![true, false]);
+}
+
+#[test]
+fn cancelling_keeps_finished_artifacts() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = scene(dir.path(), &SynthParams { seed: 4, people: 6, cameras: 4, frames: 100, ..Default::default() });
+    let out = dir.path().join("troupe");
+    let cancel = Arc::new(AtomicBool::new(false));
+    let (tx, rx) = channel();
+    let c2 = cancel.clone();
+    // cancel as soon as the sync stage starts
+    let listener = std::thread::spawn(move || {
+        for e in rx {
+            if e == Event::Started(Stage::Sync) {
+                c2.store(true, std::sync::atomic::Ordering::Relaxed);
+            }
+        }
+    });
+    let r = run(&s, &out, &Stage::ALL, &Params::default(), &tx, cancel);
+    drop(tx);
+    listener.join().unwrap();
+    assert!(matches!(r, Err(troupe::pipeline::PipelineError::Cancelled("sync"))), "{r:?}");
+    assert!(out.join("tracklets.csv").exists());
+    assert!(!out.join("sync.json").exists() && !out.join("identities.csv").exists());
+    let m: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("manifest.json")).unwrap()).unwrap();
+    assert!(m["artifacts"].get("tracklets").is_some() && m["artifacts"].get("sync").is_none());
+}
+
+#[test]
+fn cameras_sync_cannot_align_are_marked_unknown() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut s = scene(
+        dir.path(),
+        &SynthParams { seed: 5, people: 5, cameras: 3, frames: 80, max_offset: 10, ..Default::default() },
+    );
+    // camera 3 loses every detection
+    for f in s.poses[2].frames.iter_mut() {
+        f.clear();
+    }
+    let out = dir.path().join("troupe");
+    run_all(&s, &out, &[Stage::Sync]);
+    let sync: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("sync.json")).unwrap()).unwrap();
+    assert!(sync["offsets"]["cam03"].is_null());
+    assert_eq!(sync["confidence"]["cam03"].as_f64(), Some(0.0));
+    assert!(sync["messages"].as_array().unwrap().iter().any(|m| m.as_str().unwrap().contains("cam03: no detections")));
+    // one camera alone: nothing to align, no made-up number for anybody else
+    let one = tempfile::tempdir().unwrap();
+    let s1 = scene(one.path(), &SynthParams { seed: 6, people: 3, cameras: 1, frames: 40, ..Default::default() });
+    run_all(&s1, &one.path().join("troupe"), &[Stage::Sync]);
+    let sync: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(one.path().join("troupe/sync.json")).unwrap()).unwrap();
+    assert_eq!(sync["offsets"]["cam01"].as_f64(), Some(0.0));
+}
