@@ -1,6 +1,9 @@
 //! Troupe: multi-view person association (Vo et al., "Self-supervised Multi-view Person Association
 //! and Its Applications", TPAMI), 3D skeleton tracking and multi-angle cuts. See ARCHITECTURE.md.
 
+// numeric code indexes several parallel arrays by one index: clearer than zipped iterators
+#![allow(clippy::needless_range_loop)]
+
 pub mod cluster;
 pub mod eval;
 pub mod geometry;

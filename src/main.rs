@@ -1,3 +1,4 @@
+mod bench_cmd;
 mod run_cmd;
 
 use clap::{Parser, Subcommand};
@@ -29,6 +30,8 @@ enum Command {
     },
     /// Run the pipeline's stages on a scene (those it allows, in order; up-to-date ones are reused).
     Run(run_cmd::RunArgs),
+    /// Time the stages on synthetic scenes (figures for BENCHMARKS.md).
+    Bench(bench_cmd::BenchArgs),
     /// Compare what the pipeline wrote with the scene's gt/ (association, tracklets, sync, 3D, …).
     Eval {
         scene: PathBuf,
@@ -62,6 +65,7 @@ fn main() -> ExitCode {
         Some(Command::Demo { dir }) => cmd_demo(dir),
         Some(Command::Synth(a)) => cmd_synth(a),
         Some(Command::Run(a)) => run_cmd::run(a),
+        Some(Command::Bench(a)) => bench_cmd::bench(a),
         Some(Command::Eval { scene, out, json }) => cmd_eval(&scene, out, json),
     };
     match result {

@@ -40,10 +40,12 @@ pub fn multiview_edges(scene: &Scene, tracklets: &[Tracklet], p: &GraphParams) -
             index[t.camera][f][d] = k;
         }
     }
+    let spans: Vec<(usize, usize)> = tracklets.iter().map(crate::sync::span_of).collect();
     let points: Vec<UndistortedTrack> =
         (0..n).into_par_iter().map(|c| undistort_track(&scene.cameras[c], &scene.poses[c], 0.3)).collect();
-    let views: Vec<CameraView> =
-        (0..n).map(|c| CameraView { camera: &scene.cameras[c], points: &points[c], tracklet_of: &index[c] }).collect();
+    let views: Vec<CameraView> = (0..n)
+        .map(|c| CameraView { camera: &scene.cameras[c], points: &points[c], tracklet_of: &index[c], spans: &spans })
+        .collect();
     let pairs: Vec<(usize, usize)> = (0..n)
         .flat_map(|a| ((a + 1)..n).map(move |b| (a, b)))
         .filter(|&(a, b)| scene.timeline.offsets[a].is_some() && scene.timeline.offsets[b].is_some())
@@ -55,7 +57,7 @@ pub fn multiview_edges(scene: &Scene, tracklets: &[Tracklet], p: &GraphParams) -
             let w = (scene.timeline.offsets[b].unwrap() - scene.timeline.offsets[a].unwrap()).round() as i64;
             let tau = p.tau_px * scene.cameras[a].width.max(scene.cameras[b].width) as f64 / 960.0;
             let ep = EvidenceParams { tau, min_joints: p.min_joints, joint_frac: p.joint_frac, stride: 1 };
-            pair_evidence(&views[a], &views[b], w, &ep)
+            pair_evidence(&views[a], &views[b], w, &ep, None, true)
                 .into_iter()
                 .map(|((ta, tb), (seen, agree))| {
                     let (lo, hi) = (ta.min(tb), ta.max(tb));

@@ -200,7 +200,7 @@ pub fn open_scene(root: &Path) -> Result<Scene> {
             c.extrinsics = Extrinsics::PerFrame(per_frame);
         }
     }
-    let fps: Vec<f64> = fps.iter().map(|f| f.or(cfg.fps).unwrap_or_else(|| DEFAULT_FPS)).collect();
+    let fps: Vec<f64> = fps.iter().map(|f| f.or(cfg.fps).unwrap_or(DEFAULT_FPS)).collect();
     if sources.iter().any(Option::is_none) && cfg.fps.is_none() && cfg.cameras.values().all(|c| c.fps.is_none()) {
         warnings.push(format!("cameras without footage assume {DEFAULT_FPS} fps (set `fps` in troupe.toml)"));
     }

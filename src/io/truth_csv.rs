@@ -54,7 +54,7 @@ fn data_lines<'a>(text: &'a str, header: &str) -> impl Iterator<Item = (usize, &
     let header = header.to_string();
     text.lines().enumerate().filter(move |(i, l)| {
         let l = l.trim();
-        !l.is_empty() && !(*i == 0 && l == header)
+        !(l.is_empty() || *i == 0 && l == header)
     })
 }
 

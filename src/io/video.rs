@@ -123,7 +123,7 @@ impl VideoReader {
         loop {
             if self.decoder.receive_frame(&mut decoded).is_ok() {
                 let idx = decoded.timestamp().or(decoded.pts()).map(|p| self.frame_index(p)).unwrap_or(0);
-                return self.to_rgb(&decoded, idx).map(Some);
+                return self.convert_rgb(&decoded, idx).map(Some);
             }
             if self.eof_sent {
                 return Ok(None);
@@ -159,7 +159,7 @@ impl VideoReader {
         Ok(None)
     }
 
-    fn to_rgb(&mut self, f: &ff::frame::Video, index: usize) -> Result<RgbFrame> {
+    fn convert_rgb(&mut self, f: &ff::frame::Video, index: usize) -> Result<RgbFrame> {
         let (w, h) = self.out_size;
         if self.scaler.is_none() {
             let s = ff::software::scaling::Context::get(

@@ -10,8 +10,10 @@ use std::collections::HashMap;
 pub struct CameraView<'a> {
     pub camera: &'a Camera,
     pub points: &'a UndistortedTrack,
-    /// `[frame][detection]` → tracklet index (within the camera), `usize::MAX` for none.
+    /// `[frame][detection]` → tracklet index, `usize::MAX` for none.
     pub tracklet_of: &'a [Vec<usize>],
+    /// First and last frame of each tracklet index.
+    pub spans: &'a [(usize, usize)],
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -29,8 +31,10 @@ pub struct EvidenceParams {
 /// Per tracklet pair (ta, tb): (frames compared, frames consistent).
 pub type PairCounts = HashMap<(usize, usize), (u32, u32)>;
 
+type Lines = Vec<Option<(Vector3<f64>, f64)>>;
+
 /// Per-joint lines: the epipolar line of each keypoint (homogeneous) and its inverse norm.
-fn lines(f: &Matrix3<f64>, pts: &[Option<nalgebra::Vector2<f64>>]) -> Vec<Option<(Vector3<f64>, f64)>> {
+fn lines(f: &Matrix3<f64>, pts: &[Option<nalgebra::Vector2<f64>>]) -> Lines {
     pts.iter()
         .map(|p| {
             p.map(|p| {
@@ -41,14 +45,30 @@ fn lines(f: &Matrix3<f64>, pts: &[Option<nalgebra::Vector2<f64>>]) -> Vec<Option
         .collect()
 }
 
+/// The epipolar lines of every keypoint of two static cameras, computed once for a whole scan.
+pub struct PairLines {
+    a_in_b: Vec<Vec<Lines>>,
+    b_in_a: Vec<Vec<Lines>>,
+}
+
+impl PairLines {
+    /// `None` for moving cameras, whose F changes with the frame pair.
+    pub fn new(a: &CameraView, b: &CameraView) -> Option<PairLines> {
+        if a.camera.is_moving() || b.camera.is_moving() {
+            return None;
+        }
+        let f = fundamental_from_poses(&a.camera.k, a.camera.pose(0), &b.camera.k, b.camera.pose(0));
+        let ft = f.transpose();
+        Some(PairLines {
+            a_in_b: a.points.iter().map(|dets| dets.iter().map(|p| lines(&f, p)).collect()).collect(),
+            b_in_a: b.points.iter().map(|dets| dets.iter().map(|p| lines(&ft, p)).collect()).collect(),
+        })
+    }
+}
+
 /// Is the detection pair consistent? Each shared joint's bidirectional epipolar distance is
 /// 0.5·|x_bᵀ F x_a|·(1/‖F x_a‖ + 1/‖Fᵀ x_b‖).
-fn consistent(
-    la: &[Option<(Vector3<f64>, f64)>],
-    lb: &[Option<(Vector3<f64>, f64)>],
-    pb: &[Option<nalgebra::Vector2<f64>>],
-    p: &EvidenceParams,
-) -> Option<bool> {
+fn consistent(la: &Lines, lb: &Lines, pb: &[Option<nalgebra::Vector2<f64>>], p: &EvidenceParams) -> Option<bool> {
     let (mut shared, mut good) = (0usize, 0usize);
     let n = la.len().min(lb.len());
     for j in 0..n {
@@ -64,17 +84,28 @@ fn consistent(
             }
         }
     }
-    (shared >= p.min_joints).then(|| good as f64 >= p.joint_frac * shared as f64)
+    (shared >= p.min_joints).then_some(good as f64 >= p.joint_frac * shared as f64)
 }
 
-/// Evidence for camera b running `w` frames after camera a (camera b frame = a frame − w), scaled
-/// to camera frames of equal rate.
-pub fn pair_evidence(a: &CameraView, b: &CameraView, w: i64, p: &EvidenceParams) -> PairCounts {
+/// Evidence for camera b running `w` frames after camera a (camera b frame = a frame − w).
+///
+/// With `all_pairs` every co-occurring tracklet pair is counted where compared (the disagreeing
+/// ones are evidence too, for clustering). Without it only agreeing detection pairs are recorded
+/// and "compared" is the pair's overlap in time — the fast form the offset scan needs.
+pub fn pair_evidence(
+    a: &CameraView,
+    b: &CameraView,
+    w: i64,
+    p: &EvidenceParams,
+    cache: Option<&PairLines>,
+    all_pairs: bool,
+) -> PairCounts {
     let mut counts = PairCounts::new();
-    let static_f = (!a.camera.is_moving() && !b.camera.is_moving())
-        .then(|| fundamental_from_poses(&a.camera.k, a.camera.pose(0), &b.camera.k, b.camera.pose(0)));
     let nb = b.points.len() as i64;
-    for fa in (0..a.points.len()).step_by(p.stride.max(1)) {
+    let stride = p.stride.max(1);
+    // lines of moving cameras, recomputed per frame pair
+    let (mut own_a, mut own_b): (Vec<Lines>, Vec<Lines>);
+    for fa in (0..a.points.len()).step_by(stride) {
         let fb = fa as i64 - w;
         if fb < 0 || fb >= nb {
             continue;
@@ -84,11 +115,16 @@ pub fn pair_evidence(a: &CameraView, b: &CameraView, w: i64, p: &EvidenceParams)
         if da.is_empty() || db.is_empty() {
             continue;
         }
-        let f = static_f
-            .unwrap_or_else(|| fundamental_from_poses(&a.camera.k, a.camera.pose(fa), &b.camera.k, b.camera.pose(fb)));
-        let ft = f.transpose();
-        let la: Vec<_> = da.iter().map(|pts| lines(&f, pts)).collect();
-        let lb: Vec<_> = db.iter().map(|pts| lines(&ft, pts)).collect();
+        let (la, lb): (&[Lines], &[Lines]) = match cache {
+            Some(c) => (&c.a_in_b[fa], &c.b_in_a[fb]),
+            None => {
+                let f = fundamental_from_poses(&a.camera.k, a.camera.pose(fa), &b.camera.k, b.camera.pose(fb));
+                let ft = f.transpose();
+                own_a = da.iter().map(|pts| lines(&f, pts)).collect();
+                own_b = db.iter().map(|pts| lines(&ft, pts)).collect();
+                (&own_a, &own_b)
+            }
+        };
         for (i, l_a) in la.iter().enumerate() {
             let ta = a.tracklet_of[fa][i];
             if ta == usize::MAX {
@@ -99,12 +135,28 @@ pub fn pair_evidence(a: &CameraView, b: &CameraView, w: i64, p: &EvidenceParams)
                 if tb == usize::MAX {
                     continue;
                 }
-                if let Some(ok) = consistent(l_a, l_b, &db[j], p) {
-                    let e = counts.entry((ta, tb)).or_insert((0, 0));
-                    e.0 += 1;
-                    e.1 += ok as u32;
+                match consistent(l_a, l_b, &db[j], p) {
+                    Some(true) => {
+                        let e = counts.entry((ta, tb)).or_insert((0, 0));
+                        e.0 += 1;
+                        e.1 += 1;
+                    }
+                    Some(false) if all_pairs => counts.entry((ta, tb)).or_insert((0, 0)).0 += 1,
+                    _ => {}
                 }
             }
+        }
+    }
+    if !all_pairs {
+        // compared = the strided frames of a in which both tracklets exist
+        for ((ta, tb), e) in counts.iter_mut() {
+            let (a0, a1) = a.spans[*ta];
+            let (b0, b1) = b.spans[*tb];
+            let lo = (a0 as i64).max(b0 as i64 + w);
+            let hi = (a1 as i64).min(b1 as i64 + w);
+            let s = stride as i64;
+            let n = if hi < lo { 0 } else { (hi.div_euclid(s) - (lo + s - 1).div_euclid(s) + 1).max(0) };
+            e.0 = (n as u32).max(e.1);
         }
     }
     counts

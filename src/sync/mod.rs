@@ -8,7 +8,7 @@ mod evidence;
 mod scan;
 mod solve;
 
-pub use evidence::{matches, pair_evidence, pair_residual, CameraView, EvidenceParams, PairCounts};
+pub use evidence::{matches, pair_evidence, pair_residual, CameraView, EvidenceParams, PairCounts, PairLines};
 pub use scan::{scan_pair, PairScan};
 pub use solve::{solve_offsets, PairOffset};
 
@@ -106,8 +106,10 @@ pub fn synchronise(scene: &Scene, tracklets: &[Tracklet], p: &SyncParams, job: &
     let points: Vec<UndistortedTrack> =
         (0..n).into_par_iter().map(|c| undistort_track(&scene.cameras[c], &scene.poses[c], 0.3)).collect();
     let index: Vec<Vec<Vec<usize>>> = (0..n).map(|c| tracklet_index(scene, c, &per_cam[c])).collect();
-    let views: Vec<CameraView> =
-        (0..n).map(|c| CameraView { camera: &scene.cameras[c], points: &points[c], tracklet_of: &index[c] }).collect();
+    let spans: Vec<Vec<(usize, usize)>> = per_cam.iter().map(|ts| ts.iter().map(|t| span_of(t)).collect()).collect();
+    let views: Vec<CameraView> = (0..n)
+        .map(|c| CameraView { camera: &scene.cameras[c], points: &points[c], tracklet_of: &index[c], spans: &spans[c] })
+        .collect();
     let fps = scene.timeline.reference_fps;
     let window = p.window.unwrap_or((2.0 * fps).round() as i64);
     for c in 0..n {
@@ -191,7 +193,8 @@ pub fn synchronise(scene: &Scene, tracklets: &[Tracklet], p: &SyncParams, job: &
                 joint_frac: p.joint_frac,
                 stride: 1,
             };
-            let counts = pair_evidence(&views[a], &views[b], w, &ep);
+            let cache = evidence::PairLines::new(&views[a], &views[b]);
+            let counts = pair_evidence(&views[a], &views[b], w, &ep, cache.as_ref(), false);
             matches(&counts, 2 * p.min_pair_frames, p.match_frac)
                 .into_iter()
                 .map(|(ta, tb, frames)| TrackletMatch {
@@ -230,4 +233,9 @@ pub fn synchronise(scene: &Scene, tracklets: &[Tracklet], p: &SyncParams, job: &
         fundamental,
         messages,
     })
+}
+
+/// First and last frame of a tracklet.
+pub fn span_of(t: &Tracklet) -> (usize, usize) {
+    (t.members.first().map_or(0, |m| m.0), t.members.last().map_or(0, |m| m.0))
 }

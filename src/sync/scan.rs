@@ -2,7 +2,7 @@
 //! reliability test on its peak, then a fine re-scoring around the peak with a stricter epipolar
 //! threshold on every frame to place it to the frame (and below, by a parabola).
 
-use super::evidence::{matches, pair_evidence, pair_residual, CameraView, EvidenceParams};
+use super::evidence::{matches, pair_evidence, pair_residual, CameraView, EvidenceParams, PairLines};
 use super::SyncParams;
 
 #[derive(Debug, Clone)]
@@ -21,9 +21,10 @@ fn curve(
     ws: impl Iterator<Item = i64>,
     ep: &EvidenceParams,
     p: &SyncParams,
+    cache: Option<&PairLines>,
 ) -> Vec<(i64, f64)> {
     ws.map(|w| {
-        let counts = pair_evidence(a, b, w, ep);
+        let counts = pair_evidence(a, b, w, ep, cache, false);
         (w, matches(&counts, p.min_pair_frames, p.match_frac).iter().map(|m| m.2 as f64).sum())
     })
     .collect()
@@ -31,7 +32,8 @@ fn curve(
 
 pub fn scan_pair(a: &CameraView, b: &CameraView, window: i64, tau: f64, p: &SyncParams) -> PairScan {
     let coarse = EvidenceParams { tau, min_joints: p.min_joints, joint_frac: p.joint_frac, stride: p.stride };
-    let raw = curve(a, b, -2 * window..=2 * window, &coarse, p);
+    let cache = PairLines::new(a, b);
+    let raw = curve(a, b, -2 * window..=2 * window, &coarse, p, cache.as_ref());
     // people standing still agree at every offset: measure what rises above the curve's median
     let mut sorted: Vec<f64> = raw.iter().map(|x| x.1).collect();
     sorted.sort_by(f64::total_cmp);
@@ -54,10 +56,11 @@ pub fn scan_pair(a: &CameraView, b: &CameraView, window: i64, tau: f64, p: &Sync
     // fine: the tracklets matched at the peak, their mean epipolar residual over every frame of a
     // ±6-frame neighbourhood; its minimum (and the parabola through it) is the offset
     let w_best = raw[best].0;
-    let pairs: Vec<(usize, usize)> = matches(&pair_evidence(a, b, w_best, &coarse), p.min_pair_frames, p.match_frac)
-        .iter()
-        .map(|m| (m.0, m.1))
-        .collect();
+    let pairs: Vec<(usize, usize)> =
+        matches(&pair_evidence(a, b, w_best, &coarse, cache.as_ref(), false), p.min_pair_frames, p.match_frac)
+            .iter()
+            .map(|m| (m.0, m.1))
+            .collect();
     let f: Vec<(i64, f64)> = ((w_best - 6)..=(w_best + 6))
         .filter_map(|w| pair_residual(a, b, w, &pairs, 2.0 * tau).map(|r| (w, r)))
         .collect();

@@ -179,7 +179,13 @@ fn keypoint(p: Vector2<f64>, c: f64) -> Keypoint {
 /// random place and size, low confidence.
 fn spurious_detection(rng: &mut Rng, cam: &Camera, layout: Layout, frame: usize) -> Detection {
     let body = super::body::Body::random(rng);
-    let state = super::body::PoseState { x: 0.0, y: 0.0, heading: rng.range(0.0, 6.28), speed: 0.0, phase: 0.0 };
+    let state = super::body::PoseState {
+        x: 0.0,
+        y: 0.0,
+        heading: rng.range(0.0, std::f64::consts::TAU),
+        speed: 0.0,
+        phase: 0.0,
+    };
     let template = pose_joints(&body, &state).for_layout(layout);
     let size = rng.range(40.0, 160.0) * cam.width as f64 / 960.0;
     let centre = Vector2::new(rng.range(0.05, 0.95) * cam.width as f64, rng.range(0.2, 0.9) * cam.height as f64);

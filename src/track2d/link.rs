@@ -207,3 +207,86 @@ pub fn link_camera(camera: usize, track: &PoseTrack, p: &LinkParams) -> Vec<Trac
     done.sort_by_key(|t| t.id);
     done
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::Layout;
+
+    /// A person-shaped detection (COCO-18 proportions) standing at (x, y) px, `h` px tall.
+    fn person(frame: usize, index: usize, x: f32, y: f32, h: f32, jitter: f32) -> Detection {
+        // joint offsets (fraction of height) of an upright front view, COCO-18 order
+        let shape: [(f32, f32); 18] = [
+            (0.0, -0.93),
+            (0.0, -0.82),
+            (-0.1, -0.8),
+            (-0.14, -0.62),
+            (-0.15, -0.45),
+            (0.1, -0.8),
+            (0.14, -0.62),
+            (0.15, -0.45),
+            (-0.06, -0.5),
+            (-0.07, -0.27),
+            (-0.07, -0.03),
+            (0.06, -0.5),
+            (0.07, -0.27),
+            (0.07, -0.03),
+            (-0.02, -0.95),
+            (0.02, -0.95),
+            (-0.04, -0.94),
+            (0.04, -0.94),
+        ];
+        let keypoints = shape
+            .iter()
+            .enumerate()
+            .map(|(j, (dx, dy))| {
+                let wobble = jitter * (((frame * 31 + j * 17 + index * 7) % 13) as f32 / 6.0 - 1.0);
+                Keypoint { x: x + dx * h + wobble, y: y + dy * h + wobble, c: 0.9 }
+            })
+            .collect();
+        Detection { frame, index, keypoints }
+    }
+
+    /// Two people walk towards each other along the same line and cross: the tracker must split
+    /// (or keep them apart), never carry one person's tracklet on with the other.
+    #[test]
+    fn a_crossing_splits_rather_than_swaps() {
+        let mut track = PoseTrack::default();
+        let mut who = std::collections::HashMap::new();
+        for f in 0..60 {
+            let t = f as f32;
+            let a = (100.0 + 6.0 * t, 400.0, 160.0);
+            let b = (460.0 - 6.0 * t, 404.0, 150.0);
+            // the frame's order alternates: detectors give no identities
+            let people = if f % 2 == 0 { [(0, a), (1, b)] } else { [(1, b), (0, a)] };
+            let mut dets = Vec::new();
+            for (i, (id, (x, y, h))) in people.into_iter().enumerate() {
+                dets.push(person(f, i, x, y, h, 1.5));
+                who.insert((f, i), id);
+            }
+            track.frames.push(dets);
+        }
+        assert_eq!(Layout::Coco18.joint_count(), 18);
+        let tracklets = link_camera(0, &track, &LinkParams::default());
+        for t in &tracklets {
+            let ids: std::collections::HashSet<i32> = t.members.iter().map(|m| who[m]).collect();
+            assert_eq!(ids.len(), 1, "tracklet {} mixes both people: {:?}", t.id, t.members);
+        }
+        // away from the crossing (frames 0–20 and 40–59) each person is one long tracklet
+        let longest = tracklets.iter().map(|t| t.members.len()).max().unwrap();
+        assert!(longest >= 20, "{longest}");
+    }
+
+    #[test]
+    fn a_jump_splits_the_tracklet() {
+        let mut track = PoseTrack::default();
+        for f in 0..30 {
+            // steady walk, then a teleport of 60 px at frame 15 (a different person took the place)
+            let x = 100.0 + 3.0 * f as f32 + if f >= 15 { 60.0 } else { 0.0 };
+            track.frames.push(vec![person(f, 0, x, 400.0, 160.0, 0.5)]);
+        }
+        let tracklets = link_camera(0, &track, &LinkParams::default());
+        assert!(tracklets.len() >= 2, "{tracklets:?}");
+        assert!(tracklets.iter().all(|t| t.members.iter().all(|m| m.0 < 15) || t.members.iter().all(|m| m.0 >= 15)));
+    }
+}
