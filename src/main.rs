@@ -95,7 +95,7 @@ fn cmd_demo(dir: Option<PathBuf>) -> anyhow::Result<()> {
     if dir.exists() && std::fs::read_dir(&dir)?.next().is_some() {
         anyhow::bail!("{} is not empty: give --dir an empty or new folder", dir.display());
     }
-    let params = troupe::synth::SynthParams { max_offset: 30, ..Default::default() };
+    let params = troupe::synth::SynthParams { max_offset: 30, render: true, ..Default::default() };
     println!(
         "demo scene: {} people + {} bystanders, {} cameras × {} frames, unsynchronised (up to {} frames)",
         params.people, params.bystanders, params.cameras, params.frames, params.max_offset
@@ -144,6 +144,12 @@ struct SynthArgs {
     size: String,
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Render videos/<cam>.mp4: bodies with clothing and texture, shared uniforms, occlusion.
+    #[arg(long)]
+    render: bool,
+    /// Clothing kits the actors share (default: one per three actors).
+    #[arg(long, default_value_t = 0)]
+    uniforms: usize,
     /// Write into a folder that is not empty.
     #[arg(long)]
     force: bool,
@@ -178,6 +184,8 @@ fn cmd_synth(a: SynthArgs) -> anyhow::Result<()> {
         layout,
         width: w,
         height: h,
+        render: a.render,
+        uniforms: a.uniforms,
         ..Default::default()
     };
     let scene = troupe::synth::generate(&params);

@@ -116,3 +116,50 @@ fn a_real_detector_s_imperfections_are_there() {
     let multi = s.truth.iter().flatten().filter(|f| f.len() > 3).count();
     assert!(ordered * 4 < multi, "{ordered} of {multi} frames in person order");
 }
+
+/// `--render`: each person's pixels lie inside their detection's box (grown by the body's width),
+/// the footage decodes to the scene's size and frame count, and a seed gives the same bytes.
+#[test]
+fn rendered_people_sit_in_their_boxes() {
+    let p =
+        SynthParams { seed: 8, people: 5, bystanders: 1, cameras: 2, frames: 12, render: true, ..Default::default() };
+    let s = generate(&p);
+    let cam = &s.cameras[0];
+    let (w, h) = (cam.width as usize, cam.height as usize);
+    let (mut inside, mut total) = (0usize, 0usize);
+    for f in 0..p.frames {
+        let mut rgb = vec![0u8; w * h * 3];
+        let mut mask = vec![0u16; w * h];
+        let bg = troupe::synth::background(cam, cam.pose(f), p.seed);
+        troupe::synth::render_frame(&s, 0, f, &bg, &mut rgb, Some(&mut mask));
+        for (d, who) in s.detections[0].at(f).iter().zip(&s.truth[0][f]) {
+            if *who < 0 || d.visible_count() < 12 {
+                continue;
+            }
+            let b = d.bbox().unwrap();
+            let grow = 0.25 * b.height(); // joints are inside the body; its outline is wider
+            for y in 0..h {
+                for x in 0..w {
+                    if mask[y * w + x] as i64 == who + 1 {
+                        total += 1;
+                        let (xf, yf) = (x as f32, y as f32);
+                        if xf >= b.left - grow && xf <= b.right + grow && yf >= b.top - grow && yf <= b.bottom + grow {
+                            inside += 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    assert!(total > 5000, "{total}");
+    assert!(inside as f64 > 0.97 * total as f64, "{inside} of {total} pixels inside their person's box");
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    write_scene(&s, a.path()).unwrap();
+    write_scene(&generate(&p), b.path()).unwrap();
+    let v = a.path().join("videos/cam01.mp4");
+    assert_eq!(std::fs::read(&v).unwrap(), std::fs::read(b.path().join("videos/cam01.mp4")).unwrap());
+    let info = troupe::io::video::probe(&v).unwrap();
+    assert_eq!((info.width, info.height, info.frames, info.fps), (960, 540, 12, 30.0));
+    let scene = troupe::ingest::open_scene(a.path()).unwrap();
+    assert!(scene.media.iter().all(|m| m.is_some()));
+}

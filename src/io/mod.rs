@@ -10,6 +10,7 @@ pub mod poses_csv;
 pub mod qualisys;
 pub mod truth_csv;
 pub mod video;
+pub mod video_writer;
 pub mod wildtrack;
 
 pub use error::{FormatError, Result};

@@ -29,7 +29,8 @@ pub struct RgbFrame {
     pub data: Vec<u8>,
 }
 
-fn init() {
+/// Initialises FFmpeg once per process (and quiets its logging).
+pub fn init_ffmpeg() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
         let _ = ff::init();
@@ -63,7 +64,7 @@ pub struct VideoReader {
 impl VideoReader {
     /// Opens a video; `out_size` scales frames (e.g. to display or proxy resolution).
     pub fn open(path: &Path, out_size: Option<(u32, u32)>) -> Result<Self> {
-        init();
+        init_ffmpeg();
         let input = ff::format::input(path).map_err(|e| ff_err(path, "cannot open", e))?;
         let st =
             input.streams().best(ff::media::Type::Video).ok_or_else(|| FormatError::new(path, "no video stream"))?;
@@ -79,11 +80,28 @@ impl VideoReader {
         let decoder = ctx.decoder().video().map_err(|e| ff_err(path, "no decoder", e))?;
         let tb = st.time_base();
         let time_base = tb.numerator() as f64 / tb.denominator().max(1) as f64;
-        let rate = if st.avg_frame_rate().numerator() > 0 { st.avg_frame_rate() } else { st.rate() };
-        if rate.numerator() <= 0 || rate.denominator() <= 0 {
-            return Err(FormatError::new(path, "the video stream has no frame rate"));
-        }
-        let fps = rate.numerator() as f64 / rate.denominator() as f64;
+        // the average rate (frames / duration) is a little off when the last frame's duration is
+        // not counted: take the nominal rate when they agree within 1 %
+        let as_f64 = |r: ff::Rational| {
+            (r.numerator() > 0 && r.denominator() > 0).then(|| r.numerator() as f64 / r.denominator() as f64)
+        };
+        // (frames over duration plus one frame, when the container counts its frames)
+        let counted =
+            (st.frames() > 0 && st.duration() > 0).then(|| st.frames() as f64 / (st.duration() as f64 * time_base));
+        let fps = match (as_f64(st.avg_frame_rate()), as_f64(st.rate())) {
+            (Some(avg), Some(nominal))
+                if (avg - nominal).abs() <= 0.01 * nominal
+                    || counted.is_some_and(|c| {
+                        let n = st.frames() as f64;
+                        (n / (n / c + 1.0 / nominal) - nominal).abs() <= 0.01 * nominal
+                    }) =>
+            {
+                nominal
+            }
+            (Some(avg), _) => avg,
+            (None, Some(nominal)) => nominal,
+            (None, None) => return Err(FormatError::new(path, "the video stream has no frame rate")),
+        };
         let start_pts = if st.start_time() == ff::ffi::AV_NOPTS_VALUE { 0 } else { st.start_time() };
         let frames = if st.frames() > 0 {
             st.frames() as usize

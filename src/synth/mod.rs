@@ -5,12 +5,14 @@
 mod body;
 mod detector;
 mod motion;
+mod render;
 mod rig;
 mod rng;
 
 pub use body::{pose_joints, Body, PoseState};
 pub use detector::{project_capsules, Capsule2d, NoiseModel, CAPSULES};
 pub use motion::{Person, Role};
+pub use render::{background, render_frame, Look};
 pub use rng::Rng;
 
 use crate::io::truth_csv::{identities_csv, skeletons_csv, IdentityRow, SkeletonRow};
@@ -37,6 +39,10 @@ pub struct SynthParams {
     pub width: u32,
     pub height: u32,
     pub noise: NoiseModel,
+    /// Write `videos/<cam>.mp4` too.
+    pub render: bool,
+    /// Clothing kits shared by the actors (0: one per 3 actors).
+    pub uniforms: usize,
 }
 
 impl Default for SynthParams {
@@ -54,6 +60,8 @@ impl Default for SynthParams {
             width: 960,
             height: 540,
             noise: NoiseModel::default(),
+            render: false,
+            uniforms: 0,
         }
     }
 }
@@ -63,6 +71,8 @@ pub struct SynthScene {
     pub params: SynthParams,
     pub cameras: Vec<Camera>,
     pub people: Vec<Person>,
+    /// What each person wears (for rendering).
+    pub looks: Vec<Look>,
     /// World time (s) of each camera's frame 0.
     pub starts: Vec<f64>,
     /// Offsets on the reference timeline (camera 0's frames): camera frame = t − offset.
@@ -142,7 +152,9 @@ pub fn generate(params: &SynthParams) -> SynthScene {
         })
         .collect();
     let (detections, truth) = per_cam.into_iter().map(|d| (d.track, d.truth)).unzip();
-    SynthScene { params: params.clone(), cameras, people, starts, offsets, detections, truth }
+    let uniforms = if params.uniforms > 0 { params.uniforms } else { params.people.div_ceil(3).max(1) };
+    let looks = render::make_looks(&mut root.fork(4), params.people, params.bystanders, uniforms);
+    SynthScene { params: params.clone(), cameras, people, looks, starts, offsets, detections, truth }
 }
 
 /// Writes the scene folder: calibration, troupe.toml, pose JSON, gt/.
@@ -185,7 +197,38 @@ pub fn write_scene(scene: &SynthScene, dir: &Path) -> std::io::Result<()> {
         }
         Ok::<(), std::io::Error>(())
     })?;
-    write_truth(scene, &dir.join("gt"))
+    write_truth(scene, &dir.join("gt"))?;
+    if p.render {
+        write_videos(scene, &dir.join("videos"))?;
+    }
+    Ok(())
+}
+
+/// Renders every camera to `videos/<cam>.mp4` (cameras in parallel, one encoder thread each so that
+/// a seed gives the same bytes).
+pub fn write_videos(scene: &SynthScene, dir: &Path) -> std::io::Result<()> {
+    std::fs::create_dir_all(dir)?;
+    let to_io = |e: crate::io::FormatError| std::io::Error::other(e.to_string());
+    (0..scene.cameras.len()).into_par_iter().try_for_each(|c| {
+        let cam = &scene.cameras[c];
+        let path = dir.join(format!("{}.mp4", cam.name));
+        let mut w = crate::io::video_writer::VideoWriter::create(&path, cam.width, cam.height, scene.fps(c), 1)
+            .map_err(to_io)?;
+        let mut rgb = vec![0u8; cam.width as usize * cam.height as usize * 3];
+        let still = background(cam, cam.pose(0), scene.params.seed);
+        for f in 0..scene.params.frames {
+            let moving_bg;
+            let bg = if cam.is_moving() {
+                moving_bg = background(cam, cam.pose(f), scene.params.seed);
+                &moving_bg
+            } else {
+                &still
+            };
+            render_frame(scene, c, f, bg, &mut rgb, None);
+            w.push_rgb(&rgb).map_err(to_io)?;
+        }
+        w.finish().map_err(to_io)
+    })
 }
 
 fn write_truth(scene: &SynthScene, gt: &Path) -> std::io::Result<()> {
