@@ -2,11 +2,15 @@
 //! artifact is missing says so instead of failing.
 
 mod association;
+mod cut;
+mod descriptors;
 mod hungarian;
 mod skeleton;
 mod tracklets;
 
 pub use association::{adjusted_rand_index, clustering_accuracy};
+pub use cut::{cut_metrics, read_cut, CutMetrics};
+pub use descriptors::{descriptor_metrics, DescriptorMetrics};
 pub use hungarian::max_weight_assignment;
 pub use skeleton::{skeleton_accuracy, PersonAccuracy};
 pub use tracklets::{tracklet_metrics, TrackletMetrics};
@@ -47,7 +51,13 @@ pub struct EvalReport {
     pub tracklets: std::result::Result<TrackletMetrics, String>,
     pub sync: std::result::Result<SyncMetrics, String>,
     pub skeletons: std::result::Result<Vec<PersonAccuracy>, String>,
+    pub descriptors: std::result::Result<Vec<DescriptorMetrics>, String>,
+    pub cut: std::result::Result<Vec<CutMetrics>, String>,
 }
+
+/// Where the descriptor artifacts are (`index.csv` lists camera,frame,detection per row).
+pub const DESCRIPTOR_DIR: &str = "descriptors";
+pub const DESCRIPTOR_SETS: [&str; 2] = ["pretrained", "adapted"];
 
 fn missing(dir: &Path, file: &str) -> String {
     format!("missing: no {}", dir.join(file).display())
@@ -90,7 +100,92 @@ pub fn evaluate(scene: &Scene, out: &Path) -> Result<EvalReport> {
         (true, None) => Err("the scene has no layout".into()),
         (false, _) => Err(missing(out, "skeletons3d.csv")),
     };
-    Ok(EvalReport { association, tracklets, sync, skeletons })
+    let descriptors = descriptor_section(out, &names, &truth)?;
+    let cut = cut_section(scene, out, &names, &truth_rows)?;
+    Ok(EvalReport { association, tracklets, sync, skeletons, descriptors, cut })
+}
+
+fn descriptor_section(
+    out: &Path,
+    names: &[String],
+    truth: &HashMap<(usize, usize, usize), i64>,
+) -> Result<std::result::Result<Vec<DescriptorMetrics>, String>> {
+    let dir = out.join(DESCRIPTOR_DIR);
+    let index = dir.join("index.csv");
+    if !index.exists() {
+        return Ok(Err(missing(&dir, "index.csv")));
+    }
+    let text = crate::io::error::read_text(&index)?;
+    let (mut people, mut cams) = (Vec::new(), Vec::new());
+    for (i, line) in text.lines().enumerate().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        let bad = || FormatError::at(&index, format!("line {}", i + 1), "expected camera,frame,detection");
+        let c = names.iter().position(|n| f.first() == Some(&n.as_str())).ok_or_else(bad)?;
+        let fr: usize = f.get(1).and_then(|s| s.trim().parse().ok()).ok_or_else(bad)?;
+        let d: usize = f.get(2).and_then(|s| s.trim().parse().ok()).ok_or_else(bad)?;
+        people.push(truth.get(&(c, fr, d)).copied().unwrap_or(-1));
+        cams.push(c);
+    }
+    let mut v = Vec::new();
+    for set in DESCRIPTOR_SETS {
+        let p = dir.join(format!("{set}.npy"));
+        if p.exists() {
+            let m = crate::io::npy::read_npy(&p)?;
+            if m.rows != people.len() {
+                return Err(FormatError::new(&p, format!("{} rows, index.csv has {}", m.rows, people.len())));
+            }
+            v.push(descriptor_metrics(set, &m, &people, &cams, 2000));
+        }
+    }
+    Ok(if v.is_empty() { Err(missing(&dir, "pretrained.npy")) } else { Ok(v) })
+}
+
+fn cut_section(
+    scene: &Scene,
+    out: &Path,
+    names: &[String],
+    truth_rows: &[crate::io::truth_csv::IdentityRow],
+) -> Result<std::result::Result<Vec<CutMetrics>, String>> {
+    let dir = out.join("cut");
+    let mut files: Vec<(i64, std::path::PathBuf)> = match std::fs::read_dir(&dir) {
+        Ok(rd) => rd
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter_map(|p| {
+                let n = p.file_name()?.to_str()?.strip_prefix("person_")?.strip_suffix(".csv")?.parse().ok()?;
+                Some((n, p))
+            })
+            .collect(),
+        Err(_) => return Ok(Err(missing(&dir, "person_<P>.csv"))),
+    };
+    files.sort();
+    if files.is_empty() || !out.join("identities.csv").exists() {
+        return Ok(Err(missing(&dir, "person_<P>.csv (and identities.csv)")));
+    }
+    // the pipeline's person P is the true person most of its detections belong to
+    let pred = read_identities(&out.join("identities.csv"), names)?;
+    let truth: HashMap<(usize, usize, usize), i64> =
+        truth_rows.iter().map(|r| ((r.camera, r.frame, r.detection), r.person)).collect();
+    let gt_off = read_offsets(&scene.root.join("gt/offsets.json"))?;
+    let mut v = Vec::new();
+    for (p, path) in files {
+        let mut votes: HashMap<i64, usize> = HashMap::new();
+        for r in pred.iter().filter(|r| r.person == p) {
+            if let Some(t) = truth.get(&(r.camera, r.frame, r.detection)).filter(|t| **t >= 0) {
+                *votes.entry(*t).or_default() += 1;
+            }
+        }
+        let Some((who, _)) = votes.into_iter().max_by_key(|(t, n)| (*n, -*t)) else { continue };
+        let seen: HashSet<(String, i64)> = truth_rows
+            .iter()
+            .filter(|r| r.person == who)
+            .filter_map(|r| {
+                let off = gt_off.get(&names[r.camera]).copied().flatten()?;
+                Some((names[r.camera].clone(), (r.frame as f64 + off).round() as i64))
+            })
+            .collect();
+        v.push(cut_metrics(p, &read_cut(&path)?, &seen));
+    }
+    Ok(Ok(v))
 }
 
 fn association(
@@ -215,8 +310,39 @@ impl EvalReport {
                 let _ = writeln!(s, "3D            {e}");
             }
         }
-        let _ = writeln!(s, "descriptors   missing: no descriptor artifact yet");
-        let _ = writeln!(s, "cut           missing: no cut artifact yet");
+        match &self.descriptors {
+            Ok(v) => {
+                for d in v {
+                    let cmc: Vec<String> =
+                        [1usize, 5, 10, 20].iter().map(|k| format!("r{k} {:.1}", d.cmc[k - 1])).collect();
+                    let _ = writeln!(
+                        s,
+                        "descriptors   {:<10} cross-view 1-NN {:.1} %   CMC {}   ({} queries)",
+                        d.name,
+                        d.nn_accuracy,
+                        cmc.join(" "),
+                        d.queries
+                    );
+                }
+            }
+            Err(e) => {
+                let _ = writeln!(s, "descriptors   {e}");
+            }
+        }
+        match &self.cut {
+            Ok(v) => {
+                for c in v {
+                    let _ = writeln!(
+                        s,
+                        "cut           person {}: {} switches over {} frames, on a camera that sees them {:.1} %",
+                        c.person, c.switches, c.frames, c.visible_pct
+                    );
+                }
+            }
+            Err(e) => {
+                let _ = writeln!(s, "cut           {e}");
+            }
+        }
         s
     }
 }

@@ -3,6 +3,7 @@
 pub mod calib_toml;
 pub mod error;
 pub mod images;
+pub mod npy;
 pub mod opencv_xml;
 pub mod openpose;
 pub mod panoptic;
