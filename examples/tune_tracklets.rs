@@ -1,5 +1,5 @@
 use std::collections::HashMap;
-use troupe::track2d::LinkParams;
+use troupe::track2d::{LinkParams, TrackletParams};
 fn main() {
     let dir = std::path::PathBuf::from(std::env::args().nth(1).unwrap());
     let scene = troupe::ingest::open_scene(&dir).unwrap();
@@ -11,20 +11,27 @@ fn main() {
         .collect();
     let base = LinkParams::default();
     let variants = vec![
-        ("default", base.clone()),
-        ("ratio1.3", LinkParams { ratio: 1.3, ratio_crowded: 2.0, ..base.clone() }),
-        ("ratio1.2c1.5", LinkParams { ratio: 1.2, ratio_crowded: 1.5, ..base.clone() }),
-        ("r1.4c1.8", LinkParams { ratio: 1.4, ratio_crowded: 1.8, ..base.clone() }),
-        ("r1.3c1.6", LinkParams { ratio: 1.3, ratio_crowded: 1.6, ..base.clone() }),
-        ("jump5", LinkParams { speed_jump: 5.0, ..base.clone() }),
-        ("nojump", LinkParams { speed_jump: 1e9, ..base.clone() }),
+        ("motion only", TrackletParams { no_pixels: true, ..Default::default() }),
+        ("pixels", TrackletParams::default()),
+        (
+            "pixels r1.2",
+            TrackletParams {
+                link: LinkParams { ratio: 1.2, ratio_crowded: 1.4, ..base.clone() },
+                ..Default::default()
+            },
+        ),
     ];
     for (n, p) in variants {
-        let t = troupe::track2d::tracklets(&scene, &p);
+        let t0 = std::time::Instant::now();
+        let t = troupe::track2d::tracklets(&scene, &p, &troupe::job::Job::default()).unwrap().unwrap();
         let m = troupe::eval::tracklet_metrics(&t, &truth);
         println!(
-            "{n:>14}: noise {:.2} % len {:.1} frag {:.2} n {}",
-            m.noise_pct, m.mean_length, m.fragmentation, m.tracklets
+            "{n:>14}: noise {:.2} % len {:.1} frag {:.2} n {}  ({:.1} s)",
+            m.noise_pct,
+            m.mean_length,
+            m.fragmentation,
+            m.tracklets,
+            t0.elapsed().as_secs_f64()
         );
     }
 }

@@ -22,6 +22,7 @@ fn time<T>(what: &str, f: impl FnOnce() -> T) -> (T, f64) {
 pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
     let (cams, frames, people) = if a.quick { (4, 120, 6) } else { (10, 600, 14) };
     println!("threads: {}", rayon::current_num_threads());
+    pixel_tracking(a.quick)?;
     for moving in [false, true] {
         let p = SynthParams {
             seed: 1,
@@ -43,8 +44,10 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
         });
         let scene = scene?;
         let dets = scene.detection_count();
-        let (tracklets, t_link) =
-            time("  tracklets (JSON-only linking)", || troupe::track2d::tracklets(&scene, &Default::default()));
+        let (tracklets, t_link) = time("  tracklets (JSON-only linking)", || {
+            let p = troupe::track2d::TrackletParams { no_pixels: true, ..Default::default() };
+            troupe::track2d::tracklets(&scene, &p, &Job::default()).expect("not cancelled").expect("no footage to fail")
+        });
         println!("  {:<56} {:>8.0} detections/s", "", dets as f64 / t_link);
         let (sync, t_sync) = time("  sync stage (offset scan over [-120, 120], all pairs)", || {
             troupe::sync::synchronise(&scene, &tracklets, &Default::default(), &Job::default())
@@ -61,5 +64,31 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
         })
         .0?;
     }
+    Ok(())
+}
+
+/// LK throughput: rendered 960×540 footage with 10 people; decode + pyramid + bidirectional LK of
+/// keypoints and DoG points, per frame, on one core.
+fn pixel_tracking(quick: bool) -> anyhow::Result<()> {
+    let frames = if quick { 20 } else { 150 };
+    let p = SynthParams { seed: 2, people: 10, bystanders: 0, cameras: 1, frames, render: true, ..Default::default() };
+    let dir = tempfile::tempdir()?;
+    write_scene(&generate(&p), dir.path())?;
+    let scene = troupe::ingest::open_scene(dir.path())?;
+    let src = scene.media[0].clone().expect("rendered");
+    let dets = scene.poses[0].detection_count();
+    println!("\nrendered 960×540, 10 people, {frames} frames, one camera (one core)");
+    let pp = troupe::track2d::PixelParams::default();
+    let (votes, s) = time("  decode + pyramids + LK votes (keypoints and DoG points)", || {
+        troupe::track2d::camera_votes(&src, &scene.poses[0].frames, &pp, &Job::default())
+    });
+    let votes = votes.expect("not cancelled")?;
+    let voted = votes.iter().flatten().filter(|v| v.iter().any(|x| matches!(x, troupe::track2d::Vote::To(_)))).count();
+    println!(
+        "  {:<56} {:>8.1} frames/s, {:.0} detections/s ({voted} of {dets} detections voted)",
+        "",
+        frames as f64 / s,
+        dets as f64 / s
+    );
     Ok(())
 }

@@ -157,9 +157,43 @@ fn rendered_people_sit_in_their_boxes() {
     write_scene(&s, a.path()).unwrap();
     write_scene(&generate(&p), b.path()).unwrap();
     let v = a.path().join("videos/cam01.mp4");
-    assert_eq!(std::fs::read(&v).unwrap(), std::fs::read(b.path().join("videos/cam01.mp4")).unwrap());
+    assert!(
+        std::fs::read(&v).unwrap() == std::fs::read(b.path().join("videos/cam01.mp4")).unwrap(),
+        "same seed, different video bytes"
+    );
     let info = troupe::io::video::probe(&v).unwrap();
     assert_eq!((info.width, info.height, info.frames, info.fps), (960, 540, 12, 30.0));
     let scene = troupe::ingest::open_scene(a.path()).unwrap();
     assert!(scene.media.iter().all(|m| m.is_some()));
+}
+
+/// On rendered footage the pixel trackers vote, and the tracklets they allow stay pure.
+#[test]
+fn pixel_tracklets_on_rendered_footage_are_pure() {
+    let dir = tempfile::tempdir().unwrap();
+    let p =
+        SynthParams { seed: 41, people: 8, bystanders: 1, cameras: 2, frames: 60, render: true, ..Default::default() };
+    write_scene(&generate(&p), dir.path()).unwrap();
+    let scene = troupe::ingest::open_scene(dir.path()).unwrap();
+    let job = troupe::job::Job::default();
+    let votes = troupe::track2d::camera_votes(
+        scene.media[0].as_ref().unwrap(),
+        &scene.poses[0].frames,
+        &Default::default(),
+        &job,
+    )
+    .unwrap()
+    .unwrap();
+    let agreeing =
+        votes.iter().flatten().filter(|v| v.iter().all(|x| matches!(x, troupe::track2d::Vote::To(_)))).count();
+    assert!(agreeing * 2 > scene.poses[0].detection_count(), "LK voted for {agreeing} detections");
+    let t = troupe::track2d::tracklets(&scene, &Default::default(), &job).unwrap().unwrap();
+    let names: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();
+    let truth: HashMap<_, _> = read_identities(&dir.path().join("gt/identities.csv"), &names)
+        .unwrap()
+        .into_iter()
+        .map(|r| ((r.camera, r.frame, r.detection), r.person))
+        .collect();
+    let m = troupe::eval::tracklet_metrics(&t, &truth);
+    assert!(m.noise_pct <= 1.0 && m.mean_length > 8.0, "{m:?}");
 }

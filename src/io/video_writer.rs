@@ -10,7 +10,6 @@ pub struct VideoWriter {
     tmp: PathBuf,
     out: ff::format::context::Output,
     encoder: ff::encoder::Video,
-    scaler: ff::software::scaling::Context,
     stream_tb: ff::Rational,
     codec_tb: ff::Rational,
     width: u32,
@@ -78,22 +77,11 @@ impl VideoWriter {
         st.set_time_base(codec_tb);
         out.write_header().map_err(|e| err(path, "cannot write the header", e))?;
         let stream_tb = out.stream(0).map(|s| s.time_base()).unwrap_or(codec_tb);
-        let scaler = ff::software::scaling::Context::get(
-            ff::format::Pixel::RGB24,
-            width,
-            height,
-            ff::format::Pixel::YUV420P,
-            width,
-            height,
-            ff::software::scaling::Flags::BILINEAR,
-        )
-        .map_err(|e| err(path, "cannot convert from RGB", e))?;
         Ok(VideoWriter {
             path: path.to_path_buf(),
             tmp,
             out,
             encoder,
-            scaler,
             stream_tb,
             codec_tb,
             width,
@@ -109,14 +97,8 @@ impl VideoWriter {
         if rgb.len() != w * h * 3 {
             return Err(FormatError::new(&self.path, format!("frame of {} bytes, expected {}", rgb.len(), w * h * 3)));
         }
-        let mut src = ff::frame::Video::new(ff::format::Pixel::RGB24, self.width, self.height);
-        let stride = src.stride(0);
-        let data = src.data_mut(0);
-        for y in 0..h {
-            data[y * stride..y * stride + w * 3].copy_from_slice(&rgb[y * w * 3..(y + 1) * w * 3]);
-        }
-        let mut yuv = ff::frame::Video::empty();
-        self.scaler.run(&src, &mut yuv).map_err(|e| err(&self.path, "cannot convert from RGB", e))?;
+        let yuv = rgb_to_yuv420(rgb, self.width, self.height);
+        let mut yuv = yuv;
         yuv.set_pts(Some(self.next_pts));
         self.next_pts += 1;
         self.encoder.send_frame(&yuv).map_err(|e| err(&self.path, "encoder refused a frame", e))?;
@@ -147,4 +129,68 @@ impl Drop for VideoWriter {
         // an unfinished file never takes the real name
         let _ = std::fs::remove_file(&self.tmp);
     }
+}
+
+/// RGB8 → YUV 4:2:0, BT.601 limited range (Y 16–235), chroma averaged over 2×2: done here rather
+/// than by swscale so that the same pixels always give the same bytes.
+fn rgb_to_yuv420(rgb: &[u8], width: u32, height: u32) -> ff::frame::Video {
+    let (w, h) = (width as usize, height as usize);
+    // allocate whole 16×16 macroblocks and fill them: x264 reads the rows past a height that is not
+    // a multiple of 16 (540 → 544), and uninitialised ones there would make the output vary
+    let h16 = height.div_ceil(16) * 16;
+    let mut f = ff::frame::Video::new(ff::format::Pixel::YUV420P, width.div_ceil(16) * 16, h16);
+    let px = |x: usize, y: usize| {
+        let i = (y * w + x) * 3;
+        (rgb[i] as f32, rgb[i + 1] as f32, rgb[i + 2] as f32)
+    };
+    let ys = f.stride(0);
+    {
+        let yp = f.data_mut(0);
+        yp.fill(16);
+        for y in 0..h {
+            for x in 0..w {
+                let (r, g, b) = px(x, y);
+                yp[y * ys + x] = (16.0 + 0.2568 * r + 0.5041 * g + 0.0979 * b).round().clamp(0.0, 255.0) as u8;
+            }
+        }
+        // the padding rows repeat the last one, as an encoder's own border extension would
+        for y in h..h16 as usize {
+            yp.copy_within((h - 1) * ys..h * ys, y * ys);
+        }
+    }
+    let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
+    let mut u = vec![128u8; cw * ch];
+    let mut v = vec![128u8; cw * ch];
+    for cy in 0..ch {
+        for cx in 0..cw {
+            let (mut r, mut g, mut b, mut n) = (0.0, 0.0, 0.0, 0.0);
+            for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                let (x, y) = (2 * cx + dx, 2 * cy + dy);
+                if x < w && y < h {
+                    let p = px(x, y);
+                    r += p.0;
+                    g += p.1;
+                    b += p.2;
+                    n += 1.0;
+                }
+            }
+            let (r, g, b) = (r / n, g / n, b / n);
+            u[cy * cw + cx] = (128.0 - 0.1482 * r - 0.2910 * g + 0.4392 * b).round().clamp(0.0, 255.0) as u8;
+            v[cy * cw + cx] = (128.0 + 0.4392 * r - 0.3678 * g - 0.0714 * b).round().clamp(0.0, 255.0) as u8;
+        }
+    }
+    for (plane, src) in [(1usize, &u), (2usize, &v)] {
+        let s = f.stride(plane);
+        let d = f.data_mut(plane);
+        d.fill(128);
+        for y in 0..ch {
+            d[y * s..y * s + cw].copy_from_slice(&src[y * cw..(y + 1) * cw]);
+        }
+        for y in ch..(h16 as usize / 2) {
+            d.copy_within((ch - 1) * s..ch * s, y * s);
+        }
+    }
+    f.set_width(width);
+    f.set_height(height);
+    f
 }

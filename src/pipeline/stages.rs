@@ -7,13 +7,13 @@ use crate::job::{Cancelled, Job};
 use crate::scene::Scene;
 use crate::store::{hash_parts, ArtifactRecord, Store, StoreError};
 use crate::sync::{self, SyncParams, SyncResult};
-use crate::track2d::{self, LinkParams};
+use crate::track2d::{self, TrackletParams};
 use std::collections::{BTreeMap, HashMap};
 
 /// Parameters of every stage (part of each stage's cache key).
 #[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct Params {
-    pub link: LinkParams,
+    pub tracklets: TrackletParams,
     pub sync: SyncParams,
     pub cluster: ClusterParams,
     /// The number of people when the user knows it (`--people N`): k-means instead of RCC.
@@ -62,7 +62,7 @@ pub fn run_stage(
     let names: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();
     match stage {
         Stage::Tracklets => {
-            let p = serde_json::to_value(&params.link).expect("params serialise");
+            let p = serde_json::to_value(&params.tracklets).expect("params serialise");
             let key = stage_key(stage, fingerprint, &p, outputs);
             let fresh = store.is_fresh(stage.name(), &key);
             let tracklets = if fresh {
@@ -70,8 +70,8 @@ pub fn run_stage(
             } else {
                 job.check()?;
                 job.progress(0.0, "linking detections");
-                let t = track2d::tracklets(scene, &params.link);
-                job.check()?;
+                let t =
+                    track2d::tracklets(scene, &params.tracklets, job)?.map_err(|e| StageError::Input(e.to_string()))?;
                 let mut files = vec!["tracklets.csv".to_string()];
                 store.write_file("tracklets.csv", tracklets_csv(&names, &t).as_bytes())?;
                 for (c, name) in names.iter().enumerate() {

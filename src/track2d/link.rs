@@ -4,6 +4,7 @@
 //! is refused when it is ambiguous (ratio test, tighter where people overlap) or when the motion
 //! jumps (instantaneous 2D velocity above 3× its running average, the paper's rule).
 
+use super::pixels::Vote;
 use crate::eval::max_weight_assignment;
 use crate::io::truth_csv::Tracklet;
 use crate::scene::{BBox, Detection, Keypoint, PoseTrack};
@@ -89,7 +90,14 @@ fn motion_cost(a: &Active, d: &Detection, gap: usize, min_shared: usize) -> Opti
 }
 
 /// Links one camera's detections into tracklets.
-pub fn link_camera(camera: usize, track: &PoseTrack, p: &LinkParams) -> Vec<Tracklet> {
+/// `votes[f][d]`, when the camera has pixels: where the pixel trackers saw detection d of frame f go
+/// in frame f + 1. A link they contradict is not made.
+pub fn link_camera(
+    camera: usize,
+    track: &PoseTrack,
+    p: &LinkParams,
+    votes: Option<&[Vec<[Vote; 2]>]>,
+) -> Vec<Tracklet> {
     let mut done: Vec<Tracklet> = Vec::new();
     let mut active: Vec<Active> = Vec::new();
     let mut next_id = 0usize;
@@ -148,7 +156,17 @@ pub fn link_camera(camera: usize, track: &PoseTrack, p: &LinkParams) -> Vec<Trac
             let ambiguous = row_second.min(col_second) < ratio * cost.max(0.01);
             let floor = 0.01; // a standing person's jitter is not a jump
             let jump = a.steps >= 2 && speed > p.speed_jump * a.avg_speed.max(floor);
-            if ambiguous || jump {
+            // the pixel trackers, where they have an opinion, must agree with the motion's choice
+            let disagree = f == a.last_frame + 1
+                && votes
+                    .and_then(|v| v.get(a.last_frame))
+                    .and_then(|v| v.get(a.members.last().map_or(0, |m| m.1)))
+                    .is_some_and(|vs| {
+                        // a vote for another detection splits; "went nowhere" splits only when both
+                        // trackers say it (one alone fails too often on a textureless limb)
+                        vs.iter().any(|v| matches!(v, Vote::To(k) if *k != j)) || vs.iter().all(|v| *v == Vote::Nobody)
+                    });
+            if ambiguous || jump || disagree {
                 close(a, &mut done);
                 continue; // the detection starts a new tracklet below
             }
@@ -267,7 +285,7 @@ mod tests {
             track.frames.push(dets);
         }
         assert_eq!(Layout::Coco18.joint_count(), 18);
-        let tracklets = link_camera(0, &track, &LinkParams::default());
+        let tracklets = link_camera(0, &track, &LinkParams::default(), None);
         for t in &tracklets {
             let ids: std::collections::HashSet<i32> = t.members.iter().map(|m| who[m]).collect();
             assert_eq!(ids.len(), 1, "tracklet {} mixes both people: {:?}", t.id, t.members);
@@ -285,7 +303,7 @@ mod tests {
             let x = 100.0 + 3.0 * f as f32 + if f >= 15 { 60.0 } else { 0.0 };
             track.frames.push(vec![person(f, 0, x, 400.0, 160.0, 0.5)]);
         }
-        let tracklets = link_camera(0, &track, &LinkParams::default());
+        let tracklets = link_camera(0, &track, &LinkParams::default(), None);
         assert!(tracklets.len() >= 2, "{tracklets:?}");
         assert!(tracklets.iter().all(|t| t.members.iter().all(|m| m.0 < 15) || t.members.iter().all(|m| m.0 >= 15)));
     }

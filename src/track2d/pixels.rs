@@ -1,0 +1,176 @@
+//! The pixel trackers' opinions about each link from frame f to f+1: bidirectional LK of the
+//! detection's keypoints, and bidirectional LK of DoG points inside its box. Each says which
+//! detection of the next frame it went to, that it went to none (disagreement), or abstains.
+
+use super::dog::dog_points;
+use super::lk::{track_bidirectional, LkParams};
+use super::pyramid::{pyramid, Grey, Level};
+use crate::io::error::Result;
+use crate::io::{images, video};
+use crate::job::{Cancelled, Job};
+use crate::scene::{BBox, Detection, MediaSource};
+
+/// One tracker's opinion of where a detection went.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Vote {
+    /// Too few points tracked to say.
+    Abstain,
+    /// Tracked, but to no single detection: the link must not be made.
+    Nobody,
+    To(usize),
+}
+
+#[derive(Debug, Clone, Copy, serde::Serialize)]
+pub struct PixelParams {
+    pub lk: LkParams,
+    pub levels: usize,
+    pub dog_points: usize,
+    pub dog_threshold: f32,
+    /// A tracked keypoint lands on the same joint of another detection within this share of its size.
+    pub joint_radius: f32,
+    /// A vote needs this share of the tracked points …
+    pub majority: f32,
+    /// … and at least this many of them.
+    pub min_points: usize,
+}
+
+impl Default for PixelParams {
+    fn default() -> Self {
+        PixelParams {
+            lk: LkParams::default(),
+            levels: 3,
+            dog_points: 16,
+            dog_threshold: 1.5,
+            joint_radius: 0.12,
+            majority: 0.5,
+            min_points: 3,
+        }
+    }
+}
+
+fn scale(d: &Detection) -> f32 {
+    d.bbox().map(|b| b.height().max(b.width())).unwrap_or(0.0).max(30.0)
+}
+
+fn tally(counts: &[usize], tracked: usize, p: &PixelParams) -> Vote {
+    if tracked < p.min_points {
+        return Vote::Abstain;
+    }
+    let (best, &n) = counts.iter().enumerate().max_by_key(|(_, n)| **n).unwrap_or((0, &0));
+    let second = counts.iter().enumerate().filter(|(j, _)| *j != best).map(|(_, n)| *n).max().unwrap_or(0);
+    if n as f32 >= p.majority * tracked as f32 && n > second {
+        Vote::To(best)
+    } else {
+        Vote::Nobody
+    }
+}
+
+fn only_in(boxes: &[Option<BBox>], i: usize, x: f32, y: f32) -> bool {
+    boxes[i].is_some_and(|b| b.contains(x, y))
+        && boxes.iter().enumerate().all(|(k, b)| k == i || !b.is_some_and(|b| b.contains(x, y)))
+}
+
+/// [keypoint vote, DoG vote] for each detection of frame a, towards the detections of frame b.
+pub fn frame_votes(
+    ga: &Grey,
+    pa: &[Level],
+    pb: &[Level],
+    da: &[Detection],
+    db: &[Detection],
+    p: &PixelParams,
+) -> Vec<[Vote; 2]> {
+    let boxes_a: Vec<Option<BBox>> = da.iter().map(|d| d.bbox()).collect();
+    let boxes_b: Vec<Option<BBox>> = db.iter().map(|d| d.bbox()).collect();
+    da.iter()
+        .enumerate()
+        .map(|(i, d)| {
+            // keypoints: tracked joint lands on the same joint of detection j
+            let r = p.joint_radius * scale(d);
+            let mut counts = vec![0usize; db.len()];
+            let mut tracked = 0;
+            for (jn, k) in d.keypoints.iter().enumerate() {
+                if !(k.visible() && k.c > 0.3) {
+                    continue;
+                }
+                let Some((x, y)) = track_bidirectional(pa, pb, k.x, k.y, &p.lk) else { continue };
+                tracked += 1;
+                for (j, o) in db.iter().enumerate() {
+                    if let Some(q) = o.keypoints.get(jn).filter(|q| q.visible()) {
+                        if (q.x - x).powi(2) + (q.y - y).powi(2) < r * r {
+                            counts[j] += 1;
+                        }
+                    }
+                }
+            }
+            let kp = tally(&counts, tracked, p);
+            // DoG points inside this box and no other: land inside one box of the next frame
+            let mut counts = vec![0usize; db.len()];
+            let mut tracked = 0;
+            if let Some(b) = boxes_a[i] {
+                for (x, y) in dog_points(ga, &b, p.dog_points, p.dog_threshold) {
+                    if !only_in(&boxes_a, i, x, y) {
+                        continue;
+                    }
+                    let Some((nx, ny)) = track_bidirectional(pa, pb, x, y, &p.lk) else { continue };
+                    tracked += 1;
+                    if let Some(j) = (0..db.len()).find(|&j| only_in(&boxes_b, j, nx, ny)) {
+                        counts[j] += 1;
+                    }
+                }
+            }
+            [kp, tally(&counts, tracked, p)]
+        })
+        .collect()
+}
+
+/// Streams a camera's frames once, in order, keeping only the previous frame's pyramid, and returns
+/// the votes of every frame towards the next: `[frame][detection]`.
+pub fn camera_votes(
+    source: &MediaSource,
+    frames: &[Vec<Detection>],
+    p: &PixelParams,
+    job: &Job,
+) -> std::result::Result<Result<Vec<Vec<[Vote; 2]>>>, Cancelled> {
+    let mut votes: Vec<Vec<[Vote; 2]>> = frames.iter().map(|d| vec![[Vote::Abstain; 2]; d.len()]).collect();
+    let mut prev: Option<(usize, Grey, Vec<Level>)> = None;
+    let mut visit = |idx: usize, w: usize, h: usize, rgb: &[u8]| {
+        let g = Grey::from_rgb(w, h, rgb);
+        let pyr = pyramid(&g, p.levels);
+        if let Some((pi, pg, ppyr)) = &prev {
+            if *pi + 1 == idx && idx < frames.len() && !frames[*pi].is_empty() && !frames[idx].is_empty() {
+                votes[*pi] = frame_votes(pg, ppyr, &pyr, &frames[*pi], &frames[idx], p);
+            }
+        }
+        prev = Some((idx, g, pyr));
+    };
+    let n = frames.len();
+    match source {
+        MediaSource::Video(path) => {
+            let mut r = match video::VideoReader::open(path, None) {
+                Ok(r) => r,
+                Err(e) => return Ok(Err(e)),
+            };
+            while let Some(f) = match r.next_frame() {
+                Ok(f) => f,
+                Err(e) => return Ok(Err(e)),
+            } {
+                job.check()?;
+                if f.index >= n {
+                    break;
+                }
+                visit(f.index, f.width as usize, f.height as usize, &f.data);
+            }
+        }
+        MediaSource::Images(list) => {
+            for (i, path) in list.iter().enumerate().take(n) {
+                job.check()?;
+                let f = match images::read_image(path, i) {
+                    Ok(f) => f,
+                    Err(e) => return Ok(Err(e)),
+                };
+                visit(i, f.width as usize, f.height as usize, &f.data);
+            }
+        }
+    }
+    Ok(Ok(votes))
+}
