@@ -67,7 +67,10 @@ fn ground_truth_scores_perfectly_and_damage_shows() {
     let text = std::fs::read_to_string(out.join("identities.csv")).unwrap();
     let damaged: String = text
         .lines()
-        .map(|l| if l.ends_with(",1") { format!("{},0\n", &l[..l.len() - 2]) } else { format!("{l}\n") })
+        .map(|l| match l.strip_suffix(",1") {
+            Some(head) => format!("{head},0\n"),
+            None => format!("{l}\n"),
+        })
         .collect();
     std::fs::write(out.join("identities.csv"), damaged).unwrap();
     let v: serde_json::Value =
