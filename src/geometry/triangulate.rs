@@ -43,6 +43,41 @@ pub fn triangulate_dlt(views: &[View]) -> Option<Vector3<f64>> {
     (in_front && x.iter().all(|c| c.is_finite())).then_some(x)
 }
 
+/// The paper's per-frame RANSAC triangulation: every pair of views proposes a point, the one that
+/// most views reproject within `threshold` px of (ties: the lower total error) wins, and the point is
+/// re-triangulated from those inliers. Returns the point and which views are inliers.
+pub fn triangulate_ransac(views: &[View], threshold: f64) -> Option<(Vector3<f64>, Vec<bool>)> {
+    let usable: Vec<usize> = (0..views.len()).filter(|&i| views[i].weight > 0.0).collect();
+    if usable.len() < 2 {
+        return None;
+    }
+    let score = |x: Vector3<f64>| -> (usize, f64, Vec<bool>) {
+        let errs = reprojection_errors(x, views);
+        let mask: Vec<bool> =
+            errs.iter().zip(views).map(|(e, v)| v.weight > 0.0 && e.is_some_and(|e| e < threshold)).collect();
+        let total = errs.iter().zip(&mask).filter(|(_, m)| **m).map(|(e, _)| e.unwrap_or(0.0)).sum();
+        (mask.iter().filter(|m| **m).count(), total, mask)
+    };
+    let mut best: Option<(usize, f64, Vec<bool>)> = None;
+    for (k, &i) in usable.iter().enumerate() {
+        for &j in &usable[k + 1..] {
+            let Some(x) = triangulate_dlt(&[views[i], views[j]]) else { continue };
+            let s = score(x);
+            if best.as_ref().is_none_or(|b| s.0 > b.0 || (s.0 == b.0 && s.1 < b.1)) {
+                best = Some(s);
+            }
+        }
+    }
+    let (n, _, mask) = best?;
+    if n < 2 {
+        return None;
+    }
+    let inliers: Vec<View> = views.iter().zip(&mask).filter(|(_, m)| **m).map(|(v, _)| *v).collect();
+    let x = triangulate_dlt(&inliers)?;
+    let (_, _, mask) = score(x);
+    Some((x, mask))
+}
+
 /// Pixel reprojection error of a point in each view (`None` where it falls behind the camera).
 pub fn reprojection_errors(x: Vector3<f64>, views: &[View]) -> Vec<Option<f64>> {
     views.iter().map(|v| project_pose(v.camera, v.pose, x).map(|p| (p - v.pixel).norm())).collect()
@@ -85,6 +120,26 @@ mod tests {
         let y = triangulate_dlt(&views).unwrap();
         assert!((y - x).norm() < 1e-9, "{y:?}");
         assert!(reprojection_errors(y, &views).iter().all(|e| e.unwrap() < 1e-6));
+    }
+
+    #[test]
+    fn ransac_drops_a_wrong_view_and_noise_stays_small() {
+        let cams: Vec<Camera> = (0..5).map(|i| ring_camera(i, 5)).collect();
+        let x = Vector3::new(0.2, 0.1, 1.0);
+        let mut views: Vec<View> = cams
+            .iter()
+            .enumerate()
+            .map(|(k, c)| {
+                let p = project_pose(c, c.pose(0), x).unwrap()
+                    + Vector2::new(0.7 * (k as f64 - 2.0), -0.5 * (k as f64 - 2.0));
+                View { camera: c, pose: c.pose(0), pixel: p, weight: 1.0 }
+            })
+            .collect();
+        views[3].pixel += Vector2::new(120.0, -80.0); // another person's keypoint
+        let plain = triangulate_dlt(&views).unwrap();
+        let (y, mask) = triangulate_ransac(&views, 8.0).unwrap();
+        assert_eq!(mask, vec![true, true, true, false, true]);
+        assert!((y - x).norm() < 0.01 && (plain - x).norm() > (y - x).norm(), "{y:?} {plain:?}");
     }
 
     #[test]
