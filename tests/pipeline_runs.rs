@@ -132,3 +132,30 @@ fn cameras_sync_cannot_align_are_marked_unknown() {
         serde_json::from_slice(&std::fs::read(one.path().join("troupe/sync.json")).unwrap()).unwrap();
     assert_eq!(sync["offsets"]["cam01"].as_f64(), Some(0.0));
 }
+
+/// Without calibration, F is estimated from the keypoints jointly with the offset.
+#[test]
+fn uncalibrated_cameras_are_synchronised_from_keypoints() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = SynthParams {
+        seed: 12,
+        people: 8,
+        bystanders: 2,
+        cameras: 3,
+        frames: 200,
+        max_offset: 40,
+        ..Default::default()
+    };
+    write_scene(&generate(&p), dir.path()).unwrap();
+    std::fs::remove_dir_all(dir.path().join("calibration")).unwrap();
+    let s = troupe::ingest::open_scene(dir.path()).unwrap();
+    assert!(s.cameras.iter().all(|c| !c.calibrated));
+    let out = dir.path().join("troupe");
+    run_all(&s, &out, &[Stage::Sync]);
+    let report = troupe::eval::evaluate(&s, &out).unwrap();
+    let sync = report.sync.unwrap();
+    assert!(sync.unknown.is_empty() && sync.max_error <= 1.0, "{sync:?}");
+    let json: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("sync.json")).unwrap()).unwrap();
+    let estimated = json["fundamental"].as_object().unwrap().values().filter(|f| f.is_array()).count();
+    assert!(estimated >= 2, "the estimated F of the aligned pairs is reported: {}", json["fundamental"]);
+}

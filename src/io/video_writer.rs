@@ -67,6 +67,9 @@ impl VideoWriter {
         let mut opts = ff::Dictionary::new();
         opts.set("preset", "veryfast");
         opts.set("crf", "20");
+        // x264 with lookahead/mb-tree on gives bytes that vary from run to run (it reads state that
+        // depends on the heap); without them the same frames always encode to the same file
+        opts.set("x264-params", "rc-lookahead=0:mbtree=0:sync-lookahead=0");
         if threads > 0 {
             opts.set("threads", &threads.to_string());
         }
@@ -137,7 +140,8 @@ fn rgb_to_yuv420(rgb: &[u8], width: u32, height: u32) -> ff::frame::Video {
     let (w, h) = (width as usize, height as usize);
     // allocate whole 16×16 macroblocks and fill them: x264 reads the rows past a height that is not
     // a multiple of 16 (540 → 544), and uninitialised ones there would make the output vary
-    let h16 = height.div_ceil(16) * 16;
+    // (and 32 rows more, filled too: SIMD code reads a little past the last row)
+    let h16 = height.div_ceil(16) * 16 + 32;
     let mut f = ff::frame::Video::new(ff::format::Pixel::YUV420P, width.div_ceil(16) * 16, h16);
     let px = |x: usize, y: usize| {
         let i = (y * w + x) * 3;

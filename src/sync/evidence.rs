@@ -58,11 +58,16 @@ impl PairLines {
             return None;
         }
         let f = fundamental_from_poses(&a.camera.k, a.camera.pose(0), &b.camera.k, b.camera.pose(0));
+        Some(PairLines::with_fundamental(a, b, &f))
+    }
+
+    /// Lines under a given F (estimated from keypoints for uncalibrated cameras).
+    pub fn with_fundamental(a: &CameraView, b: &CameraView, f: &Matrix3<f64>) -> PairLines {
         let ft = f.transpose();
-        Some(PairLines {
-            a_in_b: a.points.iter().map(|dets| dets.iter().map(|p| lines(&f, p)).collect()).collect(),
+        PairLines {
+            a_in_b: a.points.iter().map(|dets| dets.iter().map(|p| lines(f, p)).collect()).collect(),
             b_in_a: b.points.iter().map(|dets| dets.iter().map(|p| lines(&ft, p)).collect()).collect(),
-        })
+        }
     }
 }
 
@@ -188,10 +193,20 @@ pub fn matches(counts: &PairCounts, min_frames: u32, frac: f64) -> Vec<(usize, u
 /// Mean truncated epipolar distance (px) over the keypoints of the given tracklet pairs, with camera
 /// b `w` frames behind camera a: low where the pairs line up in time. Continuous in the offset, it
 /// places a peak more precisely than counting agreeing frames.
-pub fn pair_residual(a: &CameraView, b: &CameraView, w: i64, pairs: &[(usize, usize)], truncate: f64) -> Option<f64> {
+/// `given`: the F of uncalibrated cameras (estimated); calibrated ones derive theirs.
+pub fn pair_residual(
+    a: &CameraView,
+    b: &CameraView,
+    w: i64,
+    pairs: &[(usize, usize)],
+    truncate: f64,
+    given: Option<&Matrix3<f64>>,
+) -> Option<f64> {
     let wanted: std::collections::HashSet<(usize, usize)> = pairs.iter().copied().collect();
-    let static_f = (!a.camera.is_moving() && !b.camera.is_moving())
-        .then(|| fundamental_from_poses(&a.camera.k, a.camera.pose(0), &b.camera.k, b.camera.pose(0)));
+    let static_f = given.copied().or_else(|| {
+        (!a.camera.is_moving() && !b.camera.is_moving())
+            .then(|| fundamental_from_poses(&a.camera.k, a.camera.pose(0), &b.camera.k, b.camera.pose(0)))
+    });
     let (mut sum, mut n) = (0.0f64, 0usize);
     for fa in 0..a.points.len() {
         let fb = fa as i64 - w;

@@ -9,7 +9,7 @@ mod scan;
 mod solve;
 
 pub use evidence::{matches, pair_evidence, pair_residual, CameraView, EvidenceParams, PairCounts, PairLines};
-pub use scan::{scan_pair, PairScan};
+pub use scan::{scan_pair, scan_pair_uncalibrated, PairScan};
 pub use solve::{solve_offsets, PairOffset};
 
 use crate::geometry::{undistort_track, UndistortedTrack};
@@ -82,7 +82,8 @@ pub struct SyncResult {
     pub confidence: std::collections::BTreeMap<String, f64>,
     pub pairs: Vec<PairReport>,
     pub matches: Vec<TrackletMatch>,
-    /// Per camera pair, row-major F for static calibrated cameras (`null` for moving ones).
+    /// Per camera pair, row-major F: from the calibration of static cameras, or estimated from the
+    /// keypoints of uncalibrated ones; `null` for moving cameras (F changes with the frame).
     pub fundamental: std::collections::BTreeMap<String, Option<[f64; 9]>>,
     pub messages: Vec<String>,
 }
@@ -116,9 +117,9 @@ pub fn synchronise(scene: &Scene, tracklets: &[Tracklet], p: &SyncParams, job: &
         if scene.poses[c].detection_count() == 0 {
             messages.push(format!("{}: no detections, its offset stays unknown", names[c]));
         }
-        if !scene.cameras[c].calibrated {
+        if !scene.cameras[c].calibrated && scene.cameras[c].is_moving() {
             messages.push(format!(
-                "{}: uncalibrated; estimating F from keypoints is not built yet, its offset stays unknown",
+                "{}: uncalibrated and moving: F changes every frame and cannot be estimated; its offset stays unknown",
                 names[c]
             ));
         }
@@ -131,12 +132,14 @@ pub fn synchronise(scene: &Scene, tracklets: &[Tracklet], p: &SyncParams, job: &
     }
     let usable = |c: usize| {
         scene.poses[c].detection_count() > 0
-            && scene.cameras[c].calibrated
+            && (scene.cameras[c].calibrated || !scene.cameras[c].is_moving())
             && (scene.timeline.fps[c] - fps).abs() < 1e-6
     };
     let pairs: Vec<(usize, usize)> =
         (0..n).flat_map(|a| ((a + 1)..n).map(move |b| (a, b))).filter(|&(a, b)| usable(a) && usable(b)).collect();
-    let tau = |a: usize| p.tau_px * scene.cameras[a].width as f64 / 960.0;
+    // (an uncalibrated camera without footage has no known size: take the reference width)
+    let tau =
+        |a: usize| p.tau_px * if scene.cameras[a].width > 0 { scene.cameras[a].width as f64 / 960.0 } else { 1.0 };
     let done = std::sync::atomic::AtomicUsize::new(0);
     let scans: Vec<Option<(usize, usize, PairScan)>> = pairs
         .par_iter()
@@ -144,7 +147,12 @@ pub fn synchronise(scene: &Scene, tracklets: &[Tracklet], p: &SyncParams, job: &
             if job.is_cancelled() {
                 return None;
             }
-            let scan = scan_pair(&views[a], &views[b], window, tau(a).max(tau(b)), p);
+            let calibrated = scene.cameras[a].calibrated && scene.cameras[b].calibrated;
+            let scan = if calibrated {
+                scan_pair(&views[a], &views[b], window, tau(a).max(tau(b)), p)
+            } else {
+                scan_pair_uncalibrated(&views[a], &views[b], window, tau(a).max(tau(b)), p)
+            };
             let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
             job.progress(0.9 * k as f64 / pairs.len() as f64, &format!("scanned {k}/{} camera pairs", pairs.len()));
             Some((a, b, scan))
@@ -153,7 +161,11 @@ pub fn synchronise(scene: &Scene, tracklets: &[Tracklet], p: &SyncParams, job: &
     job.check()?;
     let mut estimates = Vec::new();
     let mut reports = Vec::new();
+    let mut estimated_f: std::collections::HashMap<(usize, usize), nalgebra::Matrix3<f64>> = Default::default();
     for (a, b, scan) in scans.into_iter().flatten() {
+        if let Some(f) = scan.fundamental {
+            estimated_f.insert((a, b), f);
+        }
         if let Some(o) = scan.offset {
             let weight = (1.0 - scan.runner_up / scan.score).max(0.05) * scan.score.sqrt();
             estimates.push(PairOffset { a, b, offset: o, weight });
@@ -193,7 +205,13 @@ pub fn synchronise(scene: &Scene, tracklets: &[Tracklet], p: &SyncParams, job: &
                 joint_frac: p.joint_frac,
                 stride: 1,
             };
-            let cache = evidence::PairLines::new(&views[a], &views[b]);
+            let cache = match estimated_f.get(&(a, b)) {
+                Some(f) => Some(evidence::PairLines::with_fundamental(&views[a], &views[b], f)),
+                None if scene.cameras[a].calibrated && scene.cameras[b].calibrated => {
+                    evidence::PairLines::new(&views[a], &views[b])
+                }
+                None => return Vec::new(), // uncalibrated without an estimate: nothing to match with
+            };
             let counts = pair_evidence(&views[a], &views[b], w, &ep, cache.as_ref(), false);
             matches(&counts, 2 * p.min_pair_frames, p.match_frac)
                 .into_iter()
@@ -210,8 +228,9 @@ pub fn synchronise(scene: &Scene, tracklets: &[Tracklet], p: &SyncParams, job: &
     let mut fundamental = std::collections::BTreeMap::new();
     for &(a, b) in &pairs {
         let (ca, cb) = (&scene.cameras[a], &scene.cameras[b]);
-        let f = (!ca.is_moving() && !cb.is_moving()).then(|| {
-            let f = crate::geometry::fundamental_from_poses(&ca.k, ca.pose(0), &cb.k, cb.pose(0));
+        let derived = (ca.calibrated && cb.calibrated && !ca.is_moving() && !cb.is_moving())
+            .then(|| crate::geometry::fundamental_from_poses(&ca.k, ca.pose(0), &cb.k, cb.pose(0)));
+        let f = derived.or_else(|| estimated_f.get(&(a, b)).copied()).map(|f| {
             let mut v = [0.0; 9];
             for (i, x) in v.iter_mut().enumerate() {
                 *x = f[(i / 3, i % 3)];
