@@ -60,7 +60,13 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
             synced.timeline.offsets[c] = sync.offsets.get(&cam.name).copied().flatten();
         }
         time("  cluster (geometry: multi-view graph + merge)", || {
-            troupe::cluster::identities_from_geometry(&synced, &tracklets, &Default::default(), &Job::default())
+            troupe::cluster::identities_from_geometry(
+                &synced,
+                &tracklets,
+                &Default::default(),
+                &Default::default(),
+                &Job::default(),
+            )
         })
         .0?;
     }

@@ -2,6 +2,7 @@
 //! descriptors (OpenPose-JSON-only scenes) cluster their tracklet graph by multi-view consistency.
 
 mod agglomerative;
+pub mod edits;
 mod graph;
 mod trajectory;
 
@@ -31,15 +32,37 @@ impl Default for ClusterParams {
     }
 }
 
-/// Who each detection is: one row per detection of the scene, person −1 when unassigned.
+/// Who each detection is: one row per detection of the scene, person −1 when unassigned. The
+/// human edits' constraints are hard: must-links join, cannot-links never do, spurious is −1,
+/// a locked person keeps exactly its tracklets and its id.
 pub fn identities_from_geometry(
     scene: &Scene,
     tracklets: &[Tracklet],
     p: &ClusterParams,
+    human: &edits::Constraints,
     job: &Job,
 ) -> Result<Vec<IdentityRow>, Cancelled> {
+    use std::collections::{BTreeSet, HashMap, HashSet};
+    let names: Vec<&str> = scene.cameras.iter().map(|c| c.name.as_str()).collect();
+    let index: HashMap<(usize, usize), usize> =
+        tracklets.iter().enumerate().map(|(k, t)| ((t.camera, t.id), k)).collect();
+    let find = |r: &edits::TrackletRef| {
+        names.iter().position(|n| *n == r.camera).and_then(|c| index.get(&(c, r.tracklet)).copied())
+    };
+    let pairs = |v: &[(edits::TrackletRef, edits::TrackletRef)]| -> Vec<(usize, usize)> {
+        v.iter().filter_map(|(a, b)| Some((find(a)?, find(b)?))).collect()
+    };
+    let spurious: HashSet<usize> = human.spurious.iter().filter_map(find).collect();
+    let mut must = pairs(&human.must);
+    for (_, group) in &human.locked {
+        let g: Vec<usize> = group.iter().filter_map(find).collect();
+        must.extend(g.windows(2).map(|w| (w[0], w[1])));
+    }
+    let cannot = pairs(&human.cannot);
+
     job.progress(0.0, "multi-view evidence");
-    let edges = multiview_edges(scene, tracklets, &p.graph);
+    let mut edges = multiview_edges(scene, tracklets, &p.graph);
+    edges.retain(|(a, b), _| !spurious.contains(a) && !spurious.contains(b));
     job.check()?;
     job.progress(0.6, "merging tracklets");
     let spans: Vec<Vec<Span>> = tracklets
@@ -52,7 +75,7 @@ pub fn identities_from_geometry(
             }]
         })
         .collect();
-    let first = merge(&spans, &edges, &[], &[]);
+    let first = merge(&spans, &edges, &must, &cannot);
     job.check()?;
     // second pass: whole clusters joined by where they are over time
     job.progress(0.8, "joining clusters by trajectory");
@@ -63,47 +86,76 @@ pub fn identities_from_geometry(
     let mut members: Vec<Vec<trajectory::Member>> = vec![Vec::new(); ids.len()];
     let mut cspans: Vec<Vec<Span>> = vec![Vec::new(); ids.len()];
     for (k, t) in tracklets.iter().enumerate() {
+        if spurious.contains(&k) {
+            continue;
+        }
         let i = pos(first[k]);
         members[i].extend(t.members.iter().map(|&(f, d)| (t.camera, f, d)));
         cspans[i].extend(spans[k].iter().copied());
     }
-    let joined = join_by_trajectory(scene, &members, &cspans, &p.trajectory);
-    let labels: Vec<usize> = first.iter().map(|&l| joined[pos(l)]).collect();
+    let ccannot: Vec<(usize, usize)> = cannot.iter().map(|&(a, b)| (pos(first[a]), pos(first[b]))).collect();
+    let joined = join_by_trajectory(scene, &members, &cspans, &ccannot, &p.trajectory);
+    let mut labels: Vec<Option<usize>> =
+        first.iter().enumerate().map(|(k, &l)| (!spurious.contains(&k)).then(|| joined[pos(l)])).collect();
     job.check()?;
-    // clusters → people, largest first; tiny single-view clusters stay unassigned
-    let mut size: std::collections::HashMap<usize, (usize, std::collections::BTreeSet<usize>)> =
-        std::collections::HashMap::new();
+    // locked people: exactly their tracklets; whatever else clustered with them is left unassigned
+    let mut pinned: HashMap<usize, i64> = HashMap::new();
+    for (id, group) in &human.locked {
+        let g: BTreeSet<usize> = group.iter().filter_map(find).collect();
+        let Some(&anchor) = g.iter().next() else { continue };
+        let Some(cluster) = labels[anchor] else { continue };
+        for (k, l) in labels.iter_mut().enumerate() {
+            if *l == Some(cluster) && !g.contains(&k) {
+                *l = None;
+            }
+        }
+        pinned.insert(cluster, *id);
+    }
+    // clusters → people, largest first after the pinned ids; tiny single-view clusters stay unassigned
+    let mut size: HashMap<usize, (usize, BTreeSet<usize>)> = HashMap::new();
     for (t, l) in tracklets.iter().zip(&labels) {
-        let e = size.entry(*l).or_default();
-        e.0 += t.members.len();
-        e.1.insert(t.camera);
+        if let Some(l) = l {
+            let e = size.entry(*l).or_default();
+            e.0 += t.members.len();
+            e.1.insert(t.camera);
+        }
     }
     let mut order: Vec<(usize, usize)> = size
         .iter()
-        .filter(|(_, (n, cams))| cams.len() >= 2 || *n >= p.min_single_view_detections)
+        .filter(|(l, (n, cams))| !pinned.contains_key(l) && (cams.len() >= 2 || *n >= p.min_single_view_detections))
         .map(|(l, (n, _))| (*l, *n))
         .collect();
     order.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
-    let person: std::collections::HashMap<usize, i64> =
-        order.iter().enumerate().map(|(i, (l, _))| (*l, i as i64)).collect();
-    let mut rows = Vec::with_capacity(scene.detection_count());
-    let mut assigned: std::collections::HashMap<(usize, usize, usize), i64> = std::collections::HashMap::new();
+    let taken: HashSet<i64> = pinned.values().copied().collect();
+    let mut person: HashMap<usize, i64> = pinned.clone();
+    let mut next = 0i64;
+    for (l, _) in order {
+        while taken.contains(&next) {
+            next += 1;
+        }
+        person.insert(l, next);
+        next += 1;
+    }
+    let dropped: HashSet<(usize, usize, usize)> = human
+        .spurious_detections
+        .iter()
+        .filter_map(|(c, f, d)| names.iter().position(|n| n == c).map(|c| (c, *f, *d)))
+        .collect();
+    let mut assigned: HashMap<(usize, usize, usize), i64> = HashMap::new();
     for (t, l) in tracklets.iter().zip(&labels) {
-        if let Some(p) = person.get(l) {
+        if let Some(p) = l.and_then(|l| person.get(&l)) {
             for &(f, d) in &t.members {
                 assigned.insert((t.camera, f, d), *p);
             }
         }
     }
+    let mut rows = Vec::with_capacity(scene.detection_count());
     for (c, track) in scene.poses.iter().enumerate() {
         for (f, dets) in track.frames.iter().enumerate() {
             for d in 0..dets.len() {
-                rows.push(IdentityRow {
-                    camera: c,
-                    frame: f,
-                    detection: d,
-                    person: assigned.get(&(c, f, d)).copied().unwrap_or(-1),
-                });
+                let who =
+                    if dropped.contains(&(c, f, d)) { -1 } else { assigned.get(&(c, f, d)).copied().unwrap_or(-1) };
+                rows.push(IdentityRow { camera: c, frame: f, detection: d, person: who });
             }
         }
     }

@@ -87,18 +87,30 @@ fn trajectories(scene: &Scene, clusters: &[Vec<Member>]) -> Vec<BTreeMap<i64, Ve
     }
     ankle_z.sort_by(f64::total_cmp);
     let ground = if ankle_z.is_empty() { 0.0 } else { ankle_z[ankle_z.len() / 2] };
-    let on_ground = |&(c, f, d): &Member| -> Option<Vector2<f64>> {
-        let det = scene.poses[c].at(f).get(d)?;
-        let pts: Vec<Vector2<f64>> = ankles
+    // and the typical hip height, for people whose feet are out of the frame (near a camera)
+    let mut hip_z: Vec<f64> = Vec::new();
+    for m in &by_frame {
+        for ms in m.values().filter(|ms| ms.len() >= 2).take(50) {
+            hip_z.extend(hips.iter().filter_map(|&j| tri(ms, j)).map(|x| x.z));
+        }
+    }
+    hip_z.sort_by(f64::total_cmp);
+    let hip_height = if hip_z.is_empty() { ground + 0.9 } else { hip_z[hip_z.len() / 2] };
+    let mean_of = |det: &crate::scene::Detection, js: &[usize]| -> Option<Vector2<f64>> {
+        let pts: Vec<Vector2<f64>> = js
             .iter()
             .filter_map(|&j| {
                 det.keypoints.get(j).filter(|k| k.visible() && k.c > 0.3).map(|k| Vector2::new(k.x as f64, k.y as f64))
             })
             .collect();
-        if pts.is_empty() {
-            return None;
-        }
-        let px = pts.iter().sum::<Vector2<f64>>() / pts.len() as f64;
+        (!pts.is_empty()).then(|| pts.iter().sum::<Vector2<f64>>() / pts.len() as f64)
+    };
+    let on_ground = |&(c, f, d): &Member| -> Option<Vector2<f64>> {
+        let det = scene.poses[c].at(f).get(d)?;
+        let (px, plane) = match mean_of(det, &ankles) {
+            Some(p) => (p, ground),
+            None => (mean_of(det, &hips)?, hip_height),
+        };
         let cam = &scene.cameras[c];
         let pose = cam.pose(f);
         let n = undistort_pixel(cam, px);
@@ -107,7 +119,7 @@ fn trajectories(scene: &Scene, clusters: &[Vec<Member>]) -> Vec<BTreeMap<i64, Ve
         if dir.z.abs() < 1e-9 {
             return None;
         }
-        let s = (ground - centre.z) / dir.z;
+        let s = (plane - centre.z) / dir.z;
         (s > 0.0 && s < 100.0).then(|| {
             let x = centre + dir * s;
             Vector2::new(x.x, x.y)
@@ -135,10 +147,12 @@ fn trajectories(scene: &Scene, clusters: &[Vec<Member>]) -> Vec<BTreeMap<i64, Ve
 }
 
 /// Merges clusters by their trajectories; returns a new label per cluster.
+/// `cannot`: cluster pairs a human kept apart.
 pub fn join_by_trajectory(
     scene: &Scene,
     clusters: &[Vec<Member>],
     spans: &[Vec<Span>],
+    cannot: &[(usize, usize)],
     p: &TrajectoryParams,
 ) -> Vec<usize> {
     let traj = trajectories(scene, clusters);
@@ -197,5 +211,5 @@ pub fn join_by_trajectory(
             }
         }
     }
-    merge(spans, &edges, &[], &[])
+    merge(spans, &edges, &[], cannot)
 }

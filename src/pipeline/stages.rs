@@ -117,7 +117,12 @@ pub fn run_stage(
             Ok((fresh, summary))
         }
         Stage::Cluster => {
-            let p = serde_json::to_value(&params.cluster).expect("params serialise");
+            // the human edits are an input: a new edit makes the clustering stale
+            let log_path = store.path(cluster::edits::EDIT_LOG);
+            let log = cluster::edits::read_edit_log(&log_path).map_err(|e| StageError::Input(e.to_string()))?;
+            let human = cluster::edits::constraints(&log);
+            let log_hash = hash_parts([serde_json::to_string(&log).expect("edits serialise").as_bytes()]);
+            let p = serde_json::json!({ "cluster": params.cluster, "edits": log_hash });
             let key = stage_key(stage, fingerprint, &p, outputs);
             let fresh = store.is_fresh(stage.name(), &key);
             let rows = if fresh {
@@ -125,7 +130,7 @@ pub fn run_stage(
             } else {
                 let tracklets = outputs.tracklets.as_deref().unwrap_or_default();
                 let synced = with_sync_offsets(scene, outputs.sync.as_ref());
-                let rows = cluster::identities_from_geometry(&synced, tracklets, &params.cluster, job)?;
+                let rows = cluster::identities_from_geometry(&synced, tracklets, &params.cluster, &human, job)?;
                 let mut files = vec!["identities.csv".to_string(), "tracks/all.txt".to_string()];
                 store.write_file("identities.csv", identities_csv(&names, &rows).as_bytes())?;
                 let person: HashMap<(usize, usize, usize), i64> =
