@@ -30,6 +30,18 @@ enum Command {
     },
     /// Run the pipeline's stages on a scene (those it allows, in order; up-to-date ones are reused).
     Run(run_cmd::RunArgs),
+    /// Robust Continuous Clustering of raw vectors (research use): float32 N×D .npy in, labels out.
+    Cluster {
+        /// Descriptors, float32 N×D numpy `.npy`.
+        #[arg(long)]
+        descriptors: PathBuf,
+        /// Labels, float32 N×1 `.npy` (integral values).
+        #[arg(long)]
+        out: PathBuf,
+        /// Neighbours of the mutual-kNN graph.
+        #[arg(long, default_value_t = 10)]
+        k: usize,
+    },
     /// Time the stages on synthetic scenes (figures for BENCHMARKS.md).
     Bench(bench_cmd::BenchArgs),
     /// Compare what the pipeline wrote with the scene's gt/ (association, tracklets, sync, 3D, …).
@@ -66,6 +78,7 @@ fn main() -> ExitCode {
         Some(Command::Synth(a)) => cmd_synth(a),
         Some(Command::Run(a)) => run_cmd::run(a),
         Some(Command::Bench(a)) => bench_cmd::bench(a),
+        Some(Command::Cluster { descriptors, out, k }) => cmd_cluster(&descriptors, &out, k),
         Some(Command::Eval { scene, out, json }) => cmd_eval(&scene, out, json),
     };
     match result {
@@ -212,5 +225,26 @@ fn cmd_eval(scene: &std::path::Path, out: Option<PathBuf>, json: bool) -> anyhow
     } else {
         print!("{}", report.to_text());
     }
+    Ok(())
+}
+
+fn cmd_cluster(descriptors: &std::path::Path, out: &std::path::Path, k: usize) -> anyhow::Result<()> {
+    use troupe::io::npy::{npy_bytes, read_npy, Matrix};
+    let x = read_npy(descriptors)?;
+    anyhow::ensure!(x.rows >= 2, "{}: needs at least two rows", descriptors.display());
+    let t = std::time::Instant::now();
+    let r = troupe::cluster::rcc::rcc(&x, &troupe::cluster::rcc::RccParams { k, ..Default::default() });
+    let labels = Matrix { rows: x.rows, cols: 1, data: r.labels.iter().map(|l| *l as f32).collect() };
+    troupe::store::write_atomic(out, &npy_bytes(&labels))?;
+    println!(
+        "{} points × {} dims: {} clusters ({} edges, {} iterations) in {:.2} s → {}",
+        x.rows,
+        x.cols,
+        r.clusters,
+        r.edges,
+        r.iterations,
+        t.elapsed().as_secs_f64(),
+        out.display()
+    );
     Ok(())
 }

@@ -4,6 +4,7 @@
 mod agglomerative;
 pub mod edits;
 mod graph;
+pub mod rcc;
 mod trajectory;
 
 pub use agglomerative::{merge, Span};
