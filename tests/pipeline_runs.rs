@@ -159,3 +159,46 @@ fn uncalibrated_cameras_are_synchronised_from_keypoints() {
     let estimated = json["fundamental"].as_object().unwrap().values().filter(|f| f.is_array()).count();
     assert!(estimated >= 2, "the estimated F of the aligned pairs is reported: {}", json["fundamental"]);
 }
+
+/// Cameras at different rates, and offsets beyond the ±2W window that the footage's creation times
+/// bring back within reach.
+#[test]
+fn mixed_rates_and_start_times() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = SynthParams {
+        seed: 14,
+        people: 8,
+        cameras: 4,
+        frames: 200,
+        fps: vec![30.0, 60.0, 30.0, 60.0],
+        max_offset: 40,
+        ..Default::default()
+    };
+    let s = scene(dir.path(), &p);
+    let out = dir.path().join("troupe");
+    run_all(&s, &out, &[Stage::Sync]);
+    let sync = troupe::eval::evaluate(&s, &out).unwrap().sync.unwrap();
+    assert!(sync.unknown.is_empty() && sync.max_error <= 1.0, "mixed rates: {sync:?}");
+
+    let dir = tempfile::tempdir().unwrap();
+    let p = SynthParams {
+        seed: 19,
+        people: 8,
+        bystanders: 1,
+        cameras: 3,
+        frames: 240,
+        max_offset: 200,
+        render: true,
+        width: 640,
+        height: 360,
+        ..Default::default()
+    };
+    let s = scene(dir.path(), &p);
+    assert!(s.start_times.iter().all(|t| t.is_some()), "the footage carries creation times");
+    let gt = troupe::io::truth_csv::read_offsets(&dir.path().join("gt/offsets.json")).unwrap();
+    assert!(gt.values().any(|o| o.unwrap().abs() > 120.0), "an offset beyond the window: {gt:?}");
+    let out = dir.path().join("troupe");
+    run_all(&s, &out, &[Stage::Sync]);
+    let sync = troupe::eval::evaluate(&s, &out).unwrap().sync.unwrap();
+    assert!(sync.unknown.is_empty() && sync.max_error <= 1.0, "start times: {sync:?}");
+}

@@ -44,7 +44,13 @@ pub fn multiview_edges(scene: &Scene, tracklets: &[Tracklet], p: &GraphParams) -
     let points: Vec<UndistortedTrack> =
         (0..n).into_par_iter().map(|c| undistort_track(&scene.cameras[c], &scene.poses[c], 0.3)).collect();
     let views: Vec<CameraView> = (0..n)
-        .map(|c| CameraView { camera: &scene.cameras[c], points: &points[c], tracklet_of: &index[c], spans: &spans })
+        .map(|c| CameraView {
+            camera: &scene.cameras[c],
+            points: &points[c],
+            tracklet_of: &index[c],
+            spans: &spans,
+            rate: scene.timeline.fps[c] / scene.timeline.reference_fps,
+        })
         .collect();
     let pairs: Vec<(usize, usize)> = (0..n)
         .flat_map(|a| ((a + 1)..n).map(move |b| (a, b)))

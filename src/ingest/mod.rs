@@ -117,11 +117,13 @@ pub fn open_scene(root: &Path) -> Result<Scene> {
     // footage: size, fps, frame count
     let mut frames = vec![0usize; cameras.len()];
     let mut fps: Vec<Option<f64>> = vec![None; cameras.len()];
+    let mut start_times: Vec<Option<f64>> = vec![None; cameras.len()];
     for (i, src) in sources.iter().enumerate() {
         let (w, h) = match src {
             Some(MediaSource::Video(p)) => {
                 let info = video::probe(p)?;
                 fps[i] = Some(info.fps);
+                start_times[i] = info.creation_time;
                 frames[i] = info.frames;
                 let (w, h) =
                     if info.rotation % 180 == 90 { (info.height, info.width) } else { (info.width, info.height) };
@@ -222,6 +224,7 @@ pub fn open_scene(root: &Path) -> Result<Scene> {
         cameras,
         media: sources,
         frames,
+        start_times,
         poses,
         layout,
         timeline,

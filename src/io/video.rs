@@ -16,8 +16,33 @@ pub struct VideoInfo {
     /// Display rotation in degrees (from the display-matrix side data or the `rotate` tag).
     pub rotation: i32,
     pub codec: String,
-    /// Container start time in seconds (the paper bounds the sync search with it).
+    /// Container start time in seconds.
     pub start_time: f64,
+    /// Wall-clock recording start (Unix seconds) from the `creation_time` tag, when the file has one:
+    /// the paper bounds the sync search with it.
+    pub creation_time: Option<f64>,
+}
+
+/// Unix seconds of an ISO 8601 UTC time as FFmpeg writes `creation_time` (`2026-12-13T12:00:00.000000Z`).
+pub fn parse_iso8601(s: &str) -> Option<f64> {
+    let s = s.trim().trim_end_matches('Z');
+    let (date, time) = s.split_once(['T', ' '])?;
+    let mut d = date.split('-').map(|x| x.parse::<i64>());
+    let (y, m, day) = (d.next()?.ok()?, d.next()?.ok()?, d.next()?.ok()?);
+    let mut t = time.split(':');
+    let (hh, mm) = (t.next()?.parse::<i64>().ok()?, t.next()?.parse::<i64>().ok()?);
+    let ss: f64 = t.next().unwrap_or("0").parse().ok()?;
+    if !(1..=12).contains(&m) || !(1..=31).contains(&day) {
+        return None;
+    }
+    // days from the civil date (H. Hinnant's days_from_civil)
+    let y = if m <= 2 { y - 1 } else { y };
+    let era = y.div_euclid(400);
+    let yoe = y - era * 400;
+    let doy = (153 * (if m > 2 { m - 3 } else { m + 9 }) + 2) / 5 + day - 1;
+    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
+    let days = era * 146_097 + doe - 719_468;
+    Some((days * 86_400 + hh * 3600 + mm * 60) as f64 + ss)
 }
 
 /// One decoded frame, packed RGB8.
@@ -116,7 +141,21 @@ impl VideoReader {
         if width == 0 || height == 0 {
             return Err(FormatError::new(path, "the video stream has no frame size"));
         }
-        let info = VideoInfo { width, height, fps, frames, rotation, codec, start_time: start_pts as f64 * time_base };
+        let creation_time = st
+            .metadata()
+            .get("creation_time")
+            .and_then(parse_iso8601)
+            .or_else(|| input.metadata().get("creation_time").and_then(parse_iso8601));
+        let info = VideoInfo {
+            width,
+            height,
+            fps,
+            frames,
+            rotation,
+            codec,
+            start_time: start_pts as f64 * time_base,
+            creation_time,
+        };
         Ok(VideoReader {
             path: path.to_path_buf(),
             input,
@@ -232,4 +271,14 @@ pub fn decode_frame(path: &Path, n: usize) -> Result<RgbFrame> {
     let mut r = VideoReader::open(path, None)?;
     r.seek_frame(n)?
         .ok_or_else(|| FormatError::new(path, format!("no frame {n} (the video has {} frames)", r.info.frames)))
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn iso_times() {
+        assert_eq!(super::parse_iso8601("1970-01-01T00:00:00Z"), Some(0.0));
+        assert_eq!(super::parse_iso8601("2000-03-01T00:00:01.500000Z"), Some(951_868_801.5));
+        assert_eq!(super::parse_iso8601("2026-13-01T00:00:00Z"), None);
+    }
 }

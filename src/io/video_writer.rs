@@ -34,7 +34,15 @@ fn err(path: &Path, what: &str, e: ff::Error) -> FormatError {
 
 impl VideoWriter {
     /// `threads` = 0 lets the encoder choose; 1 gives byte-identical output for identical input.
-    pub fn create(path: &Path, width: u32, height: u32, fps: f64, threads: usize) -> Result<Self> {
+    /// `creation_time` (Unix seconds) is written as the file's `creation_time` tag.
+    pub fn create(
+        path: &Path,
+        width: u32,
+        height: u32,
+        fps: f64,
+        threads: usize,
+        creation_time: Option<f64>,
+    ) -> Result<Self> {
         super::video::init_ffmpeg();
         if width % 2 == 1 || height % 2 == 1 {
             return Err(FormatError::new(path, format!("{width}×{height}: H.264 needs an even frame size")));
@@ -78,6 +86,11 @@ impl VideoWriter {
         let mut st = out.add_stream(codec).map_err(|e| err(path, "cannot add a stream", e))?;
         st.set_parameters(&encoder);
         st.set_time_base(codec_tb);
+        if let Some(t) = creation_time {
+            let mut md = ff::Dictionary::new();
+            md.set("creation_time", &iso8601(t));
+            out.set_metadata(md);
+        }
         out.write_header().map_err(|e| err(path, "cannot write the header", e))?;
         let stream_tb = out.stream(0).map(|s| s.time_base()).unwrap_or(codec_tb);
         Ok(VideoWriter {
@@ -197,4 +210,21 @@ fn rgb_to_yuv420(rgb: &[u8], width: u32, height: u32) -> ff::frame::Video {
     f.set_width(width);
     f.set_height(height);
     f
+}
+
+/// Unix seconds → `YYYY-MM-DDTHH:MM:SS.ffffffZ` (H. Hinnant's civil_from_days).
+fn iso8601(t: f64) -> String {
+    let secs = t.floor() as i64;
+    let micros = ((t - t.floor()) * 1e6).round() as i64;
+    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + (m <= 2) as i64;
+    format!("{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}.{micros:06}Z", rem / 3600, rem / 60 % 60, rem % 60)
 }

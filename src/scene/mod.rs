@@ -35,6 +35,8 @@ pub struct Scene {
     pub poses: Vec<PoseTrack>,
     /// Skeleton layout of the detections, when there are any.
     pub layout: Option<Layout>,
+    /// Wall-clock start of each camera's recording (Unix seconds), when its footage says.
+    pub start_times: Vec<Option<f64>>,
     /// Offsets of each camera on the reference timeline (unknown until sync, or given).
     pub timeline: Timeline,
     /// The calibration file the cameras came from.

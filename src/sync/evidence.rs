@@ -14,6 +14,27 @@ pub struct CameraView<'a> {
     pub tracklet_of: &'a [Vec<usize>],
     /// First and last frame of each tracklet index.
     pub spans: &'a [(usize, usize)],
+    /// This camera's frame rate over the reference's (offsets count reference frames).
+    pub rate: f64,
+}
+
+/// The frame of camera b shown with frame `fa` of camera a when b runs `w` reference frames after a;
+/// `None` when no frame of b falls within a quarter frame of that instant (other rates) or b has none.
+#[inline]
+pub fn partner_frame(a: &CameraView, b: &CameraView, fa: usize, w: i64) -> Option<usize> {
+    if a.rate == b.rate && a.rate == 1.0 {
+        let fb = fa as i64 - w;
+        return (fb >= 0 && (fb as usize) < b.points.len()).then_some(fb as usize);
+    }
+    let exact = (fa as f64 / a.rate - w as f64) * b.rate;
+    let fb = exact.round();
+    ((exact - fb).abs() < 0.25 && fb >= 0.0 && (fb as usize) < b.points.len()).then_some(fb as usize)
+}
+
+/// The span of tracklet `tb` of camera b in camera a's frames.
+fn span_in_a(a: &CameraView, b: &CameraView, tb: usize, w: i64) -> (f64, f64) {
+    let (b0, b1) = b.spans[tb];
+    ((b0 as f64 / b.rate + w as f64) * a.rate, (b1 as f64 / b.rate + w as f64) * a.rate)
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -106,16 +127,11 @@ pub fn pair_evidence(
     all_pairs: bool,
 ) -> PairCounts {
     let mut counts = PairCounts::new();
-    let nb = b.points.len() as i64;
     let stride = p.stride.max(1);
     // lines of moving cameras, recomputed per frame pair
     let (mut own_a, mut own_b): (Vec<Lines>, Vec<Lines>);
     for fa in (0..a.points.len()).step_by(stride) {
-        let fb = fa as i64 - w;
-        if fb < 0 || fb >= nb {
-            continue;
-        }
-        let fb = fb as usize;
+        let Some(fb) = partner_frame(a, b, fa, w) else { continue };
         let (da, db) = (&a.points[fa], &b.points[fb]);
         if da.is_empty() || db.is_empty() {
             continue;
@@ -156,9 +172,9 @@ pub fn pair_evidence(
         // compared = the strided frames of a in which both tracklets exist
         for ((ta, tb), e) in counts.iter_mut() {
             let (a0, a1) = a.spans[*ta];
-            let (b0, b1) = b.spans[*tb];
-            let lo = (a0 as i64).max(b0 as i64 + w);
-            let hi = (a1 as i64).min(b1 as i64 + w);
+            let (b0, b1) = span_in_a(a, b, *tb, w);
+            let lo = (a0 as i64).max(b0.ceil() as i64);
+            let hi = (a1 as i64).min(b1.floor() as i64);
             let s = stride as i64;
             let n = if hi < lo { 0 } else { (hi.div_euclid(s) - (lo + s - 1).div_euclid(s) + 1).max(0) };
             e.0 = (n as u32).max(e.1);
@@ -209,11 +225,7 @@ pub fn pair_residual(
     });
     let (mut sum, mut n) = (0.0f64, 0usize);
     for fa in 0..a.points.len() {
-        let fb = fa as i64 - w;
-        if fb < 0 || fb >= b.points.len() as i64 {
-            continue;
-        }
-        let fb = fb as usize;
+        let Some(fb) = partner_frame(a, b, fa, w) else { continue };
         let mut f = None;
         for (i, pa) in a.points[fa].iter().enumerate() {
             for (j, pb) in b.points[fb].iter().enumerate() {

@@ -109,7 +109,13 @@ pub fn synchronise(scene: &Scene, tracklets: &[Tracklet], p: &SyncParams, job: &
     let index: Vec<Vec<Vec<usize>>> = (0..n).map(|c| tracklet_index(scene, c, &per_cam[c])).collect();
     let spans: Vec<Vec<(usize, usize)>> = per_cam.iter().map(|ts| ts.iter().map(|t| span_of(t)).collect()).collect();
     let views: Vec<CameraView> = (0..n)
-        .map(|c| CameraView { camera: &scene.cameras[c], points: &points[c], tracklet_of: &index[c], spans: &spans[c] })
+        .map(|c| CameraView {
+            camera: &scene.cameras[c],
+            points: &points[c],
+            tracklet_of: &index[c],
+            spans: &spans[c],
+            rate: scene.timeline.fps[c] / scene.timeline.reference_fps,
+        })
         .collect();
     let fps = scene.timeline.reference_fps;
     let window = p.window.unwrap_or((2.0 * fps).round() as i64);
@@ -123,17 +129,9 @@ pub fn synchronise(scene: &Scene, tracklets: &[Tracklet], p: &SyncParams, job: &
                 names[c]
             ));
         }
-        if (scene.timeline.fps[c] - fps).abs() > 1e-6 {
-            messages.push(format!(
-                "{}: runs at {} fps, the reference at {fps}; mixed rates are not searched yet",
-                names[c], scene.timeline.fps[c]
-            ));
-        }
     }
     let usable = |c: usize| {
-        scene.poses[c].detection_count() > 0
-            && (scene.cameras[c].calibrated || !scene.cameras[c].is_moving())
-            && (scene.timeline.fps[c] - fps).abs() < 1e-6
+        scene.poses[c].detection_count() > 0 && (scene.cameras[c].calibrated || !scene.cameras[c].is_moving())
     };
     let pairs: Vec<(usize, usize)> =
         (0..n).flat_map(|a| ((a + 1)..n).map(move |b| (a, b))).filter(|&(a, b)| usable(a) && usable(b)).collect();
@@ -148,10 +146,15 @@ pub fn synchronise(scene: &Scene, tracklets: &[Tracklet], p: &SyncParams, job: &
                 return None;
             }
             let calibrated = scene.cameras[a].calibrated && scene.cameras[b].calibrated;
+            // the recordings' start times, when both files have them, centre the search (paper §3.2.1)
+            let centre = match (scene.start_times[a], scene.start_times[b]) {
+                (Some(sa), Some(sb)) => ((sb - sa) * fps).round() as i64,
+                _ => 0,
+            };
             let scan = if calibrated {
-                scan_pair(&views[a], &views[b], window, tau(a).max(tau(b)), p)
+                scan_pair(&views[a], &views[b], centre, window, tau(a).max(tau(b)), p)
             } else {
-                scan_pair_uncalibrated(&views[a], &views[b], window, tau(a).max(tau(b)), p)
+                scan_pair_uncalibrated(&views[a], &views[b], centre, window, tau(a).max(tau(b)), p)
             };
             let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
             job.progress(0.9 * k as f64 / pairs.len() as f64, &format!("scanned {k}/{} camera pairs", pairs.len()));

@@ -90,11 +90,12 @@ fn score_at(
 }
 
 /// Calibrated pair.
-pub fn scan_pair(a: &CameraView, b: &CameraView, window: i64, tau: f64, p: &SyncParams) -> PairScan {
+pub fn scan_pair(a: &CameraView, b: &CameraView, centre: i64, window: i64, tau: f64, p: &SyncParams) -> PairScan {
     let coarse = EvidenceParams { tau, min_joints: p.min_joints, joint_frac: p.joint_frac, stride: p.stride };
     let cache = PairLines::new(a, b);
-    let raw: Vec<(i64, f64)> =
-        (-2 * window..=2 * window).map(|w| (w, score_at(a, b, w, &coarse, cache.as_ref(), p))).collect();
+    let raw: Vec<(i64, f64)> = (centre - 2 * window..=centre + 2 * window)
+        .map(|w| (w, score_at(a, b, w, &coarse, cache.as_ref(), p)))
+        .collect();
     let (found, score, runner_up) = peak(&raw, p);
     let offset = found.ok().map(|best| fine(a, b, raw[best].0, &coarse, cache.as_ref(), None, p));
     PairScan { offset, score, runner_up, fundamental: None }
@@ -112,11 +113,7 @@ fn correspondences(
     let (mut xa, mut xb) = (Vec::new(), Vec::new());
     let (a0, a1) = a.spans[ta];
     for fa in (a0..=a1).step_by(stride.max(1)) {
-        let fb = fa as i64 - w;
-        if fb < 0 || fb as usize >= b.points.len() {
-            continue;
-        }
-        let fb = fb as usize;
+        let Some(fb) = super::evidence::partner_frame(a, b, fa, w) else { continue };
         let (Some(i), Some(j)) =
             (a.tracklet_of[fa].iter().position(|&t| t == ta), b.tracklet_of[fb].iter().position(|&t| t == tb))
         else {
@@ -133,7 +130,14 @@ fn correspondences(
 }
 
 /// Uncalibrated pair: F and offset together.
-pub fn scan_pair_uncalibrated(a: &CameraView, b: &CameraView, window: i64, tau: f64, p: &SyncParams) -> PairScan {
+pub fn scan_pair_uncalibrated(
+    a: &CameraView,
+    b: &CameraView,
+    centre: i64,
+    window: i64,
+    tau: f64,
+    p: &SyncParams,
+) -> PairScan {
     // the longest tracklets carry the most motion: they propose and judge the hypotheses
     let longest = |v: &CameraView, n: usize| {
         let mut idx: Vec<usize> = (0..v.spans.len()).filter(|&t| v.spans[t].1 >= v.spans[t].0 + 12).collect();
@@ -144,8 +148,9 @@ pub fn scan_pair_uncalibrated(a: &CameraView, b: &CameraView, window: i64, tau: 
     let (ca, cb) = (longest(a, 25), longest(b, 25));
     let overlap = |ta: usize, tb: usize, w: i64| {
         let (a0, a1) = a.spans[ta];
-        let (b0, b1) = b.spans[tb];
-        ((a1 as i64).min(b1 as i64 + w) - (a0 as i64).max(b0 as i64 + w) + 1).max(0)
+        let (b0, b1) =
+            ((b.spans[tb].0 as f64 / b.rate + w as f64) * a.rate, (b.spans[tb].1 as f64 / b.rate + w as f64) * a.rate);
+        ((a1 as i64).min(b1.floor() as i64) - (a0 as i64).max(b0.ceil() as i64) + 1).max(0)
     };
     let hypotheses_at = |w: i64| -> (f64, Option<Matrix3<f64>>) {
         let mut pairs: Vec<(usize, usize, i64)> = ca
@@ -198,7 +203,7 @@ pub fn scan_pair_uncalibrated(a: &CameraView, b: &CameraView, window: i64, tau: 
         }
         best
     };
-    let ws: Vec<i64> = (-2 * window..=2 * window).step_by(2).collect();
+    let ws: Vec<i64> = (centre - 2 * window..=centre + 2 * window).step_by(2).collect();
     let found: Vec<(i64, f64, Option<Matrix3<f64>>)> = ws
         .iter()
         .map(|&w| {

@@ -22,6 +22,9 @@ use rayon::prelude::*;
 use std::fmt::Write as _;
 use std::path::Path;
 
+/// The wall-clock day synthetic recordings start on (2026-01-01T10:00:00Z).
+pub const SYNTH_EPOCH: f64 = 1_767_261_600.0;
+
 /// What `troupe synth` makes.
 #[derive(Debug, Clone)]
 pub struct SynthParams {
@@ -212,8 +215,11 @@ pub fn write_videos(scene: &SynthScene, dir: &Path) -> std::io::Result<()> {
     (0..scene.cameras.len()).into_par_iter().try_for_each(|c| {
         let cam = &scene.cameras[c];
         let path = dir.join(format!("{}.mp4", cam.name));
-        let mut w = crate::io::video_writer::VideoWriter::create(&path, cam.width, cam.height, scene.fps(c), 1)
-            .map_err(to_io)?;
+        // the camera's recording start as its file's creation time (a fixed, arbitrary day)
+        let created = SYNTH_EPOCH + scene.starts[c];
+        let mut w =
+            crate::io::video_writer::VideoWriter::create(&path, cam.width, cam.height, scene.fps(c), 1, Some(created))
+                .map_err(to_io)?;
         let mut rgb = vec![0u8; cam.width as usize * cam.height as usize * 3];
         let still = background(cam, cam.pose(0), scene.params.seed);
         for f in 0..scene.params.frames {
