@@ -63,6 +63,7 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
             troupe::cluster::identities_from_geometry(
                 &synced,
                 &tracklets,
+                None,
                 &Default::default(),
                 &Default::default(),
                 &Job::default(),

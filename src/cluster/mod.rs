@@ -39,6 +39,7 @@ impl Default for ClusterParams {
 pub fn identities_from_geometry(
     scene: &Scene,
     tracklets: &[Tracklet],
+    descriptors: Option<&crate::descriptor::Descriptors>,
     p: &ClusterParams,
     human: &edits::Constraints,
     job: &Job,
@@ -95,7 +96,25 @@ pub fn identities_from_geometry(
         cspans[i].extend(spans[k].iter().copied());
     }
     let ccannot: Vec<(usize, usize)> = cannot.iter().map(|&(a, b)| (pos(first[a]), pos(first[b]))).collect();
-    let joined = join_by_trajectory(scene, &members, &cspans, &ccannot, &p.trajectory);
+    // each cluster's mean appearance, where descriptors exist
+    let appearance: Option<Vec<Option<Vec<f32>>>> = descriptors.filter(|d| !d.index.is_empty()).map(|d| {
+        let row: HashMap<(usize, usize, usize), usize> = d.index.iter().enumerate().map(|(i, k)| (*k, i)).collect();
+        members
+            .iter()
+            .map(|ms| {
+                let mut sum = vec![0.0f32; d.dims];
+                let mut n = 0;
+                for m in ms {
+                    if let Some(&i) = row.get(m) {
+                        sum.iter_mut().zip(d.row(i)).for_each(|(s, v)| *s += v);
+                        n += 1;
+                    }
+                }
+                (n >= 5).then_some(sum)
+            })
+            .collect()
+    });
+    let joined = join_by_trajectory(scene, &members, &cspans, &ccannot, appearance.as_deref(), &p.trajectory);
     let mut labels: Vec<Option<usize>> =
         first.iter().enumerate().map(|(k, &l)| (!spurious.contains(&k)).then(|| joined[pos(l)])).collect();
     job.check()?;

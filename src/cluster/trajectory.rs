@@ -20,12 +20,36 @@ pub struct TrajectoryParams {
     /// Allowed miss (m) of a bridge: base and per second of gap.
     pub bridge_base: f64,
     pub bridge_per_s: f64,
+    /// With descriptors: gaps up to this long are bridged between clusters this similar (cosine of
+    /// their mean descriptors) whose ends a walk at `walk_speed` m/s connects.
+    pub appearance_min: f64,
+    pub appearance_gap_s: f64,
+    pub walk_speed: f64,
 }
 
 impl Default for TrajectoryParams {
     fn default() -> Self {
-        TrajectoryParams { together: 0.3, apart: 0.8, max_gap_s: 1.0, bridge_base: 0.35, bridge_per_s: 0.6 }
+        TrajectoryParams {
+            together: 0.3,
+            apart: 0.8,
+            max_gap_s: 1.0,
+            bridge_base: 0.35,
+            bridge_per_s: 0.6,
+            appearance_min: 0.9,
+            appearance_gap_s: 8.0,
+            walk_speed: 2.0,
+        }
     }
+}
+
+fn cosine(a: &[f32], b: &[f32]) -> f64 {
+    let (mut ab, mut aa, mut bb) = (0.0f64, 0.0f64, 0.0f64);
+    for (x, y) in a.iter().zip(b) {
+        ab += (*x as f64) * (*y as f64);
+        aa += (*x as f64).powi(2);
+        bb += (*y as f64).powi(2);
+    }
+    ab / (aa * bb).sqrt().max(1e-12)
 }
 
 /// One detection of a cluster: camera, camera frame, detection index.
@@ -153,6 +177,7 @@ pub fn join_by_trajectory(
     clusters: &[Vec<Member>],
     spans: &[Vec<Span>],
     cannot: &[(usize, usize)],
+    appearance: Option<&[Option<Vec<f32>>]>,
     p: &TrajectoryParams,
 ) -> Vec<usize> {
     let traj = trajectories(scene, clusters);
@@ -189,7 +214,10 @@ pub fn join_by_trajectory(
                 } else {
                     continue;
                 };
-                if gap > max_gap {
+                let similar = appearance.and_then(|ap| Some(cosine(ap[a].as_ref()?, ap[b].as_ref()?)));
+                // a longer gap is bridged only by someone who looks the same and could have walked it
+                let long_ok = similar.is_some_and(|s| s >= p.appearance_min) && gap as f64 <= p.appearance_gap_s * fps;
+                if gap > max_gap && !long_ok {
                     continue;
                 }
                 let (end_t, end_p) = traj[first].last_key_value().map(|(t, x)| (*t, *x)).expect("non-empty");
@@ -198,8 +226,10 @@ pub fn join_by_trajectory(
                 let v = back.map(|(dt, x)| (end_p - x) / dt as f64).unwrap_or_else(Vector2::zeros);
                 let predicted = end_p + v * gap as f64;
                 let miss = (predicted - start_p).norm();
-                if miss < p.bridge_base + p.bridge_per_s * gap as f64 / fps {
+                if gap <= max_gap && miss < p.bridge_base + p.bridge_per_s * gap as f64 / fps {
                     4.0 * (1.0 - gap as f64 / (max_gap + 1) as f64) + 1.0
+                } else if long_ok && (end_p - start_p).norm() < 0.5 + p.walk_speed * gap as f64 / fps {
+                    1.0
                 } else {
                     continue;
                 }

@@ -20,16 +20,19 @@ use std::sync::Arc;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize)]
 pub enum Stage {
     Tracklets,
+    /// Appearance descriptors (scenes with footage).
+    Describe,
     Sync,
     Cluster,
 }
 
 impl Stage {
-    pub const ALL: [Stage; 3] = [Stage::Tracklets, Stage::Sync, Stage::Cluster];
+    pub const ALL: [Stage; 4] = [Stage::Tracklets, Stage::Describe, Stage::Sync, Stage::Cluster];
 
     pub fn name(self) -> &'static str {
         match self {
             Stage::Tracklets => "tracklets",
+            Stage::Describe => "describe",
             Stage::Sync => "sync",
             Stage::Cluster => "cluster",
         }
@@ -42,9 +45,9 @@ impl Stage {
     /// Stages whose artifacts this one reads.
     pub fn needs(self) -> &'static [Stage] {
         match self {
-            Stage::Tracklets => &[],
+            Stage::Tracklets | Stage::Describe => &[],
             Stage::Sync => &[Stage::Tracklets],
-            Stage::Cluster => &[Stage::Tracklets, Stage::Sync],
+            Stage::Cluster => &[Stage::Tracklets, Stage::Describe, Stage::Sync],
         }
     }
 }

@@ -25,6 +25,7 @@ pub struct Params {
 pub struct StageOutputs {
     pub tracklets: Option<Vec<Tracklet>>,
     pub sync: Option<SyncResult>,
+    pub descriptors: Option<crate::descriptor::Descriptors>,
     /// Cache keys of the finished stages (downstream keys include them).
     pub keys: BTreeMap<&'static str, String>,
 }
@@ -93,6 +94,41 @@ pub fn run_stage(
             outputs.keys.insert(stage.name(), key);
             Ok((fresh, format!("{n} tracklets, mean length {mean:.1} frames")))
         }
+        Stage::Describe => {
+            let key = stage_key(
+                stage,
+                fingerprint,
+                &serde_json::json!({"builtin": crate::descriptor::builtin::DIMS}),
+                outputs,
+            );
+            if scene.media.iter().all(Option::is_none) {
+                outputs.keys.insert(stage.name(), key);
+                return Ok((false, "no footage: no appearance descriptors".into()));
+            }
+            let fresh = store.is_fresh(stage.name(), &key);
+            let d = if fresh {
+                load_descriptors(store, &names)?
+            } else {
+                let d = crate::descriptor::describe_scene(scene, job)?.map_err(|e| StageError::Input(e.to_string()))?;
+                let mut index = String::from("camera,frame,detection\n");
+                for (c, f, k) in &d.index {
+                    index.push_str(&format!("{},{f},{k}\n", names[*c]));
+                }
+                let m = crate::io::npy::Matrix { rows: d.index.len(), cols: d.dims, data: d.data.clone() };
+                store.write_file("descriptors/pretrained.npy", &crate::io::npy::npy_bytes(&m))?;
+                store.write_file("descriptors/index.csv", index.as_bytes())?;
+                let files = vec!["descriptors/index.csv".into(), "descriptors/pretrained.npy".into()];
+                store.record(
+                    stage.name(),
+                    ArtifactRecord::new(files, key.clone(), serde_json::json!({"backbone": "builtin"})),
+                )?;
+                d
+            };
+            let summary = format!("{} descriptors of {} dimensions (built-in pose-guided)", d.index.len(), d.dims);
+            outputs.descriptors = Some(d);
+            outputs.keys.insert(stage.name(), key);
+            Ok((fresh, summary))
+        }
         Stage::Sync => {
             let p = serde_json::to_value(&params.sync).expect("params serialise");
             let key = stage_key(stage, fingerprint, &p, outputs);
@@ -130,7 +166,14 @@ pub fn run_stage(
             } else {
                 let tracklets = outputs.tracklets.as_deref().unwrap_or_default();
                 let synced = with_sync_offsets(scene, outputs.sync.as_ref());
-                let rows = cluster::identities_from_geometry(&synced, tracklets, &params.cluster, &human, job)?;
+                let rows = cluster::identities_from_geometry(
+                    &synced,
+                    tracklets,
+                    outputs.descriptors.as_ref(),
+                    &params.cluster,
+                    &human,
+                    job,
+                )?;
                 let mut files = vec!["identities.csv".to_string(), "tracks/all.txt".to_string()];
                 store.write_file("identities.csv", identities_csv(&names, &rows).as_bytes())?;
                 let person: HashMap<(usize, usize, usize), i64> =
@@ -177,4 +220,28 @@ fn with_sync_offsets(scene: &Scene, sync: Option<&SyncResult>) -> Scene {
         }
     }
     s
+}
+
+fn load_descriptors(store: &Store, names: &[String]) -> Result<crate::descriptor::Descriptors, StageError> {
+    let bad = |e: String| StageError::Input(e);
+    let m = crate::io::npy::read_npy(&store.path("descriptors/pretrained.npy")).map_err(|e| bad(e.to_string()))?;
+    let text = String::from_utf8(store.read_file("descriptors/index.csv")?).map_err(|e| bad(e.to_string()))?;
+    let mut index = Vec::with_capacity(m.rows);
+    for line in text.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        let c = names
+            .iter()
+            .position(|n| Some(&n.as_str()) == f.first())
+            .ok_or_else(|| bad(format!("descriptors/index.csv: unknown camera in `{line}`")))?;
+        let num = |i: usize| {
+            f.get(i)
+                .and_then(|s| s.parse::<usize>().ok())
+                .ok_or_else(|| bad(format!("descriptors/index.csv: bad line `{line}`")))
+        };
+        index.push((c, num(1)?, num(2)?));
+    }
+    if index.len() != m.rows {
+        return Err(bad(format!("descriptors: {} index rows for {} vectors", index.len(), m.rows)));
+    }
+    Ok(crate::descriptor::Descriptors { index, dims: m.cols, data: m.data })
 }

@@ -1,0 +1,89 @@
+//! Appearance descriptors per detection. The built-in pose-guided one needs no model; it is the
+//! "pretrained" descriptor of scenes without an ONNX ReID model (issue #6 adds those and adaptation).
+
+pub mod builtin;
+
+use crate::io::error::Result;
+use crate::io::{images, video};
+use crate::job::{Cancelled, Job};
+use crate::scene::{MediaSource, Scene};
+use rayon::prelude::*;
+
+/// Descriptors of one scene: rows in `(camera, frame, detection)` order.
+#[derive(Debug, Clone, Default)]
+pub struct Descriptors {
+    pub index: Vec<(usize, usize, usize)>,
+    pub dims: usize,
+    pub data: Vec<f32>,
+}
+
+impl Descriptors {
+    pub fn row(&self, i: usize) -> &[f32] {
+        &self.data[i * self.dims..(i + 1) * self.dims]
+    }
+}
+
+/// Streams each camera's footage once and describes its detections (cameras in parallel).
+pub fn describe_scene(scene: &Scene, job: &Job) -> std::result::Result<Result<Descriptors>, Cancelled> {
+    let Some(layout) = scene.layout else { return Ok(Ok(Descriptors::default())) };
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let n = scene.cameras.len();
+    let per_cam: Vec<std::result::Result<Result<Vec<((usize, usize, usize), Vec<f32>)>>, Cancelled>> = (0..n)
+        .into_par_iter()
+        .map(|c| {
+            let mut rows = Vec::new();
+            let frames = &scene.poses[c].frames;
+            let mut visit = |f: usize, w: usize, h: usize, rgb: &[u8]| {
+                for d in frames.get(f).map(Vec::as_slice).unwrap_or(&[]) {
+                    if let Some(v) = builtin::describe(layout, d, rgb, w, h) {
+                        rows.push(((c, f, d.index), v));
+                    }
+                }
+            };
+            match &scene.media[c] {
+                Some(MediaSource::Video(p)) => {
+                    let mut r = match video::VideoReader::open(p, None) {
+                        Ok(r) => r,
+                        Err(e) => return Ok(Err(e)),
+                    };
+                    loop {
+                        job.check()?;
+                        match r.next_frame() {
+                            Ok(Some(fr)) if fr.index < frames.len() => {
+                                visit(fr.index, fr.width as usize, fr.height as usize, &fr.data)
+                            }
+                            Ok(_) => break,
+                            Err(e) => return Ok(Err(e)),
+                        }
+                    }
+                }
+                Some(MediaSource::Images(list)) => {
+                    for (i, p) in list.iter().enumerate().take(frames.len()) {
+                        job.check()?;
+                        match images::read_image(p, i) {
+                            Ok(fr) => visit(i, fr.width as usize, fr.height as usize, &fr.data),
+                            Err(e) => return Ok(Err(e)),
+                        }
+                    }
+                }
+                None => {}
+            }
+            let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+            job.progress(k as f64 / n as f64, &format!("{k}/{n} cameras"));
+            Ok(Ok(rows))
+        })
+        .collect();
+    let mut out = Descriptors { dims: builtin::DIMS, ..Default::default() };
+    for r in per_cam {
+        match r? {
+            Ok(rows) => {
+                for (key, v) in rows {
+                    out.index.push(key);
+                    out.data.extend(v);
+                }
+            }
+            Err(e) => return Ok(Err(e)),
+        }
+    }
+    Ok(Ok(out))
+}
