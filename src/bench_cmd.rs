@@ -50,7 +50,7 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
         });
         println!("  {:<56} {:>8.0} detections/s", "", dets as f64 / t_link);
         let (sync, t_sync) = time("  sync stage (offset scan over [-120, 120], all pairs)", || {
-            troupe::sync::synchronise(&scene, &tracklets, &Default::default(), &Job::default())
+            troupe::sync::synchronise(&scene, &tracklets, None, &Default::default(), &Job::default())
         });
         let sync = sync?;
         let pairs = cams * (cams - 1) / 2;
@@ -87,7 +87,7 @@ fn pixel_tracking(quick: bool) -> anyhow::Result<()> {
     println!("\nrendered 960×540, 10 people, {frames} frames, one camera (one core)");
     let pp = troupe::track2d::PixelParams::default();
     let (votes, s) = time("  decode + pyramids + LK votes (keypoints and DoG points)", || {
-        troupe::track2d::camera_votes(&src, &scene.poses[0].frames, &pp, &Job::default())
+        troupe::track2d::camera_votes(&src, &scene.poses[0].frames, scene.layout, &pp, &Job::default())
     });
     let votes = votes.expect("not cancelled")?;
     let voted = votes.iter().flatten().filter(|v| v.iter().any(|x| matches!(x, troupe::track2d::Vote::To(_)))).count();

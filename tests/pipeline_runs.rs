@@ -66,7 +66,8 @@ fn synchronised_scene_estimates_zero_and_reruns_are_cached() {
         .iter()
         .filter_map(|e| if let Event::Finished { cached, .. } = e { Some(*cached) } else { None })
         .collect();
-    assert_eq!(cached, vec![true, true], "tracklets and sync are up to date: {events:?}");
+    // tracklets, describe (nothing to do without footage), sync
+    assert_eq!(cached, vec![true, true, true], "tracklets and sync are up to date: {events:?}");
     assert_eq!(before, std::fs::metadata(out.join("sync.json")).unwrap().modified().unwrap());
     // a changed parameter recomputes
     let (tx, rx) = channel();
@@ -78,7 +79,7 @@ fn synchronised_scene_estimates_zero_and_reruns_are_cached() {
         .into_iter()
         .filter_map(|e| if let Event::Finished { cached, .. } = e { Some(cached) } else { None })
         .collect();
-    assert_eq!(cached, vec![true, false]);
+    assert_eq!(cached, vec![true, true, false]);
 }
 
 #[test]

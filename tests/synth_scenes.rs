@@ -179,13 +179,14 @@ fn pixel_tracklets_on_rendered_footage_are_pure() {
     let votes = troupe::track2d::camera_votes(
         scene.media[0].as_ref().unwrap(),
         &scene.poses[0].frames,
+        scene.layout,
         &Default::default(),
         &job,
     )
     .unwrap()
     .unwrap();
     let agreeing =
-        votes.iter().flatten().filter(|v| v.iter().all(|x| matches!(x, troupe::track2d::Vote::To(_)))).count();
+        votes.iter().flatten().filter(|v| v[..2].iter().all(|x| matches!(x, troupe::track2d::Vote::To(_)))).count();
     assert!(agreeing * 2 > scene.poses[0].detection_count(), "LK voted for {agreeing} detections");
     let t = troupe::track2d::tracklets(&scene, &Default::default(), &job).unwrap().unwrap();
     let names: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();

@@ -62,7 +62,8 @@ pub fn multiview_edges(scene: &Scene, tracklets: &[Tracklet], p: &GraphParams) -
         .map(|&(a, b)| {
             let w = (scene.timeline.offsets[b].unwrap() - scene.timeline.offsets[a].unwrap()).round() as i64;
             let tau = p.tau_px * scene.cameras[a].width.max(scene.cameras[b].width) as f64 / 960.0;
-            let ep = EvidenceParams { tau, min_joints: p.min_joints, joint_frac: p.joint_frac, stride: 1 };
+            let ep =
+                EvidenceParams { tau, min_joints: p.min_joints, joint_frac: p.joint_frac, stride: 1, allowed: None };
             pair_evidence(&views[a], &views[b], w, &ep, None, true)
                 .into_iter()
                 .map(|((ta, tb), (seen, agree))| {

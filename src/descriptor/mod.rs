@@ -28,7 +28,8 @@ pub fn describe_scene(scene: &Scene, job: &Job) -> std::result::Result<Result<De
     let Some(layout) = scene.layout else { return Ok(Ok(Descriptors::default())) };
     let done = std::sync::atomic::AtomicUsize::new(0);
     let n = scene.cameras.len();
-    let per_cam: Vec<std::result::Result<Result<Vec<((usize, usize, usize), Vec<f32>)>>, Cancelled>> = (0..n)
+    type Rows = Vec<((usize, usize, usize), Vec<f32>)>;
+    let per_cam: Vec<std::result::Result<Result<Rows>, Cancelled>> = (0..n)
         .into_par_iter()
         .map(|c| {
             let mut rows = Vec::new();

@@ -46,7 +46,7 @@ impl Stage {
     pub fn needs(self) -> &'static [Stage] {
         match self {
             Stage::Tracklets | Stage::Describe => &[],
-            Stage::Sync => &[Stage::Tracklets],
+            Stage::Sync => &[Stage::Tracklets, Stage::Describe],
             Stage::Cluster => &[Stage::Tracklets, Stage::Describe, Stage::Sync],
         }
     }

@@ -103,7 +103,7 @@ pub fn run_stage(
             );
             if scene.media.iter().all(Option::is_none) {
                 outputs.keys.insert(stage.name(), key);
-                return Ok((false, "no footage: no appearance descriptors".into()));
+                return Ok((true, "no footage: no appearance descriptors".into()));
             }
             let fresh = store.is_fresh(stage.name(), &key);
             let d = if fresh {
@@ -139,7 +139,7 @@ pub fn run_stage(
                     .map_err(|e| StageError::Input(format!("{}: {e}", store.path("sync.json").display())))?
             } else {
                 let tracklets = outputs.tracklets.as_deref().unwrap_or_default();
-                let r = sync::synchronise(scene, tracklets, &params.sync, job)?;
+                let r = sync::synchronise(scene, tracklets, outputs.descriptors.as_ref(), &params.sync, job)?;
                 let text = serde_json::to_string_pretty(&r).expect("sync result serialises");
                 store.write_file("sync.json", text.as_bytes())?;
                 store.record(stage.name(), ArtifactRecord::new(vec!["sync.json".into()], key.clone(), p))?;

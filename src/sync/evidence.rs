@@ -38,7 +38,7 @@ fn span_in_a(a: &CameraView, b: &CameraView, tb: usize, w: i64) -> (f64, f64) {
 }
 
 #[derive(Debug, Clone, Copy)]
-pub struct EvidenceParams {
+pub struct EvidenceParams<'a> {
     /// Epipolar distance (px) under which a joint agrees.
     pub tau: f64,
     /// Joints two detections must share to be compared.
@@ -47,6 +47,8 @@ pub struct EvidenceParams {
     pub joint_frac: f64,
     /// Compare every `stride`-th frame of the first camera.
     pub stride: usize,
+    /// `[ta][tb]`: the tracklet pairs appearance allows (all when `None`).
+    pub allowed: Option<&'a [Vec<bool>]>,
 }
 
 /// Per tracklet pair (ta, tb): (frames compared, frames consistent).
@@ -153,7 +155,7 @@ pub fn pair_evidence(
             }
             for (j, l_b) in lb.iter().enumerate() {
                 let tb = b.tracklet_of[fb][j];
-                if tb == usize::MAX {
+                if tb == usize::MAX || p.allowed.is_some_and(|a| !a[ta][tb]) {
                     continue;
                 }
                 match consistent(l_a, l_b, &db[j], p) {

@@ -99,7 +99,15 @@ fn tracklet_index(scene: &Scene, cam: usize, tracklets: &[&Tracklet]) -> Vec<Vec
     idx
 }
 
-pub fn synchronise(scene: &Scene, tracklets: &[Tracklet], p: &SyncParams, job: &Job) -> Result<SyncResult, Cancelled> {
+/// `descriptors` (when the scene has them) gate the candidate tracklet pairs: median-like mean
+/// cosine ≥ 0.5 and within 0.7 of the best candidate's (paper §3.2.1).
+pub fn synchronise(
+    scene: &Scene,
+    tracklets: &[Tracklet],
+    descriptors: Option<&crate::descriptor::Descriptors>,
+    p: &SyncParams,
+    job: &Job,
+) -> Result<SyncResult, Cancelled> {
     let n = scene.cameras.len();
     let names: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();
     let mut messages = Vec::new();
@@ -138,6 +146,8 @@ pub fn synchronise(scene: &Scene, tracklets: &[Tracklet], p: &SyncParams, job: &
     // (an uncalibrated camera without footage has no known size: take the reference width)
     let tau =
         |a: usize| p.tau_px * if scene.cameras[a].width > 0 { scene.cameras[a].width as f64 / 960.0 } else { 1.0 };
+    let gate = appearance_gate(&per_cam, descriptors);
+    let allowed = |a: usize, b: usize| gate.as_ref().map(|g| pair_gate(&g[a], &g[b]));
     let done = std::sync::atomic::AtomicUsize::new(0);
     let scans: Vec<Option<(usize, usize, PairScan)>> = pairs
         .par_iter()
@@ -151,10 +161,11 @@ pub fn synchronise(scene: &Scene, tracklets: &[Tracklet], p: &SyncParams, job: &
                 (Some(sa), Some(sb)) => ((sb - sa) * fps).round() as i64,
                 _ => 0,
             };
+            let gate = allowed(a, b);
             let scan = if calibrated {
-                scan_pair(&views[a], &views[b], centre, window, tau(a).max(tau(b)), p)
+                scan_pair(&views[a], &views[b], centre, window, tau(a).max(tau(b)), p, gate.as_deref())
             } else {
-                scan_pair_uncalibrated(&views[a], &views[b], centre, window, tau(a).max(tau(b)), p)
+                scan_pair_uncalibrated(&views[a], &views[b], centre, window, tau(a).max(tau(b)), p, gate.as_deref())
             };
             let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
             job.progress(0.9 * k as f64 / pairs.len() as f64, &format!("scanned {k}/{} camera pairs", pairs.len()));
@@ -207,7 +218,10 @@ pub fn synchronise(scene: &Scene, tracklets: &[Tracklet], p: &SyncParams, job: &
                 min_joints: p.min_joints,
                 joint_frac: p.joint_frac,
                 stride: 1,
+                allowed: None,
             };
+            let gate = allowed(a, b);
+            let ep = EvidenceParams { allowed: gate.as_deref(), ..ep };
             let cache = match estimated_f.get(&(a, b)) {
                 Some(f) => Some(evidence::PairLines::with_fundamental(&views[a], &views[b], f)),
                 None if scene.cameras[a].calibrated && scene.cameras[b].calibrated => {
@@ -260,4 +274,50 @@ pub fn synchronise(scene: &Scene, tracklets: &[Tracklet], p: &SyncParams, job: &
 /// First and last frame of a tracklet.
 pub fn span_of(t: &Tracklet) -> (usize, usize) {
     (t.members.first().map_or(0, |m| m.0), t.members.last().map_or(0, |m| m.0))
+}
+
+/// Per camera, per tracklet: its mean unit descriptor (`None` without descriptors).
+fn appearance_gate(
+    per_cam: &[Vec<&Tracklet>],
+    d: Option<&crate::descriptor::Descriptors>,
+) -> Option<Vec<Vec<Option<Vec<f32>>>>> {
+    let d = d.filter(|d| !d.index.is_empty())?;
+    let row: std::collections::HashMap<(usize, usize, usize), usize> =
+        d.index.iter().enumerate().map(|(i, k)| (*k, i)).collect();
+    Some(
+        per_cam
+            .iter()
+            .enumerate()
+            .map(|(c, ts)| {
+                ts.iter()
+                    .map(|t| {
+                        let mut sum = vec![0.0f32; d.dims];
+                        let mut n = 0;
+                        for &(f, k) in &t.members {
+                            if let Some(&i) = row.get(&(c, f, k)) {
+                                sum.iter_mut().zip(d.row(i)).for_each(|(s, v)| *s += v);
+                                n += 1;
+                            }
+                        }
+                        let norm = sum.iter().map(|v| v * v).sum::<f32>().sqrt();
+                        (n > 0 && norm > 0.0).then(|| sum.into_iter().map(|v| v / norm).collect())
+                    })
+                    .collect()
+            })
+            .collect(),
+    )
+}
+
+/// `[ta][tb]`: similarity ≥ 0.5 and ≥ 0.7 × the best candidate's for `ta`; tracklets without
+/// descriptors are not gated.
+fn pair_gate(a: &[Option<Vec<f32>>], b: &[Option<Vec<f32>>]) -> Vec<Vec<bool>> {
+    a.iter()
+        .map(|da| {
+            let Some(da) = da else { return vec![true; b.len()] };
+            let sims: Vec<Option<f32>> =
+                b.iter().map(|db| db.as_ref().map(|db| da.iter().zip(db).map(|(x, y)| x * y).sum())).collect();
+            let best = sims.iter().flatten().copied().fold(f32::MIN, f32::max);
+            sims.iter().map(|s| s.is_none_or(|s| s >= 0.5 && s >= 0.7 * best)).collect()
+        })
+        .collect()
 }

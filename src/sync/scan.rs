@@ -90,8 +90,16 @@ fn score_at(
 }
 
 /// Calibrated pair.
-pub fn scan_pair(a: &CameraView, b: &CameraView, centre: i64, window: i64, tau: f64, p: &SyncParams) -> PairScan {
-    let coarse = EvidenceParams { tau, min_joints: p.min_joints, joint_frac: p.joint_frac, stride: p.stride };
+pub fn scan_pair(
+    a: &CameraView,
+    b: &CameraView,
+    centre: i64,
+    window: i64,
+    tau: f64,
+    p: &SyncParams,
+    allowed: Option<&[Vec<bool>]>,
+) -> PairScan {
+    let coarse = EvidenceParams { tau, min_joints: p.min_joints, joint_frac: p.joint_frac, stride: p.stride, allowed };
     let cache = PairLines::new(a, b);
     let raw: Vec<(i64, f64)> = (centre - 2 * window..=centre + 2 * window)
         .map(|w| (w, score_at(a, b, w, &coarse, cache.as_ref(), p)))
@@ -137,6 +145,7 @@ pub fn scan_pair_uncalibrated(
     window: i64,
     tau: f64,
     p: &SyncParams,
+    allowed: Option<&[Vec<bool>]>,
 ) -> PairScan {
     // the longest tracklets carry the most motion: they propose and judge the hypotheses
     let longest = |v: &CameraView, n: usize| {
@@ -217,7 +226,7 @@ pub fn scan_pair_uncalibrated(
     let (w_best, _, f) = &found[best];
     let Some(f) = f else { return PairScan { offset: None, score, runner_up, fundamental: None } };
     // refit F on every pair it explains at the peak, then place the offset like a calibrated pair
-    let coarse = EvidenceParams { tau, min_joints: p.min_joints, joint_frac: p.joint_frac, stride: 1 };
+    let coarse = EvidenceParams { tau, min_joints: p.min_joints, joint_frac: p.joint_frac, stride: 1, allowed };
     let lines = PairLines::with_fundamental(a, b, f);
     let m = matches(&pair_evidence(a, b, *w_best, &coarse, Some(&lines), false), p.min_pair_frames, p.match_frac);
     let (mut xa, mut xb) = (Vec::new(), Vec::new());

@@ -96,7 +96,7 @@ pub fn link_camera(
     camera: usize,
     track: &PoseTrack,
     p: &LinkParams,
-    votes: Option<&[Vec<[Vote; 2]>]>,
+    votes: Option<&[Vec<[Vote; 3]>]>,
 ) -> Vec<Tracklet> {
     let mut done: Vec<Tracklet> = Vec::new();
     let mut active: Vec<Active> = Vec::new();
@@ -164,7 +164,8 @@ pub fn link_camera(
                     .is_some_and(|vs| {
                         // a vote for another detection splits; "went nowhere" splits only when both
                         // trackers say it (one alone fails too often on a textureless limb)
-                        vs.iter().any(|v| matches!(v, Vote::To(k) if *k != j)) || vs.iter().all(|v| *v == Vote::Nobody)
+                        vs.iter().any(|v| matches!(v, Vote::To(k) if *k != j))
+                            || vs[..2].iter().all(|v| *v == Vote::Nobody)
                     });
             if ambiguous || jump || disagree {
                 close(a, &mut done);

@@ -8,7 +8,7 @@ use super::pyramid::{pyramid, Grey, Level};
 use crate::io::error::Result;
 use crate::io::{images, video};
 use crate::job::{Cancelled, Job};
-use crate::scene::{BBox, Detection, MediaSource};
+use crate::scene::{BBox, Detection, Layout, MediaSource};
 
 /// One tracker's opinion of where a detection went.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -32,6 +32,8 @@ pub struct PixelParams {
     pub majority: f32,
     /// … and at least this many of them.
     pub min_points: usize,
+    /// The appearance tracker votes when its best match is this much closer than the second.
+    pub appearance_ratio: f32,
 }
 
 impl Default for PixelParams {
@@ -44,6 +46,7 @@ impl Default for PixelParams {
             joint_radius: 0.12,
             majority: 0.5,
             min_points: 3,
+            appearance_ratio: 0.1,
         }
     }
 }
@@ -123,25 +126,59 @@ pub fn frame_votes(
         .collect()
 }
 
+/// The descriptor tracker: the next frame's detection that looks most like this one, when it is
+/// clearly the most alike (distance ratio test); otherwise it abstains — looking alike is not
+/// evidence against a link, several people may share a uniform.
+fn appearance_vote(this: Option<&Option<Vec<f32>>>, next: &[Option<Vec<f32>>], p: &PixelParams) -> Vote {
+    let Some(Some(a)) = this else { return Vote::Abstain };
+    let mut d: Vec<(f32, usize)> = next
+        .iter()
+        .enumerate()
+        .filter_map(|(j, b)| b.as_ref().map(|b| (1.0 - a.iter().zip(b).map(|(x, y)| x * y).sum::<f32>(), j)))
+        .collect();
+    d.sort_by(|x, y| x.0.total_cmp(&y.0));
+    match d.as_slice() {
+        [(best, j), (second, _), ..] if *best <= p.appearance_ratio * *second => Vote::To(*j),
+        [(_, j)] => Vote::To(*j),
+        _ => Vote::Abstain,
+    }
+}
+
 /// Streams a camera's frames once, in order, keeping only the previous frame's pyramid, and returns
 /// the votes of every frame towards the next: `[frame][detection]`.
+///
+/// Three trackers vote: LK of the keypoints, LK of DoG points, and (with `layout`) the built-in
+/// appearance descriptor matched between the two frames.
 pub fn camera_votes(
     source: &MediaSource,
     frames: &[Vec<Detection>],
+    layout: Option<Layout>,
     p: &PixelParams,
     job: &Job,
-) -> std::result::Result<Result<Vec<Vec<[Vote; 2]>>>, Cancelled> {
-    let mut votes: Vec<Vec<[Vote; 2]>> = frames.iter().map(|d| vec![[Vote::Abstain; 2]; d.len()]).collect();
-    let mut prev: Option<(usize, Grey, Vec<Level>)> = None;
+) -> std::result::Result<Result<Vec<Vec<[Vote; 3]>>>, Cancelled> {
+    let mut votes: Vec<Vec<[Vote; 3]>> = frames.iter().map(|d| vec![[Vote::Abstain; 3]; d.len()]).collect();
+    type Described = Vec<Option<Vec<f32>>>;
+    let mut prev: Option<(usize, Grey, Vec<Level>, Described)> = None;
     let mut visit = |idx: usize, w: usize, h: usize, rgb: &[u8]| {
         let g = Grey::from_rgb(w, h, rgb);
         let pyr = pyramid(&g, p.levels);
-        if let Some((pi, pg, ppyr)) = &prev {
+        let described: Described = match (layout, frames.get(idx)) {
+            (Some(l), Some(dets)) => {
+                dets.iter().map(|d| crate::descriptor::builtin::describe(l, d, rgb, w, h)).collect()
+            }
+            _ => Vec::new(),
+        };
+        if let Some((pi, pg, ppyr, pdesc)) = &prev {
             if *pi + 1 == idx && idx < frames.len() && !frames[*pi].is_empty() && !frames[idx].is_empty() {
-                votes[*pi] = frame_votes(pg, ppyr, &pyr, &frames[*pi], &frames[idx], p);
+                let pix = frame_votes(pg, ppyr, &pyr, &frames[*pi], &frames[idx], p);
+                votes[*pi] = pix
+                    .iter()
+                    .enumerate()
+                    .map(|(i, v)| [v[0], v[1], appearance_vote(pdesc.get(i), &described, p)])
+                    .collect();
             }
         }
-        prev = Some((idx, g, pyr));
+        prev = Some((idx, g, pyr, described));
     };
     let n = frames.len();
     match source {
