@@ -170,9 +170,14 @@ fn rendered_people_sit_in_their_boxes() {
 /// On rendered footage the pixel trackers vote, and the tracklets they allow stay pure.
 #[test]
 fn pixel_tracklets_on_rendered_footage_are_pure() {
+    for seed in [41, 42] {
+        pixel_tracklets_pure(seed);
+    }
+}
+
+fn pixel_tracklets_pure(seed: u64) {
     let dir = tempfile::tempdir().unwrap();
-    let p =
-        SynthParams { seed: 41, people: 8, bystanders: 1, cameras: 2, frames: 60, render: true, ..Default::default() };
+    let p = SynthParams { seed, people: 8, bystanders: 1, cameras: 2, frames: 60, render: true, ..Default::default() };
     write_scene(&generate(&p), dir.path()).unwrap();
     let scene = troupe::ingest::open_scene(dir.path()).unwrap();
     let job = troupe::job::Job::default();
