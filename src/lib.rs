@@ -13,6 +13,7 @@ pub mod ingest;
 pub mod io;
 pub mod job;
 pub mod pipeline;
+pub mod recon3d;
 pub mod scene;
 pub mod store;
 pub mod sync;

@@ -14,7 +14,7 @@ pub struct RunArgs {
     /// Output folder (default: <scene>/troupe).
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Comma-separated stages to run (with what they need): tracklets, describe, sync, cluster. Default: all.
+    /// Comma-separated stages to run (with what they need): tracklets, describe, sync, cluster, reconstruct. Default: all.
     #[arg(long, value_delimiter = ',')]
     stages: Vec<String>,
     /// The number of people, when known: clusters with k-means instead of discovering the count.
@@ -33,8 +33,9 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
         a.stages
             .iter()
             .map(|s| {
-                Stage::parse(s)
-                    .ok_or_else(|| anyhow::anyhow!("unknown stage `{s}` (stages: tracklets, describe, sync, cluster)"))
+                Stage::parse(s).ok_or_else(|| {
+                    anyhow::anyhow!("unknown stage `{s}` (stages: tracklets, describe, sync, cluster, reconstruct)")
+                })
             })
             .collect::<anyhow::Result<_>>()?
     };

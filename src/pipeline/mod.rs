@@ -24,10 +24,12 @@ pub enum Stage {
     Describe,
     Sync,
     Cluster,
+    /// 3D skeletons of every person.
+    Reconstruct,
 }
 
 impl Stage {
-    pub const ALL: [Stage; 4] = [Stage::Tracklets, Stage::Describe, Stage::Sync, Stage::Cluster];
+    pub const ALL: [Stage; 5] = [Stage::Tracklets, Stage::Describe, Stage::Sync, Stage::Cluster, Stage::Reconstruct];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -35,6 +37,7 @@ impl Stage {
             Stage::Describe => "describe",
             Stage::Sync => "sync",
             Stage::Cluster => "cluster",
+            Stage::Reconstruct => "reconstruct",
         }
     }
 
@@ -48,6 +51,7 @@ impl Stage {
             Stage::Tracklets | Stage::Describe => &[],
             Stage::Sync => &[Stage::Tracklets, Stage::Describe],
             Stage::Cluster => &[Stage::Tracklets, Stage::Describe, Stage::Sync],
+            Stage::Reconstruct => &[Stage::Sync, Stage::Cluster],
         }
     }
 }

@@ -16,6 +16,7 @@ pub struct Params {
     pub tracklets: TrackletParams,
     pub sync: SyncParams,
     pub cluster: ClusterParams,
+    pub reconstruct: crate::recon3d::ReconParams,
     /// The number of people when the user knows it (`--people N`): k-means instead of RCC.
     pub people: Option<usize>,
 }
@@ -26,6 +27,7 @@ pub struct StageOutputs {
     pub tracklets: Option<Vec<Tracklet>>,
     pub sync: Option<SyncResult>,
     pub descriptors: Option<crate::descriptor::Descriptors>,
+    pub identities: Option<Vec<crate::io::truth_csv::IdentityRow>>,
     /// Cache keys of the finished stages (downstream keys include them).
     pub keys: BTreeMap<&'static str, String>,
 }
@@ -129,6 +131,53 @@ pub fn run_stage(
             outputs.keys.insert(stage.name(), key);
             Ok((fresh, summary))
         }
+        Stage::Reconstruct => {
+            let p = serde_json::to_value(&params.reconstruct).expect("params serialise");
+            let key = stage_key(stage, fingerprint, &p, outputs);
+            let fresh = store.is_fresh(stage.name(), &key);
+            let Some(layout) = scene.layout else {
+                outputs.keys.insert(stage.name(), key);
+                return Ok((true, "no poses: nothing to reconstruct".into()));
+            };
+            let summary = if fresh {
+                "skeletons up to date".to_string()
+            } else {
+                let ids = outputs.identities.as_deref().unwrap_or_default();
+                let synced = with_sync_offsets(scene, outputs.sync.as_ref());
+                job.progress(0.0, "triangulating");
+                let tracks = crate::recon3d::triangulate_people(&synced, ids, &params.reconstruct);
+                job.check()?;
+                let rows = crate::recon3d::skeleton_rows(&tracks, layout);
+                store.write_file("skeletons3d.csv", crate::io::truth_csv::skeletons_csv(&rows).as_bytes())?;
+                let mut files = vec!["skeletons3d.csv".to_string(), "skeletons_stats.json".to_string()];
+                let mut stats = Vec::new();
+                for (person, track) in &tracks {
+                    let rel = format!("trc/person_{person}.trc");
+                    let name = format!("person_{person}.trc");
+                    store.write_file(
+                        &rel,
+                        crate::recon3d::trc_text(&name, track, layout, synced.timeline.reference_fps).as_bytes(),
+                    )?;
+                    files.push(rel);
+                    stats.push(crate::recon3d::person_stats(&synced, ids, *person, track, layout));
+                }
+                store.write_file(
+                    "skeletons_stats.json",
+                    serde_json::to_string_pretty(&stats).expect("stats serialise").as_bytes(),
+                )?;
+                store.record(stage.name(), ArtifactRecord::new(files, key.clone(), p))?;
+                let n = stats.len().max(1) as f64;
+                format!(
+                    "{} people; bone-length deviation {:.1} cm, symmetry deviation {:.1} cm, reprojection {:.1} px (per-frame baseline)",
+                    stats.len(),
+                    100.0 * stats.iter().map(|s| s.bone_length_deviation).sum::<f64>() / n,
+                    100.0 * stats.iter().map(|s| s.symmetry_deviation).sum::<f64>() / n,
+                    stats.iter().map(|s| s.mean_reprojection_px).sum::<f64>() / n
+                )
+            };
+            outputs.keys.insert(stage.name(), key);
+            Ok((fresh, summary))
+        }
         Stage::Sync => {
             let p = serde_json::to_value(&params.sync).expect("params serialise");
             let key = stage_key(stage, fingerprint, &p, outputs);
@@ -204,7 +253,9 @@ pub fn run_stage(
                 rows.iter().filter(|r| r.person >= 0).map(|r| r.person).collect();
             let assigned = rows.iter().filter(|r| r.person >= 0).count();
             outputs.keys.insert(stage.name(), key);
-            Ok((fresh, format!("{} people, {assigned}/{} detections assigned", people.len(), rows.len())))
+            let summary = format!("{} people, {assigned}/{} detections assigned", people.len(), rows.len());
+            outputs.identities = Some(rows);
+            Ok((fresh, summary))
         }
     }
 }

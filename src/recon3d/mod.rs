@@ -1,0 +1,159 @@
+//! 3D skeletons of every person (paper §5.2). So far the paper's *baseline*: per-frame RANSAC
+//! triangulation of each joint over the person's detections in the synced cameras (Table 7's
+//! comparison point, and the initialisation of the spatiotemporal solve to come), with the
+//! per-person statistics the paper reports: bone-length and left/right symmetry deviation.
+
+mod trc;
+
+pub use trc::trc_text;
+
+use crate::geometry::{triangulate_ransac, View};
+use crate::io::truth_csv::{IdentityRow, SkeletonRow};
+use crate::scene::{Layout, Scene};
+use nalgebra::{Vector2, Vector3};
+use serde::Serialize;
+use std::collections::{BTreeMap, HashMap};
+
+#[derive(Debug, Clone, Serialize)]
+pub struct ReconParams {
+    /// RANSAC inlier threshold in px at 960 px width.
+    pub ransac_px: f64,
+    pub min_confidence: f32,
+}
+
+impl Default for ReconParams {
+    fn default() -> Self {
+        ReconParams { ransac_px: 15.0, min_confidence: 0.3 }
+    }
+}
+
+/// One person's skeleton over time: reference frame → joints (missing where not triangulated).
+pub type Track3d = BTreeMap<i64, Vec<Option<Vector3<f64>>>>;
+
+#[derive(Debug, Clone, Serialize)]
+pub struct PersonStats {
+    pub person: i64,
+    pub frames: usize,
+    /// Mean over limbs of the standard deviation of the limb's length over time (m).
+    pub bone_length_deviation: f64,
+    /// Mean over left/right limb pairs of |left − right| length (m).
+    pub symmetry_deviation: f64,
+    pub mean_reprojection_px: f64,
+}
+
+/// Per-frame triangulation of every person with a known offset in ≥ 2 cameras.
+pub fn triangulate_people(scene: &Scene, ids: &[IdentityRow], p: &ReconParams) -> BTreeMap<i64, Track3d> {
+    let Some(layout) = scene.layout else { return BTreeMap::new() };
+    // person → reference frame → [(camera, camera frame, detection)]
+    type Seen = BTreeMap<i64, Vec<(usize, usize, usize)>>;
+    let mut seen: HashMap<i64, Seen> = HashMap::new();
+    for r in ids.iter().filter(|r| r.person >= 0) {
+        let Some(t) = scene.timeline.reference_frame(r.camera, r.frame as f64) else { continue };
+        if (t - t.round()).abs() > 0.25 {
+            continue; // this camera's frame falls between reference frames
+        }
+        seen.entry(r.person).or_default().entry(t.round() as i64).or_default().push((r.camera, r.frame, r.detection));
+    }
+    let mut out = BTreeMap::new();
+    for (person, frames) in seen {
+        let mut track = Track3d::new();
+        for (t, dets) in frames {
+            if dets.len() < 2 {
+                continue;
+            }
+            let joints: Vec<Option<Vector3<f64>>> = (0..layout.joint_count())
+                .map(|j| {
+                    let views: Vec<View> = dets
+                        .iter()
+                        .filter_map(|&(c, f, d)| {
+                            let k = scene.poses[c].at(f).get(d)?.keypoints.get(j)?;
+                            (k.visible() && k.c >= p.min_confidence).then(|| View {
+                                camera: &scene.cameras[c],
+                                pose: scene.cameras[c].pose(f),
+                                pixel: Vector2::new(k.x as f64, k.y as f64),
+                                weight: k.c as f64,
+                            })
+                        })
+                        .collect();
+                    let thr = p.ransac_px * views.first().map_or(960.0, |v| v.camera.width.max(1) as f64) / 960.0;
+                    triangulate_ransac(&views, thr).map(|(x, _)| x)
+                })
+                .collect();
+            if joints.iter().any(Option::is_some) {
+                track.insert(t, joints);
+            }
+        }
+        if !track.is_empty() {
+            out.insert(person, track);
+        }
+    }
+    out
+}
+
+/// The rows of `skeletons3d.csv`.
+pub fn skeleton_rows(tracks: &BTreeMap<i64, Track3d>, layout: Layout) -> Vec<SkeletonRow> {
+    let names = layout.spec().joints;
+    let mut rows = Vec::new();
+    for (person, track) in tracks {
+        for (t, joints) in track {
+            for (j, x) in joints.iter().enumerate() {
+                if let Some(x) = x {
+                    rows.push(SkeletonRow {
+                        person: *person,
+                        frame: *t,
+                        joint: names[j].to_string(),
+                        xyz: [x.x, x.y, x.z],
+                    });
+                }
+            }
+        }
+    }
+    rows
+}
+
+fn std_dev(v: &[f64]) -> f64 {
+    let n = v.len().max(1) as f64;
+    let m = v.iter().sum::<f64>() / n;
+    (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / n).sqrt()
+}
+
+/// Bone-length and symmetry deviations (paper Table 7) and the mean reprojection error.
+pub fn person_stats(scene: &Scene, ids: &[IdentityRow], person: i64, track: &Track3d, layout: Layout) -> PersonStats {
+    let spec = layout.spec();
+    let length = |joints: &[Option<Vector3<f64>>], (a, b): (usize, usize)| Some((joints[a]? - joints[b]?).norm());
+    let per_limb: Vec<Vec<f64>> =
+        spec.limbs.iter().map(|&l| track.values().filter_map(|j| length(j, l)).collect()).collect();
+    let devs: Vec<f64> = per_limb.iter().filter(|v| v.len() >= 2).map(|v| std_dev(v)).collect();
+    let mut sym = Vec::new();
+    for j in track.values() {
+        for &(l, r) in &spec.mirror_limbs {
+            if let (Some(a), Some(b)) = (length(j, spec.limbs[l]), length(j, spec.limbs[r])) {
+                sym.push((a - b).abs());
+            }
+        }
+    }
+    let (mut err, mut n) = (0.0, 0usize);
+    for r in ids.iter().filter(|r| r.person == person) {
+        let Some(t) = scene.timeline.reference_frame(r.camera, r.frame as f64) else { continue };
+        let (Some(joints), Some(det)) =
+            (track.get(&(t.round() as i64)), scene.poses[r.camera].at(r.frame).get(r.detection))
+        else {
+            continue;
+        };
+        for (k, x) in det.keypoints.iter().zip(joints) {
+            if let (true, Some(x)) = (k.visible(), x) {
+                if let Some(px) = crate::geometry::project(&scene.cameras[r.camera], r.frame, *x) {
+                    err += ((px.x - k.x as f64).powi(2) + (px.y - k.y as f64).powi(2)).sqrt();
+                    n += 1;
+                }
+            }
+        }
+    }
+    PersonStats {
+        person,
+        frames: track.len(),
+        bone_length_deviation: devs.iter().sum::<f64>() / devs.len().max(1) as f64,
+        symmetry_deviation: sym.iter().sum::<f64>() / sym.len().max(1) as f64,
+        mean_reprojection_px: err / n.max(1) as f64,
+    }
+}
