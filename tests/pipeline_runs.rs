@@ -47,11 +47,15 @@ fn unsynchronised_moving_scene_end_to_end() {
         let a = report.association.as_ref().unwrap();
         // where geometry-only clustering stands today (issue 7 asks for 0.97 with descriptors)
         assert!(a.ari > 0.85 && a.assigned_pct > 90.0, "{a:?}");
-        // the per-frame triangulation baseline: a few cm from the truth for the people it matched
+        // the spatiotemporal skeletons: close to the truth, with steady bones (paper Table 7: ≤ 1.5 cm)
         let sk = report.skeletons.as_ref().unwrap();
         let mpjpe = sk.iter().map(|p| p.mpjpe).sum::<f64>() / sk.len() as f64;
         let pcp = sk.iter().map(|p| p.pcp).sum::<f64>() / sk.len() as f64;
-        assert!(sk.len() >= 10 && mpjpe < 0.08 && pcp > 80.0, "{} people, MPJPE {mpjpe}, PCP {pcp}", sk.len());
+        assert!(sk.len() >= 10 && mpjpe < 0.04 && pcp > 90.0, "{} people, MPJPE {mpjpe}, PCP {pcp}", sk.len());
+        let stats: Vec<serde_json::Value> =
+            serde_json::from_slice(&std::fs::read(out.join("skeletons_stats.json")).unwrap()).unwrap();
+        let bone = stats.iter().map(|s| s["bone_length_deviation"].as_f64().unwrap()).sum::<f64>() / stats.len() as f64;
+        assert!(bone < 0.015, "bone-length deviation {bone} m");
         let trc = std::fs::read_to_string(out.join("trc/person_0.trc")).unwrap();
         let lines: Vec<&str> = trc.lines().collect();
         assert!(lines[0].starts_with("PathFileType\t4") && lines[3].starts_with("Frame#\tTime\tNose"));

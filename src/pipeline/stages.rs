@@ -145,8 +145,13 @@ pub fn run_stage(
                 let ids = outputs.identities.as_deref().unwrap_or_default();
                 let synced = with_sync_offsets(scene, outputs.sync.as_ref());
                 job.progress(0.0, "triangulating");
-                let tracks = crate::recon3d::triangulate_people(&synced, ids, &params.reconstruct);
+                let mut tracks = crate::recon3d::triangulate_people(&synced, ids, &params.reconstruct);
                 job.check()?;
+                if !params.reconstruct.baseline_only {
+                    job.progress(0.3, "spatiotemporal solve");
+                    tracks = crate::recon3d::solve_people(&synced, ids, &tracks, &params.reconstruct);
+                    job.check()?;
+                }
                 let rows = crate::recon3d::skeleton_rows(&tracks, layout);
                 store.write_file("skeletons3d.csv", crate::io::truth_csv::skeletons_csv(&rows).as_bytes())?;
                 let mut files = vec!["skeletons3d.csv".to_string(), "skeletons_stats.json".to_string()];
@@ -168,11 +173,12 @@ pub fn run_stage(
                 store.record(stage.name(), ArtifactRecord::new(files, key.clone(), p))?;
                 let n = stats.len().max(1) as f64;
                 format!(
-                    "{} people; bone-length deviation {:.1} cm, symmetry deviation {:.1} cm, reprojection {:.1} px (per-frame baseline)",
+                    "{} people; bone-length deviation {:.2} cm, symmetry deviation {:.2} cm, reprojection {:.1} px ({})",
                     stats.len(),
                     100.0 * stats.iter().map(|s| s.bone_length_deviation).sum::<f64>() / n,
                     100.0 * stats.iter().map(|s| s.symmetry_deviation).sum::<f64>() / n,
-                    stats.iter().map(|s| s.mean_reprojection_px).sum::<f64>() / n
+                    stats.iter().map(|s| s.mean_reprojection_px).sum::<f64>() / n,
+                    if params.reconstruct.baseline_only { "per-frame baseline" } else { "spatiotemporal" }
                 )
             };
             outputs.keys.insert(stage.name(), key);

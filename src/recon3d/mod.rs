@@ -1,8 +1,9 @@
-//! 3D skeletons of every person (paper §5.2). So far the paper's *baseline*: per-frame RANSAC
-//! triangulation of each joint over the person's detections in the synced cameras (Table 7's
-//! comparison point, and the initialisation of the spatiotemporal solve to come), with the
-//! per-person statistics the paper reports: bone-length and left/right symmetry deviation.
+//! 3D skeletons of every person (paper §5.2): per-frame RANSAC triangulation of each joint over the
+//! person's detections in the synced cameras (the paper's baseline, and the initialisation), then the
+//! spatiotemporal solve of E_I + E_L + E_S + E_M (`solve`), with the per-person statistics the paper
+//! reports: bone-length and left/right symmetry deviation.
 
+pub mod solve;
 mod trc;
 
 pub use trc::trc_text;
@@ -19,11 +20,14 @@ pub struct ReconParams {
     /// RANSAC inlier threshold in px at 960 px width.
     pub ransac_px: f64,
     pub min_confidence: f32,
+    /// Only the per-frame baseline (the paper's Table 7 comparison), no spatiotemporal solve.
+    pub baseline_only: bool,
+    pub solve: solve::SolveParams,
 }
 
 impl Default for ReconParams {
     fn default() -> Self {
-        ReconParams { ransac_px: 15.0, min_confidence: 0.3 }
+        ReconParams { ransac_px: 15.0, min_confidence: 0.3, baseline_only: false, solve: solve::SolveParams::default() }
     }
 }
 
@@ -156,4 +160,45 @@ pub fn person_stats(scene: &Scene, ids: &[IdentityRow], person: i64, track: &Tra
         symmetry_deviation: sym.iter().sum::<f64>() / sym.len().max(1) as f64,
         mean_reprojection_px: err / n.max(1) as f64,
     }
+}
+
+/// The spatiotemporal solve for every person (in parallel), from the per-frame baseline.
+pub fn solve_people(
+    scene: &Scene,
+    ids: &[IdentityRow],
+    init: &BTreeMap<i64, Track3d>,
+    p: &ReconParams,
+) -> BTreeMap<i64, Track3d> {
+    use rayon::prelude::*;
+    let sp = &p.solve;
+    let Some(layout) = scene.layout else { return BTreeMap::new() };
+    let people: Vec<(&i64, &Track3d)> = init.iter().collect();
+    people
+        .par_iter()
+        .map(|(person, track)| {
+            let mut prob = solve::Problem::new(layout, track, scene.timeline.reference_fps, sp.max_gap);
+            for r in ids.iter().filter(|r| r.person == **person) {
+                let Some(t) = scene.timeline.reference_frame(r.camera, r.frame as f64) else { continue };
+                if (t - t.round()).abs() > 0.25 {
+                    continue;
+                }
+                let Some(det) = scene.poses[r.camera].at(r.frame).get(r.detection) else { continue };
+                for (j, k) in det.keypoints.iter().enumerate() {
+                    if let (true, Some(&var)) =
+                        (k.visible() && k.c >= p.min_confidence, prob.vars.get(&(t.round() as i64, j)))
+                    {
+                        prob.observations.push(solve::Observation {
+                            var,
+                            camera: &scene.cameras[r.camera],
+                            frame: r.frame,
+                            pixel: Vector2::new(k.x as f64, k.y as f64),
+                            weight: k.c as f64,
+                        });
+                    }
+                }
+            }
+            prob.solve(sp);
+            (**person, prob.track())
+        })
+        .collect()
 }
