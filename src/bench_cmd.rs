@@ -59,7 +59,7 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
         for (c, cam) in scene.cameras.iter().enumerate() {
             synced.timeline.offsets[c] = sync.offsets.get(&cam.name).copied().flatten();
         }
-        time("  cluster (geometry: multi-view graph + merge)", || {
+        let ids = time("  cluster (geometry: multi-view graph + merge)", || {
             troupe::cluster::identities_from_geometry(
                 &synced,
                 &tracklets,
@@ -70,6 +70,16 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
             )
         })
         .0?;
+        let rp = troupe::recon3d::ReconParams::default();
+        let (init, _) = time("  reconstruct: per-frame RANSAC triangulation", || {
+            troupe::recon3d::triangulate_people(&synced, &ids, &rp)
+        });
+        let (solved, _) = time("  reconstruct: spatiotemporal LM solve (all people)", || {
+            troupe::recon3d::solve_people(&synced, &ids, &init, &rp)
+        });
+        let joints: usize =
+            solved.values().map(|t| t.values().map(|v| v.iter().flatten().count()).sum::<usize>()).sum();
+        println!("  {:<56} {:>8} people, {joints} joint positions", "", solved.len());
     }
     Ok(())
 }
