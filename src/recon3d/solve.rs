@@ -209,6 +209,23 @@ impl<'a> Problem<'a> {
         rows
     }
 
+    /// ∇E = 2 JᵀW r over [joints…, limb lengths…] (for tests of the Jacobian).
+    pub fn gradient(&self, p: &SolveParams) -> Vec<f64> {
+        let nv = self.x.len();
+        let mut g = vec![0.0; 3 * nv + self.lengths.len()];
+        for r in self.rows(p) {
+            for &(v, d) in &r.joints[..r.n_joints] {
+                for k in 0..3 {
+                    g[3 * v + k] += 2.0 * r.weight * d[k] * r.value;
+                }
+            }
+            if let Some((q, s)) = r.limb {
+                g[3 * nv + q] += 2.0 * r.weight * s * r.value;
+            }
+        }
+        g
+    }
+
     /// E at the current estimate (with the robust weights fixed as IRLS uses them).
     pub fn energy(&self, p: &SolveParams) -> f64 {
         self.rows(p).iter().map(|r| r.weight * r.value * r.value).sum()
@@ -423,6 +440,56 @@ mod tests {
             .flat_map(|(t, v)| v.iter().zip(&truth[*t as usize]).map(|(a, b)| (a.unwrap() - b).norm()))
             .fold(0.0, f64::max);
         assert!(err < 1e-5, "max joint error {err}");
+    }
+
+    #[test]
+    fn the_jacobian_matches_finite_differences() {
+        let cams = cams();
+        let (mut p, _) = problem(&cams, 4, 2.0, 0.05);
+        // no robust reweighting, so that E is the plain weighted sum of squares the Jacobian differentiates
+        let sp = SolveParams { robust: 1e9, ..Default::default() };
+        let g = p.gradient(&sp);
+        let h = 1e-6;
+        for &i in &[0usize, 7, 31, 100, 3 * p.x.len() + 2] {
+            let bump = |p: &mut Problem, d: f64| {
+                if i < 3 * p.x.len() {
+                    p.x[i / 3][i % 3] += d;
+                } else {
+                    p.lengths[i - 3 * p.x.len()] += d;
+                }
+            };
+            bump(&mut p, h);
+            let up = p.energy(&sp);
+            bump(&mut p, -2.0 * h);
+            let down = p.energy(&sp);
+            bump(&mut p, h);
+            let fd = (up - down) / (2.0 * h);
+            assert!((fd - g[i]).abs() <= 1e-3 * fd.abs().max(1.0), "parameter {i}: analytic {} vs numeric {fd}", g[i]);
+        }
+    }
+
+    #[test]
+    fn one_camera_for_a_stretch_does_not_blow_up() {
+        let cams = cams();
+        let (mut p, truth) = problem(&cams, 30, 2.0, 0.02);
+        // frames 10–19 are seen by the first camera only
+        let first: *const Camera = &cams[0];
+        let keep: std::collections::HashSet<usize> =
+            p.vars.iter().filter(|((t, _), _)| (10..20).contains(t)).map(|(_, v)| *v).collect();
+        p.observations.retain(|o| !keep.contains(&o.var) || std::ptr::eq(o.camera, first));
+        p.solve(&SolveParams::default());
+        let track = p.track();
+        let spec = Layout::Coco18.spec();
+        for t in 10..20 {
+            let v = &track[&t];
+            for (j, x) in v.iter().enumerate() {
+                assert!((x.unwrap() - truth[t as usize][j]).norm() < 0.25, "frame {t} joint {j} far off");
+            }
+            for (q, &(a, b)) in spec.limbs.iter().enumerate() {
+                let l = (v[a].unwrap() - v[b].unwrap()).norm();
+                assert!((l - p.lengths[q]).abs() < 0.03, "frame {t} limb {q}: {l} vs {}", p.lengths[q]);
+            }
+        }
     }
 
     #[test]
