@@ -17,7 +17,8 @@ pub struct RunArgs {
     /// Comma-separated stages to run (with what they need): tracklets, describe, sync, cluster, reconstruct. Default: all.
     #[arg(long, value_delimiter = ',')]
     stages: Vec<String>,
-    /// The number of people, when known: clusters with k-means instead of discovering the count.
+    /// The number of people, when known: k-means on the appearance descriptors (the paper's baseline)
+    /// instead of discovering the people; scenes without footage ignore it.
     #[arg(long)]
     people: Option<usize>,
 }

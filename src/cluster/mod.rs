@@ -4,6 +4,7 @@
 mod agglomerative;
 pub mod edits;
 mod graph;
+pub mod kmeans;
 pub mod rcc;
 mod trajectory;
 
@@ -181,4 +182,30 @@ pub fn identities_from_geometry(
     }
     job.progress(1.0, "done");
     Ok(rows)
+}
+
+/// The paper's k-means baseline: the detections' descriptors in `people` clusters; detections with
+/// no descriptor (too few keypoints) stay unassigned.
+pub fn identities_from_kmeans(
+    scene: &Scene,
+    descriptors: &crate::descriptor::Descriptors,
+    people: usize,
+) -> Vec<IdentityRow> {
+    let labels = kmeans::kmeans(&descriptors.data, descriptors.dims, people, 100, 7);
+    let assigned: std::collections::HashMap<(usize, usize, usize), i64> =
+        descriptors.index.iter().zip(&labels).map(|(k, l)| (*k, *l as i64)).collect();
+    let mut rows = Vec::with_capacity(scene.detection_count());
+    for (c, track) in scene.poses.iter().enumerate() {
+        for (f, dets) in track.frames.iter().enumerate() {
+            for d in 0..dets.len() {
+                rows.push(IdentityRow {
+                    camera: c,
+                    frame: f,
+                    detection: d,
+                    person: assigned.get(&(c, f, d)).copied().unwrap_or(-1),
+                });
+            }
+        }
+    }
+    rows
 }

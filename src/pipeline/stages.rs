@@ -213,7 +213,7 @@ pub fn run_stage(
             let log = cluster::edits::read_edit_log(&log_path).map_err(|e| StageError::Input(e.to_string()))?;
             let human = cluster::edits::constraints(&log);
             let log_hash = hash_parts([serde_json::to_string(&log).expect("edits serialise").as_bytes()]);
-            let p = serde_json::json!({ "cluster": params.cluster, "edits": log_hash });
+            let p = serde_json::json!({ "cluster": params.cluster, "edits": log_hash, "people": params.people });
             let key = stage_key(stage, fingerprint, &p, outputs);
             let fresh = store.is_fresh(stage.name(), &key);
             let rows = if fresh {
@@ -221,14 +221,18 @@ pub fn run_stage(
             } else {
                 let tracklets = outputs.tracklets.as_deref().unwrap_or_default();
                 let synced = with_sync_offsets(scene, outputs.sync.as_ref());
-                let rows = cluster::identities_from_geometry(
-                    &synced,
-                    tracklets,
-                    outputs.descriptors.as_ref(),
-                    &params.cluster,
-                    &human,
-                    job,
-                )?;
+                let rows = match (params.people, outputs.descriptors.as_ref().filter(|d| !d.index.is_empty())) {
+                    // the number of people known and descriptors at hand: the paper's k-means baseline
+                    (Some(n), Some(d)) => cluster::identities_from_kmeans(&synced, d, n),
+                    _ => cluster::identities_from_geometry(
+                        &synced,
+                        tracklets,
+                        outputs.descriptors.as_ref(),
+                        &params.cluster,
+                        &human,
+                        job,
+                    )?,
+                };
                 let mut files = vec!["identities.csv".to_string(), "tracks/all.txt".to_string()];
                 store.write_file("identities.csv", identities_csv(&names, &rows).as_bytes())?;
                 let person: HashMap<(usize, usize, usize), i64> =
@@ -259,7 +263,11 @@ pub fn run_stage(
                 rows.iter().filter(|r| r.person >= 0).map(|r| r.person).collect();
             let assigned = rows.iter().filter(|r| r.person >= 0).count();
             outputs.keys.insert(stage.name(), key);
-            let summary = format!("{} people, {assigned}/{} detections assigned", people.len(), rows.len());
+            let method = match (params.people, outputs.descriptors.as_ref().filter(|d| !d.index.is_empty())) {
+                (Some(_), Some(_)) => " (k-means on descriptors: the paper's baseline)",
+                _ => "",
+            };
+            let summary = format!("{} people, {assigned}/{} detections assigned{method}", people.len(), rows.len());
             outputs.identities = Some(rows);
             Ok((fresh, summary))
         }
