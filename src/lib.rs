@@ -5,6 +5,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod cluster;
+pub mod cut;
 pub mod descriptor;
 pub mod eval;
 pub mod geometry;

@@ -1,4 +1,5 @@
 mod bench_cmd;
+mod cut_cmd;
 mod run_cmd;
 
 use clap::{Parser, Subcommand};
@@ -42,6 +43,8 @@ enum Command {
         #[arg(long, default_value_t = 10)]
         k: usize,
     },
+    /// The multi-angle cut of one person (after `troupe run`): cut/person_<P>.csv.
+    Cut(cut_cmd::CutArgs),
     /// Time the stages on synthetic scenes (figures for BENCHMARKS.md).
     Bench(bench_cmd::BenchArgs),
     /// Compare what the pipeline wrote with the scene's gt/ (association, tracklets, sync, 3D, …).
@@ -78,6 +81,7 @@ fn main() -> ExitCode {
         Some(Command::Synth(a)) => cmd_synth(a),
         Some(Command::Run(a)) => run_cmd::run(a),
         Some(Command::Bench(a)) => bench_cmd::bench(a),
+        Some(Command::Cut(a)) => cut_cmd::cut(a),
         Some(Command::Cluster { descriptors, out, k }) => cmd_cluster(&descriptors, &out, k),
         Some(Command::Eval { scene, out, json }) => cmd_eval(&scene, out, json),
     };

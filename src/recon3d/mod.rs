@@ -202,3 +202,15 @@ pub fn solve_people(
         })
         .collect()
 }
+
+/// Tracks back from `skeletons3d.csv` rows (joints by name).
+pub fn tracks_from_rows(rows: &[SkeletonRow], layout: Layout) -> BTreeMap<i64, Track3d> {
+    let mut out: BTreeMap<i64, Track3d> = BTreeMap::new();
+    for r in rows {
+        if let Some(j) = layout.joint_index(&r.joint) {
+            out.entry(r.person).or_default().entry(r.frame).or_insert_with(|| vec![None; layout.joint_count()])[j] =
+                Some(Vector3::from(r.xyz));
+        }
+    }
+    out
+}

@@ -1,0 +1,78 @@
+//! `troupe cut`: the multi-angle cut of one person from what `troupe run` wrote.
+
+use std::path::PathBuf;
+use troupe::cluster::edits::{effective, read_edit_log, Edit, EDIT_LOG};
+use troupe::cut::{cut_csv, cut_person, CutParams, Pin};
+
+#[derive(clap::Args)]
+pub struct CutArgs {
+    scene: PathBuf,
+    /// The person (an id of identities.csv).
+    #[arg(long)]
+    person: i64,
+    /// The pipeline's output folder (default: <scene>/troupe).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Switch penalty γ (the authors' code: 0.7); higher means fewer cuts.
+    #[arg(long, default_value_t = 0.7)]
+    switch: f64,
+    /// Shortest shot in frames.
+    #[arg(long, default_value_t = 15)]
+    min_shot: usize,
+}
+
+pub fn cut(a: CutArgs) -> anyhow::Result<()> {
+    use anyhow::Context as _;
+    let mut scene = troupe::ingest::open_scene(&a.scene)?;
+    let out = a.out.unwrap_or_else(|| troupe::store::default_out_dir(&a.scene));
+    let layout = scene.layout.context("the scene has no poses")?;
+    let names: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();
+    let sync = troupe::io::truth_csv::read_offsets(&out.join("sync.json")).context("run `troupe run` first (sync)")?;
+    for (c, n) in names.iter().enumerate() {
+        scene.timeline.offsets[c] = sync.get(n).copied().flatten();
+    }
+    let rows = troupe::io::truth_csv::read_skeletons(&out.join("skeletons3d.csv"))
+        .context("run `troupe run` first (reconstruct)")?;
+    let people = troupe::recon3d::tracks_from_rows(&rows, layout);
+    anyhow::ensure!(
+        people.contains_key(&a.person),
+        "person {} has no 3D skeleton (people: {:?})",
+        a.person,
+        people.keys().collect::<Vec<_>>()
+    );
+    // pins of this person from the edit log (people named by anchor tracklets → ids via identities.csv)
+    let mut pins = Vec::new();
+    let log = read_edit_log(&out.join(EDIT_LOG))?;
+    if log.iter().any(|e| matches!(e, Edit::Pin { .. })) {
+        let ids = troupe::io::truth_csv::read_identities(&out.join("identities.csv"), &names)?;
+        let tracklets = troupe::io::truth_csv::read_tracklets(&out.join("tracklets.csv"), &names)?;
+        let who: std::collections::HashMap<(usize, usize, usize), i64> =
+            ids.iter().map(|r| ((r.camera, r.frame, r.detection), r.person)).collect();
+        for e in effective(&log) {
+            if let Edit::Pin { person, from, to, camera } = e {
+                let anchor = tracklets.iter().find(|t| names[t.camera] == person.camera && t.id == person.tracklet);
+                let pid = anchor.and_then(|t| who.get(&(t.camera, t.members[0].0, t.members[0].1)).copied());
+                let cam = names.iter().position(|n| *n == camera);
+                if let (Some(pid), Some(cam)) = (pid, cam) {
+                    if pid == a.person {
+                        pins.push(Pin { from, to, camera: cam });
+                    }
+                }
+            }
+        }
+    }
+    let p = CutParams { switch: a.switch, min_shot: a.min_shot, ..Default::default() };
+    let c = cut_person(&scene, a.person, &people, &pins, &p);
+    let rel = format!("cut/person_{}.csv", a.person);
+    troupe::store::write_atomic(&out.join(&rel), cut_csv(&scene, &c).as_bytes())?;
+    let switches = c.windows(2).filter(|w| w[0].camera != w[1].camera).count();
+    let visible = c.iter().filter(|f| f.visible).count();
+    println!(
+        "person {}: {} frames, {switches} switches, visible on the chosen camera {:.1} % → {}",
+        a.person,
+        c.len(),
+        100.0 * visible as f64 / c.len().max(1) as f64,
+        out.join(rel).display()
+    );
+    Ok(())
+}
