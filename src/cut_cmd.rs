@@ -65,6 +65,16 @@ pub fn cut(a: CutArgs) -> anyhow::Result<()> {
     let c = cut_person(&scene, a.person, &people, &pins, &p);
     let rel = format!("cut/person_{}.csv", a.person);
     troupe::store::write_atomic(&out.join(&rel), cut_csv(&scene, &c).as_bytes())?;
+    let shots = troupe::cut::shots(&scene, &c);
+    let title = format!("person_{}", a.person);
+    troupe::store::write_atomic(
+        &out.join(format!("cut/{title}.edl")),
+        troupe::cut::edl(&scene, &title, &shots).as_bytes(),
+    )?;
+    troupe::store::write_atomic(
+        &out.join(format!("cut/{title}.otio")),
+        troupe::cut::otio(&scene, &title, &shots).as_bytes(),
+    )?;
     let switches = c.windows(2).filter(|w| w[0].camera != w[1].camera).count();
     let visible = c.iter().filter(|f| f.visible).count();
     println!(

@@ -58,3 +58,43 @@ fn visible_cameras_first_gamma_trades_switches_pins_hold() {
         "outside the pin the cut is free"
     );
 }
+
+/// The EDL and OTIO exports read back: one event per shot, lengths adding up to the cut; and, where
+/// the opentimelineio Python package is installed (scripts/setup installs it), it reads them too.
+#[test]
+fn edl_and_otio_read_back() {
+    let (dir, s, people) = setup();
+    let cut = cut_person(&s, 0, &people, &[], &CutParams::default());
+    let shots = troupe::cut::shots(&s, &cut);
+    let edl = troupe::cut::edl(&s, "person_0", &shots);
+    let events: Vec<&str> = edl.lines().filter(|l| l.len() > 3 && l[..3].chars().all(|c| c.is_ascii_digit())).collect();
+    assert_eq!(events.len(), shots.len());
+    let otio: serde_json::Value = serde_json::from_str(&troupe::cut::otio(&s, "person_0", &shots)).unwrap();
+    let clips = otio["tracks"]["children"][0]["children"].as_array().unwrap();
+    assert_eq!(clips.len(), shots.len());
+    let total: f64 = clips.iter().map(|c| c["source_range"]["duration"]["value"].as_f64().unwrap()).sum();
+    assert_eq!(total as usize, cut.len());
+    let (pe, po) = (dir.path().join("p.edl"), dir.path().join("p.otio"));
+    std::fs::write(&pe, &edl).unwrap();
+    std::fs::write(&po, troupe::cut::otio(&s, "person_0", &shots)).unwrap();
+    let check = format!(
+        "import opentimelineio as otio\nt = otio.adapters.read_from_file('{}')\ne = otio.adapters.read_from_file('{}', rate=30)\nprint(len(t.tracks[0]), len(e.tracks[0]), t.duration().value, e.duration().value)",
+        po.display(),
+        pe.display()
+    );
+    match std::process::Command::new("python3").arg("-c").arg(&check).output() {
+        Ok(o) if o.status.success() => {
+            let got = String::from_utf8_lossy(&o.stdout).trim().to_string();
+            assert_eq!(
+                got,
+                format!("{} {} {}.0 {}.0", shots.len(), shots.len(), cut.len(), cut.len()),
+                "opentimelineio read: {got}"
+            );
+        }
+        Ok(o) if String::from_utf8_lossy(&o.stderr).contains("No module named") => {
+            eprintln!("skipped: opentimelineio is not installed")
+        }
+        Ok(o) => panic!("opentimelineio refused the exports: {}", String::from_utf8_lossy(&o.stderr)),
+        Err(_) => eprintln!("skipped: no python3"),
+    }
+}

@@ -5,6 +5,10 @@
 //! or covered by a nearer person); edge cost: cut-on-action (skeleton speed²) and a switch penalty γ.
 //! Then shots shorter than a minimum are removed. Pinned ranges are hard constraints.
 
+mod export;
+
+pub use export::{edl, otio, shots, Shot};
+
 use crate::geometry::project;
 use crate::recon3d::Track3d;
 use crate::scene::{Layout, Scene};
