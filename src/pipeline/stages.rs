@@ -172,14 +172,18 @@ pub fn run_stage(
                 )?;
                 store.record(stage.name(), ArtifactRecord::new(files, key.clone(), p))?;
                 let n = stats.len().max(1) as f64;
-                format!(
-                    "{} people; bone-length deviation {:.2} cm, symmetry deviation {:.2} cm, reprojection {:.1} px ({})",
-                    stats.len(),
-                    100.0 * stats.iter().map(|s| s.bone_length_deviation).sum::<f64>() / n,
-                    100.0 * stats.iter().map(|s| s.symmetry_deviation).sum::<f64>() / n,
-                    stats.iter().map(|s| s.mean_reprojection_px).sum::<f64>() / n,
-                    if params.reconstruct.baseline_only { "per-frame baseline" } else { "spatiotemporal" }
-                )
+                if stats.is_empty() {
+                    "no person is seen by two synced cameras at once: no skeletons".to_string()
+                } else {
+                    format!(
+                        "{} people; bone-length deviation {:.2} cm, symmetry deviation {:.2} cm, reprojection {:.1} px ({})",
+                        stats.len(),
+                        100.0 * stats.iter().map(|s| s.bone_length_deviation).sum::<f64>() / n,
+                        100.0 * stats.iter().map(|s| s.symmetry_deviation).sum::<f64>() / n,
+                        stats.iter().map(|s| s.mean_reprojection_px).sum::<f64>() / n,
+                        if params.reconstruct.baseline_only { "per-frame baseline" } else { "spatiotemporal" }
+                    )
+                }
             };
             outputs.keys.insert(stage.name(), key);
             Ok((fresh, summary))

@@ -45,6 +45,15 @@ pub struct PersonStats {
     pub mean_reprojection_px: f64,
 }
 
+/// The reference frame a camera frame is paired with: offsets rounded to whole frames (a sub-frame
+/// sync estimate pairs each frame with its nearest), and `None` for the frames of a faster camera
+/// that fall between reference frames.
+pub fn reference_frame(scene: &Scene, cam: usize, frame: usize) -> Option<i64> {
+    let off = scene.timeline.offsets[cam]?.round();
+    let t = frame as f64 * scene.timeline.reference_fps / scene.timeline.fps[cam] + off;
+    ((t - t.round()).abs() <= 0.25).then_some(t.round() as i64)
+}
+
 /// Per-frame triangulation of every person with a known offset in ≥ 2 cameras.
 pub fn triangulate_people(scene: &Scene, ids: &[IdentityRow], p: &ReconParams) -> BTreeMap<i64, Track3d> {
     let Some(layout) = scene.layout else { return BTreeMap::new() };
@@ -52,11 +61,8 @@ pub fn triangulate_people(scene: &Scene, ids: &[IdentityRow], p: &ReconParams) -
     type Seen = BTreeMap<i64, Vec<(usize, usize, usize)>>;
     let mut seen: HashMap<i64, Seen> = HashMap::new();
     for r in ids.iter().filter(|r| r.person >= 0) {
-        let Some(t) = scene.timeline.reference_frame(r.camera, r.frame as f64) else { continue };
-        if (t - t.round()).abs() > 0.25 {
-            continue; // this camera's frame falls between reference frames
-        }
-        seen.entry(r.person).or_default().entry(t.round() as i64).or_default().push((r.camera, r.frame, r.detection));
+        let Some(t) = reference_frame(scene, r.camera, r.frame) else { continue };
+        seen.entry(r.person).or_default().entry(t).or_default().push((r.camera, r.frame, r.detection));
     }
     let mut out = BTreeMap::new();
     for (person, frames) in seen {
@@ -138,10 +144,8 @@ pub fn person_stats(scene: &Scene, ids: &[IdentityRow], person: i64, track: &Tra
     }
     let (mut err, mut n) = (0.0, 0usize);
     for r in ids.iter().filter(|r| r.person == person) {
-        let Some(t) = scene.timeline.reference_frame(r.camera, r.frame as f64) else { continue };
-        let (Some(joints), Some(det)) =
-            (track.get(&(t.round() as i64)), scene.poses[r.camera].at(r.frame).get(r.detection))
-        else {
+        let Some(t) = reference_frame(scene, r.camera, r.frame) else { continue };
+        let (Some(joints), Some(det)) = (track.get(&t), scene.poses[r.camera].at(r.frame).get(r.detection)) else {
             continue;
         };
         for (k, x) in det.keypoints.iter().zip(joints) {
@@ -178,15 +182,10 @@ pub fn solve_people(
         .map(|(person, track)| {
             let mut prob = solve::Problem::new(layout, track, scene.timeline.reference_fps, sp.max_gap);
             for r in ids.iter().filter(|r| r.person == **person) {
-                let Some(t) = scene.timeline.reference_frame(r.camera, r.frame as f64) else { continue };
-                if (t - t.round()).abs() > 0.25 {
-                    continue;
-                }
+                let Some(t) = reference_frame(scene, r.camera, r.frame) else { continue };
                 let Some(det) = scene.poses[r.camera].at(r.frame).get(r.detection) else { continue };
                 for (j, k) in det.keypoints.iter().enumerate() {
-                    if let (true, Some(&var)) =
-                        (k.visible() && k.c >= p.min_confidence, prob.vars.get(&(t.round() as i64, j)))
-                    {
+                    if let (true, Some(&var)) = (k.visible() && k.c >= p.min_confidence, prob.vars.get(&(t, j))) {
                         prob.observations.push(solve::Observation {
                             var,
                             camera: &scene.cameras[r.camera],
@@ -213,4 +212,32 @@ pub fn tracks_from_rows(rows: &[SkeletonRow], layout: Layout) -> BTreeMap<i64, T
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sub_frame_offsets_pair_with_the_nearest_frame() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = crate::synth::SynthParams {
+            seed: 2,
+            people: 2,
+            bystanders: 0,
+            cameras: 2,
+            frames: 10,
+            fps: vec![30.0, 60.0],
+            ..Default::default()
+        };
+        crate::synth::write_scene(&crate::synth::generate(&p), dir.path()).unwrap();
+        let mut s = crate::ingest::open_scene(dir.path()).unwrap();
+        s.timeline.offsets = vec![Some(0.0), Some(2.34)];
+        assert_eq!(reference_frame(&s, 0, 5), Some(5));
+        // camera 2 runs at 60 fps: its even frames land on reference frames, the odd ones between
+        assert_eq!(reference_frame(&s, 1, 4), Some(4));
+        assert_eq!(reference_frame(&s, 1, 5), None);
+        s.timeline.offsets[1] = None;
+        assert_eq!(reference_frame(&s, 1, 4), None);
+    }
 }
