@@ -4,17 +4,13 @@
 use nalgebra::{Matrix3, Vector3};
 use std::path::Path;
 use std::process::Command;
-use troupe::geometry::project;
+use troupe::geometry::{look_at, project};
 use troupe::io::{calib_toml, openpose};
-use troupe::scene::{Camera, Detection, Distortion, Extrinsics, Keypoint, Layout, Pose};
+use troupe::scene::{Camera, Detection, Distortion, Extrinsics, Keypoint, Layout};
 
 fn ring_camera(name: &str, i: usize, n: usize) -> Camera {
     let a = i as f64 / n as f64 * std::f64::consts::TAU;
     let centre = Vector3::new(4.0 * a.cos(), 4.0 * a.sin(), 1.5);
-    let fwd = Vector3::new(-centre.x, -centre.y, 1.0 - centre.z).normalize();
-    let right = fwd.cross(&Vector3::z()).normalize();
-    let down = fwd.cross(&right);
-    let r = Matrix3::from_rows(&[right.transpose(), down.transpose(), fwd.transpose()]);
     Camera {
         name: name.into(),
         width: 1280,
@@ -22,7 +18,7 @@ fn ring_camera(name: &str, i: usize, n: usize) -> Camera {
         fps: None,
         k: Matrix3::new(900.0, 0.0, 640.0, 0.0, 900.0, 360.0, 0.0, 0.0, 1.0),
         distortion: Distortion { coeffs: [-0.05, 0.01, 0.0, 0.0, 0.0], fisheye: false },
-        extrinsics: Extrinsics::Static(Pose { r, t: -(r * centre) }),
+        extrinsics: Extrinsics::Static(look_at(centre, Vector3::new(0.0, 0.0, 1.0), 0.0)),
         calibrated: true,
     }
 }

@@ -99,19 +99,12 @@ pub fn identities_from_geometry(
     let ccannot: Vec<(usize, usize)> = cannot.iter().map(|&(a, b)| (pos(first[a]), pos(first[b]))).collect();
     // each cluster's mean appearance, where descriptors exist
     let appearance: Option<Vec<Option<Vec<f32>>>> = descriptors.filter(|d| !d.index.is_empty()).map(|d| {
-        let row: HashMap<(usize, usize, usize), usize> = d.index.iter().enumerate().map(|(i, k)| (*k, i)).collect();
+        let lookup = d.lookup();
         members
             .iter()
-            .map(|ms| {
-                let mut sum = vec![0.0f32; d.dims];
-                let mut n = 0;
-                for m in ms {
-                    if let Some(&i) = row.get(m) {
-                        sum.iter_mut().zip(d.row(i)).for_each(|(s, v)| *s += v);
-                        n += 1;
-                    }
-                }
-                (n >= 5).then_some(sum)
+            .map(|ms| match d.unit_mean(&lookup, ms.iter().copied()) {
+                (mean, n) if n >= 5 => mean,
+                _ => None,
             })
             .collect()
     });

@@ -21,6 +21,29 @@ impl Descriptors {
     pub fn row(&self, i: usize) -> &[f32] {
         &self.data[i * self.dims..(i + 1) * self.dims]
     }
+
+    /// Row of each described `(camera, frame, detection)`.
+    pub fn lookup(&self) -> std::collections::HashMap<(usize, usize, usize), usize> {
+        self.index.iter().enumerate().map(|(i, k)| (*k, i)).collect()
+    }
+
+    /// The unit mean of the given detections' descriptors and how many had one.
+    pub fn unit_mean(
+        &self,
+        lookup: &std::collections::HashMap<(usize, usize, usize), usize>,
+        detections: impl IntoIterator<Item = (usize, usize, usize)>,
+    ) -> (Option<Vec<f32>>, usize) {
+        let mut sum = vec![0.0f32; self.dims];
+        let mut n = 0;
+        for k in detections {
+            if let Some(&i) = lookup.get(&k) {
+                sum.iter_mut().zip(self.row(i)).for_each(|(s, v)| *s += v);
+                n += 1;
+            }
+        }
+        let norm = sum.iter().map(|v| v * v).sum::<f32>().sqrt();
+        ((n > 0 && norm > 0.0).then(|| sum.into_iter().map(|v| v / norm).collect()), n)
+    }
 }
 
 /// Streams each camera's footage once and describes its detections (cameras in parallel).

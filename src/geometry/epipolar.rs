@@ -82,10 +82,6 @@ mod tests {
     use crate::scene::{Distortion, Extrinsics};
 
     fn cam(c: Vector3<f64>) -> Camera {
-        let fwd = (-c).normalize();
-        let right = fwd.cross(&Vector3::z()).normalize();
-        let down = fwd.cross(&right);
-        let r = Matrix3::from_rows(&[right.transpose(), down.transpose(), fwd.transpose()]);
         Camera {
             name: "c".into(),
             width: 1000,
@@ -93,7 +89,7 @@ mod tests {
             fps: None,
             k: Matrix3::new(800.0, 0.0, 500.0, 0.0, 810.0, 400.0, 0.0, 0.0, 1.0),
             distortion: Distortion::none(),
-            extrinsics: Extrinsics::Static(Pose { r, t: -(r * c) }),
+            extrinsics: Extrinsics::Static(crate::geometry::look_at(c, Vector3::zeros(), 0.0)),
             calibrated: true,
         }
     }

@@ -128,11 +128,7 @@ mod tests {
     use crate::scene::Pose;
 
     fn look(c: Vector3<f64>) -> Pose {
-        let fwd = (Vector3::new(0.0, 0.0, 1.0) - c).normalize();
-        let right = fwd.cross(&Vector3::z()).normalize();
-        let down = fwd.cross(&right);
-        let r = Matrix3::from_rows(&[right.transpose(), down.transpose(), fwd.transpose()]);
-        Pose { r, t: -(r * c) }
+        crate::geometry::look_at(c, Vector3::new(0.0, 0.0, 1.0), 0.0)
     }
 
     fn setup(noise: f64, outliers: usize) -> (Matrix3<f64>, Vec<Vector2<f64>>, Vec<Vector2<f64>>) {

@@ -12,6 +12,17 @@ pub fn rodrigues_to_matrix(r: Vector3<f64>) -> Matrix3<f64> {
     Matrix3::identity() + kx * theta.sin() + kx * kx * (1.0 - theta.cos())
 }
 
+/// A camera's pose looking from `centre` at `target` (world z up: image x to the right, image y
+/// down), rolled by `roll` radians about its viewing axis.
+pub fn look_at(centre: Vector3<f64>, target: Vector3<f64>, roll: f64) -> crate::scene::Pose {
+    let fwd = (target - centre).normalize();
+    let right = fwd.cross(&Vector3::z()).normalize();
+    let down = fwd.cross(&right);
+    let r0 = Matrix3::from_rows(&[right.transpose(), down.transpose(), fwd.transpose()]);
+    let r = rodrigues_to_matrix(Vector3::new(0.0, 0.0, roll)) * r0;
+    crate::scene::Pose { r, t: -(r * centre) }
+}
+
 /// Rotation matrix → Rodrigues vector, robust near 0 and π.
 pub fn matrix_to_rodrigues(m: &Matrix3<f64>) -> Vector3<f64> {
     let rot = nalgebra::Rotation3::from_matrix(m);

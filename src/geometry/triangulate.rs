@@ -92,11 +92,6 @@ mod tests {
     fn ring_camera(i: usize, n: usize) -> Camera {
         let a = i as f64 / n as f64 * std::f64::consts::TAU;
         let centre = Vector3::new(5.0 * a.cos(), 5.0 * a.sin(), 1.6);
-        // look at the origin, world z up
-        let fwd = (-centre).normalize();
-        let right = fwd.cross(&Vector3::z()).normalize();
-        let down = fwd.cross(&right);
-        let r = Matrix3::from_rows(&[right.transpose(), down.transpose(), fwd.transpose()]);
         Camera {
             name: format!("cam{i}"),
             width: 1920,
@@ -104,7 +99,7 @@ mod tests {
             fps: Some(30.0),
             k: Matrix3::new(1000.0, 0.0, 960.0, 0.0, 1000.0, 540.0, 0.0, 0.0, 1.0),
             distortion: Distortion { coeffs: [-0.1, 0.02, 0.001, 0.0, 0.0], fisheye: false },
-            extrinsics: Extrinsics::Static(Pose { r, t: -(r * centre) }),
+            extrinsics: Extrinsics::Static(crate::geometry::look_at(centre, Vector3::zeros(), 0.0)),
             calibrated: true,
         }
     }

@@ -350,7 +350,7 @@ impl<'a> Problem<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scene::{Distortion, Extrinsics, Pose};
+    use crate::scene::{Distortion, Extrinsics};
     use nalgebra::Matrix3;
 
     fn cams() -> Vec<Camera> {
@@ -358,10 +358,6 @@ mod tests {
             .map(|i| {
                 let a = i as f64 * std::f64::consts::FRAC_PI_2 + 0.3;
                 let c = Vector3::new(5.0 * a.cos(), 5.0 * a.sin(), 1.6);
-                let fwd = (Vector3::new(0.0, 0.0, 1.0) - c).normalize();
-                let right = fwd.cross(&Vector3::z()).normalize();
-                let down = fwd.cross(&right);
-                let r = Matrix3::from_rows(&[right.transpose(), down.transpose(), fwd.transpose()]);
                 Camera {
                     name: format!("c{i}"),
                     width: 960,
@@ -369,7 +365,7 @@ mod tests {
                     fps: Some(30.0),
                     k: Matrix3::new(700.0, 0.0, 480.0, 0.0, 700.0, 270.0, 0.0, 0.0, 1.0),
                     distortion: Distortion { coeffs: [-0.05, 0.01, 0.0, 0.0, 0.0], fisheye: false },
-                    extrinsics: Extrinsics::Static(Pose { r, t: -(r * c) }),
+                    extrinsics: Extrinsics::Static(crate::geometry::look_at(c, Vector3::new(0.0, 0.0, 1.0), 0.0)),
                     calibrated: true,
                 }
             })

@@ -32,7 +32,7 @@ pub fn partner_frame(a: &CameraView, b: &CameraView, fa: usize, w: i64) -> Optio
 }
 
 /// The span of tracklet `tb` of camera b in camera a's frames.
-fn span_in_a(a: &CameraView, b: &CameraView, tb: usize, w: i64) -> (f64, f64) {
+pub(super) fn span_in_a(a: &CameraView, b: &CameraView, tb: usize, w: i64) -> (f64, f64) {
     let (b0, b1) = b.spans[tb];
     ((b0 as f64 / b.rate + w as f64) * a.rate, (b1 as f64 / b.rate + w as f64) * a.rate)
 }
@@ -194,18 +194,13 @@ pub fn matches(counts: &PairCounts, min_frames: u32, frac: f64) -> Vec<(usize, u
         .map(|(&(a, b), &(_, c))| (a, b, c))
         .collect();
     cands.sort_by(|x, y| y.2.cmp(&x.2).then(x.0.cmp(&y.0)).then(x.1.cmp(&y.1)));
+    one_to_one(cands)
+}
+
+/// Greedy one-to-one: keeps, in the given order (best first), the pairs whose two sides are both still free.
+pub fn one_to_one<T>(cands: impl IntoIterator<Item = (usize, usize, T)>) -> Vec<(usize, usize, T)> {
     let (mut ua, mut ub) = (std::collections::HashSet::new(), std::collections::HashSet::new());
-    cands
-        .into_iter()
-        .filter(|(a, b, _)| {
-            let free = !ua.contains(a) && !ub.contains(b);
-            if free {
-                ua.insert(*a);
-                ub.insert(*b);
-            }
-            free
-        })
-        .collect()
+    cands.into_iter().filter(|(a, b, _)| !ua.contains(a) && !ub.contains(b) && ua.insert(*a) && ub.insert(*b)).collect()
 }
 
 /// Mean truncated epipolar distance (px) over the keypoints of the given tracklet pairs, with camera

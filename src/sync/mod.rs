@@ -282,28 +282,12 @@ fn appearance_gate(
     d: Option<&crate::descriptor::Descriptors>,
 ) -> Option<Vec<Vec<Option<Vec<f32>>>>> {
     let d = d.filter(|d| !d.index.is_empty())?;
-    let row: std::collections::HashMap<(usize, usize, usize), usize> =
-        d.index.iter().enumerate().map(|(i, k)| (*k, i)).collect();
+    let row = d.lookup();
     Some(
         per_cam
             .iter()
             .enumerate()
-            .map(|(c, ts)| {
-                ts.iter()
-                    .map(|t| {
-                        let mut sum = vec![0.0f32; d.dims];
-                        let mut n = 0;
-                        for &(f, k) in &t.members {
-                            if let Some(&i) = row.get(&(c, f, k)) {
-                                sum.iter_mut().zip(d.row(i)).for_each(|(s, v)| *s += v);
-                                n += 1;
-                            }
-                        }
-                        let norm = sum.iter().map(|v| v * v).sum::<f32>().sqrt();
-                        (n > 0 && norm > 0.0).then(|| sum.into_iter().map(|v| v / norm).collect())
-                    })
-                    .collect()
-            })
+            .map(|(c, ts)| ts.iter().map(|t| d.unit_mean(&row, t.members.iter().map(|&(f, k)| (c, f, k))).0).collect())
             .collect(),
     )
 }

@@ -4,7 +4,9 @@
 //! Uncalibrated pairs estimate F jointly with the offset: for each offset hypothesis, F from the
 //! keypoints of candidate tracklet pairs (8-point in RANSAC), scored by how many other pairs it explains.
 
-use super::evidence::{matches, pair_evidence, pair_residual, CameraView, EvidenceParams, PairLines};
+use super::evidence::{
+    matches, one_to_one, pair_evidence, pair_residual, span_in_a, CameraView, EvidenceParams, PairLines,
+};
 use super::SyncParams;
 use crate::geometry::{ransac_fundamental, sampson_distance};
 use nalgebra::{Matrix3, Vector2};
@@ -157,8 +159,7 @@ pub fn scan_pair_uncalibrated(
     let (ca, cb) = (longest(a, 25), longest(b, 25));
     let overlap = |ta: usize, tb: usize, w: i64| {
         let (a0, a1) = a.spans[ta];
-        let (b0, b1) =
-            ((b.spans[tb].0 as f64 / b.rate + w as f64) * a.rate, (b.spans[tb].1 as f64 / b.rate + w as f64) * a.rate);
+        let (b0, b1) = span_in_a(a, b, tb, w);
         ((a1 as i64).min(b1.floor() as i64) - (a0 as i64).max(b0.ceil() as i64) + 1).max(0)
     };
     let hypotheses_at = |w: i64| -> (f64, Option<Matrix3<f64>>) {
@@ -193,19 +194,7 @@ pub fn scan_pair_uncalibrated(
                 .copied()
                 .collect();
             explained.sort_by_key(|x| std::cmp::Reverse(x.2));
-            let (mut ua, mut ub) = (std::collections::HashSet::new(), std::collections::HashSet::new());
-            let score: f64 = explained
-                .iter()
-                .filter(|x| {
-                    let free = !ua.contains(&x.0) && !ub.contains(&x.1);
-                    if free {
-                        ua.insert(x.0);
-                        ub.insert(x.1);
-                    }
-                    free
-                })
-                .map(|x| x.2 as f64)
-                .sum();
+            let score: f64 = one_to_one(explained).iter().map(|x| x.2 as f64).sum();
             if score > best.0 {
                 best = (score, Some(f));
             }

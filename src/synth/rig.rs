@@ -1,20 +1,10 @@
 //! The camera rig: hand-held cameras around the area, looking at it; moving ones pan and sway.
 
 use super::rng::Rng;
-use crate::geometry::rodrigues_to_matrix;
-use crate::scene::{Camera, Distortion, Extrinsics, Pose};
+use crate::geometry::look_at;
+use crate::scene::{Camera, Distortion, Extrinsics};
 use nalgebra::{Matrix3, Vector3};
 use std::f64::consts::TAU;
-
-/// A camera's pose looking from `centre` at `target` (world z up), rolled by `roll`.
-pub fn look_at(centre: Vector3<f64>, target: Vector3<f64>, roll: f64) -> Pose {
-    let fwd = (target - centre).normalize();
-    let right = fwd.cross(&Vector3::z()).normalize();
-    let down = fwd.cross(&right);
-    let r0 = Matrix3::from_rows(&[right.transpose(), down.transpose(), fwd.transpose()]);
-    let r = rodrigues_to_matrix(Vector3::new(0.0, 0.0, roll)) * r0;
-    Pose { r, t: -(r * centre) }
-}
 
 pub struct RigParams {
     pub cameras: usize,
