@@ -6,4 +6,11 @@ if [ -z "${ORT_DYLIB_PATH:-}" ]; then
     export ORT_DYLIB_PATH
   fi
 fi
-TROUPE_BIN="${CARGO_TARGET_DIR:-target}/release/troupe"
+# cargo's target folder (CARGO_TARGET_DIR, a config's build.target-dir, or ./target)
+if [ -z "${CARGO_TARGET_DIR:-}" ]; then
+  target_dir=$(cargo metadata --format-version 1 --no-deps 2>/dev/null \
+    | python3 -c 'import json,sys;print(json.load(sys.stdin)["target_directory"])' 2>/dev/null || echo target)
+else
+  target_dir=$CARGO_TARGET_DIR
+fi
+TROUPE_BIN="$target_dir/release/troupe"

@@ -7,12 +7,14 @@
 pub mod cluster;
 pub mod cut;
 pub mod descriptor;
+pub mod detect;
 pub mod eval;
 pub mod geometry;
 pub mod info;
 pub mod ingest;
 pub mod io;
 pub mod job;
+pub mod onnx;
 pub mod pipeline;
 pub mod recon3d;
 pub mod scene;

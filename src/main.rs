@@ -1,5 +1,6 @@
 mod bench_cmd;
 mod cut_cmd;
+mod detect_cmd;
 mod run_cmd;
 
 use clap::{Parser, Subcommand};
@@ -29,6 +30,8 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Detect 2D poses in a scene's footage with an ONNX pose model: <out>/pose/<camera>_json/.
+    Detect(detect_cmd::DetectArgs),
     /// Run the pipeline's stages on a scene (those it allows, in order; up-to-date ones are reused).
     Run(run_cmd::RunArgs),
     /// Robust Continuous Clustering of raw vectors (research use): float32 N×D .npy in, labels out.
@@ -80,6 +83,7 @@ fn main() -> ExitCode {
         Some(Command::Demo { dir }) => cmd_demo(dir),
         Some(Command::Synth(a)) => cmd_synth(a),
         Some(Command::Run(a)) => run_cmd::run(a),
+        Some(Command::Detect(a)) => detect_cmd::detect(a),
         Some(Command::Bench(a)) => bench_cmd::bench(a),
         Some(Command::Cut(a)) => cut_cmd::cut(a),
         Some(Command::Cluster { descriptors, out, k }) => cmd_cluster(&descriptors, &out, k),

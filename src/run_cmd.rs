@@ -21,6 +21,24 @@ pub struct RunArgs {
     /// instead of discovering the people; scenes without footage ignore it.
     #[arg(long)]
     people: Option<usize>,
+    /// Detect 2D poses in the footage first (needed when the scene has no pose files).
+    #[command(flatten)]
+    model: crate::detect_cmd::ModelArgs,
+}
+
+/// The process's cancel flag, set by Ctrl-C (the handler is installed once).
+pub fn cancel_flag() -> Arc<AtomicBool> {
+    static FLAG: std::sync::OnceLock<Arc<AtomicBool>> = std::sync::OnceLock::new();
+    FLAG.get_or_init(|| {
+        let c = Arc::new(AtomicBool::new(false));
+        let h = c.clone();
+        let _ = ctrlc::set_handler(move || {
+            eprintln!("\ncancelling… (finished artifacts are kept)");
+            h.store(true, Ordering::Relaxed);
+        });
+        c
+    })
+    .clone()
 }
 
 pub fn run(a: RunArgs) -> anyhow::Result<()> {
@@ -41,6 +59,21 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
             .collect::<anyhow::Result<_>>()?
     };
     let out = a.out.unwrap_or_else(|| troupe::store::default_out_dir(&a.scene));
+    let scene = match crate::detect_cmd::model_card(&a.model, &a.scene)? {
+        Some(card) if scene.media.iter().any(Option::is_some) => {
+            let (scene, summary) =
+                crate::detect_cmd::detect_into(scene, &card, &crate::detect_cmd::options(&a.model), &out)?;
+            eprintln!("{:>10} {}", "detect", summary.trim_start_matches("detect: "));
+            scene
+        }
+        _ if scene.poses.iter().all(|t| t.detection_count() == 0) && scene.media.iter().any(Option::is_some) => {
+            anyhow::bail!(
+                "{}: footage but no pose files: give a pose model (--pose-model FILE, or `[detect] model` in troupe.toml; README: Models)",
+                a.scene.display()
+            )
+        }
+        _ => scene,
+    };
     let params = Params { people: a.people, ..Default::default() };
     run_with_progress(scene, &out, stages, params)?;
     println!("outputs in {}", out.display());
@@ -54,14 +87,7 @@ pub fn run_with_progress(
     stages: Vec<Stage>,
     params: Params,
 ) -> anyhow::Result<()> {
-    let cancel = Arc::new(AtomicBool::new(false));
-    {
-        let c = cancel.clone();
-        let _ = ctrlc::set_handler(move || {
-            eprintln!("\ncancelling… (finished artifacts are kept)");
-            c.store(true, Ordering::Relaxed);
-        });
-    }
+    let cancel = cancel_flag();
     let (tx, rx) = std::sync::mpsc::channel();
     let worker = {
         let out = out.to_path_buf();

@@ -11,6 +11,11 @@
 //! calibration_name = "cam_01"    # the camera's name in the calibration file
 //! fps = 59.94
 //! poses = "calibration/cam01_poses.csv"  # per-frame poses of a moving camera
+//!
+//! [detect]                       # the pose model for footage without pose files
+//! model = "/models/movenet_multipose_lightning.onnx"   # relative paths: from the scene folder
+//! family = "movenet"             # movenet | yolo-pose | rtmo (default: from the model's outputs)
+//! input = [256, 448]             # width, height for models with a dynamic input
 //! ```
 
 use crate::io::error::{line_of, read_text, FormatError, Result};
@@ -26,6 +31,7 @@ pub struct SceneConfig {
     pub calibration: Option<PathBuf>,
     #[serde(default)]
     pub cameras: BTreeMap<String, CameraConfig>,
+    pub detect: Option<crate::detect::ModelCard>,
 }
 
 #[derive(Debug, Clone, Default, Deserialize)]
@@ -62,6 +68,11 @@ pub fn read_config(root: &Path) -> Result<SceneConfig> {
         if c.video.is_some() && c.images.is_some() {
             return Err(FormatError::at(&path, format!("[cameras.{name}]"), "give `video` or `images`, not both"));
         }
+    }
+    let mut cfg = cfg;
+    if let Some(card) = &mut cfg.detect {
+        // the model path is relative to the scene folder
+        card.model = root.join(&card.model);
     }
     Ok(cfg)
 }

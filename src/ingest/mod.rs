@@ -346,3 +346,32 @@ fn find_pose_dirs(root: &Path, cfg: &SceneConfig) -> Result<Vec<(String, PathBuf
     out.sort();
     Ok(out)
 }
+
+/// Replaces the scene's poses with those in `<pose_root>/<camera>_json/` (detected by `troupe
+/// detect`); cameras without such a folder keep theirs.
+pub fn attach_pose_folders(scene: &mut Scene, pose_root: &Path) -> Result<()> {
+    let read: Vec<Option<Result<(PoseTrack, Option<Layout>)>>> = scene
+        .cameras
+        .par_iter()
+        .map(|c| {
+            let dir = pose_root.join(format!("{}_json", c.name));
+            dir.is_dir().then(|| openpose::read_pose_folder(&dir, None))
+        })
+        .collect();
+    for (i, r) in read.into_iter().enumerate() {
+        let Some(r) = r else { continue };
+        let (track, layout) = r?;
+        if let (Some(a), Some(b)) = (scene.layout, layout) {
+            if a != b && scene.poses.iter().enumerate().any(|(j, t)| j != i && t.detection_count() > 0) {
+                return Err(FormatError::new(
+                    pose_root,
+                    format!("detected poses are {b}, the scene's imported ones {a}: detect every camera or none"),
+                ));
+            }
+        }
+        scene.layout = layout.or(scene.layout);
+        scene.frames[i] = scene.frames[i].max(track.frames.len());
+        scene.poses[i] = track;
+    }
+    Ok(())
+}

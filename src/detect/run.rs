@@ -1,0 +1,329 @@
+//! Detection over a scene's footage, pipelined: one thread decodes (and letterboxes) frames, a pool
+//! of workers — each with its own session — runs the model, and the results are written in frame
+//! order as OpenPose JSON. The queue between them is bounded, so memory stays flat on long footage.
+
+use super::decode::{iou, Person};
+use super::letterbox::{resample, tiles, Letterbox};
+use super::model::{ModelCard, PoseModel};
+use crate::io::error::FormatError;
+use crate::io::{images, openpose, video};
+use crate::job::{Cancelled, Job};
+use crate::onnx::OnnxError;
+use crate::scene::{Detection, Keypoint, MediaSource, Scene};
+use crate::store::write_atomic;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::mpsc::sync_channel;
+use std::sync::{Arc, Mutex};
+
+#[derive(Debug, Clone, Serialize)]
+pub struct DetectOptions {
+    /// Run on every N-th frame (1 = all).
+    pub every: usize,
+    /// Inference workers (each its own session).
+    pub workers: usize,
+    /// ONNX Runtime threads per worker.
+    pub threads: usize,
+    /// Tiles per side for small people in large frames (1 = the whole frame only; more adds
+    /// overlapping tiles to the whole-frame pass).
+    pub tiles: u32,
+    pub min_person_score: f32,
+    /// Keypoints scoring below this are written as not detected.
+    pub min_keypoint_score: f32,
+}
+
+impl Default for DetectOptions {
+    fn default() -> Self {
+        let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(2);
+        DetectOptions {
+            every: 1,
+            // one single-threaded session per core beats one session with intra-op threads
+            // (BENCHMARKS.md: 1.2× on 2 cores)
+            workers: cores.min(8),
+            threads: 1,
+            tiles: 1,
+            min_person_score: 0.25,
+            min_keypoint_score: 0.2,
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum DetectError {
+    #[error(transparent)]
+    Model(#[from] OnnxError),
+    #[error(transparent)]
+    Input(#[from] FormatError),
+    #[error(transparent)]
+    Cancelled(#[from] Cancelled),
+}
+
+/// Per camera: frames run and people found.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct CameraSummary {
+    pub camera: String,
+    pub frames: usize,
+    pub people: usize,
+    pub folder: PathBuf,
+}
+
+/// One frame ready for the model: its letterboxed inputs (whole frame first, then tiles).
+struct Work {
+    /// Position in decode order (results are emitted in this order).
+    seq: usize,
+    frame: usize,
+    inputs: Vec<(Letterbox, Vec<u8>)>,
+}
+
+/// Opens the models of the pool (one per worker); fails before any decoding when the model is wrong.
+pub fn open_pool(card: &ModelCard, opts: &DetectOptions) -> Result<Vec<PoseModel>, OnnxError> {
+    (0..opts.workers.max(1)).map(|_| PoseModel::open(card, opts.threads)).collect()
+}
+
+/// Detects people in every camera with footage; writes `<pose_root>/<camera>_json/`.
+pub fn detect_scene(
+    scene: &Scene,
+    card: &ModelCard,
+    opts: &DetectOptions,
+    pose_root: &Path,
+    job: &Job,
+) -> Result<Vec<CameraSummary>, DetectError> {
+    let mut pool = open_pool(card, opts)?;
+    let cams: Vec<usize> = (0..scene.cameras.len()).filter(|&c| scene.media[c].is_some()).collect();
+    if cams.is_empty() {
+        return Err(FormatError::new(&scene.root, "no footage (videos/ or images/) to detect people in").into());
+    }
+    let total: usize = cams.iter().map(|&c| scene.frames[c].div_ceil(opts.every.max(1))).sum::<usize>().max(1);
+    let mut done = 0usize;
+    let mut out = Vec::new();
+    for &c in &cams {
+        let name = &scene.cameras[c].name;
+        let dir = pose_root.join(format!("{name}_json"));
+        std::fs::create_dir_all(&dir).map_err(|e| FormatError::io(&dir, e))?;
+        let media = scene.media[c].as_ref().expect("filtered to cameras with footage");
+        let frame_size = (scene.cameras[c].width, scene.cameras[c].height);
+        let counted = detect_camera(media, frame_size, card, opts, &mut pool, job, |frame, dets| {
+            let path = dir.join(openpose::pose_file_name(name, frame));
+            write_atomic(&path, openpose::frame_json(dets).as_bytes()).map_err(|e| FormatError::io(&path, e))?;
+            done += 1;
+            job.progress(done as f64 / total as f64, &format!("{name} frame {frame}"));
+            Ok(())
+        })?;
+        out.push(CameraSummary { camera: name.clone(), frames: counted.0, people: counted.1, folder: dir });
+    }
+    Ok(out)
+}
+
+/// Runs one camera through the pipeline; `emit` gets each frame's detections in frame order.
+/// Returns (frames, people).
+fn detect_camera(
+    media: &MediaSource,
+    frame_size: (u32, u32),
+    card: &ModelCard,
+    opts: &DetectOptions,
+    pool: &mut [PoseModel],
+    job: &Job,
+    mut emit: impl FnMut(usize, &[Detection]) -> Result<(), DetectError>,
+) -> Result<(usize, usize), DetectError> {
+    let input = pool[0].input_size(card, frame_size);
+    let pad = pool[0].pre.pad;
+    // the whole frame, then tiles; the frame is decoded at the finest scale any of them needs
+    let mut regions = vec![((0.0, 0.0), (frame_size.0 as f64, frame_size.1 as f64))];
+    if opts.tiles > 1 {
+        regions.extend(tiles(frame_size, opts.tiles, 0.2));
+    }
+    let boxes: Vec<Letterbox> = regions.iter().map(|&(o, r)| Letterbox::fit(o, r, input)).collect();
+    let decode_scale = boxes.iter().map(|b| b.scale).fold(0.0, f64::max).min(1.0);
+    let decoded = (
+        ((frame_size.0 as f64 * decode_scale).round() as u32).max(1),
+        ((frame_size.1 as f64 * decode_scale).round() as u32).max(1),
+    );
+    let every = opts.every.max(1);
+    let (work_tx, work_rx) = sync_channel::<Work>(2 * pool.len());
+    // shared by the workers; when the last one stops, the queue closes and the decoder stops
+    let work_rx = Arc::new(Mutex::new(work_rx));
+    let (res_tx, res_rx) = sync_channel::<Result<(usize, usize, Vec<Detection>), DetectError>>(4 * pool.len());
+    let (min_person, min_kp) = (opts.min_person_score, opts.min_keypoint_score);
+
+    std::thread::scope(|s| {
+        // decoder
+        let decoder = s.spawn(move || -> Result<(), DetectError> {
+            let mut next = frames_of(media, decoded)?;
+            let mut seq = 0;
+            while let Some(f) = next()? {
+                if f.index % every != 0 {
+                    continue;
+                }
+                let inputs = boxes
+                    .iter()
+                    .map(|b| {
+                        // the letterbox in decoded pixels
+                        let d = Letterbox {
+                            origin: (b.origin.0 * decode_scale, b.origin.1 * decode_scale),
+                            scale: b.scale / decode_scale,
+                            ..*b
+                        };
+                        (*b, resample(&f.data, (f.width, f.height), &d, pad))
+                    })
+                    .collect();
+                if work_tx.send(Work { seq, frame: f.index, inputs }).is_err() {
+                    break; // the consumer stopped (cancelled or failed)
+                }
+                seq += 1;
+            }
+            Ok(())
+        });
+        // workers
+        for model in pool.iter_mut() {
+            let rx = work_rx.clone();
+            let tx = res_tx.clone();
+            s.spawn(move || loop {
+                let Ok(work) = rx.lock().expect("queue lock").recv() else { break };
+                let r = detect_frame(model, &work, frame_size, min_person, min_kp).map(|d| (work.seq, work.frame, d));
+                if tx.send(r).is_err() {
+                    break;
+                }
+            });
+        }
+        drop(res_tx);
+        drop(work_rx);
+        // collector: in decode order, whatever order the workers finish in
+        let mut pending: BTreeMap<usize, (usize, Vec<Detection>)> = BTreeMap::new();
+        let (mut next_seq, mut people) = (0usize, 0usize);
+        let mut outcome: Result<(), DetectError> = Ok(());
+        for r in res_rx.iter() {
+            let step = job.check().map_err(DetectError::from).and(r).and_then(|(seq, frame, dets)| {
+                pending.insert(seq, (frame, dets));
+                while let Some((frame, dets)) = pending.remove(&next_seq) {
+                    people += dets.len();
+                    emit(frame, &dets)?;
+                    next_seq += 1;
+                }
+                Ok(())
+            });
+            if step.is_err() {
+                outcome = step;
+                break;
+            }
+        }
+        // stop the decoder (it sees the closed queue) before reporting
+        drop(res_rx);
+        let decoded = decoder.join().expect("decoder thread");
+        outcome?;
+        decoded?;
+        Ok((next_seq, people))
+    })
+}
+
+type NextFrame<'a> = Box<dyn FnMut() -> Result<Option<video::RgbFrame>, FormatError> + 'a>;
+
+/// Frames of a video or image sequence at `size`, in order.
+fn frames_of(media: &MediaSource, size: (u32, u32)) -> Result<NextFrame<'_>, FormatError> {
+    match media {
+        MediaSource::Video(p) => {
+            let mut r = video::VideoReader::open(p, Some(size))?;
+            Ok(Box::new(move || r.next_frame()))
+        }
+        MediaSource::Images(list) => {
+            let mut i = 0usize;
+            Ok(Box::new(move || {
+                let Some(p) = list.get(i) else { return Ok(None) };
+                let f = images::read_image(p, i)?;
+                i += 1;
+                let img = image::RgbImage::from_raw(f.width, f.height, f.data)
+                    .ok_or_else(|| FormatError::new(p, "bad image buffer"))?;
+                let img = if (f.width, f.height) == size {
+                    img
+                } else {
+                    image::imageops::resize(&img, size.0, size.1, image::imageops::FilterType::Triangle)
+                };
+                Ok(Some(video::RgbFrame { index: f.index, width: size.0, height: size.1, data: img.into_raw() }))
+            }))
+        }
+    }
+}
+
+/// The model on every input of a frame, people mapped to frame pixels, tile duplicates merged.
+fn detect_frame(
+    model: &mut PoseModel,
+    work: &Work,
+    frame_size: (u32, u32),
+    min_person: f32,
+    min_kp: f32,
+) -> Result<Vec<Detection>, DetectError> {
+    let mut found: Vec<Person> = Vec::new();
+    for (lb, rgb) in &work.inputs {
+        for mut p in model.infer(rgb, lb.input, min_person)? {
+            let map = |x: f32, y: f32| {
+                let (fx, fy) = lb.to_frame(x as f64, y as f64);
+                (fx as f32, fy as f32)
+            };
+            let (x0, y0) = map(p.bbox[0], p.bbox[1]);
+            let (x1, y1) = map(p.bbox[2], p.bbox[3]);
+            p.bbox = [x0, y0, x1, y1];
+            for k in &mut p.keypoints {
+                let (x, y) = map(k[0], k[1]);
+                (k[0], k[1]) = (x, y);
+            }
+            found.push(p);
+        }
+    }
+    if work.inputs.len() > 1 {
+        found = merge_tiles(found, min_kp);
+    }
+    let (w, h) = (frame_size.0 as f32, frame_size.1 as f32);
+    Ok(found
+        .into_iter()
+        .enumerate()
+        .map(|(index, p)| Detection {
+            frame: work.frame,
+            index,
+            keypoints: p
+                .keypoints
+                .iter()
+                .map(|&[x, y, c]| {
+                    let inside = x >= 0.0 && y >= 0.0 && x < w && y < h;
+                    if c >= min_kp && inside {
+                        Keypoint { x, y, c }
+                    } else {
+                        Keypoint::default()
+                    }
+                })
+                .collect(),
+        })
+        .collect())
+}
+
+/// Merges one person seen by the whole-frame pass and by tiles (or cut by a tile border): two
+/// detections are one person when their boxes nearly coincide or the keypoints both saw lie within
+/// 10 % of the smaller box's diagonal of each other (people who overlap on screen keep apart: their
+/// keypoints differ).
+fn merge_tiles(mut people: Vec<Person>, min_kp: f32) -> Vec<Person> {
+    people.sort_by(|a, b| b.score.total_cmp(&a.score));
+    let diag = |b: &[f32; 4]| ((b[2] - b[0]).powi(2) + (b[3] - b[1]).powi(2)).sqrt();
+    let same = |p: &Person, q: &Person| {
+        if iou(&p.bbox, &q.bbox) > 0.7 {
+            return true;
+        }
+        let mut d: Vec<f32> = p
+            .keypoints
+            .iter()
+            .zip(&q.keypoints)
+            .filter(|(a, b)| a[2] >= min_kp && b[2] >= min_kp)
+            .map(|(a, b)| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt())
+            .collect();
+        if d.len() < 4 {
+            return false;
+        }
+        d.sort_by(f32::total_cmp);
+        d[d.len() / 2] < 0.1 * diag(&p.bbox).min(diag(&q.bbox))
+    };
+    let mut kept: Vec<Person> = Vec::new();
+    for p in people {
+        if !kept.iter().any(|q| same(&p, q)) {
+            kept.push(p);
+        }
+    }
+    kept
+}

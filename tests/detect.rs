@@ -1,0 +1,131 @@
+//! Pose detection: the MoveNet decoder on a recorded output, bad models, and MoveNet end to end on
+//! the Pose2Sim demo footage checked by multi-view consistency with the Qualisys calibration.
+
+mod common;
+
+use common::{median, models, test_data};
+use std::path::Path;
+use troupe::detect::check::consistent_people;
+use troupe::detect::decode::movenet;
+use troupe::detect::letterbox::Letterbox;
+use troupe::detect::{detect_scene, DetectOptions, Family, ModelCard, PoseModel};
+use troupe::io::{npy, openpose};
+use troupe::job::Job;
+use troupe::onnx::Output;
+use troupe::scene::Layout;
+
+/// The recorded MoveNet output of frame 30 of cam01 decodes to the three people of the reference
+/// keypoints (`pose_frame30_movenet`), mapped back to full-resolution pixels.
+#[test]
+fn movenet_decoder_on_a_recorded_output() {
+    let m = npy::read_npy(Path::new("tests/data/movenet_cam01_frame30_output.npy")).unwrap();
+    let out = Output { shape: vec![1, m.rows, m.cols], data: m.data.clone() };
+    let people = movenet(&out, (256, 448), 0.25);
+    assert_eq!(people.len(), 3, "scores {:?}", (0..m.rows).map(|r| m.row(r)[55]).collect::<Vec<_>>());
+    let lb = Letterbox::fit((0.0, 0.0), (1088.0, 1920.0), (256, 448));
+    let mapped: Vec<Vec<(f64, f64)>> = people
+        .iter()
+        .map(|p| p.keypoints.iter().map(|k| lb.to_frame(k[0] as f64, k[1] as f64)).collect())
+        .collect();
+    // everyone inside the portrait frame, boxes around their keypoints
+    for (p, kp) in people.iter().zip(&mapped) {
+        assert!(kp.iter().all(|&(x, y)| (0.0..1088.0).contains(&x) && (0.0..1920.0).contains(&y)));
+        let inside = p.keypoints.iter().filter(|k| {
+            k[0] >= p.bbox[0] - 5.0 && k[0] <= p.bbox[2] + 5.0 && k[1] >= p.bbox[1] - 5.0 && k[1] <= p.bbox[3] + 5.0
+        });
+        assert!(inside.count() >= 15);
+    }
+    let Some(root) = test_data("pose2sim_demo_multiperson") else {
+        return;
+    };
+    let reference = openpose::read_frame(
+        &root.join("pose_frame30_movenet").join(openpose::pose_file_name("cam01", 30)),
+        30,
+        Some(Layout::Coco17),
+    )
+    .unwrap()
+    .0;
+    // each reference person has a decoded person within a few pixels (median over joints)
+    for r in &reference {
+        let best = mapped
+            .iter()
+            .map(|kp| {
+                median(
+                    r.keypoints
+                        .iter()
+                        .zip(kp)
+                        .filter(|(k, _)| k.visible())
+                        .map(|(k, &(x, y))| ((k.x as f64 - x).powi(2) + (k.y as f64 - y).powi(2)).sqrt())
+                        .collect(),
+                )
+            })
+            .fold(f64::INFINITY, f64::min);
+        assert!(best < 8.0, "reference person {} is {best:.1} px from every decoded one", r.index);
+    }
+}
+
+/// Missing, unreadable and mismatched models are errors that say what was found and expected,
+/// before any footage is decoded.
+#[test]
+fn bad_models_are_named_errors() {
+    let card = |p: &Path, f: Option<Family>| ModelCard { model: p.to_path_buf(), family: f, ..Default::default() };
+    let err = |c: &ModelCard| PoseModel::open(c, 1).err().expect("must fail").to_string();
+    let missing = err(&card(Path::new("/nonexistent/pose.onnx"), None));
+    assert!(missing.contains("/nonexistent/pose.onnx") && missing.contains("no such model file"), "{missing}");
+    let Some(reid) = models("osnet_x0_25_msmt17_torchreid.onnx") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let junk = dir.path().join("junk.onnx");
+    std::fs::write(&junk, b"this is not a protobuf").unwrap();
+    let e = err(&card(&junk, None));
+    assert!(e.contains("junk.onnx") && e.contains("not a model"), "{e}");
+    // a ReID model declared as a pose model
+    let e = err(&card(&reid, Some(Family::Movenet)));
+    assert!(e.contains("does not look like a movenet model") && e.contains("images f32 [?, 3, 256, 128]"), "{e}");
+    assert!(e.contains("expected input i32 [1, H, W, 3]"), "{e}");
+    let e = err(&card(&reid, Some(Family::YoloPose)));
+    assert!(e.contains("yolo-pose") && e.contains("features f32"), "{e}");
+    let e = err(&card(&reid, None));
+    assert!(e.contains("fits no supported pose family"), "{e}");
+    // the MoveNet model is recognised without a declared family, and a wrong layout is refused
+    let Some(movenet) = models("movenet_multipose_lightning.onnx") else {
+        return;
+    };
+    let m = PoseModel::open(&card(&movenet, None), 1).unwrap();
+    assert_eq!((m.family, m.layout, m.joints), (Family::Movenet, Layout::Coco17, 17));
+    let e = err(&ModelCard { layout: Some("BODY_25".into()), ..card(&movenet, None) });
+    assert!(e.contains("BODY_25") && e.contains("17"), "{e}");
+}
+
+/// MoveNet end to end on the Pose2Sim demo: OpenPose JSON for all 4 × 100 frames; in ≥ 95 % of the
+/// frames both central people are found in all 4 views, and their keypoints triangulate with the
+/// Qualisys calibration to a median reprojection within 15 px.
+#[test]
+fn movenet_on_pose2sim_footage_agrees_with_the_calibration() {
+    let (Some(root), Some(model)) = (test_data("pose2sim_demo_multiperson"), models("movenet_multipose_lightning.onnx"))
+    else {
+        return;
+    };
+    let scene = troupe::ingest::open_scene(&root).unwrap();
+    let out = tempfile::tempdir().unwrap();
+    let card = ModelCard { model, ..Default::default() };
+    let summary = detect_scene(&scene, &card, &DetectOptions::default(), out.path(), &Job::default()).unwrap();
+    assert_eq!(summary.iter().map(|c| c.frames).collect::<Vec<_>>(), vec![100; 4]);
+    let mut scene = scene;
+    troupe::ingest::attach_pose_folders(&mut scene, out.path()).unwrap();
+    assert_eq!(scene.layout, Some(Layout::Coco17));
+    let (mut both, mut errors) = (0, Vec::new());
+    for f in 0..100 {
+        let dets: Vec<&[troupe::scene::Detection]> = scene.poses.iter().map(|t| t.at(f)).collect();
+        let people = consistent_people(&scene.cameras, &dets, f, 0.3, 25.0);
+        if people.len() >= 2 {
+            both += 1;
+            errors.extend(people[..2].iter().map(|p| p.median_px));
+        }
+    }
+    let m = median(errors);
+    eprintln!("both people consistent in all 4 views in {both}/100 frames; median reprojection {m:.1} px");
+    assert!(both >= 95, "only {both} frames");
+    assert!(m <= 15.0, "median reprojection {m:.1} px");
+}
