@@ -110,7 +110,10 @@ fn movenet_on_pose2sim_footage_agrees_with_the_calibration() {
     let scene = troupe::ingest::open_scene(&root).unwrap();
     let out = tempfile::tempdir().unwrap();
     let card = ModelCard { model, ..Default::default() };
-    let summary = detect_scene(&scene, &card, &DetectOptions::default(), out.path(), &Job::default()).unwrap();
+    // the whole frame plus 2×2 tiles: at 256×448 alone MoveNet misses one of two people who
+    // overlap in cam03 near the end (93 % of frames)
+    let opts = DetectOptions { tiles: 2, ..Default::default() };
+    let summary = detect_scene(&scene, &card, &opts, out.path(), &Job::default()).unwrap();
     assert_eq!(summary.iter().map(|c| c.frames).collect::<Vec<_>>(), vec![100; 4]);
     let mut scene = scene;
     troupe::ingest::attach_pose_folders(&mut scene, out.path()).unwrap();
@@ -128,4 +131,28 @@ fn movenet_on_pose2sim_footage_agrees_with_the_calibration() {
     eprintln!("both people consistent in all 4 views in {both}/100 frames; median reprojection {m:.1} px");
     assert!(both >= 95, "only {both} frames");
     assert!(m <= 15.0, "median reprojection {m:.1} px");
+}
+
+/// `every` picks frames 0, N, 2N …; a cancelled job stops with `Cancelled` and writes nothing more.
+#[test]
+fn frame_stride_and_cancel() {
+    let (Some(root), Some(model)) = (test_data("pose2sim_demo_multiperson"), models("movenet_multipose_lightning.onnx"))
+    else {
+        return;
+    };
+    let scene = troupe::ingest::open_scene(&root).unwrap();
+    let card = ModelCard { model, ..Default::default() };
+    let out = tempfile::tempdir().unwrap();
+    let opts = DetectOptions { every: 25, ..Default::default() };
+    let summary = detect_scene(&scene, &card, &opts, out.path(), &Job::default()).unwrap();
+    assert!(summary.iter().all(|c| c.frames == 4));
+    let files = openpose::list_pose_files(&out.path().join("cam02_json")).unwrap();
+    assert_eq!(files.iter().map(|f| f.0).collect::<Vec<_>>(), vec![0, 25, 50, 75]);
+
+    let cancel = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(true));
+    let job = Job::new(cancel, std::sync::Arc::new(|_, _| {}));
+    let out2 = tempfile::tempdir().unwrap();
+    let r = detect_scene(&scene, &card, &DetectOptions::default(), out2.path(), &job);
+    assert!(matches!(r, Err(troupe::detect::DetectError::Cancelled(_))), "{:?}", r.err());
+    assert!(openpose::list_pose_files(&out2.path().join("cam01_json")).unwrap().is_empty());
 }

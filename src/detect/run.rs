@@ -327,3 +327,34 @@ fn merge_tiles(mut people: Vec<Person>, min_kp: f32) -> Vec<Person> {
     }
     kept
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn person(x: f32, y: f32, w: f32, score: f32) -> Person {
+        // a vertical line of joints inside a w × 2w box
+        let keypoints = (0..17).map(|j| [x + w / 2.0, y + j as f32 * 2.0 * w / 17.0, 0.9]).collect();
+        Person { bbox: [x, y, x + w, y + 2.0 * w], score, keypoints }
+    }
+
+    #[test]
+    fn tile_duplicates_merge_but_overlapping_people_stay() {
+        let whole = person(100.0, 100.0, 100.0, 0.8);
+        // the same person from a tile: a slightly different box and keypoints
+        let mut tile = person(102.0, 98.0, 96.0, 0.9);
+        // cut by the tile border: only the upper joints seen
+        let mut cut = person(100.0, 100.0, 100.0, 0.5);
+        cut.bbox[3] = 180.0;
+        for k in cut.keypoints.iter_mut().skip(7) {
+            k[2] = 0.0;
+        }
+        tile.keypoints[0][0] += 3.0;
+        // another person half hidden behind the first: boxes overlap, keypoints do not
+        let behind = person(150.0, 110.0, 100.0, 0.6);
+        let kept = merge_tiles(vec![whole, tile, cut, behind], 0.2);
+        assert_eq!(kept.len(), 2, "{kept:?}");
+        assert_eq!(kept[0].score, 0.9, "the better-scoring duplicate is kept");
+        assert_eq!(kept[1].score, 0.6);
+    }
+}
