@@ -120,7 +120,9 @@ pub fn detect_into(
         "detect: up to date".to_string()
     } else {
         let bar = ProgressBar::new(1000)
-            .with_style(ProgressStyle::with_template("{prefix:>10} [{bar:30}] {percent:>3}% {msg}")?.progress_chars("=> "))
+            .with_style(
+                ProgressStyle::with_template("{prefix:>10} [{bar:30}] {percent:>3}% {msg}")?.progress_chars("=> "),
+            )
             .with_prefix("detect");
         let b = bar.clone();
         let job = Job::new(
@@ -159,7 +161,10 @@ fn footage_fingerprint(scene: &Scene) -> String {
         };
         for f in files {
             let meta = std::fs::metadata(f).ok();
-            let mtime = meta.as_ref().and_then(|m| m.modified().ok()).and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok());
+            let mtime = meta
+                .as_ref()
+                .and_then(|m| m.modified().ok())
+                .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok());
             parts.push(format!("{}|{:?}|{:?}", f.display(), meta.map(|m| m.len()), mtime.map(|d| d.as_nanos())));
         }
     }

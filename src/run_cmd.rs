@@ -21,6 +21,10 @@ pub struct RunArgs {
     /// instead of discovering the people; scenes without footage ignore it.
     #[arg(long)]
     people: Option<usize>,
+    /// ONNX ReID model for the appearance descriptors (or `[reid] model` in troupe.toml; default:
+    /// the built-in pose-guided descriptor).
+    #[arg(long)]
+    reid_model: Option<PathBuf>,
     /// Detect 2D poses in the footage first (needed when the scene has no pose files).
     #[command(flatten)]
     model: crate::detect_cmd::ModelArgs,
@@ -74,7 +78,12 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
         }
         _ => scene,
     };
-    let params = Params { people: a.people, ..Default::default() };
+    let reid = match (a.reid_model, troupe::ingest::read_config(&a.scene)?.reid) {
+        (Some(p), Some(c)) => Some(troupe::descriptor::reid::ReidCard { model: p, ..c }),
+        (Some(p), None) => Some(troupe::descriptor::reid::ReidCard::new(p)),
+        (None, c) => c,
+    };
+    let params = Params { people: a.people, reid, ..Default::default() };
     run_with_progress(scene, &out, stages, params)?;
     println!("outputs in {}", out.display());
     Ok(())

@@ -23,10 +23,8 @@ fn movenet_decoder_on_a_recorded_output() {
     let people = movenet(&out, (256, 448), 0.25);
     assert_eq!(people.len(), 3, "scores {:?}", (0..m.rows).map(|r| m.row(r)[55]).collect::<Vec<_>>());
     let lb = Letterbox::fit((0.0, 0.0), (1088.0, 1920.0), (256, 448));
-    let mapped: Vec<Vec<(f64, f64)>> = people
-        .iter()
-        .map(|p| p.keypoints.iter().map(|k| lb.to_frame(k[0] as f64, k[1] as f64)).collect())
-        .collect();
+    let mapped: Vec<Vec<(f64, f64)>> =
+        people.iter().map(|p| p.keypoints.iter().map(|k| lb.to_frame(k[0] as f64, k[1] as f64)).collect()).collect();
     // everyone inside the portrait frame, boxes around their keypoints
     for (p, kp) in people.iter().zip(&mapped) {
         assert!(kp.iter().all(|&(x, y)| (0.0..1088.0).contains(&x) && (0.0..1920.0).contains(&y)));
@@ -103,7 +101,8 @@ fn bad_models_are_named_errors() {
 /// Qualisys calibration to a median reprojection within 15 px.
 #[test]
 fn movenet_on_pose2sim_footage_agrees_with_the_calibration() {
-    let (Some(root), Some(model)) = (test_data("pose2sim_demo_multiperson"), models("movenet_multipose_lightning.onnx"))
+    let (Some(root), Some(model)) =
+        (test_data("pose2sim_demo_multiperson"), models("movenet_multipose_lightning.onnx"))
     else {
         return;
     };
@@ -136,7 +135,8 @@ fn movenet_on_pose2sim_footage_agrees_with_the_calibration() {
 /// `every` picks frames 0, N, 2N …; a cancelled job stops with `Cancelled` and writes nothing more.
 #[test]
 fn frame_stride_and_cancel() {
-    let (Some(root), Some(model)) = (test_data("pose2sim_demo_multiperson"), models("movenet_multipose_lightning.onnx"))
+    let (Some(root), Some(model)) =
+        (test_data("pose2sim_demo_multiperson"), models("movenet_multipose_lightning.onnx"))
     else {
         return;
     };

@@ -1,7 +1,9 @@
-//! Appearance descriptors per detection. The built-in pose-guided one needs no model; it is the
-//! "pretrained" descriptor of scenes without an ONNX ReID model (issue #6 adds those and adaptation).
+//! Appearance descriptors per detection: an ONNX ReID backbone when the user gives one, else the
+//! built-in pose-guided descriptor that needs no model — the "pretrained" descriptor that
+//! adaptation starts from.
 
 pub mod builtin;
+pub mod reid;
 
 use crate::io::error::Result;
 use crate::io::{images, video};

@@ -133,7 +133,8 @@ mod tests {
     fn yolo_output(channels_first: bool) -> Output {
         let k = 17;
         let c = 5 + 3 * k;
-        let anchors = [[100.0, 100.0, 50.0, 100.0, 0.9], [102.0, 101.0, 50.0, 98.0, 0.8], [300.0, 200.0, 40.0, 80.0, 0.7]];
+        let anchors =
+            [[100.0, 100.0, 50.0, 100.0, 0.9], [102.0, 101.0, 50.0, 98.0, 0.8], [300.0, 200.0, 40.0, 80.0, 0.7]];
         let n = 5; // two anchors below threshold
         let mut rows = vec![vec![0.0f32; c]; n];
         for (i, a) in anchors.iter().enumerate() {

@@ -112,8 +112,11 @@ pub fn infer_family(m: &Model) -> Option<Family> {
     [Family::Movenet, Family::YoloPose, Family::Rtmo].into_iter().find(|&f| signature(f, m).is_ok())
 }
 
-/// (joints, nchw, fixed input) when the model fits the family.
-fn signature(f: Family, m: &Model) -> Result<(usize, bool, Option<(u32, u32)>), &'static str> {
+/// (joints, nchw, fixed input (w, h)) of a model that fits a family.
+type Signature = (usize, bool, Option<(u32, u32)>);
+
+/// The signature when the model fits the family, else why not.
+fn signature(f: Family, m: &Model) -> Result<Signature, &'static str> {
     let [input] = m.inputs.as_slice() else { return Err("not exactly one input") };
     if input.shape.len() != 4 {
         return Err("the input is not rank 4");
@@ -180,7 +183,8 @@ impl PoseModel {
                 ),
             })?,
         };
-        let (joints, nchw, fixed_input) = signature(family, &model).map_err(|why| mismatch(path, family, &model, why))?;
+        let (joints, nchw, fixed_input) =
+            signature(family, &model).map_err(|why| mismatch(path, family, &model, why))?;
         let layout = match &card.layout {
             Some(s) => Layout::parse(s).ok_or_else(|| OnnxError::Model {
                 path: path.clone(),

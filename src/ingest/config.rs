@@ -16,6 +16,10 @@
 //! model = "/models/movenet_multipose_lightning.onnx"   # relative paths: from the scene folder
 //! family = "movenet"             # movenet | yolo-pose | rtmo (default: from the model's outputs)
 //! input = [256, 448]             # width, height for models with a dynamic input
+//!
+//! [reid]                         # an ONNX ReID backbone for the appearance descriptors
+//! model = "/models/osnet_x0_25_msmt17.onnx"
+//! # input = [128, 256]; mean = [0.485, 0.456, 0.406]; std = [0.229, 0.224, 0.225]; output = "features"
 //! ```
 
 use crate::io::error::{line_of, read_text, FormatError, Result};
@@ -32,6 +36,7 @@ pub struct SceneConfig {
     #[serde(default)]
     pub cameras: BTreeMap<String, CameraConfig>,
     pub detect: Option<crate::detect::ModelCard>,
+    pub reid: Option<crate::descriptor::reid::ReidCard>,
 }
 
 #[derive(Debug, Clone, Default, Deserialize)]
@@ -72,6 +77,9 @@ pub fn read_config(root: &Path) -> Result<SceneConfig> {
     let mut cfg = cfg;
     if let Some(card) = &mut cfg.detect {
         // the model path is relative to the scene folder
+        card.model = root.join(&card.model);
+    }
+    if let Some(card) = &mut cfg.reid {
         card.model = root.join(&card.model);
     }
     Ok(cfg)

@@ -350,7 +350,8 @@ fn find_pose_dirs(root: &Path, cfg: &SceneConfig) -> Result<Vec<(String, PathBuf
 /// Replaces the scene's poses with those in `<pose_root>/<camera>_json/` (detected by `troupe
 /// detect`); cameras without such a folder keep theirs.
 pub fn attach_pose_folders(scene: &mut Scene, pose_root: &Path) -> Result<()> {
-    let read: Vec<Option<Result<(PoseTrack, Option<Layout>)>>> = scene
+    type Read = Option<Result<(PoseTrack, Option<Layout>)>>;
+    let read: Vec<Read> = scene
         .cameras
         .par_iter()
         .map(|c| {

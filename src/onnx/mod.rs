@@ -139,9 +139,10 @@ impl Model {
         .map_err(|e| OnnxError::Model { path: self.path.clone(), message: format!("inference failed: {e}") })?;
         let mut out = Vec::with_capacity(outputs.len());
         for (_, v) in outputs.iter() {
-            let (s, data) = v
-                .try_extract_tensor::<f32>()
-                .map_err(|e| OnnxError::Model { path: self.path.clone(), message: format!("output is not f32: {e}") })?;
+            let (s, data) = v.try_extract_tensor::<f32>().map_err(|e| OnnxError::Model {
+                path: self.path.clone(),
+                message: format!("output is not f32: {e}"),
+            })?;
             out.push(Output { shape: s.iter().map(|&d| d.max(0) as usize).collect(), data: data.to_vec() });
         }
         Ok(out)

@@ -19,6 +19,8 @@ pub struct Params {
     pub reconstruct: crate::recon3d::ReconParams,
     /// The number of people when the user knows it (`--people N`): k-means instead of RCC.
     pub people: Option<usize>,
+    /// An ONNX ReID backbone for the describe stage (default: the built-in descriptor).
+    pub reid: Option<crate::descriptor::reid::ReidCard>,
 }
 
 /// What the stages produced (or loaded from an up-to-date artifact), for the stages after them.
@@ -97,12 +99,15 @@ pub fn run_stage(
             Ok((fresh, format!("{n} tracklets, mean length {mean:.1} frames")))
         }
         Stage::Describe => {
-            let key = stage_key(
-                stage,
-                fingerprint,
-                &serde_json::json!({"builtin": crate::descriptor::builtin::DIMS}),
-                outputs,
-            );
+            let backbone = match &params.reid {
+                Some(card) => {
+                    let hash = crate::onnx::file_hash(&card.model)
+                        .map_err(|e| StageError::Input(format!("{}: {e}", card.model.display())))?;
+                    serde_json::json!({"onnx": card, "model_sha256": hash})
+                }
+                None => serde_json::json!({"builtin": crate::descriptor::builtin::DIMS}),
+            };
+            let key = stage_key(stage, fingerprint, &backbone, outputs);
             if scene.media.iter().all(Option::is_none) {
                 outputs.keys.insert(stage.name(), key);
                 return Ok((true, "no footage: no appearance descriptors".into()));
@@ -111,7 +116,20 @@ pub fn run_stage(
             let d = if fresh {
                 load_descriptors(store, &names)?
             } else {
-                let d = crate::descriptor::describe_scene(scene, job)?.map_err(|e| StageError::Input(e.to_string()))?;
+                let d = match &params.reid {
+                    Some(card) => {
+                        let workers = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(2).min(8);
+                        let min_kp = crate::descriptor::builtin::MIN_KEYPOINTS;
+                        match crate::descriptor::reid::describe_scene_onnx(scene, card, workers, min_kp, job) {
+                            Ok(d) => d,
+                            Err(crate::descriptor::reid::ReidError::Cancelled(c)) => return Err(c.into()),
+                            Err(e) => return Err(StageError::Input(e.to_string())),
+                        }
+                    }
+                    None => {
+                        crate::descriptor::describe_scene(scene, job)?.map_err(|e| StageError::Input(e.to_string()))?
+                    }
+                };
                 let mut index = String::from("camera,frame,detection\n");
                 for (c, f, k) in &d.index {
                     index.push_str(&format!("{},{f},{k}\n", names[*c]));
@@ -122,11 +140,15 @@ pub fn run_stage(
                 let files = vec!["descriptors/index.csv".into(), "descriptors/pretrained.npy".into()];
                 store.record(
                     stage.name(),
-                    ArtifactRecord::new(files, key.clone(), serde_json::json!({"backbone": "builtin"})),
+                    ArtifactRecord::new(files, key.clone(), serde_json::json!({ "backbone": backbone })),
                 )?;
                 d
             };
-            let summary = format!("{} descriptors of {} dimensions (built-in pose-guided)", d.index.len(), d.dims);
+            let what = match &params.reid {
+                Some(card) => format!("ONNX {}", card.model.file_name().and_then(|n| n.to_str()).unwrap_or("model")),
+                None => "built-in pose-guided".into(),
+            };
+            let summary = format!("{} descriptors of {} dimensions ({what})", d.index.len(), d.dims);
             outputs.descriptors = Some(d);
             outputs.keys.insert(stage.name(), key);
             Ok((fresh, summary))
