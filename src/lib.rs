@@ -4,6 +4,7 @@
 // numeric code indexes several parallel arrays by one index: clearer than zipped iterators
 #![allow(clippy::needless_range_loop)]
 
+pub mod adapt;
 pub mod cluster;
 pub mod cut;
 pub mod descriptor;

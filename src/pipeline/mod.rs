@@ -23,19 +23,23 @@ pub enum Stage {
     /// Appearance descriptors (scenes with footage).
     Describe,
     Sync,
+    /// Self-supervised adaptation of the descriptors (scenes with footage).
+    Adapt,
     Cluster,
     /// 3D skeletons of every person.
     Reconstruct,
 }
 
 impl Stage {
-    pub const ALL: [Stage; 5] = [Stage::Tracklets, Stage::Describe, Stage::Sync, Stage::Cluster, Stage::Reconstruct];
+    pub const ALL: [Stage; 6] =
+        [Stage::Tracklets, Stage::Describe, Stage::Sync, Stage::Adapt, Stage::Cluster, Stage::Reconstruct];
 
     pub fn name(self) -> &'static str {
         match self {
             Stage::Tracklets => "tracklets",
             Stage::Describe => "describe",
             Stage::Sync => "sync",
+            Stage::Adapt => "adapt",
             Stage::Cluster => "cluster",
             Stage::Reconstruct => "reconstruct",
         }
@@ -50,7 +54,8 @@ impl Stage {
         match self {
             Stage::Tracklets | Stage::Describe => &[],
             Stage::Sync => &[Stage::Tracklets, Stage::Describe],
-            Stage::Cluster => &[Stage::Tracklets, Stage::Describe, Stage::Sync],
+            Stage::Adapt => &[Stage::Tracklets, Stage::Describe, Stage::Sync],
+            Stage::Cluster => &[Stage::Tracklets, Stage::Describe, Stage::Sync, Stage::Adapt],
             Stage::Reconstruct => &[Stage::Sync, Stage::Cluster],
         }
     }

@@ -19,6 +19,7 @@ pub struct Params {
     pub reconstruct: crate::recon3d::ReconParams,
     /// The number of people when the user knows it (`--people N`): k-means instead of RCC.
     pub people: Option<usize>,
+    pub adapt: crate::adapt::AdaptParams,
     /// An ONNX ReID backbone for the describe stage (default: the built-in descriptor).
     pub reid: Option<crate::descriptor::reid::ReidCard>,
 }
@@ -114,7 +115,7 @@ pub fn run_stage(
             }
             let fresh = store.is_fresh(stage.name(), &key);
             let d = if fresh {
-                load_descriptors(store, &names)?
+                load_descriptors(store, &names, "pretrained")?
             } else {
                 let d = match &params.reid {
                     Some(card) => {
@@ -153,6 +154,7 @@ pub fn run_stage(
             outputs.keys.insert(stage.name(), key);
             Ok((fresh, summary))
         }
+        Stage::Adapt => run_adapt(scene, store, params, fingerprint, outputs, job),
         Stage::Reconstruct => {
             let p = serde_json::to_value(&params.reconstruct).expect("params serialise");
             let key = stage_key(stage, fingerprint, &p, outputs);
@@ -313,9 +315,9 @@ fn with_sync_offsets(scene: &Scene, sync: Option<&SyncResult>) -> Scene {
     s
 }
 
-fn load_descriptors(store: &Store, names: &[String]) -> Result<crate::descriptor::Descriptors, StageError> {
+fn load_descriptors(store: &Store, names: &[String], set: &str) -> Result<crate::descriptor::Descriptors, StageError> {
     let bad = |e: String| StageError::Input(e);
-    let m = crate::io::npy::read_npy(&store.path("descriptors/pretrained.npy")).map_err(|e| bad(e.to_string()))?;
+    let m = crate::io::npy::read_npy(&store.path(&format!("descriptors/{set}.npy"))).map_err(|e| bad(e.to_string()))?;
     let text = String::from_utf8(store.read_file("descriptors/index.csv")?).map_err(|e| bad(e.to_string()))?;
     let mut index = Vec::with_capacity(m.rows);
     for line in text.lines().skip(1) {
@@ -335,4 +337,68 @@ fn load_descriptors(store: &Store, names: &[String]) -> Result<crate::descriptor
         return Err(bad(format!("descriptors: {} index rows for {} vectors", index.len(), m.rows)));
     }
     Ok(crate::descriptor::Descriptors { index, dims: m.cols, data: m.data })
+}
+
+/// The adapt stage: adapted descriptors replace the pretrained ones for the stages after it.
+fn run_adapt(
+    scene: &Scene,
+    store: &mut Store,
+    params: &Params,
+    fingerprint: &str,
+    outputs: &mut StageOutputs,
+    job: &Job,
+) -> Result<(bool, String), StageError> {
+    let stage = Stage::Adapt;
+    let names: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();
+    let p = serde_json::to_value(&params.adapt).expect("params serialise");
+    let key = stage_key(stage, fingerprint, &p, outputs);
+    outputs.keys.insert(stage.name(), key.clone());
+    let Some(pretrained) = outputs.descriptors.as_ref().filter(|d| !d.index.is_empty()) else {
+        return Ok((true, "no descriptors: nothing to adapt".into()));
+    };
+    if store.is_fresh(stage.name(), &key) {
+        let d = load_descriptors(store, &names, "adapted")?;
+        let summary = format!("{} adapted descriptors up to date", d.index.len());
+        outputs.descriptors = Some(d);
+        return Ok((true, summary));
+    }
+    let tracklets = outputs.tracklets.as_deref().unwrap_or_default();
+    let matches = outputs.sync.as_ref().map(|s| s.matches.as_slice()).unwrap_or_default();
+    let adapted = match crate::adapt::adapt(pretrained, tracklets, matches, &names, &params.adapt, job)? {
+        Ok(a) => a,
+        Err(why) => return Ok((false, format!("not adapted ({why}); clustering uses the pretrained descriptors"))),
+    };
+    let d = &adapted.descriptors;
+    let m = crate::io::npy::Matrix { rows: d.index.len(), cols: d.dims, data: d.data.clone() };
+    store.write_file("descriptors/adapted.npy", &crate::io::npy::npy_bytes(&m))?;
+    let key_of = |r: usize| {
+        let (c, f, k) = d.index[r];
+        format!("{},{f},{k}", names[c])
+    };
+    let mut csv = String::from("anchor_camera,anchor_frame,anchor_detection,positive_camera,positive_frame,positive_detection,negative_camera,negative_frame,negative_detection\n");
+    for t in &adapted.triplets {
+        csv.push_str(&format!("{},{},{}\n", key_of(t[0]), key_of(t[1]), key_of(t[2])));
+    }
+    store.write_file("descriptors/triplets.csv", csv.as_bytes())?;
+    adapted.head.save(&store.path("descriptors/head.safetensors")).map_err(StageError::Input)?;
+    let rounds: Vec<serde_json::Value> = adapted
+        .rounds
+        .iter()
+        .map(|(t, x, l)| serde_json::json!({"triplets": t, "cross_view_pairs": x, "loss": l}))
+        .collect();
+    let files = vec![
+        "descriptors/adapted.npy".to_string(),
+        "descriptors/triplets.csv".into(),
+        "descriptors/head.safetensors".into(),
+    ];
+    store
+        .record(stage.name(), ArtifactRecord::new(files, key, serde_json::json!({ "params": p, "rounds": rounds })))?;
+    let (t, x, l) = adapted.rounds.last().copied().unwrap_or_default();
+    let summary = format!(
+        "{} descriptors adapted over {} rounds ({t} triplets, {x} cross-view tracklet pairs, loss {l:.3})",
+        d.index.len(),
+        adapted.rounds.len()
+    );
+    outputs.descriptors = Some(adapted.descriptors);
+    Ok((false, summary))
 }
