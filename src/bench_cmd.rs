@@ -9,6 +9,12 @@ pub struct BenchArgs {
     /// Smaller scenes (a quick check that the benchmark runs).
     #[arg(long)]
     quick: bool,
+    /// Only the descriptor and adaptation section.
+    #[arg(long)]
+    descriptors_only: bool,
+    /// Also time this ONNX ReID model in the descriptor section.
+    #[arg(long)]
+    reid_model: Option<std::path::PathBuf>,
 }
 
 fn time<T>(what: &str, f: impl FnOnce() -> T) -> (T, f64) {
@@ -22,7 +28,11 @@ fn time<T>(what: &str, f: impl FnOnce() -> T) -> (T, f64) {
 pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
     let (cams, frames, people) = if a.quick { (4, 120, 6) } else { (10, 600, 14) };
     println!("threads: {}", rayon::current_num_threads());
+    if a.descriptors_only {
+        return descriptors_and_adaptation(a.quick, a.reid_model.as_deref());
+    }
     pixel_tracking(a.quick)?;
+    descriptors_and_adaptation(a.quick, a.reid_model.as_deref())?;
     for moving in [false, true] {
         let p = SynthParams {
             seed: 1,
@@ -107,5 +117,52 @@ fn pixel_tracking(quick: bool) -> anyhow::Result<()> {
         frames as f64 / s,
         dets as f64 / s
     );
+    Ok(())
+}
+
+/// Descriptors/s of the built-in and (given) ONNX backbones on rendered footage, and the adapt
+/// stage's training throughput in triplets/s.
+fn descriptors_and_adaptation(quick: bool, reid: Option<&std::path::Path>) -> anyhow::Result<()> {
+    let frames = if quick { 40 } else { 150 };
+    let p = SynthParams {
+        seed: 5,
+        people: 6,
+        bystanders: 1,
+        cameras: 4,
+        frames,
+        render: true,
+        width: 640,
+        height: 360,
+        ..Default::default()
+    };
+    let dir = tempfile::tempdir()?;
+    write_scene(&generate(&p), dir.path())?;
+    let scene = troupe::ingest::open_scene(dir.path())?;
+    println!("\nrendered 640×360, 4 cameras × {frames} frames, 6+1 people");
+    let (d, s) = time("  describe: built-in pose-guided (decode included)", || {
+        troupe::descriptor::describe_scene(&scene, &Job::default())
+    });
+    let d = d.expect("not cancelled")?;
+    println!("  {:<56} {:>8.0} descriptors/s", "", d.index.len() as f64 / s);
+    if let Some(model) = reid {
+        let card = troupe::descriptor::reid::ReidCard::new(model.to_path_buf());
+        let workers = rayon::current_num_threads();
+        let (o, s) = time("  describe: ONNX ReID, one session per core (decode included)", || {
+            troupe::descriptor::reid::describe_scene_onnx(&scene, &card, workers, 9, &Job::default())
+        });
+        println!("  {:<56} {:>8.0} descriptors/s", "", o?.index.len() as f64 / s);
+    }
+    let tp = troupe::track2d::TrackletParams { no_pixels: true, ..Default::default() };
+    let tracklets = troupe::track2d::tracklets(&scene, &tp, &Job::default()).expect("not cancelled")?;
+    let sync = troupe::sync::synchronise(&scene, &tracklets, Some(&d), &Default::default(), &Job::default())
+        .expect("not cancelled");
+    let names: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();
+    let ap = troupe::adapt::AdaptParams::default();
+    let (a, s) = time("  adapt: mining + training, default rounds", || {
+        troupe::adapt::adapt(&d, &tracklets, &sync.matches, &names, &ap, &Job::default())
+    });
+    let a = a.expect("not cancelled").map_err(|e| anyhow::anyhow!(e))?;
+    let seen: usize = a.rounds.iter().map(|r| r.0).sum::<usize>() * ap.train.epochs;
+    println!("  {:<56} {:>8.0} triplets/s ({seen} triplet passes)", "", seen as f64 / s);
     Ok(())
 }
