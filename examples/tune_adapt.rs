@@ -33,6 +33,7 @@ fn main() {
     let v = |per_group, iterations, lr, epochs, hidden| AdaptParams {
         per_group,
         iterations,
+        max_triplets: 100_000,
         train: TrainParams { learning_rate: lr, epochs, hidden, ..t.clone() },
     };
     let variants: Vec<(&str, AdaptParams)> = vec![

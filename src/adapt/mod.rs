@@ -20,6 +20,8 @@ pub struct AdaptParams {
     pub iterations: usize,
     /// Triplets sampled per tracklet (and twice that per cross-view pair) each round.
     pub per_group: usize,
+    /// At most this many triplets per round (a random subset): bounds the time on long scenes.
+    pub max_triplets: usize,
     pub train: TrainParams,
 }
 
@@ -27,7 +29,7 @@ impl Default for AdaptParams {
     fn default() -> Self {
         // tuned on the demo scene (examples/tune_adapt.rs): more triplets and rounds help,
         // a learning rate of 3e-2 diverges
-        AdaptParams { iterations: 4, per_group: 64, train: TrainParams::default() }
+        AdaptParams { iterations: 4, per_group: 64, max_triplets: 100_000, train: TrainParams::default() }
     }
 }
 
@@ -66,6 +68,13 @@ pub fn adapt(
             cur[a * dims..(a + 1) * dims].iter().zip(&cur[b * dims..(b + 1) * dims]).map(|(x, y)| x * y).sum()
         };
         triplets = mining::sample_triplets(&input, p.per_group, it > 0, &similar, &mut rng);
+        if triplets.len() > p.max_triplets {
+            for i in 0..p.max_triplets {
+                let j = i + rng.below(triplets.len() - i);
+                triplets.swap(i, j);
+            }
+            triplets.truncate(p.max_triplets);
+        }
         if triplets.is_empty() {
             return Ok(Err("no triplets: no tracklet co-occurs with another in its camera".into()));
         }
