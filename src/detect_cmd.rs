@@ -52,9 +52,8 @@ pub fn detect(a: DetectArgs) -> anyhow::Result<()> {
     let Some(card) = model_card(&a.model, &a.scene)? else {
         anyhow::bail!("no pose model: give --pose-model FILE or `[detect] model` in troupe.toml (README: Models)");
     };
-    let (scene, summary) = detect_into(scene, &card, &options(&a.model), &out)?;
+    let (_, summary) = detect_into(scene, &card, &options(&a.model), &out)?;
     println!("{summary}");
-    let _ = scene;
     println!("poses in {}", out.join("pose").display());
     Ok(())
 }

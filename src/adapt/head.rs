@@ -120,8 +120,9 @@ impl Head {
                 }
                 batches += 1;
             }
-            losses.push(sum / batches.max(1) as f32);
-            job.progress((epoch + 1) as f64 / p.epochs as f64, &format!("epoch {} loss {:.3}", epoch + 1, sum));
+            let mean = sum / batches.max(1) as f32;
+            losses.push(mean);
+            job.progress((epoch + 1) as f64 / p.epochs as f64, &format!("epoch {} loss {mean:.3}", epoch + 1));
         }
         Ok(Ok(losses))
     }

@@ -57,6 +57,7 @@ pub fn mining_input(
     for (i, t) in tracklets.iter().enumerate() {
         per_cam.entry(t.camera).or_default().push(i);
     }
+    let frame_sets: Vec<HashSet<usize>> = tracklets.iter().map(|t| t.members.iter().map(|m| m.0).collect()).collect();
     let exclusive: Vec<Vec<usize>> = tracklets
         .iter()
         .enumerate()
@@ -65,11 +66,8 @@ pub fn mining_input(
                 .iter()
                 .copied()
                 .filter(|&j| j != i && spans[i].0 <= spans[j].1 && spans[j].0 <= spans[i].1)
-                .filter(|&j| {
-                    // they share at least one frame
-                    let fi: HashSet<usize> = tracklets[i].members.iter().map(|m| m.0).collect();
-                    tracklets[j].members.iter().any(|m| fi.contains(&m.0))
-                })
+                // they share at least one frame
+                .filter(|&j| tracklets[j].members.iter().any(|m| frame_sets[i].contains(&m.0)))
                 .collect()
         })
         .collect();

@@ -1,17 +1,14 @@
 //! An ONNX person re-identification backbone: any model taking [B, 3, H, W] crops and returning
 //! [B, D] features (OSNet, …). Crops are cut around each detection's keypoints, stretched to the
 //! model's input (as ReID models are trained), normalised per the card, batched, and run on a pool
-//! of sessions while one thread decodes.
+//! of sessions while one thread decodes (`job::pipelined`).
 
-use crate::io::error::FormatError;
 use crate::io::{images, video};
-use crate::job::{Cancelled, Job};
+use crate::job::{pipelined, Job};
 use crate::onnx::{Element, Input, Model, OnnxError};
 use crate::scene::{Detection, MediaSource, Scene};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
-use std::sync::mpsc::sync_channel;
-use std::sync::{Arc, Mutex};
 
 /// What a user says about a ReID model (troupe.toml `[reid]` or CLI flags).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -133,27 +130,10 @@ pub fn crop_box(d: &Detection, w: u32, h: u32) -> Option<[f32; 4]> {
 
 /// Bilinear resample of a box of a packed RGB8 frame to `out` (w, h), stretched.
 pub fn crop_resize(rgb: &[u8], size: (u32, u32), b: [f32; 4], out: (u32, u32)) -> Vec<u8> {
-    let (fw, fh) = (size.0 as usize, size.1 as usize);
     let (ow, oh) = (out.0 as usize, out.1 as usize);
-    let (sx, sy) = ((b[2] - b[0]) / ow as f32, (b[3] - b[1]) / oh as f32);
+    let step = ((b[2] - b[0]) as f64 / ow as f64, (b[3] - b[1]) as f64 / oh as f64);
     let mut v = vec![0u8; ow * oh * 3];
-    let at = |s: f32, max: usize| {
-        let s = s.clamp(0.0, (max - 1) as f32);
-        let i = s.floor() as usize;
-        (i, (i + 1).min(max - 1), s - i as f32)
-    };
-    let cols: Vec<_> = (0..ow).map(|x| at(b[0] + (x as f32 + 0.5) * sx - 0.5, fw)).collect();
-    for y in 0..oh {
-        let (y0, y1, fy) = at(b[1] + (y as f32 + 0.5) * sy - 0.5, fh);
-        for (x, &(x0, x1, fx)) in cols.iter().enumerate() {
-            for c in 0..3 {
-                let p = |yy: usize, xx: usize| rgb[(yy * fw + xx) * 3 + c] as f32;
-                let top = p(y0, x0) * (1.0 - fx) + p(y0, x1) * fx;
-                let bottom = p(y1, x0) * (1.0 - fx) + p(y1, x1) * fx;
-                v[(y * ow + x) * 3 + c] = (top * (1.0 - fy) + bottom * fy + 0.5) as u8;
-            }
-        }
-    }
+    images::resample_rgb(rgb, size, (b[0] as f64, b[1] as f64), step, (ow, oh), &mut v, ow);
     v
 }
 
@@ -177,13 +157,13 @@ pub fn describe_scene_onnx(
     for c in 0..scene.cameras.len() {
         let Some(media) = &scene.media[c] else { continue };
         let frames = &scene.poses[c].frames;
-        let (tx, rx) = sync_channel::<(Vec<Key>, Vec<Vec<u8>>)>(2 * pool.len());
-        let rx = Arc::new(Mutex::new(rx));
-        let (res_tx, res_rx) = sync_channel::<Result<(Vec<Key>, Vec<Vec<f32>>), OnnxError>>(4 * pool.len());
-        let cam_rows = std::thread::scope(|s| -> Result<Vec<(Key, Vec<f32>)>, ReidError> {
-            let decoder = s.spawn(move || -> Result<(), FormatError> {
+        let name = &scene.cameras[c].name;
+        pipelined::<_, _, _, ReidError>(
+            &mut pool,
+            |send| {
                 let mut keys = Vec::new();
                 let mut crops = Vec::new();
+                // false once the consumer stopped
                 let mut visit = |f: usize, w: u32, h: u32, rgb: &[u8]| -> bool {
                     for d in frames.get(f).map(Vec::as_slice).unwrap_or(&[]) {
                         if d.visible_count() < min_keypoints {
@@ -194,10 +174,7 @@ pub fn describe_scene_onnx(
                             crops.push(crop_resize(rgb, (w, h), b, input));
                         }
                     }
-                    if crops.len() >= 32 {
-                        return tx.send((std::mem::take(&mut keys), std::mem::take(&mut crops))).is_ok();
-                    }
-                    true
+                    crops.len() < 32 || send((std::mem::take(&mut keys), std::mem::take(&mut crops)))
                 };
                 match media {
                     MediaSource::Video(p) => {
@@ -218,54 +195,20 @@ pub fn describe_scene_onnx(
                     }
                 }
                 if !crops.is_empty() {
-                    let _ = tx.send((keys, crops));
+                    send((keys, crops));
                 }
                 Ok(())
-            });
-            for m in pool.iter_mut() {
-                let rx = rx.clone();
-                let tx = res_tx.clone();
-                s.spawn(move || loop {
-                    let Ok((keys, crops)) = rx.lock().expect("queue lock").recv() else { break };
-                    if tx.send(m.features(&crops).map(|f| (keys, f))).is_err() {
-                        break;
-                    }
-                });
-            }
-            drop(res_tx);
-            drop(rx);
-            let mut out = Vec::new();
-            let mut failed: Option<ReidError> = None;
-            for r in res_rx.iter() {
-                if let Err(e) = job.check() {
-                    failed = Some(e.into());
-                    break;
-                }
-                match r {
-                    Ok((keys, feats)) => {
-                        let last = keys.last().map(|k| k.1).unwrap_or(0);
-                        out.extend(keys.into_iter().zip(feats));
-                        job.progress(
-                            (done + last) as f64 / total as f64,
-                            &format!("{} frame {last}", scene.cameras[c].name),
-                        );
-                    }
-                    Err(e) => {
-                        failed = Some(e.into());
-                        break;
-                    }
-                }
-            }
-            drop(res_rx);
-            let decoded = decoder.join().expect("decoder thread");
-            if let Some(e) = failed {
-                return Err(e);
-            }
-            decoded?;
-            Ok(out)
-        })?;
+            },
+            |m, (keys, crops): (Vec<Key>, Vec<Vec<u8>>)| Ok((keys, m.features(&crops)?)),
+            |(keys, feats)| {
+                job.check()?;
+                let last = keys.last().map(|k| k.1).unwrap_or(0);
+                rows.extend(keys.into_iter().zip(feats));
+                job.progress((done + last) as f64 / total as f64, &format!("{name} frame {last}"));
+                Ok(())
+            },
+        )?;
         done += frames.len();
-        rows.extend(cam_rows);
     }
     rows.sort_by_key(|r| r.0);
     let mut d = super::Descriptors { dims, ..Default::default() };
@@ -276,15 +219,8 @@ pub fn describe_scene_onnx(
     Ok(d)
 }
 
-#[derive(Debug, thiserror::Error)]
-pub enum ReidError {
-    #[error(transparent)]
-    Model(#[from] OnnxError),
-    #[error(transparent)]
-    Input(#[from] FormatError),
-    #[error(transparent)]
-    Cancelled(#[from] Cancelled),
-}
+/// The ReID backbone's failures: the model's, the footage's, or a cancel.
+pub use crate::onnx::RunError as ReidError;
 
 #[cfg(test)]
 mod tests {

@@ -61,30 +61,11 @@ pub fn tiles(frame: (u32, u32), n: u32, overlap: f64) -> Vec<((f64, f64), (f64, 
 /// Bilinear resample of a region of a packed RGB8 image into a padded `input`-sized RGB8 buffer
 /// (padding value `pad`). Pixel centres are aligned (OpenCV's INTER_LINEAR convention).
 pub fn resample(rgb: &[u8], size: (u32, u32), lb: &Letterbox, pad: u8) -> Vec<u8> {
-    let (iw, ih) = (lb.input.0 as usize, lb.input.1 as usize);
-    let (fw, fh) = (size.0 as usize, size.1 as usize);
-    let mut out = vec![pad; iw * ih * 3];
-    let (cw, ch) = (lb.content.0 as usize, lb.content.1 as usize);
-    // source coordinate of each output column / row
-    let src = |o: usize, origin: f64, max: usize| {
-        let s = ((o as f64 + 0.5) / lb.scale - 0.5 + origin).clamp(0.0, (max - 1) as f64);
-        let i0 = s.floor() as usize;
-        let i1 = (i0 + 1).min(max - 1);
-        (i0, i1, (s - i0 as f64) as f32)
-    };
-    let cols: Vec<(usize, usize, f32)> = (0..cw).map(|x| src(x, lb.origin.0, fw)).collect();
-    for y in 0..ch {
-        let (y0, y1, fy) = src(y, lb.origin.1, fh);
-        let (r0, r1) = (&rgb[y0 * fw * 3..(y0 + 1) * fw * 3], &rgb[y1 * fw * 3..(y1 + 1) * fw * 3]);
-        let row = &mut out[y * iw * 3..];
-        for (x, &(x0, x1, fx)) in cols.iter().enumerate() {
-            for c in 0..3 {
-                let top = r0[x0 * 3 + c] as f32 * (1.0 - fx) + r0[x1 * 3 + c] as f32 * fx;
-                let bottom = r1[x0 * 3 + c] as f32 * (1.0 - fx) + r1[x1 * 3 + c] as f32 * fx;
-                row[x * 3 + c] = (top * (1.0 - fy) + bottom * fy + 0.5) as u8;
-            }
-        }
-    }
+    let iw = lb.input.0 as usize;
+    let mut out = vec![pad; iw * lb.input.1 as usize * 3];
+    let step = 1.0 / lb.scale;
+    let content = (lb.content.0 as usize, lb.content.1 as usize);
+    crate::io::images::resample_rgb(rgb, size, lb.origin, (step, step), content, &mut out, iw);
     out
 }
 

@@ -1,21 +1,18 @@
-//! Detection over a scene's footage, pipelined: one thread decodes (and letterboxes) frames, a pool
-//! of workers — each with its own session — runs the model, and the results are written in frame
-//! order as OpenPose JSON. The queue between them is bounded, so memory stays flat on long footage.
+//! Detection over a scene's footage, pipelined (`job::pipelined`): one thread decodes (and
+//! letterboxes) frames, a pool of workers — each with its own session — runs the model, and the
+//! results are written in frame order as OpenPose JSON.
 
 use super::decode::{iou, Person};
 use super::letterbox::{resample, tiles, Letterbox};
 use super::model::{ModelCard, PoseModel};
 use crate::io::error::FormatError;
 use crate::io::{images, openpose, video};
-use crate::job::{Cancelled, Job};
+use crate::job::{pipelined, Job};
 use crate::onnx::OnnxError;
 use crate::scene::{Detection, Keypoint, MediaSource, Scene};
 use crate::store::write_atomic;
 use serde::Serialize;
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::sync::mpsc::sync_channel;
-use std::sync::{Arc, Mutex};
 
 #[derive(Debug, Clone, Serialize)]
 pub struct DetectOptions {
@@ -49,15 +46,8 @@ impl Default for DetectOptions {
     }
 }
 
-#[derive(Debug, thiserror::Error)]
-pub enum DetectError {
-    #[error(transparent)]
-    Model(#[from] OnnxError),
-    #[error(transparent)]
-    Input(#[from] FormatError),
-    #[error(transparent)]
-    Cancelled(#[from] Cancelled),
-}
+/// Detection's failures: the model's, the footage's, or a cancel.
+pub use crate::onnx::RunError as DetectError;
 
 /// Per camera: frames run and people found.
 #[derive(Debug, Clone, Default, Serialize)]
@@ -70,8 +60,6 @@ pub struct CameraSummary {
 
 /// One frame ready for the model: its letterboxed inputs (whole frame first, then tiles).
 struct Work {
-    /// Position in decode order (results are emitted in this order).
-    seq: usize,
     frame: usize,
     inputs: Vec<(Letterbox, Vec<u8>)>,
 }
@@ -140,17 +128,12 @@ fn detect_camera(
         ((frame_size.1 as f64 * decode_scale).round() as u32).max(1),
     );
     let every = opts.every.max(1);
-    let (work_tx, work_rx) = sync_channel::<Work>(2 * pool.len());
-    // shared by the workers; when the last one stops, the queue closes and the decoder stops
-    let work_rx = Arc::new(Mutex::new(work_rx));
-    let (res_tx, res_rx) = sync_channel::<Result<(usize, usize, Vec<Detection>), DetectError>>(4 * pool.len());
     let (min_person, min_kp) = (opts.min_person_score, opts.min_keypoint_score);
-
-    std::thread::scope(|s| {
-        // decoder
-        let decoder = s.spawn(move || -> Result<(), DetectError> {
+    let (mut frames, mut people) = (0usize, 0usize);
+    pipelined(
+        pool,
+        |send| {
             let mut next = frames_of(media, decoded)?;
-            let mut seq = 0;
             while let Some(f) = next()? {
                 if f.index % every != 0 {
                     continue;
@@ -167,53 +150,21 @@ fn detect_camera(
                         (*b, resample(&f.data, (f.width, f.height), &d, pad))
                     })
                     .collect();
-                if work_tx.send(Work { seq, frame: f.index, inputs }).is_err() {
+                if !send(Work { frame: f.index, inputs }) {
                     break; // the consumer stopped (cancelled or failed)
                 }
-                seq += 1;
             }
             Ok(())
-        });
-        // workers
-        for model in pool.iter_mut() {
-            let rx = work_rx.clone();
-            let tx = res_tx.clone();
-            s.spawn(move || loop {
-                let Ok(work) = rx.lock().expect("queue lock").recv() else { break };
-                let r = detect_frame(model, &work, frame_size, min_person, min_kp).map(|d| (work.seq, work.frame, d));
-                if tx.send(r).is_err() {
-                    break;
-                }
-            });
-        }
-        drop(res_tx);
-        drop(work_rx);
-        // collector: in decode order, whatever order the workers finish in
-        let mut pending: BTreeMap<usize, (usize, Vec<Detection>)> = BTreeMap::new();
-        let (mut next_seq, mut people) = (0usize, 0usize);
-        let mut outcome: Result<(), DetectError> = Ok(());
-        for r in res_rx.iter() {
-            let step = job.check().map_err(DetectError::from).and(r).and_then(|(seq, frame, dets)| {
-                pending.insert(seq, (frame, dets));
-                while let Some((frame, dets)) = pending.remove(&next_seq) {
-                    people += dets.len();
-                    emit(frame, &dets)?;
-                    next_seq += 1;
-                }
-                Ok(())
-            });
-            if step.is_err() {
-                outcome = step;
-                break;
-            }
-        }
-        // stop the decoder (it sees the closed queue) before reporting
-        drop(res_rx);
-        let decoded = decoder.join().expect("decoder thread");
-        outcome?;
-        decoded?;
-        Ok((next_seq, people))
-    })
+        },
+        |model, work| detect_frame(model, &work, frame_size, min_person, min_kp).map(|d| (work.frame, d)),
+        |(frame, dets)| {
+            job.check()?;
+            frames += 1;
+            people += dets.len();
+            emit(frame, &dets)
+        },
+    )?;
+    Ok((frames, people))
 }
 
 type NextFrame<'a> = Box<dyn FnMut() -> Result<Option<video::RgbFrame>, FormatError> + 'a>;

@@ -1,6 +1,9 @@
 //! What a long computation is given so that it can report progress and be cancelled, without
 //! knowing who listens (the CLI's progress bars, the GUI's pipeline panel) or on which thread.
 
+mod pipelined;
+pub use pipelined::pipelined;
+
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 

@@ -16,6 +16,17 @@ pub enum OnnxError {
     Model { path: PathBuf, message: String },
 }
 
+/// What running a model over footage can fail with: the model, the footage, or a cancel.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error(transparent)]
+    Model(#[from] OnnxError),
+    #[error(transparent)]
+    Input(#[from] crate::io::error::FormatError),
+    #[error(transparent)]
+    Cancelled(#[from] crate::job::Cancelled),
+}
+
 /// The element type and shape of one model input or output (`-1` for a dynamic dimension).
 #[derive(Debug, Clone, PartialEq)]
 pub struct TensorSpec {
