@@ -18,6 +18,7 @@ pub mod job;
 pub mod onnx;
 pub mod pipeline;
 pub mod recon3d;
+pub mod review;
 pub mod scene;
 pub mod store;
 pub mod sync;

@@ -10,6 +10,7 @@
 //! {"op":"spurious","tracklet":{"camera":"cam05","tracklet":31}}
 //! {"op":"spurious_detection","camera":"cam05","frame":120,"detection":3}
 //! {"op":"lock","person":{"camera":"cam01","tracklet":4},"id":7,"tracklets":[…every tracklet of the person…]}
+//! {"op":"unlock","person":{"camera":"cam01","tracklet":4}}
 //! {"op":"rename","person":{"camera":"cam01","tracklet":4},"name":"Alice"}
 //! {"op":"pin","person":{"camera":"cam01","tracklet":4},"from":120,"to":240,"camera":"cam03"}
 //! {"op":"undo"}   {"op":"redo"}
@@ -61,6 +62,10 @@ pub enum Edit {
         id: i64,
         tracklets: Vec<TrackletRef>,
     },
+    /// Lifts the lock of the person anchored at `person`.
+    Unlock {
+        person: TrackletRef,
+    },
     Rename {
         person: TrackletRef,
         name: String,
@@ -80,6 +85,11 @@ pub enum Edit {
 
 /// The edits in effect after undo/redo, in order.
 pub fn effective(log: &[Edit]) -> Vec<Edit> {
+    history(log).0
+}
+
+/// (the edits in effect, the undone edits a redo would restore — the next one last).
+pub fn history(log: &[Edit]) -> (Vec<Edit>, Vec<Edit>) {
     let mut done: Vec<Edit> = Vec::new();
     let mut undone: Vec<Edit> = Vec::new();
     for e in log {
@@ -100,7 +110,7 @@ pub fn effective(log: &[Edit]) -> Vec<Edit> {
             }
         }
     }
-    done
+    (done, undone)
 }
 
 /// Reads a log; a missing file is an empty log. A line that is not an edit is an error naming it.
@@ -171,6 +181,7 @@ pub fn constraints(log: &[Edit]) -> Constraints {
                 c.spurious_detections.push((camera, frame, detection))
             }
             Edit::Lock { id, tracklets, .. } => c.locked.push((id, tracklets)),
+            Edit::Unlock { person } => c.locked.retain(|(_, g)| !g.contains(&person)),
             Edit::Rename { person, name } => c.names.push((person, name)),
             Edit::Pin { .. } | Edit::Undo | Edit::Redo => {}
         }

@@ -143,3 +143,41 @@ pub fn run(
     }
     Ok(outputs)
 }
+
+/// Where a stage's artifact stands, for the GUI's pipeline panel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StageState {
+    /// Never computed.
+    Missing,
+    /// Computed from other inputs or parameters (a re-run would recompute it).
+    Stale,
+    Done,
+    /// The scene does not allow it (e.g. descriptors without footage).
+    NotApplicable,
+}
+
+/// Each stage's state, from the cache keys the next run would use (nothing is computed).
+pub fn status(scene: &Scene, out: &Path, params: &Params) -> Result<Vec<(Stage, StageState)>, PipelineError> {
+    let store = Store::open(out)?;
+    let fingerprint = scene_fingerprint(scene);
+    let mut outputs = StageOutputs::default();
+    let mut result = Vec::new();
+    let no_footage = scene.media.iter().all(Option::is_none);
+    for stage in Stage::ALL {
+        let p = stages::stage_params(stage, &store, params)
+            .map_err(|e| PipelineError::Stage { stage: stage.name(), message: e.to_string() })?;
+        let key = stages::stage_key(stage, &fingerprint, &p, &outputs);
+        let state = if no_footage && matches!(stage, Stage::Describe | Stage::Adapt) {
+            StageState::NotApplicable
+        } else if store.is_fresh(stage.name(), &key) {
+            StageState::Done
+        } else if store.existing(stage.name()).is_some() {
+            StageState::Stale
+        } else {
+            StageState::Missing
+        };
+        outputs.keys.insert(stage.name(), key);
+        result.push((stage, state));
+    }
+    Ok(result)
+}

@@ -45,7 +45,36 @@ pub enum StageError {
     Input(String),
 }
 
-fn stage_key(stage: Stage, fingerprint: &str, params: &serde_json::Value, outputs: &StageOutputs) -> String {
+/// The parameters that go into a stage's cache key (its own settings, the backbone's hash, the edits).
+pub(super) fn stage_params(stage: Stage, store: &Store, params: &Params) -> Result<serde_json::Value, StageError> {
+    Ok(match stage {
+        Stage::Tracklets => json(&params.tracklets),
+        Stage::Sync => json(&params.sync),
+        Stage::Adapt => json(&params.adapt),
+        Stage::Reconstruct => json(&params.reconstruct),
+        Stage::Describe => match &params.reid {
+            Some(card) => {
+                let hash = crate::onnx::file_hash(&card.model)
+                    .map_err(|e| StageError::Input(format!("{}: {e}", card.model.display())))?;
+                serde_json::json!({"onnx": card, "model_sha256": hash})
+            }
+            None => serde_json::json!({"builtin": crate::descriptor::builtin::DIMS}),
+        },
+        Stage::Cluster => {
+            // the human edits are an input: a new edit makes the clustering stale
+            let log_path = store.path(cluster::edits::EDIT_LOG);
+            let log = cluster::edits::read_edit_log(&log_path).map_err(|e| StageError::Input(e.to_string()))?;
+            let log_hash = hash_parts([serde_json::to_string(&log).expect("edits serialise").as_bytes()]);
+            serde_json::json!({ "cluster": params.cluster, "edits": log_hash, "people": params.people })
+        }
+    })
+}
+
+fn json<T: serde::Serialize>(v: &T) -> serde_json::Value {
+    serde_json::to_value(v).expect("params serialise")
+}
+
+pub(super) fn stage_key(stage: Stage, fingerprint: &str, params: &serde_json::Value, outputs: &StageOutputs) -> String {
     // the program's version is part of the key: another build may compute another answer
     let mut parts: Vec<Vec<u8>> =
         vec![stage.name().into(), env!("CARGO_PKG_VERSION").into(), fingerprint.into(), params.to_string().into()];
@@ -68,7 +97,7 @@ pub fn run_stage(
     let names: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();
     match stage {
         Stage::Tracklets => {
-            let p = serde_json::to_value(&params.tracklets).expect("params serialise");
+            let p = stage_params(stage, store, params)?;
             let key = stage_key(stage, fingerprint, &p, outputs);
             let fresh = store.is_fresh(stage.name(), &key);
             let tracklets = if fresh {
@@ -100,14 +129,7 @@ pub fn run_stage(
             Ok((fresh, format!("{n} tracklets, mean length {mean:.1} frames")))
         }
         Stage::Describe => {
-            let backbone = match &params.reid {
-                Some(card) => {
-                    let hash = crate::onnx::file_hash(&card.model)
-                        .map_err(|e| StageError::Input(format!("{}: {e}", card.model.display())))?;
-                    serde_json::json!({"onnx": card, "model_sha256": hash})
-                }
-                None => serde_json::json!({"builtin": crate::descriptor::builtin::DIMS}),
-            };
+            let backbone = stage_params(stage, store, params)?;
             let key = stage_key(stage, fingerprint, &backbone, outputs);
             if scene.media.iter().all(Option::is_none) {
                 outputs.keys.insert(stage.name(), key);
@@ -156,7 +178,7 @@ pub fn run_stage(
         }
         Stage::Adapt => run_adapt(scene, store, params, fingerprint, outputs, job),
         Stage::Reconstruct => {
-            let p = serde_json::to_value(&params.reconstruct).expect("params serialise");
+            let p = stage_params(stage, store, params)?;
             let key = stage_key(stage, fingerprint, &p, outputs);
             let fresh = store.is_fresh(stage.name(), &key);
             let Some(layout) = scene.layout else {
@@ -213,7 +235,7 @@ pub fn run_stage(
             Ok((fresh, summary))
         }
         Stage::Sync => {
-            let p = serde_json::to_value(&params.sync).expect("params serialise");
+            let p = stage_params(stage, store, params)?;
             let key = stage_key(stage, fingerprint, &p, outputs);
             let fresh = store.is_fresh(stage.name(), &key);
             let result: SyncResult = if fresh {
@@ -240,8 +262,7 @@ pub fn run_stage(
             let log_path = store.path(cluster::edits::EDIT_LOG);
             let log = cluster::edits::read_edit_log(&log_path).map_err(|e| StageError::Input(e.to_string()))?;
             let human = cluster::edits::constraints(&log);
-            let log_hash = hash_parts([serde_json::to_string(&log).expect("edits serialise").as_bytes()]);
-            let p = serde_json::json!({ "cluster": params.cluster, "edits": log_hash, "people": params.people });
+            let p = stage_params(stage, store, params)?;
             let key = stage_key(stage, fingerprint, &p, outputs);
             let fresh = store.is_fresh(stage.name(), &key);
             let rows = if fresh {
@@ -350,7 +371,7 @@ fn run_adapt(
 ) -> Result<(bool, String), StageError> {
     let stage = Stage::Adapt;
     let names: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();
-    let p = serde_json::to_value(&params.adapt).expect("params serialise");
+    let p = stage_params(stage, store, params)?;
     let key = stage_key(stage, fingerprint, &p, outputs);
     outputs.keys.insert(stage.name(), key.clone());
     let Some(pretrained) = outputs.descriptors.as_ref().filter(|d| !d.index.is_empty()) else {

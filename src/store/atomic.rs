@@ -29,11 +29,42 @@ pub fn append_line(path: &Path, line: &str) -> std::io::Result<()> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)?;
     }
-    let mut f = OpenOptions::new().create(true).append(true).open(path)?;
+    let mut f = OpenOptions::new().create(true).read(true).append(true).open(path)?;
+    drop_torn_tail(&mut f)?;
     let mut buf = line.trim_end_matches('\n').to_string();
     buf.push('\n');
     f.write_all(buf.as_bytes())?;
     f.sync_all()
+}
+
+/// A crash mid-append leaves a last line without its newline: cut it off before appending, or the
+/// next line would be glued to it.
+fn drop_torn_tail(f: &mut File) -> std::io::Result<()> {
+    use std::io::{Read, Seek, SeekFrom};
+    let len = f.metadata()?.len();
+    if len == 0 {
+        return Ok(());
+    }
+    // look back in chunks for the last newline
+    let mut end = len;
+    let mut last = [0u8; 1];
+    f.seek(SeekFrom::Start(len - 1))?;
+    f.read_exact(&mut last)?;
+    if last[0] == b'\n' {
+        return Ok(());
+    }
+    let mut buf = vec![0u8; 4096];
+    while end > 0 {
+        let start = end.saturating_sub(buf.len() as u64);
+        let n = (end - start) as usize;
+        f.seek(SeekFrom::Start(start))?;
+        f.read_exact(&mut buf[..n])?;
+        if let Some(i) = buf[..n].iter().rposition(|&b| b == b'\n') {
+            return f.set_len(start + i as u64 + 1);
+        }
+        end = start;
+    }
+    f.set_len(0)
 }
 
 #[cfg(test)]
@@ -58,5 +89,9 @@ mod tests {
         append_line(&p, "{\"a\":1}").unwrap();
         append_line(&p, "{\"b\":2}\n").unwrap();
         assert_eq!(std::fs::read_to_string(&p).unwrap(), "{\"a\":1}\n{\"b\":2}\n");
+        // a crash mid-append: the torn line goes, the next line stands on its own
+        std::fs::write(&p, "{\"a\":1}\n{\"b\":").unwrap();
+        append_line(&p, "{\"c\":3}").unwrap();
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), "{\"a\":1}\n{\"c\":3}\n");
     }
 }
