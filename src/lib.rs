@@ -17,6 +17,7 @@ pub mod io;
 pub mod job;
 pub mod onnx;
 pub mod pipeline;
+pub mod proxy;
 pub mod recon3d;
 pub mod review;
 pub mod scene;
