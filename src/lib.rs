@@ -11,6 +11,7 @@ pub mod descriptor;
 pub mod detect;
 pub mod eval;
 pub mod geometry;
+pub mod gui;
 pub mod info;
 pub mod ingest;
 pub mod io;

@@ -62,25 +62,30 @@ enum Command {
     },
     /// Write a synthetic scene with ground truth (Pose2Sim layout + gt/), deterministic for a seed.
     Synth(SynthArgs),
-    /// Run the demo: make a synthetic scene with ground truth, run the pipeline on it, evaluate.
+    /// Run the demo: make a synthetic scene with ground truth, run the pipeline on it, evaluate,
+    /// then open it in the review window (when there is a display).
     Demo {
         /// Where to put the demo scene (default: a fresh temporary folder).
         #[arg(long)]
         dir: Option<PathBuf>,
+        /// Do not open the review window afterwards.
+        #[arg(long)]
+        no_gui: bool,
+    },
+    /// The review window: synced camera views, people, edits, the pipeline (also: `troupe` alone).
+    Gui {
+        /// A scene folder to open.
+        scene: Option<PathBuf>,
     },
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        None => {
-            // the GUI opens here once it exists; until then, the help
-            use clap::CommandFactory;
-            let _ = Cli::command().print_help();
-            Ok(())
-        }
+        None => troupe::gui::run(None),
+        Some(Command::Gui { scene }) => troupe::gui::run(scene),
         Some(Command::Info { scene, json }) => cmd_info(&scene, json),
-        Some(Command::Demo { dir }) => cmd_demo(dir),
+        Some(Command::Demo { dir, no_gui }) => cmd_demo(dir, no_gui),
         Some(Command::Synth(a)) => cmd_synth(a),
         Some(Command::Run(a)) => run_cmd::run(a),
         Some(Command::Detect(a)) => detect_cmd::detect(a),
@@ -111,7 +116,7 @@ fn cmd_info(scene: &std::path::Path, json: bool) -> anyhow::Result<()> {
 
 /// The demo: a synthetic scene with ground truth (10 people, 2 bystanders, 6 unsynchronised
 /// cameras), every pipeline stage, and the evaluation against the truth.
-fn cmd_demo(dir: Option<PathBuf>) -> anyhow::Result<()> {
+fn cmd_demo(dir: Option<PathBuf>, no_gui: bool) -> anyhow::Result<()> {
     let dir = dir.unwrap_or_else(|| std::env::temp_dir().join(format!("troupe-demo-{}", std::process::id())));
     if dir.exists() && std::fs::read_dir(&dir)?.next().is_some() {
         anyhow::bail!("{} is not empty: give --dir an empty or new folder", dir.display());
@@ -129,6 +134,11 @@ fn cmd_demo(dir: Option<PathBuf>) -> anyhow::Result<()> {
     println!("\nagainst the ground truth (troupe eval {}):", dir.display());
     print!("{}", troupe::eval::evaluate(&scene, &out)?.to_text());
     println!("\nscene in {}, outputs in {}", dir.display(), out.display());
+    let display = ["DISPLAY", "WAYLAND_DISPLAY"].iter().any(|v| std::env::var_os(v).is_some_and(|x| !x.is_empty()));
+    if !no_gui && display {
+        println!("opening the review window (troupe gui {})", dir.display());
+        troupe::gui::run(Some(dir))?;
+    }
     Ok(())
 }
 

@@ -4,9 +4,11 @@
 //! the association is always the clustering's answer with the log replayed on top.
 
 mod export;
+mod load;
 mod replay;
 
 pub use export::{export_edit_log, export_identities, export_mot};
+pub use load::open_review;
 pub use replay::Association;
 
 use crate::cluster::edits::{append_edit, history, read_edit_log, Edit, TrackletRef, EDIT_LOG};

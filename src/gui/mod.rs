@@ -1,0 +1,49 @@
+//! The review GUI (eframe + egui on wgpu): synced camera views with every detection in its
+//! person's colour, the people panel, edits with undo, the pipeline running in the background.
+//! It owns no algorithm: the review model (`crate::review`), the pipeline runner and the proxies do
+//! the work; these files draw them and route input to them.
+
+mod app;
+mod crops;
+mod edit;
+mod feeds;
+mod palette;
+mod people;
+mod pipeline_panel;
+mod session;
+mod shortcuts;
+mod timeline;
+mod views;
+mod work;
+
+pub use app::{act_on, AppOptions, ReviewApp};
+pub use palette::person_colour;
+pub use session::{load, Session};
+pub use shortcuts::{Action, SHORTCUTS};
+pub use views::grid_shape;
+
+impl eframe::App for ReviewApp {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        self.show(ui);
+    }
+}
+
+/// Opens the window (on `scene` if given) and returns when it is closed. `TROUPE_RENDERER=glow`
+/// picks the OpenGL renderer instead of wgpu.
+pub fn run(scene: Option<std::path::PathBuf>) -> anyhow::Result<()> {
+    let renderer = match std::env::var("TROUPE_RENDERER").as_deref() {
+        Ok("glow") => eframe::Renderer::Glow,
+        _ => eframe::Renderer::Wgpu,
+    };
+    let options = eframe::NativeOptions {
+        renderer,
+        viewport: egui::ViewportBuilder::default().with_title("Troupe").with_inner_size([1600.0, 1000.0]),
+        ..Default::default()
+    };
+    eframe::run_native(
+        "Troupe",
+        options,
+        Box::new(move |cc| Ok(Box::new(ReviewApp::new(&cc.egui_ctx, scene, AppOptions::default())))),
+    )
+    .map_err(|e| anyhow::anyhow!("cannot open the window: {e}"))
+}

@@ -1,0 +1,260 @@
+//! The review window driven headless by egui_kittest (wgpu on lavapipe): the main window on a
+//! rendered synthetic scene, the people panel, merge → undo → redo, split, keyboard transport.
+//! The scene's `troupe/` holds the ground truth as the pipeline's outputs, so the GUI is tested on
+//! a known association.
+
+use egui::{Key, Modifiers};
+use egui_kittest::kittest::Queryable;
+use egui_kittest::Harness;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+use troupe::gui::{AppOptions, ReviewApp};
+use troupe::io::truth_csv::{read_identities, read_offsets, tracklets_csv, Tracklet};
+
+const SIZE: [f32; 2] = [1400.0, 860.0];
+
+/// A rendered scene (4 people, 3 cameras, 60 frames) whose `troupe/` holds the truth as the
+/// pipeline's outputs: each person's detections per camera in two tracklets.
+fn scene() -> tempfile::TempDir {
+    let dir = tempfile::tempdir().unwrap();
+    let p = troupe::synth::SynthParams {
+        people: 4,
+        bystanders: 0,
+        cameras: 3,
+        frames: 60,
+        width: 480,
+        height: 270,
+        render: true,
+        seed: 5,
+        ..Default::default()
+    };
+    troupe::synth::write_scene(&troupe::synth::generate(&p), dir.path()).unwrap();
+    let scene = troupe::ingest::open_scene(dir.path()).unwrap();
+    let names: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();
+    let gt = dir.path().join("gt");
+    let truth = read_identities(&gt.join("identities.csv"), &names).unwrap();
+    let mut runs: BTreeMap<(usize, i64), Vec<(usize, usize)>> = BTreeMap::new();
+    for r in truth.iter().filter(|r| r.person >= 0) {
+        runs.entry((r.camera, r.person)).or_default().push((r.frame, r.detection));
+    }
+    let mut tracklets: Vec<Tracklet> = Vec::new();
+    for ((camera, _), mut m) in runs {
+        m.sort();
+        let half = m.len() / 2;
+        for part in [m[..half].to_vec(), m[half..].to_vec()] {
+            let id = tracklets.iter().filter(|t| t.camera == camera).count();
+            tracklets.push(Tracklet { camera, id, members: part });
+        }
+    }
+    let out = dir.path().join("troupe");
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(out.join("tracklets.csv"), tracklets_csv(&names, &tracklets)).unwrap();
+    std::fs::copy(gt.join("identities.csv"), out.join("identities.csv")).unwrap();
+    let offsets = read_offsets(&gt.join("offsets.json")).unwrap();
+    std::fs::write(out.join("sync.json"), serde_json::json!({ "offsets": offsets }).to_string()).unwrap();
+    dir
+}
+
+struct State {
+    root: PathBuf,
+    app: Option<ReviewApp>,
+}
+
+fn harness(root: &Path) -> Harness<'static, State> {
+    let state = State { root: root.to_path_buf(), app: None };
+    Harness::builder().with_size(SIZE).wgpu().build_ui_state(
+        |ui, st: &mut State| {
+            if st.app.is_none() {
+                let options = AppOptions { make_proxies: false, remember_recent: false };
+                let mut app = ReviewApp::new(ui.ctx(), None, options);
+                app.open_now(ui.ctx(), &st.root).expect("the scene opens");
+                st.app = Some(app);
+            }
+            st.app.as_mut().unwrap().show(ui);
+        },
+        state,
+    )
+}
+
+fn session<'a>(h: &'a Harness<'_, State>) -> &'a troupe::gui::Session {
+    h.state().app.as_ref().unwrap().session.as_ref().unwrap()
+}
+
+fn session_mut<'a>(h: &'a mut Harness<'_, State>) -> &'a mut troupe::gui::Session {
+    h.state_mut().app.as_mut().unwrap().session.as_mut().unwrap()
+}
+
+/// Steps until every camera shows the frame at the playhead (decoding runs on other threads).
+fn settle(h: &mut Harness<'_, State>) {
+    let t0 = Instant::now();
+    loop {
+        h.step();
+        let s = session(h);
+        let ready = (0..s.scene.cameras.len())
+            .all(|c| s.camera_frame(c).is_none() || s.textures[c].as_ref().map(|t| t.1) == s.camera_frame(c));
+        if ready {
+            h.run_steps(2);
+            return;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(60), "the camera feeds did not deliver their frames");
+        std::thread::sleep(Duration::from_millis(15));
+    }
+}
+
+fn people_count(h: &Harness<'_, State>) -> usize {
+    session(h).review.people().len()
+}
+
+fn log_lines(root: &Path) -> usize {
+    std::fs::read_to_string(root.join("troupe/edits.jsonl")).map(|t| t.lines().count()).unwrap_or(0)
+}
+
+fn snapshot(h: &mut Harness<'_, State>, name: &str) {
+    // the status line shows the (temporary) scene path
+    h.mask(egui::Rect::from_min_max(egui::pos2(0.0, SIZE[1] - 26.0), egui::pos2(SIZE[0], SIZE[1])));
+    h.snapshot(name);
+}
+
+#[test]
+fn the_main_window_shows_every_camera_in_sync_with_its_people() {
+    let dir = scene();
+    let mut h = harness(dir.path());
+    settle(&mut h);
+    let s = session(&h);
+    assert_eq!(s.scene.cameras.len(), 3);
+    // synced: every camera shows the frame its offset puts at the playhead
+    for c in 0..3 {
+        let expected = s.review.timeline.camera_frame(c, s.play.t).map(|f| f.round() as usize);
+        assert_eq!(s.textures[c].as_ref().map(|t| t.1), expected, "camera {c}");
+    }
+    h.get_by_label("People (4)");
+    for p in 0..4 {
+        h.get_by_label(&format!("person {p}"));
+    }
+    snapshot(&mut h, "main_window");
+}
+
+#[test]
+fn selecting_a_person_lists_their_crops_from_every_camera() {
+    let dir = scene();
+    let mut h = harness(dir.path());
+    settle(&mut h);
+    h.get_by_label("person 2").click();
+    h.run_steps(2);
+    assert_eq!(session(&h).selection.people, vec![2]);
+    let t0 = Instant::now();
+    loop {
+        h.step();
+        let s = session(&h);
+        if !s.crops.items.is_empty() && s.crops.items.iter().all(|c| c.texture.is_some()) {
+            break;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(60), "crops did not arrive");
+        std::thread::sleep(Duration::from_millis(15));
+    }
+    let s = session(&h);
+    let cams: std::collections::BTreeSet<usize> = s.crops.items.iter().map(|c| c.camera).collect();
+    assert_eq!(cams.len(), 3, "one row of crops per camera");
+    assert_eq!(s.crops.items.len(), 6, "one crop per tracklet (2 per camera)");
+    h.run_steps(2);
+    snapshot(&mut h, "people_panel_selected");
+}
+
+#[test]
+fn merge_undo_redo_each_one_step_and_logged_at_once() {
+    let dir = scene();
+    let mut h = harness(dir.path());
+    settle(&mut h);
+    let before = session(&h).review.identities();
+    h.get_by_label("person 0").click();
+    h.run_steps(1);
+    h.get_by_label("person 3").click_modifiers(Modifiers::COMMAND);
+    h.run_steps(1);
+    assert_eq!(session(&h).selection.people, vec![0, 3]);
+    h.key_press(Key::M);
+    h.run_steps(2);
+    assert_eq!(people_count(&h), 3);
+    assert_eq!(log_lines(dir.path()), 1, "the merge is on disk at once");
+    h.get_by_label("People (3)");
+    let merged = session(&h).review.identities();
+    assert!(merged.iter().all(|r| r.person != 3));
+    h.key_press_modifiers(Modifiers::COMMAND, Key::Z);
+    h.run_steps(2);
+    assert_eq!(people_count(&h), 4);
+    assert_eq!(session(&h).review.identities(), before, "undo restores both people exactly");
+    assert_eq!(log_lines(dir.path()), 2);
+    h.key_press_modifiers(Modifiers::COMMAND | Modifiers::SHIFT, Key::Z);
+    h.run_steps(2);
+    assert_eq!(session(&h).review.identities(), merged, "redo merges again");
+    assert_eq!(log_lines(dir.path()), 3);
+    // a reopened window replays the log to the same association
+    let mut again = harness(dir.path());
+    again.run_steps(2);
+    assert_eq!(session(&again).review.identities(), merged);
+}
+
+#[test]
+fn split_at_the_playhead_makes_a_new_person_and_undo_joins_them() {
+    let dir = scene();
+    let mut h = harness(dir.path());
+    settle(&mut h);
+    h.get_by_label("person 1").click();
+    h.run_steps(1);
+    // the playhead to where person 1's later tracklets start
+    let s = session(&h);
+    let p = s.review.people().into_iter().find(|q| q.id == 1).unwrap();
+    let at = p.tracklets.iter().map(|&k| s.review.tracklet_start(k).unwrap()).fold(f64::MIN, f64::max);
+    session_mut(&mut h).play.t = at;
+    h.key_press(Key::S);
+    h.run_steps(2);
+    assert_eq!(people_count(&h), 5);
+    h.get_by_label("person 4");
+    assert!(session(&h).message.as_ref().is_some_and(|m| !m.error));
+    h.key_press_modifiers(Modifiers::COMMAND, Key::Z);
+    h.run_steps(2);
+    assert_eq!(people_count(&h), 4);
+    assert!(h.query_by_label("person 4").is_none());
+}
+
+#[test]
+fn the_keyboard_drives_the_transport_and_refusals_are_messages() {
+    let dir = scene();
+    let mut h = harness(dir.path());
+    settle(&mut h);
+    let t = session(&h).play.t;
+    h.key_press(Key::ArrowRight);
+    h.run_steps(1);
+    assert_eq!(session(&h).play.t, t + 1.0);
+    h.key_press(Key::ArrowRight);
+    h.key_press(Key::ArrowRight);
+    h.key_press(Key::ArrowLeft);
+    h.run_steps(1);
+    assert_eq!(session(&h).play.t, t + 2.0);
+    h.key_press(Key::End);
+    h.run_steps(1);
+    assert_eq!(session(&h).play.t, session(&h).play.last);
+    h.key_press(Key::Home);
+    h.run_steps(1);
+    assert_eq!(session(&h).play.t, session(&h).play.first);
+    h.key_press(Key::Space);
+    h.run_steps(1);
+    assert!(session(&h).play.playing);
+    h.key_press(Key::K);
+    h.run_steps(1);
+    assert!(!session(&h).play.playing);
+    h.key_press(Key::L);
+    h.key_press(Key::L);
+    h.run_steps(1);
+    assert_eq!(session(&h).play.speed, 2.0, "L twice: forwards at 2×");
+    h.key_press(Key::K);
+    // a merge with nothing selected is refused with a message, and nothing is logged
+    h.key_press(Key::M);
+    h.run_steps(1);
+    assert!(session(&h).message.as_ref().is_some_and(|m| m.error));
+    assert_eq!(log_lines(dir.path()), 0);
+    h.key_press(Key::F1);
+    h.run_steps(2);
+    h.get_by_label("Shortcuts");
+    h.get_by_label("This list");
+}
