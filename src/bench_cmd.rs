@@ -12,6 +12,9 @@ pub struct BenchArgs {
     /// Only the descriptor and adaptation section.
     #[arg(long)]
     descriptors_only: bool,
+    /// Only the review window's UI frame time and playback rate (6 × 1080p cameras from proxies).
+    #[arg(long)]
+    gui: bool,
     /// Also time this ONNX ReID model in the descriptor section.
     #[arg(long)]
     reid_model: Option<std::path::PathBuf>,
@@ -28,6 +31,9 @@ fn time<T>(what: &str, f: impl FnOnce() -> T) -> (T, f64) {
 pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
     let (cams, frames, people) = if a.quick { (4, 120, 6) } else { (10, 600, 14) };
     println!("threads: {}", rayon::current_num_threads());
+    if a.gui {
+        return crate::bench_gui::gui(a.quick);
+    }
     if a.descriptors_only {
         return descriptors_and_adaptation(a.quick, a.reid_model.as_deref());
     }

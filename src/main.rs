@@ -1,4 +1,5 @@
 mod bench_cmd;
+mod bench_gui;
 mod cut_cmd;
 mod detect_cmd;
 mod run_cmd;

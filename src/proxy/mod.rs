@@ -103,6 +103,7 @@ pub fn build_proxy(
     let Some((path, bytes, mtime)) = source_stamp(src) else {
         return Ok(Err(FormatError::new(&dir, format!("the footage of {camera} cannot be read"))));
     };
+    remove_abandoned(&dir, camera);
     let tmp = dir.join(format!(".{camera}.jpgs.tmp-{}", std::process::id()));
     let result = write_frames(src, &tmp, job);
     let (width, height, offsets) = match result {
@@ -125,6 +126,20 @@ pub fn build_proxy(
         )
     });
     Ok(done.map(|_| index).map_err(fail))
+}
+
+/// Temp files of proxies whose process is gone (killed mid-build) are removed.
+fn remove_abandoned(dir: &Path, camera: &str) {
+    let prefix = format!(".{camera}.jpgs.tmp-");
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().to_string();
+        let Some(pid) = name.strip_prefix(&prefix).and_then(|p| p.parse::<u32>().ok()) else { continue };
+        let alive = pid == std::process::id() || Path::new(&format!("/proc/{pid}")).exists();
+        if !alive && Path::new("/proc/self").exists() {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
 }
 
 type Frames = (u32, u32, Vec<u64>);
