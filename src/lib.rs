@@ -26,3 +26,4 @@ pub mod store;
 pub mod sync;
 pub mod synth;
 pub mod track2d;
+pub mod tsne;

@@ -3,6 +3,7 @@ mod bench_gui;
 mod cut_cmd;
 mod detect_cmd;
 mod run_cmd;
+mod tsne_cmd;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -47,6 +48,8 @@ enum Command {
         #[arg(long, default_value_t = 10)]
         k: usize,
     },
+    /// Barnes-Hut t-SNE of raw vectors (research use): float32 N×D .npy in, N×2 out; prints the KL divergence.
+    Tsne(tsne_cmd::TsneArgs),
     /// The multi-angle cut of one person (after `troupe run`): cut/person_<P>.csv.
     Cut(cut_cmd::CutArgs),
     /// Time the stages on synthetic scenes (figures for BENCHMARKS.md).
@@ -92,6 +95,7 @@ fn main() -> ExitCode {
         Some(Command::Detect(a)) => detect_cmd::detect(a),
         Some(Command::Bench(a)) => bench_cmd::bench(a),
         Some(Command::Cut(a)) => cut_cmd::cut(a),
+        Some(Command::Tsne(a)) => tsne_cmd::tsne(a),
         Some(Command::Cluster { descriptors, out, k }) => cmd_cluster(&descriptors, &out, k),
         Some(Command::Eval { scene, out, json }) => cmd_eval(&scene, out, json),
     };

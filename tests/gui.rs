@@ -51,6 +51,22 @@ fn scene() -> tempfile::TempDir {
     std::fs::create_dir_all(&out).unwrap();
     std::fs::write(out.join("tracklets.csv"), tracklets_csv(&names, &tracklets)).unwrap();
     std::fs::copy(gt.join("identities.csv"), out.join("identities.csv")).unwrap();
+    // descriptors that separate the people (one-hot person + noise), as the describe stage writes them
+    let mut rows = Vec::new();
+    let mut index = String::from("camera,frame,detection\n");
+    let mut seed = 1u64;
+    let mut noise = || {
+        seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        ((seed >> 40) as f32 / (1u64 << 24) as f32 - 0.5) * 0.3
+    };
+    for r in truth.iter().filter(|r| r.person >= 0) {
+        rows.extend((0..8).map(|k| if k == r.person as usize { 1.0 } else { 0.0 } + noise()));
+        index.push_str(&format!("{},{},{}\n", names[r.camera], r.frame, r.detection));
+    }
+    let m = troupe::io::npy::Matrix { rows: rows.len() / 8, cols: 8, data: rows };
+    std::fs::create_dir_all(out.join("descriptors")).unwrap();
+    std::fs::write(out.join("descriptors/pretrained.npy"), troupe::io::npy::npy_bytes(&m)).unwrap();
+    std::fs::write(out.join("descriptors/index.csv"), index).unwrap();
     let offsets = read_offsets(&gt.join("offsets.json")).unwrap();
     std::fs::write(out.join("sync.json"), serde_json::json!({ "offsets": offsets }).to_string()).unwrap();
     dir
@@ -102,6 +118,21 @@ fn settle(h: &mut Harness<'_, State>) {
     }
 }
 
+/// Steps until the selected person's thumbnails have all arrived.
+fn wait_for_crops(h: &mut Harness<'_, State>) {
+    let t0 = Instant::now();
+    loop {
+        h.step();
+        let s = session(h);
+        if !s.crops.items.is_empty() && s.crops.items.iter().all(|c| c.texture.is_some()) {
+            h.run_steps(2);
+            return;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(60), "crops did not arrive");
+        std::thread::sleep(Duration::from_millis(15));
+    }
+}
+
 fn people_count(h: &Harness<'_, State>) -> usize {
     session(h).review.people().len()
 }
@@ -143,16 +174,7 @@ fn selecting_a_person_lists_their_crops_from_every_camera() {
     h.get_by_label("person 2").click();
     h.run_steps(2);
     assert_eq!(session(&h).selection.people, vec![2]);
-    let t0 = Instant::now();
-    loop {
-        h.step();
-        let s = session(&h);
-        if !s.crops.items.is_empty() && s.crops.items.iter().all(|c| c.texture.is_some()) {
-            break;
-        }
-        assert!(t0.elapsed() < Duration::from_secs(60), "crops did not arrive");
-        std::thread::sleep(Duration::from_millis(15));
-    }
+    wait_for_crops(&mut h);
     let s = session(&h);
     let cams: std::collections::BTreeSet<usize> = s.crops.items.iter().map(|c| c.camera).collect();
     assert_eq!(cams.len(), 3, "one row of crops per camera");
@@ -257,4 +279,84 @@ fn the_keyboard_drives_the_transport_and_refusals_are_messages() {
     h.run_steps(2);
     h.get_by_label("Shortcuts");
     h.get_by_label("This list");
+}
+
+#[test]
+fn a_lasso_in_the_tsne_panel_selects_one_person_and_assigns_them_in_one_step() {
+    let dir = scene();
+    let mut h = harness(dir.path());
+    settle(&mut h);
+    h.get_by_label("t-SNE of the descriptors").click();
+    let t0 = Instant::now();
+    while session(&h).tsne.embedding().is_none() || session(&h).tsne.screen.is_none() {
+        h.step();
+        assert!(t0.elapsed() < Duration::from_secs(120), "the embedding did not arrive");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    h.run_steps(2);
+    // a lasso (a polygon around person 2's points, with a margin)
+    let s = session(&h);
+    let e = s.tsne.embedding().unwrap();
+    let mine: Vec<usize> = (0..e.points.len())
+        .filter(|&i| {
+            let (c, f, d) = e.index[i];
+            s.review.person_of(c, f, d) == 2
+        })
+        .collect();
+    let screen: Vec<egui::Pos2> = mine.iter().map(|&i| s.tsne.to_screen(e.points[i]).unwrap()).collect();
+    let (mut lo, mut hi) = (egui::pos2(f32::MAX, f32::MAX), egui::pos2(f32::MIN, f32::MIN));
+    for p in &screen {
+        lo = lo.min(*p);
+        hi = hi.max(*p);
+    }
+    let (lo, hi) = (lo - egui::vec2(6.0, 6.0), hi + egui::vec2(6.0, 6.0));
+    let others_inside = (0..e.points.len()).filter(|i| !mine.contains(i)).any(|i| {
+        let p = s.tsne.to_screen(e.points[i]).unwrap();
+        p.x >= lo.x && p.x <= hi.x && p.y >= lo.y && p.y <= hi.y
+    });
+    assert!(!others_inside, "the people are well apart in the embedding");
+    let path = [lo, egui::pos2(hi.x, lo.y), hi, egui::pos2(lo.x, hi.y), egui::pos2(lo.x, lo.y + 1.0)];
+    h.event(egui::Event::PointerMoved(path[0]));
+    h.event(egui::Event::PointerButton {
+        pos: path[0],
+        button: egui::PointerButton::Primary,
+        pressed: true,
+        modifiers: Modifiers::NONE,
+    });
+    h.step();
+    for w in path.windows(2) {
+        for k in 1..=8 {
+            let p = w[0] + (w[1] - w[0]) * (k as f32 / 8.0);
+            h.event(egui::Event::PointerMoved(p));
+            h.step();
+        }
+    }
+    h.event(egui::Event::PointerButton {
+        pos: path[4],
+        button: egui::PointerButton::Primary,
+        pressed: false,
+        modifiers: Modifiers::NONE,
+    });
+    h.run_steps(2);
+    let s = session(&h);
+    let mut picked = s.tsne.picked.clone();
+    picked.sort();
+    assert_eq!(picked, mine, "the lasso picks exactly person 2's points");
+    assert_eq!(s.selection.people, vec![2]);
+    assert_eq!(s.selection.tracklets.len(), 6);
+    wait_for_crops(&mut h);
+    snapshot(&mut h, "tsne_lasso");
+    // splitting all of a person off is refused; assigning them to person 0 is one edit
+    h.get_by_label("Split selection into a new person").click();
+    h.run_steps(2);
+    assert!(session(&h).message.as_ref().is_some_and(|m| m.error && m.text.contains("nothing to split")));
+    session_mut(&mut h).tsne.assign_to = Some(0);
+    h.run_steps(1);
+    h.get_by_label("Assign selection").click();
+    h.run_steps(2);
+    assert_eq!(people_count(&h), 3);
+    assert_eq!(log_lines(dir.path()), 1, "six tracklets, one edit");
+    h.key_press_modifiers(Modifiers::COMMAND, Key::Z);
+    h.run_steps(2);
+    assert_eq!(people_count(&h), 4);
 }

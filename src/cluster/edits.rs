@@ -13,6 +13,7 @@
 //! {"op":"unlock","person":{"camera":"cam01","tracklet":4}}
 //! {"op":"rename","person":{"camera":"cam01","tracklet":4},"name":"Alice"}
 //! {"op":"pin","person":{"camera":"cam01","tracklet":4},"from":120,"to":240,"camera":"cam03"}
+//! {"op":"batch","edits":[{"op":"assign",…},{"op":"assign",…}]}   (several edits, one undo step)
 //! {"op":"undo"}   {"op":"redo"}
 //! ```
 
@@ -76,6 +77,10 @@ pub enum Edit {
         from: i64,
         to: i64,
         camera: String,
+    },
+    /// Several edits made as one (e.g. a lasso selection assigned at once): one undo step.
+    Batch {
+        edits: Vec<Edit>,
     },
     /// Cancels the latest edit still in effect.
     Undo,
@@ -156,37 +161,44 @@ pub struct Constraints {
 pub fn constraints(log: &[Edit]) -> Constraints {
     let mut c = Constraints::default();
     for e in effective(log) {
-        match e {
-            Edit::Merge { a, b } => {
-                // a later merge overrides an earlier split between the same two
-                c.cannot.retain(|(x, y)| !((*x == a && *y == b) || (*x == b && *y == a)));
-                c.must.push((a, b));
-            }
-            Edit::Split { person, tracklets } => {
-                c.must.retain(|(x, y)| !tracklets.iter().any(|t| (x == t && *y == person) || (y == t && *x == person)));
-                for t in &tracklets {
-                    c.cannot.push((t.clone(), person.clone()));
-                }
-                for w in tracklets.windows(2) {
-                    c.must.push((w[0].clone(), w[1].clone()));
-                }
-            }
-            Edit::Assign { tracklet, person } => {
-                // an earlier link of this tracklet elsewhere gives way
-                c.must.retain(|(x, y)| *x != tracklet && *y != tracklet);
-                c.must.push((tracklet, person));
-            }
-            Edit::Spurious { tracklet } => c.spurious.push(tracklet),
-            Edit::SpuriousDetection { camera, frame, detection } => {
-                c.spurious_detections.push((camera, frame, detection))
-            }
-            Edit::Lock { id, tracklets, .. } => c.locked.push((id, tracklets)),
-            Edit::Unlock { person } => c.locked.retain(|(_, g)| !g.contains(&person)),
-            Edit::Rename { person, name } => c.names.push((person, name)),
-            Edit::Pin { .. } | Edit::Undo | Edit::Redo => {}
-        }
+        add_constraints(&mut c, e);
     }
     c
+}
+
+fn add_constraints(c: &mut Constraints, e: Edit) {
+    match e {
+        Edit::Merge { a, b } => {
+            // a later merge overrides an earlier split between the same two
+            c.cannot.retain(|(x, y)| !((*x == a && *y == b) || (*x == b && *y == a)));
+            c.must.push((a, b));
+        }
+        Edit::Split { person, tracklets } => {
+            c.must.retain(|(x, y)| !tracklets.iter().any(|t| (x == t && *y == person) || (y == t && *x == person)));
+            for t in &tracklets {
+                c.cannot.push((t.clone(), person.clone()));
+            }
+            for w in tracklets.windows(2) {
+                c.must.push((w[0].clone(), w[1].clone()));
+            }
+        }
+        Edit::Assign { tracklet, person } => {
+            // an earlier link of this tracklet elsewhere gives way
+            c.must.retain(|(x, y)| *x != tracklet && *y != tracklet);
+            c.must.push((tracklet, person));
+        }
+        Edit::Spurious { tracklet } => c.spurious.push(tracklet),
+        Edit::SpuriousDetection { camera, frame, detection } => c.spurious_detections.push((camera, frame, detection)),
+        Edit::Lock { id, tracklets, .. } => c.locked.push((id, tracklets)),
+        Edit::Unlock { person } => c.locked.retain(|(_, g)| !g.contains(&person)),
+        Edit::Rename { person, name } => c.names.push((person, name)),
+        Edit::Batch { edits } => {
+            for e in edits {
+                add_constraints(c, e);
+            }
+        }
+        Edit::Pin { .. } | Edit::Undo | Edit::Redo => {}
+    }
 }
 
 #[cfg(test)]

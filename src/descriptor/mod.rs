@@ -113,3 +113,31 @@ pub fn describe_scene(scene: &Scene, job: &Job) -> std::result::Result<Result<De
     }
     Ok(Ok(out))
 }
+
+/// Reads `<out>/descriptors/<set>.npy` (`pretrained` or `adapted`) and `descriptors/index.csv`
+/// (`camera,frame,detection` per row). Errors name the file and line.
+pub fn load_descriptors(
+    out: &std::path::Path,
+    names: &[String],
+    set: &str,
+) -> std::result::Result<Descriptors, crate::io::error::FormatError> {
+    use crate::io::error::FormatError;
+    let m = crate::io::npy::read_npy(&out.join(format!("descriptors/{set}.npy")))?;
+    let path = out.join("descriptors/index.csv");
+    let text = crate::io::error::read_text(&path)?;
+    let mut index = Vec::with_capacity(m.rows);
+    for (i, line) in text.lines().enumerate().skip(1) {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let bad = |what: &str| FormatError::at(&path, format!("line {}", i + 1), format!("{what} in `{line}`"));
+        let f: Vec<&str> = line.split(',').map(str::trim).collect();
+        let c = names.iter().position(|n| Some(&n.as_str()) == f.first()).ok_or_else(|| bad("unknown camera"))?;
+        let num = |k: usize| f.get(k).and_then(|s| s.parse::<usize>().ok()).ok_or_else(|| bad("not a number"));
+        index.push((c, num(1)?, num(2)?));
+    }
+    if index.len() != m.rows {
+        return Err(FormatError::new(&path, format!("{} index rows for {} vectors in {set}.npy", index.len(), m.rows)));
+    }
+    Ok(Descriptors { index, dims: m.cols, data: m.data })
+}

@@ -1,9 +1,9 @@
 //! The window: menus, the panels around the camera grid, key dispatch, scene loading off the UI
 //! thread, the recent-scenes list and the frame-time overlay.
 
-use super::session::{load, Loaded, Session};
+use super::session::{load, Loaded, Session, Tab};
 use super::shortcuts::{self, Action};
-use super::{edit, people, pipeline_panel, timeline, views};
+use super::{edit, people, pipeline_panel, timeline, tsne_panel, views};
 use crate::pipeline::Stage;
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
@@ -161,7 +161,17 @@ impl ReviewApp {
                     .resizable(true)
                     .default_size(320.0)
                     .show(ui, |ui| people::people_panel(ui, s));
-                egui::CentralPanel::no_frame().show(ui, |ui| views::camera_grid(ui, s));
+                egui::CentralPanel::no_frame().show(ui, |ui| {
+                    ui.horizontal(|ui| {
+                        ui.add_space(4.0);
+                        ui.selectable_value(&mut s.tab, Tab::Cameras, "Cameras");
+                        ui.selectable_value(&mut s.tab, Tab::Tsne, "t-SNE of the descriptors");
+                    });
+                    match s.tab {
+                        Tab::Cameras => views::camera_grid(ui, s),
+                        Tab::Tsne => tsne_panel::tsne_panel(ui, s),
+                    }
+                });
             }
             None => {
                 egui::CentralPanel::default().show(ui, |ui| self.welcome(ui));

@@ -13,13 +13,15 @@ mod pipeline_panel;
 mod session;
 mod shortcuts;
 mod timeline;
+mod tsne_panel;
 mod views;
 mod work;
 
 pub use app::{act_on, AppOptions, ReviewApp};
 pub use palette::person_colour;
-pub use session::{load, Session};
+pub use session::{load, Session, Tab};
 pub use shortcuts::{Action, SHORTCUTS};
+pub use tsne_panel::{inside_polygon, DescriptorSet, TsneView};
 pub use views::grid_shape;
 
 impl eframe::App for ReviewApp {

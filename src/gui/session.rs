@@ -59,6 +59,13 @@ pub struct Selection {
     pub detection: Option<(usize, usize, usize)>,
 }
 
+/// What the central area shows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Tab {
+    Cameras,
+    Tsne,
+}
+
 pub struct Message {
     pub text: String,
     pub error: bool,
@@ -89,6 +96,8 @@ pub struct Session {
     /// Frames presented per camera since opening (playback-rate figures).
     pub presented: Vec<u64>,
     pub crops: super::crops::Crops,
+    pub tsne: super::tsne_panel::TsneView,
+    pub tab: Tab,
     repaint: egui::Context,
 }
 
@@ -137,6 +146,8 @@ impl Session {
             hovered_camera: None,
             presented: vec![0; n],
             crops: Default::default(),
+            tsne: Default::default(),
+            tab: Tab::Cameras,
             repaint: ctx.clone(),
         };
         s.refresh_status();
@@ -292,6 +303,7 @@ impl Session {
         if let Some(p) = &self.proxies {
             p.cancel();
         }
+        self.tsne.cancel();
     }
 
     pub fn is_busy(&self) -> bool {

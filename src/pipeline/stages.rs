@@ -337,27 +337,7 @@ fn with_sync_offsets(scene: &Scene, sync: Option<&SyncResult>) -> Scene {
 }
 
 fn load_descriptors(store: &Store, names: &[String], set: &str) -> Result<crate::descriptor::Descriptors, StageError> {
-    let bad = |e: String| StageError::Input(e);
-    let m = crate::io::npy::read_npy(&store.path(&format!("descriptors/{set}.npy"))).map_err(|e| bad(e.to_string()))?;
-    let text = String::from_utf8(store.read_file("descriptors/index.csv")?).map_err(|e| bad(e.to_string()))?;
-    let mut index = Vec::with_capacity(m.rows);
-    for line in text.lines().skip(1) {
-        let f: Vec<&str> = line.split(',').collect();
-        let c = names
-            .iter()
-            .position(|n| Some(&n.as_str()) == f.first())
-            .ok_or_else(|| bad(format!("descriptors/index.csv: unknown camera in `{line}`")))?;
-        let num = |i: usize| {
-            f.get(i)
-                .and_then(|s| s.parse::<usize>().ok())
-                .ok_or_else(|| bad(format!("descriptors/index.csv: bad line `{line}`")))
-        };
-        index.push((c, num(1)?, num(2)?));
-    }
-    if index.len() != m.rows {
-        return Err(bad(format!("descriptors: {} index rows for {} vectors", index.len(), m.rows)));
-    }
-    Ok(crate::descriptor::Descriptors { index, dims: m.cols, data: m.data })
+    crate::descriptor::load_descriptors(store.dir(), names, set).map_err(|e| StageError::Input(e.to_string()))
 }
 
 /// The adapt stage: adapted descriptors replace the pretrained ones for the stages after it.

@@ -288,6 +288,47 @@ impl Review {
         self.apply(Edit::Assign { tracklet: self.tracklet_ref(tracklet), person: p.anchor })
     }
 
+    /// These tracklets belong to `person` from now on (one edit, one undo step).
+    pub fn assign_many(&mut self, tracklets: &[usize], person: i64) -> Result<(), EditError> {
+        let p = self.unlocked(person)?;
+        let mut edits = Vec::new();
+        for &k in tracklets {
+            self.check_tracklet_free(k)?;
+            if self.state.tracklet_person[k] != person {
+                edits.push(Edit::Assign { tracklet: self.tracklet_ref(k), person: p.anchor.clone() });
+            }
+        }
+        match edits.len() {
+            0 => Err(refuse(format!("the selection already is {}", p.name))),
+            1 => self.apply(edits.pop().expect("one edit")),
+            _ => self.apply(Edit::Batch { edits }),
+        }
+    }
+
+    /// These tracklets (of anyone) become one new person together.
+    pub fn split_off(&mut self, tracklets: &[usize]) -> Result<(), EditError> {
+        let Some(&first) = tracklets.first() else {
+            return Err(refuse("select some detections first".into()));
+        };
+        for &k in tracklets {
+            self.check_tracklet_free(k)?;
+        }
+        let owner = self.state.tracklet_person[first];
+        if owner >= 0 {
+            let p = self.person(owner)?;
+            let mut all = p.tracklets.clone();
+            let mut mine = tracklets.to_vec();
+            all.sort();
+            mine.sort();
+            if all == mine {
+                return Err(refuse(format!("the selection is all of {}: nothing to split off", p.name)));
+            }
+        }
+        let anchor = if owner >= 0 { self.person(owner)?.anchor } else { self.tracklet_ref(first) };
+        let refs = tracklets.iter().map(|&k| self.tracklet_ref(k)).collect();
+        self.apply(Edit::Split { person: anchor, tracklets: refs })
+    }
+
     /// The tracklet becomes a person of its own.
     pub fn assign_new(&mut self, tracklet: usize) -> Result<(), EditError> {
         self.check_tracklet_free(tracklet)?;

@@ -33,78 +33,93 @@ pub fn replay(
         next - 1
     };
     for e in effective(log) {
-        let tp = &mut a.tracklet_person;
-        match e {
-            Edit::Merge { a: x, b: y } => {
-                let (Some(x), Some(y)) = (find(&x), find(&y)) else { continue };
-                let (px, py) = (tp[x], tp[y]);
-                match (px >= 0, py >= 0) {
-                    (true, true) if px != py => {
-                        for p in tp.iter_mut().filter(|p| **p == py) {
-                            *p = px;
-                        }
-                        if let Some(n) = a.names.remove(&py) {
-                            a.names.entry(px).or_insert(n);
-                        }
-                        if a.locked.remove(&py) {
-                            a.locked.insert(px);
-                        }
-                    }
-                    (true, false) => tp[y] = px,
-                    (false, true) => tp[x] = py,
-                    (false, false) => {
-                        let id = fresh();
-                        tp[x] = id;
-                        tp[y] = id;
-                    }
-                    _ => {}
-                }
-            }
-            Edit::Split { person: _, tracklets } => {
-                let id = fresh();
-                for t in tracklets.iter().filter_map(find) {
-                    tp[t] = id;
-                }
-            }
-            Edit::Assign { tracklet, person } => {
-                let (Some(t), Some(p)) = (find(&tracklet), find(&person)) else { continue };
-                if tp[p] < 0 {
-                    tp[p] = fresh();
-                }
-                tp[t] = tp[p];
-            }
-            Edit::Spurious { tracklet } => {
-                if let Some(t) = find(&tracklet) {
-                    tp[t] = -1;
-                }
-            }
-            Edit::SpuriousDetection { camera, frame, detection } => {
-                if let Some(c) = cameras.iter().position(|n| *n == camera) {
-                    a.spurious_detections.insert((c, frame, detection));
-                }
-            }
-            Edit::Lock { person, .. } => {
-                if let Some(p) = find(&person).map(|t| tp[t]).filter(|p| *p >= 0) {
-                    a.locked.insert(p);
-                }
-            }
-            Edit::Unlock { person } => {
-                if let Some(p) = find(&person).map(|t| tp[t]) {
-                    a.locked.remove(&p);
-                }
-            }
-            Edit::Rename { person, name } => {
-                if let Some(p) = find(&person).map(|t| tp[t]).filter(|p| *p >= 0) {
-                    a.names.insert(p, name);
-                }
-            }
-            Edit::Pin { person, from, to, camera } => {
-                if let Some(p) = find(&person).map(|t| tp[t]).filter(|p| *p >= 0) {
-                    a.pins.push((p, from, to, camera));
-                }
-            }
-            Edit::Undo | Edit::Redo => {}
-        }
+        apply(&mut a, e, cameras, find, &mut fresh);
     }
     a
+}
+
+fn apply(
+    a: &mut Association,
+    e: Edit,
+    cameras: &[String],
+    find: &dyn Fn(&TrackletRef) -> Option<usize>,
+    fresh: &mut dyn FnMut() -> i64,
+) {
+    let tp = &mut a.tracklet_person;
+    match e {
+        Edit::Merge { a: x, b: y } => {
+            let (Some(x), Some(y)) = (find(&x), find(&y)) else { return };
+            let (px, py) = (tp[x], tp[y]);
+            match (px >= 0, py >= 0) {
+                (true, true) if px != py => {
+                    for p in tp.iter_mut().filter(|p| **p == py) {
+                        *p = px;
+                    }
+                    if let Some(n) = a.names.remove(&py) {
+                        a.names.entry(px).or_insert(n);
+                    }
+                    if a.locked.remove(&py) {
+                        a.locked.insert(px);
+                    }
+                }
+                (true, false) => tp[y] = px,
+                (false, true) => tp[x] = py,
+                (false, false) => {
+                    let id = fresh();
+                    tp[x] = id;
+                    tp[y] = id;
+                }
+                _ => {}
+            }
+        }
+        Edit::Split { person: _, tracklets } => {
+            let id = fresh();
+            for t in tracklets.iter().filter_map(find) {
+                tp[t] = id;
+            }
+        }
+        Edit::Assign { tracklet, person } => {
+            let (Some(t), Some(p)) = (find(&tracklet), find(&person)) else { return };
+            if tp[p] < 0 {
+                tp[p] = fresh();
+            }
+            tp[t] = tp[p];
+        }
+        Edit::Spurious { tracklet } => {
+            if let Some(t) = find(&tracklet) {
+                tp[t] = -1;
+            }
+        }
+        Edit::SpuriousDetection { camera, frame, detection } => {
+            if let Some(c) = cameras.iter().position(|n| *n == camera) {
+                a.spurious_detections.insert((c, frame, detection));
+            }
+        }
+        Edit::Lock { person, .. } => {
+            if let Some(p) = find(&person).map(|t| tp[t]).filter(|p| *p >= 0) {
+                a.locked.insert(p);
+            }
+        }
+        Edit::Unlock { person } => {
+            if let Some(p) = find(&person).map(|t| tp[t]) {
+                a.locked.remove(&p);
+            }
+        }
+        Edit::Rename { person, name } => {
+            if let Some(p) = find(&person).map(|t| tp[t]).filter(|p| *p >= 0) {
+                a.names.insert(p, name);
+            }
+        }
+        Edit::Pin { person, from, to, camera } => {
+            if let Some(p) = find(&person).map(|t| tp[t]).filter(|p| *p >= 0) {
+                a.pins.push((p, from, to, camera));
+            }
+        }
+        Edit::Batch { edits } => {
+            for e in edits {
+                apply(a, e, cameras, find, fresh);
+            }
+        }
+        Edit::Undo | Edit::Redo => {}
+    }
 }

@@ -156,3 +156,27 @@ fn exports_write_the_edited_association() {
     export_edit_log(&r, &log).unwrap();
     assert_eq!(read_edit_log(&log).unwrap(), r.edit_log());
 }
+
+#[test]
+fn a_selection_assigned_or_split_at_once_is_one_undo_step() {
+    let (dir, scene, tracklets, truth) = fixture();
+    let mut r = open(&scene, &tracklets, &truth, dir.path());
+    let before = r.people();
+    let picked: Vec<usize> = vec![before[1].tracklets[0], before[2].tracklets[1], before[2].tracklets[4]];
+    r.assign_many(&picked, 0).unwrap();
+    assert_eq!(r.edit_log().len(), 1, "one batch edit");
+    assert!(picked.iter().all(|&k| r.association().tracklet_person[k] == 0));
+    r.undo().unwrap();
+    assert_eq!(r.people(), before);
+    r.split_off(&picked).unwrap();
+    let new = r.people().into_iter().find(|p| p.id == 3).unwrap();
+    assert_eq!(new.tracklets.len(), 3);
+    r.undo().unwrap();
+    assert_eq!(r.people(), before);
+    r.redo().unwrap();
+    // replayed from disk, the batch stands as one edit
+    let again = open(&scene, &tracklets, &truth, dir.path());
+    assert_eq!(again.people(), r.people());
+    let c = crate::cluster::edits::constraints(again.edit_log());
+    assert_eq!(c.cannot.len(), 3, "each split tracklet cannot be with its old person");
+}
