@@ -360,3 +360,63 @@ fn a_lasso_in_the_tsne_panel_selects_one_person_and_assigns_them_in_one_step() {
     h.run_steps(2);
     assert_eq!(people_count(&h), 4);
 }
+
+/// Steps until the background pipeline run has finished.
+fn wait_for_pipeline(h: &mut Harness<'_, State>, limit: Duration) {
+    let t0 = Instant::now();
+    while session(h).pipeline.is_some() {
+        h.step();
+        assert!(t0.elapsed() < limit, "the pipeline did not finish");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    h.run_steps(2);
+}
+
+#[test]
+fn run_all_then_recluster_with_my_edits_in_the_background() {
+    // a fresh rendered scene with nothing computed yet
+    let dir = tempfile::tempdir().unwrap();
+    let p = troupe::synth::SynthParams {
+        people: 3,
+        bystanders: 0,
+        cameras: 3,
+        frames: 60,
+        width: 480,
+        height: 270,
+        render: true,
+        seed: 8,
+        ..Default::default()
+    };
+    troupe::synth::write_scene(&troupe::synth::generate(&p), dir.path()).unwrap();
+    let mut h = harness(dir.path());
+    h.run_steps(2);
+    assert_eq!(people_count(&h), 0, "nothing clustered yet");
+    h.get_by_label("Run all (Ctrl+R)").click();
+    h.run_steps(2);
+    assert!(session(&h).pipeline.is_some(), "the run is in the background");
+    wait_for_pipeline(&mut h, Duration::from_secs(300));
+    let s = session(&h);
+    assert!(s.stage_errors.is_empty(), "{:?}", s.stage_errors);
+    assert!(s.stage_status.iter().all(|(_, st)| *st == troupe::pipeline::StageState::Done), "{:?}", s.stage_status);
+    let people = s.review.people();
+    assert!(people.len() >= 2, "{} people", people.len());
+    // split one tracklet off the largest person, then re-cluster: the clustering itself now keeps it apart
+    let big = &people[0];
+    let k = *big.tracklets.iter().find(|&&k| session(&h).review.tracklet_ref(k) != big.anchor).unwrap();
+    let (off, anchor) = (session(&h).review.tracklet_ref(k), big.anchor.clone());
+    session_mut(&mut h).review.split_tracklets(big.id, &[k]).unwrap();
+    h.get_by_label("Re-cluster with my edits").click();
+    h.run_steps(2);
+    assert!(session(&h).pipeline.is_some(), "re-clustering runs in the background");
+    wait_for_pipeline(&mut h, Duration::from_secs(120));
+    let names: Vec<String> = session(&h).scene.cameras.iter().map(|c| c.name.clone()).collect();
+    let base = troupe::io::truth_csv::read_identities(&dir.path().join("troupe/identities.csv"), &names).unwrap();
+    let tracklets = &session(&h).review.tracklets;
+    let person_of_tracklet = |r: &troupe::cluster::edits::TrackletRef| {
+        let t = tracklets.iter().find(|t| names[t.camera] == r.camera && t.id == r.tracklet).unwrap();
+        let (f, d) = t.members[0];
+        base.iter().find(|x| x.camera == t.camera && x.frame == f && x.detection == d).unwrap().person
+    };
+    assert_ne!(person_of_tracklet(&off), person_of_tracklet(&anchor), "the split is a hard constraint");
+    assert_eq!(people_count(&h), people.len() + 1, "and the window still shows the split");
+}
