@@ -27,3 +27,4 @@ pub mod sync;
 pub mod synth;
 pub mod track2d;
 pub mod tsne;
+pub mod view3d;

@@ -80,14 +80,22 @@ enum Command {
     Gui {
         /// A scene folder to open.
         scene: Option<PathBuf>,
+        /// The panel to start on: cameras, tsne or 3d.
+        #[arg(long, default_value = "cameras")]
+        tab: String,
     },
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        None => troupe::gui::run(None),
-        Some(Command::Gui { scene }) => troupe::gui::run(scene),
+        None => troupe::gui::run(None, troupe::gui::Tab::Cameras),
+        Some(Command::Gui { scene, tab }) => match tab.as_str() {
+            "cameras" => troupe::gui::run(scene, troupe::gui::Tab::Cameras),
+            "tsne" => troupe::gui::run(scene, troupe::gui::Tab::Tsne),
+            "3d" => troupe::gui::run(scene, troupe::gui::Tab::View3d),
+            other => Err(anyhow::anyhow!("--tab {other}: expected cameras, tsne or 3d")),
+        },
         Some(Command::Info { scene, json }) => cmd_info(&scene, json),
         Some(Command::Demo { dir, no_gui }) => cmd_demo(dir, no_gui),
         Some(Command::Synth(a)) => cmd_synth(a),
@@ -142,7 +150,7 @@ fn cmd_demo(dir: Option<PathBuf>, no_gui: bool) -> anyhow::Result<()> {
     let display = ["DISPLAY", "WAYLAND_DISPLAY"].iter().any(|v| std::env::var_os(v).is_some_and(|x| !x.is_empty()));
     if !no_gui && display {
         println!("opening the review window (troupe gui {})", dir.display());
-        troupe::gui::run(Some(dir))?;
+        troupe::gui::run(Some(dir), troupe::gui::Tab::Cameras)?;
     }
     Ok(())
 }

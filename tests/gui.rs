@@ -420,3 +420,71 @@ fn run_all_then_recluster_with_my_edits_in_the_background() {
     assert_ne!(person_of_tracklet(&off), person_of_tracklet(&anchor), "the split is a hard constraint");
     assert_eq!(people_count(&h), people.len() + 1, "and the window still shows the split");
 }
+
+#[test]
+fn the_3d_viewport_draws_every_bone_in_its_persons_colour_and_a_click_selects() {
+    let dir = scene();
+    std::fs::copy(dir.path().join("gt/skeletons3d.csv"), dir.path().join("troupe/skeletons3d.csv")).unwrap();
+    let root = dir.path().to_path_buf();
+    let mut h = Harness::builder().with_size(SIZE).wgpu().build_eframe(move |cc| {
+        let options = AppOptions { make_proxies: false, remember_recent: false };
+        let mut app = ReviewApp::new(&cc.egui_ctx, None, options).with_wgpu(cc.wgpu_render_state.as_ref());
+        app.open_now(&cc.egui_ctx, &root).expect("the scene opens");
+        app.session.as_mut().unwrap().tab = troupe::gui::Tab::View3d;
+        app
+    });
+    h.run_steps(4);
+    let s = h.state().session.as_ref().unwrap();
+    let layout = s.scene.layout.unwrap();
+    let now = s.view3d.skeletons.as_ref().unwrap().at(s.play.t).to_vec();
+    assert_eq!(now.len(), 4, "four people at the playhead");
+    let (bones, joints) = troupe::view3d::skeleton_instances(&now, layout, &|_| [1.0; 4], &[]);
+    assert_eq!((s.view3d.drawn.0, s.view3d.drawn.1), (bones.len(), joints.len()));
+    assert_eq!(bones.len(), 4 * layout.spec().limbs.len(), "every limb of every person");
+    // read the picture back: the people's colours are on screen inside the viewport
+    let (rect, vp) = s.view3d.drawn_at.unwrap();
+    let image = h.render().expect("a rendered frame");
+    let ppp = image.width() as f32 / SIZE[0];
+    let mut saturated = 0;
+    for y in (rect.min.y * ppp) as u32..(rect.max.y * ppp) as u32 {
+        for x in (rect.min.x * ppp) as u32..(rect.max.x * ppp) as u32 {
+            let [r, g, b, _] = image.get_pixel(x, y).0;
+            let (mx, mn) = (r.max(g).max(b) as i32, r.min(g).min(b) as i32);
+            if mx - mn > 60 {
+                saturated += 1;
+            }
+        }
+    }
+    assert!(saturated > 300, "only {saturated} coloured pixels in the viewport");
+    // click on person 2's head: they are selected everywhere
+    let (_, joints2) = now.iter().find(|(p, _)| *p == 2).unwrap();
+    let head = joints2.iter().flatten().next().copied().unwrap();
+    let clip = vp * head.extend(1.0);
+    let ndc = clip.truncate() / clip.w;
+    let at =
+        egui::pos2(rect.min.x + (ndc.x + 1.0) / 2.0 * rect.width(), rect.min.y + (1.0 - ndc.y) / 2.0 * rect.height());
+    h.event(egui::Event::PointerMoved(at));
+    h.event(egui::Event::PointerButton {
+        pos: at,
+        button: egui::PointerButton::Primary,
+        pressed: true,
+        modifiers: Modifiers::NONE,
+    });
+    h.event(egui::Event::PointerButton {
+        pos: at,
+        button: egui::PointerButton::Primary,
+        pressed: false,
+        modifiers: Modifiers::NONE,
+    });
+    h.run_steps(2);
+    assert_eq!(h.state().session.as_ref().unwrap().selection.people, vec![2]);
+    let t0 = Instant::now();
+    while !h.state().session.as_ref().unwrap().crops.items.iter().all(|c| c.texture.is_some()) {
+        h.step();
+        assert!(t0.elapsed() < Duration::from_secs(60), "crops did not arrive");
+        std::thread::sleep(Duration::from_millis(15));
+    }
+    h.run_steps(2);
+    h.mask(egui::Rect::from_min_max(egui::pos2(0.0, SIZE[1] - 26.0), egui::pos2(SIZE[0], SIZE[1])));
+    h.snapshot("viewport_3d");
+}

@@ -3,7 +3,7 @@
 
 use super::session::{load, Loaded, Session, Tab};
 use super::shortcuts::{self, Action};
-use super::{edit, people, pipeline_panel, timeline, tsne_panel, views};
+use super::{edit, people, pipeline_panel, timeline, tsne_panel, viewport3d, views};
 use crate::pipeline::Stage;
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
@@ -32,6 +32,10 @@ pub struct ReviewApp {
     pub frame_times: FrameTimes,
     error: Option<String>,
     options: AppOptions,
+    /// The wgpu renderer is there (the 3D viewport's resources are installed).
+    wgpu: bool,
+    /// The tab a newly opened scene starts on.
+    pub start_tab: Tab,
 }
 
 /// The UI thread's time per frame (what makes the window feel stuck when it is long).
@@ -88,11 +92,22 @@ impl ReviewApp {
             frame_times: FrameTimes::default(),
             error: None,
             options,
+            wgpu: false,
+            start_tab: Tab::Cameras,
         };
         if let Some(p) = scene {
             app.open(ctx, p);
         }
         app
+    }
+
+    /// Installs the 3D viewport's GPU resources on the wgpu renderer.
+    pub fn with_wgpu(mut self, render_state: Option<&eframe::egui_wgpu::RenderState>) -> ReviewApp {
+        if let Some(rs) = render_state {
+            viewport3d::install(rs);
+            self.wgpu = true;
+        }
+        self
     }
 
     /// Starts loading a scene in the background (the window keeps responding).
@@ -117,7 +132,9 @@ impl ReviewApp {
         if let Some(old) = &self.session {
             old.cancel_work();
         }
-        self.session = Some(Session::new(loaded, ctx, self.options.make_proxies));
+        let mut session = Session::new(loaded, ctx, self.options.make_proxies);
+        session.tab = self.start_tab;
+        self.session = Some(session);
         self.error = None;
         if self.options.remember_recent {
             self.recent.retain(|p| *p != root);
@@ -149,6 +166,7 @@ impl ReviewApp {
         }
         egui::Panel::top("menu").show(ui, |ui| self.menu(ui));
         egui::Panel::bottom("status").show(ui, |ui| self.status_line(ui));
+        let wgpu = self.wgpu;
         match &mut self.session {
             Some(s) => {
                 egui::Panel::bottom("timeline").show(ui, |ui| timeline::transport(ui, s));
@@ -161,15 +179,18 @@ impl ReviewApp {
                     .resizable(true)
                     .default_size(320.0)
                     .show(ui, |ui| people::people_panel(ui, s));
-                egui::CentralPanel::no_frame().show(ui, |ui| {
+                let fill = egui::Frame::NONE.fill(ui.visuals().panel_fill);
+                egui::CentralPanel::default().frame(fill).show(ui, |ui| {
                     ui.horizontal(|ui| {
                         ui.add_space(4.0);
                         ui.selectable_value(&mut s.tab, Tab::Cameras, "Cameras");
                         ui.selectable_value(&mut s.tab, Tab::Tsne, "t-SNE of the descriptors");
+                        ui.selectable_value(&mut s.tab, Tab::View3d, "3D skeletons");
                     });
                     match s.tab {
                         Tab::Cameras => views::camera_grid(ui, s),
                         Tab::Tsne => tsne_panel::tsne_panel(ui, s),
+                        Tab::View3d => viewport3d::viewport(ui, s, wgpu),
                     }
                 });
             }

@@ -14,6 +14,7 @@ mod session;
 mod shortcuts;
 mod timeline;
 mod tsne_panel;
+mod viewport3d;
 mod views;
 mod work;
 
@@ -22,6 +23,7 @@ pub use palette::person_colour;
 pub use session::{load, Session, Tab};
 pub use shortcuts::{Action, SHORTCUTS};
 pub use tsne_panel::{inside_polygon, DescriptorSet, TsneView};
+pub use viewport3d::View3d;
 pub use views::grid_shape;
 
 impl eframe::App for ReviewApp {
@@ -32,7 +34,7 @@ impl eframe::App for ReviewApp {
 
 /// Opens the window (on `scene` if given) and returns when it is closed. `TROUPE_RENDERER=glow`
 /// picks the OpenGL renderer instead of wgpu.
-pub fn run(scene: Option<std::path::PathBuf>) -> anyhow::Result<()> {
+pub fn run(scene: Option<std::path::PathBuf>, tab: Tab) -> anyhow::Result<()> {
     let renderer = match std::env::var("TROUPE_RENDERER").as_deref() {
         Ok("glow") => eframe::Renderer::Glow,
         _ => eframe::Renderer::Wgpu,
@@ -45,7 +47,15 @@ pub fn run(scene: Option<std::path::PathBuf>) -> anyhow::Result<()> {
     eframe::run_native(
         "Troupe",
         options,
-        Box::new(move |cc| Ok(Box::new(ReviewApp::new(&cc.egui_ctx, scene, AppOptions::default())))),
+        Box::new(move |cc| {
+            let mut app =
+                ReviewApp::new(&cc.egui_ctx, None, AppOptions::default()).with_wgpu(cc.wgpu_render_state.as_ref());
+            app.start_tab = tab;
+            if let Some(s) = scene {
+                app.open(&cc.egui_ctx, s);
+            }
+            Ok(Box::new(app))
+        }),
     )
     .map_err(|e| anyhow::anyhow!("cannot open the window: {e}"))
 }

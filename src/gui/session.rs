@@ -64,6 +64,7 @@ pub struct Selection {
 pub enum Tab {
     Cameras,
     Tsne,
+    View3d,
 }
 
 pub struct Message {
@@ -98,6 +99,7 @@ pub struct Session {
     pub crops: super::crops::Crops,
     pub tsne: super::tsne_panel::TsneView,
     pub tab: Tab,
+    pub view3d: super::viewport3d::View3d,
     repaint: egui::Context,
 }
 
@@ -148,6 +150,7 @@ impl Session {
             crops: Default::default(),
             tsne: Default::default(),
             tab: Tab::Cameras,
+            view3d: Default::default(),
             repaint: ctx.clone(),
         };
         s.refresh_status();
@@ -267,6 +270,9 @@ impl Session {
                 let people: Vec<i64> = self.review.people().iter().map(|p| p.id).collect();
                 self.selection.people.retain(|p| people.contains(p));
                 self.selection.tracklets.retain(|&k| k < self.review.tracklets.len());
+                // skeletons are read again when the viewport next draws
+                self.view3d.skeletons = None;
+                self.view3d.load_error = None;
             }
             Err(e) => self.say(format!("cannot read the pipeline's outputs: {e}"), true),
         }
