@@ -80,7 +80,7 @@ enum Command {
     Gui {
         /// A scene folder to open.
         scene: Option<PathBuf>,
-        /// The panel to start on: cameras, tsne or 3d.
+        /// The panel to start on: cameras, tsne, 3d or cut.
         #[arg(long, default_value = "cameras")]
         tab: String,
     },
@@ -94,7 +94,8 @@ fn main() -> ExitCode {
             "cameras" => troupe::gui::run(scene, troupe::gui::Tab::Cameras),
             "tsne" => troupe::gui::run(scene, troupe::gui::Tab::Tsne),
             "3d" => troupe::gui::run(scene, troupe::gui::Tab::View3d),
-            other => Err(anyhow::anyhow!("--tab {other}: expected cameras, tsne or 3d")),
+            "cut" => troupe::gui::run(scene, troupe::gui::Tab::Cut),
+            other => Err(anyhow::anyhow!("--tab {other}: expected cameras, tsne, 3d or cut")),
         },
         Some(Command::Info { scene, json }) => cmd_info(&scene, json),
         Some(Command::Demo { dir, no_gui }) => cmd_demo(dir, no_gui),

@@ -144,7 +144,12 @@ fn log_lines(root: &Path) -> usize {
 fn snapshot(h: &mut Harness<'_, State>, name: &str) {
     // the status line shows the (temporary) scene path
     h.mask(egui::Rect::from_min_max(egui::pos2(0.0, SIZE[1] - 26.0), egui::pos2(SIZE[0], SIZE[1])));
-    h.snapshot(name);
+    h.snapshot_options(name, &snapshot_options());
+}
+
+/// Small rendering differences between Mesa versions pass; a changed layout does not.
+fn snapshot_options() -> egui_kittest::SnapshotOptions {
+    egui_kittest::SnapshotOptions::new().threshold(1.5).max_failed_pixels(500)
 }
 
 #[test]
@@ -486,5 +491,49 @@ fn the_3d_viewport_draws_every_bone_in_its_persons_colour_and_a_click_selects() 
     }
     h.run_steps(2);
     h.mask(egui::Rect::from_min_max(egui::pos2(0.0, SIZE[1] - 26.0), egui::pos2(SIZE[0], SIZE[1])));
-    h.snapshot("viewport_3d");
+    h.snapshot_options("viewport_3d", &snapshot_options());
+}
+
+#[test]
+fn pinning_a_range_of_the_cut_resolves_around_it_and_undo_restores_the_cut() {
+    let dir = scene();
+    std::fs::copy(dir.path().join("gt/skeletons3d.csv"), dir.path().join("troupe/skeletons3d.csv")).unwrap();
+    let mut h = harness(dir.path());
+    settle(&mut h);
+    h.get_by_label("Cut").click();
+    session_mut(&mut h).cut.person = Some(1);
+    let wait = |h: &mut Harness<'_, State>| {
+        let t0 = Instant::now();
+        h.run_steps(2);
+        while !session(h).cut.is_current() {
+            h.step();
+            assert!(t0.elapsed() < Duration::from_secs(60), "the cut was not solved");
+            std::thread::sleep(Duration::from_millis(15));
+        }
+        h.run_steps(1);
+    };
+    wait(&mut h);
+    let before = session(&h).cut.frames.clone();
+    assert!(before.len() > 50, "{} frames in the cut", before.len());
+    // pin frames 20–35 to a camera the cut does not show at frame 27
+    let shown = before.iter().find(|f| f.frame == 27).unwrap().camera;
+    let other = (shown + 1) % 3;
+    session_mut(&mut h).cut.range = Some((20, 35));
+    h.run_steps(1);
+    let name = session(&h).scene.cameras[other].name.clone();
+    h.get_by_label(&name).click();
+    wait(&mut h);
+    let after = session(&h).cut.frames.clone();
+    assert!(after.iter().filter(|f| (20..=35).contains(&f.frame)).all(|f| f.camera == other), "the pin is obeyed");
+    assert_ne!(after, before);
+    assert_eq!(log_lines(dir.path()), 1, "the pin is an edit in the log");
+    snapshot(&mut h, "cut_editor_pinned");
+    h.key_press_modifiers(Modifiers::COMMAND, Key::Z);
+    wait(&mut h);
+    assert_eq!(session(&h).cut.frames, before, "undo restores the cut");
+    // a harsher switching penalty re-solves live with no more shots than before
+    session_mut(&mut h).cut.switch = 4.0;
+    wait(&mut h);
+    let shots = |f: &[troupe::cut::CutFrame]| f.windows(2).filter(|w| w[0].camera != w[1].camera).count();
+    assert!(shots(&session(&h).cut.frames) <= shots(&before));
 }

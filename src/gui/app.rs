@@ -3,7 +3,7 @@
 
 use super::session::{load, Loaded, Session, Tab};
 use super::shortcuts::{self, Action};
-use super::{edit, people, pipeline_panel, timeline, tsne_panel, viewport3d, views};
+use super::{cut_panel, edit, people, pipeline_panel, timeline, tsne_panel, viewport3d, views};
 use crate::pipeline::Stage;
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
@@ -186,11 +186,13 @@ impl ReviewApp {
                         ui.selectable_value(&mut s.tab, Tab::Cameras, "Cameras");
                         ui.selectable_value(&mut s.tab, Tab::Tsne, "t-SNE of the descriptors");
                         ui.selectable_value(&mut s.tab, Tab::View3d, "3D skeletons");
+                        ui.selectable_value(&mut s.tab, Tab::Cut, "Cut");
                     });
                     match s.tab {
                         Tab::Cameras => views::camera_grid(ui, s),
                         Tab::Tsne => tsne_panel::tsne_panel(ui, s),
                         Tab::View3d => viewport3d::viewport(ui, s, wgpu),
+                        Tab::Cut => cut_panel::cut_panel(ui, s),
                     }
                 });
             }

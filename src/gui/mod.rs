@@ -5,6 +5,7 @@
 
 mod app;
 mod crops;
+mod cut_panel;
 mod edit;
 mod feeds;
 mod palette;
@@ -19,6 +20,7 @@ mod views;
 mod work;
 
 pub use app::{act_on, AppOptions, ReviewApp};
+pub use cut_panel::{camera_at, CutView};
 pub use palette::person_colour;
 pub use session::{load, Session, Tab};
 pub use shortcuts::{Action, SHORTCUTS};

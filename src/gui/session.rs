@@ -65,6 +65,7 @@ pub enum Tab {
     Cameras,
     Tsne,
     View3d,
+    Cut,
 }
 
 pub struct Message {
@@ -100,6 +101,7 @@ pub struct Session {
     pub tsne: super::tsne_panel::TsneView,
     pub tab: Tab,
     pub view3d: super::viewport3d::View3d,
+    pub cut: super::cut_panel::CutView,
     repaint: egui::Context,
 }
 
@@ -151,6 +153,7 @@ impl Session {
             tsne: Default::default(),
             tab: Tab::Cameras,
             view3d: Default::default(),
+            cut: Default::default(),
             repaint: ctx.clone(),
         };
         s.refresh_status();
@@ -273,6 +276,7 @@ impl Session {
                 // skeletons are read again when the viewport next draws
                 self.view3d.skeletons = None;
                 self.view3d.load_error = None;
+                self.cut.forget_tracks();
             }
             Err(e) => self.say(format!("cannot read the pipeline's outputs: {e}"), true),
         }

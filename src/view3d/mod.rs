@@ -170,13 +170,7 @@ pub fn scene_lines(scene: &Scene, half: f32, depth: f32, camera_colour: &dyn Fn(
 
 /// The person whose joint projects nearest to `pixel` (within `radius` px) under `view_proj`
 /// onto a viewport of `size` pixels.
-pub fn pick_person(
-    skeletons: &[Posed],
-    view_proj: Mat4,
-    size: [f32; 2],
-    pixel: [f32; 2],
-    radius: f32,
-) -> Option<i64> {
+pub fn pick_person(skeletons: &[Posed], view_proj: Mat4, size: [f32; 2], pixel: [f32; 2], radius: f32) -> Option<i64> {
     let mut best: Option<(i64, f32)> = None;
     for (person, js) in skeletons {
         for p in js.iter().flatten() {
