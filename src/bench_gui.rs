@@ -10,6 +10,7 @@ use troupe::synth::SynthParams;
 const SCREEN: [f32; 2] = [1600.0, 1000.0];
 
 pub fn gui(quick: bool) -> anyhow::Result<()> {
+    viewport_cost()?;
     let dir = tempfile::tempdir()?;
     let (w, h, frames, seconds) = if quick { (640, 360, 90, 3.0) } else { (1920, 1080, 300, 8.0) };
     let p = SynthParams { cameras: 6, frames, width: w, height: h, render: true, seed: 3, ..Default::default() };
@@ -101,6 +102,41 @@ pub fn gui(quick: bool) -> anyhow::Result<()> {
     while app.session.as_ref().is_some_and(|s| s.pipeline.is_some()) && t.elapsed().as_secs() < 60 {
         frame(&mut app);
         std::thread::sleep(Duration::from_millis(20));
+    }
+    Ok(())
+}
+
+/// The 3D viewport's per-frame CPU work (instances + lines, flattened for the one upload) for 6 and
+/// for 60 people with 10 cameras: the GPU then draws them in 3 instanced draws either way.
+fn viewport_cost() -> anyhow::Result<()> {
+    use troupe::view3d::{scene_lines, skeleton_instances, Skeletons};
+    for people in [6, 60] {
+        let dir = tempfile::tempdir()?;
+        let p = SynthParams { people, bystanders: 0, cameras: 10, frames: 60, seed: 4, ..Default::default() };
+        troupe::synth::write_scene(&troupe::synth::generate(&p), dir.path())?;
+        let scene = troupe::ingest::open_scene(dir.path())?;
+        let layout = scene.layout.expect("poses");
+        let rows = troupe::io::truth_csv::read_skeletons(&dir.path().join("gt/skeletons3d.csv"))?;
+        let sk = Skeletons::from_rows(&rows, layout);
+        let colour = |p: i64| [((p * 37) % 255) as f32 / 255.0, 0.5, 0.5, 1.0];
+        let t = Instant::now();
+        let mut n = (0, 0, 0);
+        let mut bytes = 0;
+        for f in 0..60 {
+            let now = sk.at(f as f64);
+            let (bones, joints) = skeleton_instances(now, layout, &colour, &[1]);
+            let lines = scene_lines(&scene, 10.0, 0.4, &|_| [1.0; 4]);
+            let flat: Vec<f32> =
+                bones.iter().chain(&joints).flat_map(|i| i.model.iter().flatten().copied().chain(i.colour)).collect();
+            let line_data: Vec<f32> = lines.iter().flat_map(|l| l.pos.into_iter().chain(l.colour)).collect();
+            bytes = 4 * (flat.len() + line_data.len());
+            n = (bones.len(), joints.len(), lines.len() / 2);
+        }
+        let us = t.elapsed().as_secs_f64() * 1e6 / 60.0;
+        println!(
+            "3D viewport, {people:>2} people × 10 cameras: {:>5} bones {:>5} joints {:>4} lines, {:>7} bytes uploaded, 3 draws, {us:>7.1} µs CPU per frame",
+            n.0, n.1, n.2, bytes
+        );
     }
     Ok(())
 }

@@ -311,6 +311,7 @@ impl ReviewApp {
                 ui.checkbox(&mut s.view.boxes, "Boxes (B)");
                 ui.checkbox(&mut s.view.labels, "Labels (T)");
                 ui.checkbox(&mut s.view.trails, "Tracklet trails (R)");
+                ui.checkbox(&mut s.view.reprojection, "3D skeletons reprojected (P)");
                 ui.separator();
                 ui.menu_button("Cameras", |ui| {
                     for (c, cam) in s.scene.cameras.iter().enumerate() {
@@ -425,6 +426,7 @@ pub fn act_on(s: &mut Session, a: Action) {
         Action::ToggleBoxes => s.view.boxes = !s.view.boxes,
         Action::ToggleLabels => s.view.labels = !s.view.labels,
         Action::ToggleTrails => s.view.trails = !s.view.trails,
+        Action::ToggleReprojection => s.view.reprojection = !s.view.reprojection,
         Action::Maximise => {
             s.view.maximised = match (s.view.maximised, s.hovered_camera) {
                 (Some(_), _) => None,

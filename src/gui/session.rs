@@ -46,6 +46,8 @@ pub struct ViewOptions {
     pub boxes: bool,
     pub labels: bool,
     pub trails: bool,
+    /// The 3D skeletons projected into each view (the paper's Fig. 11: bad frames stand out).
+    pub reprojection: bool,
     pub hidden: Vec<bool>,
     pub maximised: Option<usize>,
 }
@@ -137,6 +139,7 @@ impl Session {
                 boxes: true,
                 labels: true,
                 trails: false,
+                reprojection: false,
                 hidden: vec![false; n],
                 maximised: None,
             },

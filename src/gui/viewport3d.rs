@@ -418,6 +418,7 @@ pub fn viewport(ui: &mut egui::Ui, s: &mut Session, wgpu_available: bool) {
     }
     ui.horizontal(|ui| {
         ui.checkbox(&mut s.view3d.follow, "follow the selected person");
+        ui.checkbox(&mut s.view3d.trails, "trails");
         if ui.button("Frame all (A)").clicked() {
             frame_all(s);
         }
@@ -492,7 +493,13 @@ pub fn viewport(ui: &mut egui::Ui, s: &mut Session, wgpu_available: bool) {
         .as_ref()
         .and_then(|k| k.bounds())
         .map_or(6.0, |(lo, hi)| lo.abs().max(hi.abs()).truncate().max_element().ceil() + 1.0);
-    let lines = view3d::scene_lines(&s.scene, half, 0.4, &|c| linear(person_colour(c as i64 + 101)));
+    let mut lines = view3d::scene_lines(&s.scene, half, 0.4, &|c| linear(person_colour(c as i64 + 101)));
+    if s.view3d.trails {
+        if let Some(k) = &s.view3d.skeletons {
+            let fps = s.review.timeline.reference_fps.max(1.0);
+            lines.extend(view3d::trail_lines(k, s.play.t, (3.0 * fps) as i64, &colour));
+        }
+    }
     let eye = s.view3d.orbit.eye();
     let light = ((eye - s.view3d.orbit.target).normalize_or_zero() + glam::Vec3::Z * 0.6).normalize_or_zero();
     let mut globals: Vec<f32> = vp.to_cols_array().to_vec();
@@ -553,7 +560,7 @@ fn frame_all(s: &mut Session) {
     }
 }
 
-fn load_skeletons(s: &mut Session) {
+pub fn load_skeletons(s: &mut Session) {
     let path = s.out.join("skeletons3d.csv");
     let layout = s.scene.layout.unwrap_or(crate::scene::Layout::Coco18);
     if !path.exists() {

@@ -58,6 +58,9 @@ fn camera_view(ui: &mut egui::Ui, s: &mut Session, c: usize, cell: Rect) {
     let response = ui.interact(cell, id, Sense::click_and_drag());
     let painter = ui.painter_at(cell);
     painter.rect_filled(cell, 2.0, Color32::from_gray(18));
+    if s.view.reprojection && s.view3d.skeletons.is_none() && s.view3d.load_error.is_none() {
+        super::viewport3d::load_skeletons(s);
+    }
     let cam = &s.scene.cameras[c];
     let (w, h) = (cam.width.max(1) as f32, cam.height.max(1) as f32);
     let scale = (cell.width() / w).min(cell.height() / h);
@@ -153,6 +156,11 @@ fn camera_view(ui: &mut egui::Ui, s: &mut Session, c: usize, cell: Rect) {
                 painter.rect_filled(bg, 2.0, colour);
                 painter.galley(bg.min + Vec2::new(2.0, 0.0), galley, Color32::BLACK);
             }
+        }
+    }
+    if s.view.reprojection {
+        if let Some(f) = frame {
+            reprojection(&painter, s, c, f, &to_screen);
         }
     }
     // the camera's caption
@@ -255,5 +263,30 @@ pub fn select(s: &mut Session, c: usize, hit: Option<(usize, usize)>, add: bool)
     }
     if person >= 0 && !s.selection.people.contains(&person) {
         s.selection.people.push(person);
+    }
+}
+
+/// The 3D skeletons at this camera frame's reference time, projected into the camera: thin white
+/// bones over the person's colour, where they disagree with the 2D detections a frame is bad.
+fn reprojection(painter: &egui::Painter, s: &Session, c: usize, f: usize, to_screen: &dyn Fn(f32, f32) -> Pos2) {
+    let (Some(sk), Some(layout)) = (&s.view3d.skeletons, s.scene.layout) else { return };
+    let Some(t) = s.review.timeline.reference_frame(c, f as f64) else { return };
+    let cam = &s.scene.cameras[c];
+    for (person, joints) in sk.at(t) {
+        let px: Vec<Option<Pos2>> = joints
+            .iter()
+            .map(|j| {
+                let j = (*j)?;
+                let p = crate::geometry::project(cam, f, nalgebra::Vector3::new(j.x as f64, j.y as f64, j.z as f64))?;
+                Some(to_screen(p.x as f32, p.y as f32))
+            })
+            .collect();
+        let colour = person_colour(*person);
+        for &(a, b) in &layout.spec().limbs {
+            if let (Some(Some(pa)), Some(Some(pb))) = (px.get(a), px.get(b)) {
+                painter.line_segment([*pa, *pb], Stroke::new(3.0, Color32::from_black_alpha(160)));
+                painter.line_segment([*pa, *pb], Stroke::new(1.2, colour.lerp_to_gamma(Color32::WHITE, 0.6)));
+            }
+        }
     }
 }

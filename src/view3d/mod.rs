@@ -72,6 +72,31 @@ impl Skeletons {
     }
 }
 
+/// Each person's trajectory over the `window` frames up to `t` (the mean of their joints), as line
+/// segments in their colour.
+pub fn trail_lines(skeletons: &Skeletons, t: f64, window: i64, colour: &dyn Fn(i64) -> [f32; 4]) -> Vec<LineVertex> {
+    let end = t.round() as i64;
+    let mut paths: BTreeMap<i64, Vec<Vec3>> = BTreeMap::new();
+    for (_, people) in skeletons.frames.range(end - window..=end) {
+        for (person, joints) in people {
+            let pts: Vec<Vec3> = joints.iter().flatten().copied().collect();
+            if !pts.is_empty() {
+                let c = pts.iter().copied().sum::<Vec3>() / pts.len() as f32;
+                paths.entry(*person).or_default().push(Vec3::new(c.x, c.y, 0.02));
+            }
+        }
+    }
+    let mut v = Vec::new();
+    for (person, path) in paths {
+        let c = colour(person);
+        for w in path.windows(2) {
+            v.push(LineVertex { pos: w[0].to_array(), colour: c });
+            v.push(LineVertex { pos: w[1].to_array(), colour: c });
+        }
+    }
+    v
+}
+
 /// Bone radius and joint radius, metres.
 pub const BONE_RADIUS: f32 = 0.025;
 pub const JOINT_RADIUS: f32 = 0.04;

@@ -76,3 +76,19 @@ fn frusta_and_grid_lines_come_in_pairs() {
     let apex = lines[grid].pos;
     assert!((apex[0] as f64 - c.x).abs() < 1e-4 && (apex[2] as f64 - c.z).abs() < 1e-4);
 }
+
+#[test]
+fn trails_follow_each_person_over_the_window() {
+    let layout = Layout::Coco18;
+    let names = layout.spec().joints;
+    let mut rows = Vec::new();
+    for f in 0..20 {
+        for name in names.iter() {
+            rows.push(SkeletonRow { person: 1, frame: f, joint: name.to_string(), xyz: [f as f64 * 0.1, 0.0, 1.0] });
+        }
+    }
+    let s = Skeletons::from_rows(&rows, layout);
+    let lines = trail_lines(&s, 15.0, 10, &|_| [1.0; 4]);
+    assert_eq!(lines.len(), 2 * 10, "11 points over frames 5..=15, 10 segments");
+    assert!((lines[0].pos[0] - 0.5).abs() < 1e-5 && (lines.last().unwrap().pos[0] - 1.5).abs() < 1e-5);
+}
