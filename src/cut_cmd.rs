@@ -19,6 +19,25 @@ pub struct CutArgs {
     /// Shortest shot in frames.
     #[arg(long, default_value_t = 15)]
     min_shot: usize,
+    /// Also render the cut to this MP4 (H.264 where the system FFmpeg has libx264, else MPEG-4).
+    #[arg(long)]
+    render: Option<PathBuf>,
+    /// With --render: draw the person's skeleton and box over the footage.
+    #[arg(long)]
+    overlay: bool,
+    /// With --render: the output size (default: the largest camera's, at most 1920 wide).
+    #[arg(long, value_parser = parse_size)]
+    size: Option<(u32, u32)>,
+}
+
+fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("`{s}`: expected WxH, e.g. 1280x720"))?;
+    let n = |v: &str| v.trim().parse::<u32>().map_err(|_| format!("`{s}`: expected WxH, e.g. 1280x720"));
+    let (w, h) = (n(w)?, n(h)?);
+    if w < 2 || h < 2 || w % 2 == 1 || h % 2 == 1 {
+        return Err(format!("`{s}`: width and height must be even and at least 2"));
+    }
+    Ok((w, h))
 }
 
 pub fn cut(a: CutArgs) -> anyhow::Result<()> {
@@ -84,5 +103,40 @@ pub fn cut(a: CutArgs) -> anyhow::Result<()> {
         100.0 * visible as f64 / c.len().max(1) as f64,
         out.join(rel).display()
     );
+    if let Some(path) = &a.render {
+        let ids = troupe::io::truth_csv::read_identities(&out.join("identities.csv"), &names)?;
+        let who: std::collections::HashMap<(usize, usize, usize), i64> =
+            ids.iter().map(|r| ((r.camera, r.frame, r.detection), r.person)).collect();
+        let colour = troupe::gui::person_colour(a.person).to_array();
+        let opts = troupe::cut::RenderOptions {
+            size: a.size,
+            overlay: a.overlay.then_some((a.person, [colour[0], colour[1], colour[2]])),
+        };
+        let bar = indicatif::ProgressBar::new(c.len() as u64).with_style(
+            indicatif::ProgressStyle::with_template("render {bar:40} {pos}/{len} frames [{elapsed}<{eta}]")
+                .expect("a valid template"),
+        );
+        let (b, n) = (bar.clone(), c.len() as f64);
+        let job = troupe::job::Job::new(
+            crate::run_cmd::cancel_flag(),
+            std::sync::Arc::new(move |f, _: &str| b.set_position((f * n) as u64)),
+        );
+        let t = std::time::Instant::now();
+        let lookup = |cam: usize, f: usize, d: usize| who.get(&(cam, f, d)).copied().unwrap_or(-1);
+        let stats = troupe::cut::render_cut(&scene, &c, &lookup, path, &opts, &job)
+            .map_err(|_| anyhow::anyhow!("cancelled: {} was not written", path.display()))??;
+        bar.finish_and_clear();
+        let s = t.elapsed().as_secs_f64();
+        println!(
+            "rendered {} frames {}×{} ({}) in {s:.1} s = {:.1} frames/s{} → {}",
+            stats.frames,
+            stats.width,
+            stats.height,
+            stats.codec,
+            stats.frames as f64 / s,
+            if stats.missing > 0 { format!(", {} black (no footage)", stats.missing) } else { String::new() },
+            path.display()
+        );
+    }
     Ok(())
 }

@@ -536,4 +536,18 @@ fn pinning_a_range_of_the_cut_resolves_around_it_and_undo_restores_the_cut() {
     wait(&mut h);
     let shots = |f: &[troupe::cut::CutFrame]| f.windows(2).filter(|w| w[0].camera != w[1].camera).count();
     assert!(shots(&session(&h).cut.frames) <= shots(&before));
+    // render it in the background
+    let mp4 = dir.path().join("person_1.mp4");
+    let ctx = h.ctx.clone();
+    troupe::gui::start_render(session_mut(&mut h), 1, mp4.clone(), ctx);
+    let t0 = Instant::now();
+    while session(&h).cut.is_rendering() {
+        h.step();
+        assert!(t0.elapsed() < Duration::from_secs(60), "the render did not finish");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let m = session(&h).message.as_ref().unwrap();
+    assert!(!m.error && m.text.starts_with("rendered"), "{}", m.text);
+    let info = troupe::io::video::probe(&mp4).unwrap();
+    assert_eq!(info.frames, session(&h).cut.frames.len());
 }

@@ -6,8 +6,10 @@
 //! Then shots shorter than a minimum are removed. Pinned ranges are hard constraints.
 
 mod export;
+mod render;
 
 pub use export::{edl, otio, shots, Shot};
+pub use render::{render_cut, RenderOptions, RenderStats};
 
 use crate::geometry::project;
 use crate::recon3d::Track3d;

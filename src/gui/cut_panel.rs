@@ -36,6 +36,14 @@ pub struct CutView {
     /// A range dragged on the strip (reference frames).
     pub range: Option<(i64, i64)>,
     drag_from: Option<i64>,
+    render: Option<RenderRun>,
+}
+
+/// An MP4 render in the background.
+struct RenderRun {
+    done: Receiver<Result<String, String>>,
+    progress: Arc<std::sync::Mutex<f64>>,
+    cancel: Arc<std::sync::atomic::AtomicBool>,
 }
 
 impl Default for CutView {
@@ -51,6 +59,7 @@ impl Default for CutView {
             tracks: None,
             range: None,
             drag_from: None,
+            render: None,
         }
     }
 }
@@ -341,6 +350,7 @@ fn pin_row(ui: &mut egui::Ui, s: &mut Session) {
 }
 
 fn export_buttons(ui: &mut egui::Ui, s: &mut Session) {
+    render_button(ui, s);
     let Some(person) = s.cut.person.filter(|_| !s.cut.frames.is_empty()) else { return };
     let title = format!("person_{person}");
     for (label, ext) in [("Export EDL…", "edl"), ("Export OTIO…", "otio")] {
@@ -360,5 +370,91 @@ fn export_buttons(ui: &mut egui::Ui, s: &mut Session) {
                 }
             }
         }
+    }
+}
+
+/// "Render MP4…": the cut encoded in the background, with progress and cancel.
+fn render_button(ui: &mut egui::Ui, s: &mut Session) {
+    use std::sync::atomic::Ordering;
+    if let Some(r) = &s.cut.render {
+        if let Ok(result) = r.done.try_recv() {
+            s.cut.render = None;
+            match result {
+                Ok(m) => s.say(m, false),
+                Err(e) => s.say(e, true),
+            }
+        } else {
+            let f = *r.progress.lock().expect("progress");
+            ui.add(egui::ProgressBar::new(f as f32).show_percentage().desired_width(160.0).text("rendering"));
+            if ui.button("Cancel render").clicked() {
+                r.cancel.store(true, Ordering::Relaxed);
+            }
+            return;
+        }
+    }
+    let Some(person) = s.cut.person.filter(|_| !s.cut.frames.is_empty() && s.cut.is_current()) else { return };
+    if !ui.button("Render MP4…").clicked() {
+        return;
+    }
+    let Some(path) = rfd::FileDialog::new().set_file_name(format!("person_{person}.mp4")).save_file() else { return };
+    start_render(s, person, path, ui.ctx().clone());
+}
+
+/// Starts rendering the cut on screen to `path` (also used by tests).
+pub fn start_render(s: &mut Session, person: i64, path: std::path::PathBuf, repaint: egui::Context) {
+    let mut synced = (*s.scene).clone();
+    synced.timeline = s.review.timeline.clone();
+    let frames = s.cut.frames.clone();
+    // the followed person's detections, as the window shows them (edits included)
+    let mut mine = std::collections::HashSet::new();
+    for (c, track) in s.scene.poses.iter().enumerate() {
+        for (f, dets) in track.frames.iter().enumerate() {
+            for d in 0..dets.len() {
+                if s.review.person_of(c, f, d) == person {
+                    mine.insert((c, f, d));
+                }
+            }
+        }
+    }
+    let c = person_colour(person).to_array();
+    let opts = crate::cut::RenderOptions { size: None, overlay: Some((person, [c[0], c[1], c[2]])) };
+    let progress = Arc::new(std::sync::Mutex::new(0.0));
+    let cancel = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let (tx, done) = channel();
+    let (p, r) = (progress.clone(), repaint.clone());
+    let job = crate::job::Job::new(
+        cancel.clone(),
+        Arc::new(move |f, _: &str| {
+            *p.lock().expect("progress") = f;
+            r.request_repaint();
+        }),
+    );
+    std::thread::Builder::new()
+        .name("troupe-render".into())
+        .spawn(move || {
+            let who = |c: usize, f: usize, d: usize| if mine.contains(&(c, f, d)) { person } else { -1 };
+            let result = match crate::cut::render_cut(&synced, &frames, &who, &path, &opts, &job) {
+                Err(_) => Err(format!("render cancelled: {} was not written", path.display())),
+                Ok(Err(e)) => Err(format!("render failed: {e}")),
+                Ok(Ok(st)) => Ok(format!(
+                    "rendered {} frames {}×{} ({}) → {}",
+                    st.frames,
+                    st.width,
+                    st.height,
+                    st.codec,
+                    path.display()
+                )),
+            };
+            let _ = tx.send(result);
+            repaint.request_repaint();
+        })
+        .expect("a render thread");
+    s.cut.render = Some(RenderRun { done, progress, cancel });
+}
+
+impl CutView {
+    /// A render is running.
+    pub fn is_rendering(&self) -> bool {
+        self.render.is_some()
     }
 }
