@@ -12,6 +12,9 @@ pub struct BenchArgs {
     /// Only the descriptor and adaptation section.
     #[arg(long)]
     descriptors_only: bool,
+    /// Only the cut's dynamic programme (10 cameras × 10 000 frames).
+    #[arg(long)]
+    cut: bool,
     /// Only the review window's UI frame time and playback rate (6 × 1080p cameras from proxies).
     #[arg(long)]
     gui: bool,
@@ -31,6 +34,10 @@ fn time<T>(what: &str, f: impl FnOnce() -> T) -> (T, f64) {
 pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
     let (cams, frames, people) = if a.quick { (4, 120, 6) } else { (10, 600, 14) };
     println!("threads: {}", rayon::current_num_threads());
+    if a.cut {
+        cut_dp(a.quick);
+        return Ok(());
+    }
     if a.gui {
         return crate::bench_gui::gui(a.quick);
     }
@@ -39,6 +46,7 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
     }
     pixel_tracking(a.quick)?;
     descriptors_and_adaptation(a.quick, a.reid_model.as_deref())?;
+    cut_dp(a.quick);
     for moving in [false, true] {
         let p = SynthParams {
             seed: 1,
@@ -171,4 +179,38 @@ fn descriptors_and_adaptation(quick: bool, reid: Option<&std::path::Path>) -> an
     let seen: usize = a.rounds.iter().map(|r| r.0).sum::<usize>() * ap.train.epochs;
     println!("  {:<56} {:>8.0} triplets/s ({seen} triplet passes)", "", seen as f64 / s);
     Ok(())
+}
+
+/// The cut's dynamic programme alone: 10 cameras × 10 000 frames of node costs (seeded, with
+/// stretches where cameras lose the person) and a moving skeleton for the cut-on-action term.
+fn cut_dp(quick: bool) {
+    let (cams, frames) = if quick { (10, 2_000) } else { (10, 10_000) };
+    let mut rng = troupe::adapt::mining::Rng::new(9);
+    let nodes: troupe::cut::NodeCosts = (0..frames as i64)
+        .map(|f| {
+            let costs = (0..cams)
+                .map(|c| {
+                    let hidden = ((f / 97 + c as i64) % 7) == 0;
+                    if hidden {
+                        (12.0, false)
+                    } else {
+                        (rng.unit() * 2.0 + ((f as f64 / 50.0 + c as f64).sin() + 1.0), true)
+                    }
+                })
+                .collect();
+            (f, costs)
+        })
+        .collect();
+    let track: troupe::recon3d::Track3d = (0..frames as i64)
+        .map(|f| {
+            let x = (f as f64 / 30.0).sin();
+            (f, (0..18).map(|j| Some(nalgebra::Vector3::new(x, j as f64 * 0.1, 1.0))).collect())
+        })
+        .collect();
+    let p = troupe::cut::CutParams::default();
+    let (cut, s) = time(&format!("cut DP (Viterbi + short shots), {cams} cameras × {frames} frames"), || {
+        troupe::cut::solve(&nodes, &track, &[], &p)
+    });
+    let switches = cut.windows(2).filter(|w| w[0].camera != w[1].camera).count();
+    println!("{:<58} {:>8.2} ms, {switches} switches", "", s * 1000.0);
 }

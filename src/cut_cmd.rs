@@ -22,7 +22,7 @@ pub struct CutArgs {
     /// Also render the cut to this MP4 (H.264 where the system FFmpeg has libx264, else MPEG-4).
     #[arg(long)]
     render: Option<PathBuf>,
-    /// With --render: draw the person's skeleton and box over the footage.
+    /// With --render: draw the person's skeleton, box, name and the camera over the footage.
     #[arg(long)]
     overlay: bool,
     /// With --render: the output size (default: the largest camera's, at most 1920 wide).
@@ -111,6 +111,7 @@ pub fn cut(a: CutArgs) -> anyhow::Result<()> {
         let opts = troupe::cut::RenderOptions {
             size: a.size,
             overlay: a.overlay.then_some((a.person, [colour[0], colour[1], colour[2]])),
+            label: a.overlay.then(|| format!("person {}", a.person)),
         };
         let bar = indicatif::ProgressBar::new(c.len() as u64).with_style(
             indicatif::ProgressStyle::with_template("render {bar:40} {pos}/{len} frames [{elapsed}<{eta}]")

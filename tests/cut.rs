@@ -98,3 +98,49 @@ fn edl_and_otio_read_back() {
         Err(_) => eprintln!("skipped: no python3"),
     }
 }
+
+/// The paper's Fig. 13: a person walking between the camera and the person followed makes the cut
+/// leave that camera while the view is blocked, and come back after.
+#[test]
+fn a_crossing_person_makes_the_cut_switch_away_while_they_block_the_view() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = SynthParams { seed: 5, people: 1, bystanders: 0, cameras: 3, frames: 60, ..Default::default() };
+    write_scene(&generate(&p), dir.path()).unwrap();
+    let mut s = troupe::ingest::open_scene(dir.path()).unwrap();
+    s.timeline.offsets = vec![Some(0.0); 3];
+    let rows = troupe::io::truth_csv::read_skeletons(&dir.path().join("gt/skeletons3d.csv")).unwrap();
+    let truth = troupe::recon3d::tracks_from_rows(&rows, s.layout.unwrap());
+    let pose = truth[&0].values().next().unwrap().clone();
+    // A stands still all along
+    let still: troupe::recon3d::Track3d = (0..60).map(|f| (f, pose.clone())).collect();
+    let mut people = std::collections::BTreeMap::from([(0, still)]);
+    let params = CutParams { min_shot: 3, ..Default::default() };
+    let alone = cut_person(&s, 0, &people, &[], &params);
+    let at = |cut: &[troupe::cut::CutFrame], f: i64| cut.iter().find(|x| x.frame == f).unwrap().camera;
+    let preferred = at(&alone, 30);
+    assert!(alone.iter().all(|x| x.camera == preferred), "alone and still, the cut stays on one camera");
+    // B walks across the line of sight from `preferred` to A, 40 % of the way to the camera
+    let centre = |v: &[Option<nalgebra::Vector3<f64>>]| {
+        let pts: Vec<_> = v.iter().flatten().collect();
+        pts.iter().fold(nalgebra::Vector3::zeros(), |a, p| a + **p) / pts.len() as f64
+    };
+    let a = centre(&pose);
+    let cam = s.cameras[preferred].pose(0).centre();
+    let towards = nalgebra::Vector3::new(cam.x - a.x, cam.y - a.y, 0.0);
+    let side = towards.cross(&nalgebra::Vector3::z()).normalize();
+    let crossing: troupe::recon3d::Track3d = (0..60)
+        .map(|f| {
+            let shift = towards * 0.4 + side * ((f as f64 - 30.0) * 0.08);
+            (f, pose.iter().map(|j| j.map(|j| j + shift)).collect())
+        })
+        .collect();
+    people.insert(1, crossing);
+    let crossed = cut_person(&s, 0, &people, &[], &params);
+    for f in [29, 30, 31] {
+        assert_ne!(at(&crossed, f), preferred, "frame {f}: the view from camera {preferred} is blocked");
+    }
+    assert_eq!(at(&crossed, 5), preferred, "before the crossing");
+    assert_eq!(at(&crossed, 55), preferred, "after the crossing");
+    let nodes = node_costs(&s, 0, &people, &params);
+    assert!(!nodes.iter().find(|n| n.0 == 30).unwrap().1[preferred].1, "camera {preferred} counts as occluded");
+}

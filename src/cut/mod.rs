@@ -6,6 +6,7 @@
 //! Then shots shorter than a minimum are removed. Pinned ranges are hard constraints.
 
 mod export;
+mod label;
 mod render;
 
 pub use export::{edl, otio, shots, Shot};
@@ -90,12 +91,7 @@ fn projected_box(scene: &Scene, cam: usize, frame: usize, v: &[Option<Vector3<f6
 }
 
 /// Node costs `[frame][camera]` and visibility for one person, the others occluding.
-pub fn node_costs(
-    scene: &Scene,
-    person: i64,
-    people: &BTreeMap<i64, Track3d>,
-    p: &CutParams,
-) -> Vec<(i64, Vec<(f64, bool)>)> {
+pub fn node_costs(scene: &Scene, person: i64, people: &BTreeMap<i64, Track3d>, p: &CutParams) -> NodeCosts {
     let layout = scene.layout.expect("a scene with poses");
     let Some(track) = people.get(&person) else { return Vec::new() };
     let n = scene.cameras.len();
@@ -179,11 +175,19 @@ pub fn cut_person(
     p: &CutParams,
 ) -> Vec<CutFrame> {
     let nodes = node_costs(scene, person, people, p);
-    let n = scene.cameras.len();
+    solve(&nodes, &people[&person], pins, p)
+}
+
+/// Node costs per frame and camera: (cost, visible).
+pub type NodeCosts = Vec<(i64, Vec<(f64, bool)>)>;
+
+/// The Viterbi path over given node costs (the edge costs from `track`'s motion and the switch
+/// penalty), then short shots removed; `pins` are obeyed exactly.
+pub fn solve(nodes: &NodeCosts, track: &Track3d, pins: &[Pin], p: &CutParams) -> Vec<CutFrame> {
+    let n = nodes.first().map_or(0, |x| x.1.len());
     if nodes.is_empty() || n == 0 {
         return Vec::new();
     }
-    let track = &people[&person];
     let pinned = |t: i64| pins.iter().rev().find(|q| q.from <= t && t <= q.to).map(|q| q.camera);
     let node = |i: usize, c: usize| -> f64 {
         match pinned(nodes[i].0) {

@@ -20,6 +20,8 @@ pub struct RenderOptions {
     pub size: Option<(u32, u32)>,
     /// Draw the followed person's skeleton and box (`who(camera, frame, detection)` is their id).
     pub overlay: Option<(i64, [u8; 3])>,
+    /// Burn in this name and the camera's, top left.
+    pub label: Option<String>,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -119,6 +121,12 @@ pub fn render_cut(
                 }
             }
             None => missing += 1,
+        }
+        if let Some(name) = &opts.label {
+            let scale = (h as usize / 270).max(1);
+            let colour = opts.overlay.map_or([255, 255, 255], |o| o.1);
+            let text = format!("{name}  {}", scene.cameras[c].name);
+            super::label::draw_text(&mut canvas, w as usize, h as usize, 8, 8, &text, scale, colour);
         }
         if let Err(e) = writer.push_rgb(&canvas) {
             return Ok(Err(e));
@@ -236,7 +244,7 @@ mod tests {
             .collect();
         let out = dir.path().join("cut.mp4");
         let job = Job::new(Arc::new(AtomicBool::new(false)), Arc::new(|_, _: &str| {}));
-        let opts = RenderOptions { size: None, overlay: None };
+        let opts = RenderOptions { size: None, overlay: None, label: None };
         let stats = render_cut(&scene, &cut, &|_, _, _| -1, &out, &opts, &job).unwrap().unwrap();
         assert_eq!((stats.frames, stats.width, stats.height, stats.missing), (20, 320, 180, 0));
         let info = crate::io::video::probe(&out).unwrap();

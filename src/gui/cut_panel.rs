@@ -417,7 +417,8 @@ pub fn start_render(s: &mut Session, person: i64, path: std::path::PathBuf, repa
         }
     }
     let c = person_colour(person).to_array();
-    let opts = crate::cut::RenderOptions { size: None, overlay: Some((person, [c[0], c[1], c[2]])) };
+    let name = s.review.association().names.get(&person).cloned().unwrap_or_else(|| format!("person {person}"));
+    let opts = crate::cut::RenderOptions { size: None, overlay: Some((person, [c[0], c[1], c[2]])), label: Some(name) };
     let progress = Arc::new(std::sync::Mutex::new(0.0));
     let cancel = Arc::new(std::sync::atomic::AtomicBool::new(false));
     let (tx, done) = channel();
