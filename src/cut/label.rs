@@ -53,7 +53,15 @@ fn glyph(c: char) -> [u8; 7] {
 
 /// Draws `text` at (x, y) on an RGB canvas of width `w`, each font pixel `scale`² pixels, on a
 /// dark backing box.
-pub fn draw_text(canvas: &mut [u8], w: usize, h: usize, x: usize, y: usize, text: &str, scale: usize, colour: [u8; 3]) {
+pub fn draw_text(
+    canvas: &mut [u8],
+    size: (usize, usize),
+    at: (usize, usize),
+    text: &str,
+    scale: usize,
+    colour: [u8; 3],
+) {
+    let ((w, h), (x, y)) = (size, at);
     let n = text.chars().count();
     let (bw, bh) = ((n * 6 + 1) * scale, 9 * scale);
     for py in y..(y + bh).min(h) {
@@ -91,14 +99,14 @@ mod tests {
     fn text_lights_the_glyph_pixels_only() {
         let (w, h) = (60, 20);
         let mut c = vec![200u8; w * h * 3];
-        super::draw_text(&mut c, w, h, 0, 0, "1", 1, [255, 0, 0]);
+        super::draw_text(&mut c, (w, h), (0, 0), "1", 1, [255, 0, 0]);
         let red = |x: usize, y: usize| c[(y * w + x) * 3..(y * w + x) * 3 + 3] == [255, 0, 0];
         // '1' = 0x04 on the first row: the middle column of the 5, one pixel in from the box
         assert!(red(1 + 2, 1) && !red(1 + 1, 1));
         // the bottom row of '1' (0x0E) has three pixels
         assert_eq!((0..7).filter(|&x| red(x, 7)).count(), 3);
         // the backing box darkens, outside it nothing changes
-        assert_eq!(c[(0 * w + 0) * 3], 50);
+        assert_eq!(c[0], 50);
         assert_eq!(c[(15 * w + 30) * 3], 200);
     }
 }

@@ -126,7 +126,7 @@ pub fn render_cut(
             let scale = (h as usize / 270).max(1);
             let colour = opts.overlay.map_or([255, 255, 255], |o| o.1);
             let text = format!("{name}  {}", scene.cameras[c].name);
-            super::label::draw_text(&mut canvas, w as usize, h as usize, 8, 8, &text, scale, colour);
+            super::label::draw_text(&mut canvas, (w as usize, h as usize), (8, 8), &text, scale, colour);
         }
         if let Err(e) = writer.push_rgb(&canvas) {
             return Ok(Err(e));
