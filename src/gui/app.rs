@@ -472,6 +472,10 @@ fn export_menu(ui: &mut egui::Ui, s: &mut Session) {
             s.say(result_text(r.map(|_| p.display().to_string())), false);
         }
     }
+    if ui.button("The cut (EDL, OTIO, MP4): in the Cut tab").clicked() {
+        s.tab = Tab::Cut;
+        ui.close();
+    }
     if let Some(m) = &mut s.message {
         m.error = m.text.starts_with("export failed");
     }
