@@ -156,3 +156,39 @@ fn frame_stride_and_cancel() {
     assert!(matches!(r, Err(troupe::detect::DetectError::Cancelled(_))), "{:?}", r.err());
     assert!(openpose::list_pose_files(&out2.path().join("cam01_json")).unwrap().is_empty());
 }
+
+/// `troupe run --pose-model` on the Pose2Sim demo (synchronised footage, a real calibration noisier
+/// than the default epipolar threshold): every camera is aligned at offset ≈ 0 and the two central
+/// people get 3D skeletons.
+#[test]
+fn troupe_run_on_pose2sim_footage_syncs_every_camera_and_reconstructs_both_people() {
+    let (Some(root), Some(model)) =
+        (test_data("pose2sim_demo_multiperson"), models("movenet_multipose_lightning.onnx"))
+    else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("scene");
+    for sub in ["calibration", "videos"] {
+        std::fs::create_dir_all(scene.join(sub)).unwrap();
+        for e in std::fs::read_dir(root.join(sub)).unwrap() {
+            let e = e.unwrap();
+            std::fs::copy(e.path(), scene.join(sub).join(e.file_name())).unwrap();
+        }
+    }
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_troupe"))
+        .args(["run", scene.to_str().unwrap(), "--pose-model", model.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let out = scene.join("troupe");
+    let offsets = troupe::io::truth_csv::read_offsets(&out.join("sync.json")).unwrap();
+    assert_eq!(offsets.len(), 4);
+    for (cam, o) in &offsets {
+        let o = o.unwrap_or_else(|| panic!("{cam} was not synchronised"));
+        assert!(o.abs() <= 1.0, "{cam}: offset {o:.2} frames (the footage is synchronised)");
+    }
+    let skeletons = troupe::io::truth_csv::read_skeletons(&out.join("skeletons3d.csv")).unwrap();
+    let people: std::collections::BTreeSet<i64> = skeletons.iter().map(|r| r.person).collect();
+    assert!(people.len() >= 2, "skeletons for {people:?}");
+}

@@ -49,7 +49,8 @@ pub enum StageError {
 pub(super) fn stage_params(stage: Stage, store: &Store, params: &Params) -> Result<serde_json::Value, StageError> {
     Ok(match stage {
         Stage::Tracklets => json(&params.tracklets),
-        Stage::Sync => json(&params.sync),
+        // (the fallback thresholds are part of what sync computes)
+        Stage::Sync => serde_json::json!({ "sync": params.sync, "fallbacks": sync::FALLBACKS }),
         Stage::Adapt => json(&params.adapt),
         Stage::Reconstruct => json(&params.reconstruct),
         Stage::Describe => match &params.reid {
@@ -244,7 +245,7 @@ pub fn run_stage(
                     .map_err(|e| StageError::Input(format!("{}: {e}", store.path("sync.json").display())))?
             } else {
                 let tracklets = outputs.tracklets.as_deref().unwrap_or_default();
-                let r = sync::synchronise(scene, tracklets, outputs.descriptors.as_ref(), &params.sync, job)?;
+                let r = sync::synchronise_robust(scene, tracklets, outputs.descriptors.as_ref(), &params.sync, job)?;
                 let text = serde_json::to_string_pretty(&r).expect("sync result serialises");
                 store.write_file("sync.json", text.as_bytes())?;
                 store.record(stage.name(), ArtifactRecord::new(vec!["sync.json".into()], key.clone(), p))?;

@@ -99,6 +99,49 @@ fn tracklet_index(scene: &Scene, cam: usize, tracklets: &[&Tracklet]) -> Vec<Vec
     idx
 }
 
+/// Looser agreement thresholds tried, in order, when the default one leaves cameras unaligned:
+/// (τ multiplier, share of joints). A real calibration's epipolar error can exceed τ = 8 px at 960
+/// (the Pose2Sim demo's Qualisys calibration with MoveNet keypoints reprojects at ~13 px median):
+/// then no tracklet pair agrees at any offset and the cameras stay unknown.
+pub const FALLBACKS: [(f64, f64); 2] = [(2.0, 0.6), (4.0, 0.6)];
+
+/// [`synchronise`] with the default thresholds, then — while some cameras stay unaligned — with
+/// looser ones; the result aligning the most cameras wins (the tighter one on ties), and its
+/// messages say which threshold it took.
+pub fn synchronise_robust(
+    scene: &Scene,
+    tracklets: &[Tracklet],
+    descriptors: Option<&crate::descriptor::Descriptors>,
+    p: &SyncParams,
+    job: &Job,
+) -> Result<SyncResult, Cancelled> {
+    let aligned = |r: &SyncResult| r.offsets.values().filter(|o| o.is_some()).count();
+    let mut best = synchronise(scene, tracklets, descriptors, p, job)?;
+    let n = scene.cameras.len();
+    for (k, frac) in FALLBACKS {
+        if aligned(&best) == n {
+            break;
+        }
+        let loose = SyncParams { tau_px: p.tau_px * k, joint_frac: frac, ..p.clone() };
+        let mut r = synchronise(scene, tracklets, descriptors, &loose, job)?;
+        if aligned(&r) > aligned(&best) {
+            r.messages.insert(
+                0,
+                format!(
+                    "aligned with a looser epipolar threshold ({:.0} px at 960 px, {:.0} % of joints): \
+                     at {:.0} px only {} of {n} cameras aligned — the calibration is noisier than that",
+                    loose.tau_px,
+                    100.0 * frac,
+                    p.tau_px,
+                    aligned(&best)
+                ),
+            );
+            best = r;
+        }
+    }
+    Ok(best)
+}
+
 /// `descriptors` (when the scene has them) gate the candidate tracklet pairs: median-like mean
 /// cosine ≥ 0.5 and within 0.7 of the best candidate's (paper §3.2.1).
 pub fn synchronise(
