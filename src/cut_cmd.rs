@@ -42,8 +42,8 @@ fn parse_size(s: &str) -> Result<(u32, u32), String> {
 
 pub fn cut(a: CutArgs) -> anyhow::Result<()> {
     use anyhow::Context as _;
-    let mut scene = troupe::ingest::open_scene(&a.scene)?;
     let out = a.out.unwrap_or_else(|| troupe::store::default_out_dir(&a.scene));
+    let mut scene = troupe::ingest::open_scene_with_detections(&a.scene, &out)?;
     let layout = scene.layout.context("the scene has no poses")?;
     let names: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();
     let sync = troupe::io::truth_csv::read_offsets(&out.join("sync.json")).context("run `troupe run` first (sync)")?;

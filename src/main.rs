@@ -249,8 +249,8 @@ fn cmd_synth(a: SynthArgs) -> anyhow::Result<()> {
 }
 
 fn cmd_eval(scene: &std::path::Path, out: Option<PathBuf>, json: bool) -> anyhow::Result<()> {
-    let s = troupe::ingest::open_scene(scene)?;
     let out = out.unwrap_or_else(|| troupe::store::default_out_dir(scene));
+    let s = troupe::ingest::open_scene_with_detections(scene, &out)?;
     let report = troupe::eval::evaluate(&s, &out)?;
     if json {
         println!("{}", serde_json::to_string_pretty(&report)?);

@@ -72,6 +72,10 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
             eprintln!("{:>10} {}", "detect", summary.trim_start_matches("detect: "));
             scene
         }
+        _ if scene.poses.iter().all(|t| t.detection_count() == 0) && out.join("pose").is_dir() => {
+            // detected before (`troupe detect` or an earlier `--pose-model` run): those poses
+            troupe::ingest::open_scene_with_detections(&a.scene, &out)?
+        }
         _ if scene.poses.iter().all(|t| t.detection_count() == 0) && scene.media.iter().any(Option::is_some) => {
             anyhow::bail!(
                 "{}: footage but no pose files: give a pose model (--pose-model FILE, or `[detect] model` in troupe.toml; README: Models)",

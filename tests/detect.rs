@@ -158,8 +158,8 @@ fn frame_stride_and_cancel() {
 }
 
 /// `troupe run --pose-model` on the Pose2Sim demo (synchronised footage, a real calibration noisier
-/// than the default epipolar threshold): every camera is aligned at offset ≈ 0 and the two central
-/// people get 3D skeletons.
+/// than the default epipolar threshold): every camera is aligned at offset ≈ 0, the two central
+/// people are each one person across the four views, and they get 3D skeletons.
 #[test]
 fn troupe_run_on_pose2sim_footage_syncs_every_camera_and_reconstructs_both_people() {
     let (Some(root), Some(model)) =
@@ -191,4 +191,14 @@ fn troupe_run_on_pose2sim_footage_syncs_every_camera_and_reconstructs_both_peopl
     let skeletons = troupe::io::truth_csv::read_skeletons(&out.join("skeletons3d.csv")).unwrap();
     let people: std::collections::BTreeSet<i64> = skeletons.iter().map(|r| r.person).collect();
     assert!(people.len() >= 2, "skeletons for {people:?}");
+    // both central people are one person each across all four views (clustering takes over the
+    // looser agreement the calibration needed)
+    let names: Vec<String> = (1..=4).map(|k| format!("cam0{k}")).collect();
+    let ids = troupe::io::truth_csv::read_identities(&out.join("identities.csv"), &names).unwrap();
+    let mut cams: std::collections::BTreeMap<i64, std::collections::BTreeSet<usize>> = Default::default();
+    for r in ids.iter().filter(|r| r.person >= 0) {
+        cams.entry(r.person).or_default().insert(r.camera);
+    }
+    let everywhere = cams.values().filter(|c| c.len() == 4).count();
+    assert!(everywhere >= 2, "people seen in all four cameras: {everywhere} ({cams:?})");
 }

@@ -21,8 +21,8 @@ pub struct Loaded {
 
 /// Opens a scene folder and what the pipeline wrote for it (`<scene>/troupe`).
 pub fn load(root: &Path) -> Result<Loaded, String> {
-    let scene = crate::ingest::open_scene(root).map_err(|e| e.to_string())?;
     let out = crate::store::default_out_dir(root);
+    let scene = crate::ingest::open_scene_with_detections(root, &out).map_err(|e| e.to_string())?;
     let (review, mut notes) = crate::review::open_review(&scene, &out).map_err(|e| e.to_string())?;
     notes.extend(scene.warnings.iter().cloned());
     let reid = crate::ingest::read_config(root).map_err(|e| e.to_string())?.reid;

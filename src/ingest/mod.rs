@@ -347,6 +347,17 @@ fn find_pose_dirs(root: &Path, cfg: &SceneConfig) -> Result<Vec<(String, PathBuf
     Ok(out)
 }
 
+/// Opens a scene as the pipeline saw it: when the scene folder has no poses of its own but
+/// `<out>/pose/` holds detected ones (`troupe detect`, `troupe run --pose-model`), those.
+pub fn open_scene_with_detections(root: &Path, out: &Path) -> Result<Scene> {
+    let mut scene = open_scene(root)?;
+    let pose_root = out.join("pose");
+    if scene.poses.iter().all(|t| t.detection_count() == 0) && pose_root.is_dir() {
+        attach_pose_folders(&mut scene, &pose_root)?;
+    }
+    Ok(scene)
+}
+
 /// Replaces the scene's poses with those in `<pose_root>/<camera>_json/` (detected by `troupe
 /// detect`); cameras without such a folder keep theirs.
 pub fn attach_pose_folders(scene: &mut Scene, pose_root: &Path) -> Result<()> {

@@ -50,7 +50,7 @@ pub(super) fn stage_params(stage: Stage, store: &Store, params: &Params) -> Resu
     Ok(match stage {
         Stage::Tracklets => json(&params.tracklets),
         // (the fallback thresholds are part of what sync computes)
-        Stage::Sync => serde_json::json!({ "sync": params.sync, "fallbacks": sync::FALLBACKS }),
+        Stage::Sync => serde_json::json!({ "sync": params.sync, "fallbacks": sync::FALLBACKS, "agreement": 1 }),
         Stage::Adapt => json(&params.adapt),
         Stage::Reconstruct => json(&params.reconstruct),
         Stage::Describe => match &params.reid {
@@ -278,7 +278,7 @@ pub fn run_stage(
                         &synced,
                         tracklets,
                         outputs.descriptors.as_ref(),
-                        &params.cluster,
+                        &cluster_params_for(&params.cluster, outputs.sync.as_ref()),
                         &human,
                         job,
                     )?,
@@ -325,6 +325,19 @@ pub fn run_stage(
 }
 
 /// The scene with the offsets sync found (cameras it could not align keep theirs unknown).
+/// Clustering's epipolar agreement is at least as loose as the one sync needed: a calibration too
+/// noisy for the default threshold would otherwise turn true cross-view pairs into disagreements.
+fn cluster_params_for(p: &ClusterParams, sync: Option<&SyncResult>) -> ClusterParams {
+    let mut q = p.clone();
+    if let Some((tau, frac)) = sync.and_then(|s| s.agreement) {
+        if tau > q.graph.tau_px {
+            q.graph.tau_px = tau;
+            q.graph.joint_frac = q.graph.joint_frac.min(frac);
+        }
+    }
+    q
+}
+
 fn with_sync_offsets(scene: &Scene, sync: Option<&SyncResult>) -> Scene {
     let mut s = scene.clone();
     if let Some(r) = sync {

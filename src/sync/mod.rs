@@ -86,6 +86,10 @@ pub struct SyncResult {
     /// keypoints of uncalibrated ones; `null` for moving cameras (F changes with the frame).
     pub fundamental: std::collections::BTreeMap<String, Option<[f64; 9]>>,
     pub messages: Vec<String>,
+    /// The epipolar agreement the offsets were found with: (τ px at 960 px, share of joints) — how
+    /// noisy the calibration is, which clustering's multi-view evidence takes over.
+    #[serde(default)]
+    pub agreement: Option<(f64, f64)>,
 }
 
 /// Per camera: `[frame][detection]` → index of its tracklet in `tracklets` of that camera.
@@ -311,6 +315,7 @@ pub fn synchronise(
         matches: found.into_iter().flatten().collect(),
         fundamental,
         messages,
+        agreement: Some((p.tau_px, p.joint_frac)),
     })
 }
 
