@@ -181,6 +181,8 @@ pub fn solve_people(
         .par_iter()
         .map(|(person, track)| {
             let mut prob = solve::Problem::new(layout, track, scene.timeline.reference_fps, sp.max_gap);
+            // (reference frame, joint) of each observation, for the check after the solve
+            let mut seen: Vec<(i64, usize)> = Vec::new();
             for r in ids.iter().filter(|r| r.person == **person) {
                 let Some(t) = reference_frame(scene, r.camera, r.frame) else { continue };
                 let Some(det) = scene.poses[r.camera].at(r.frame).get(r.detection) else { continue };
@@ -193,13 +195,43 @@ pub fn solve_people(
                             pixel: Vector2::new(k.x as f64, k.y as f64),
                             weight: k.c as f64,
                         });
+                        seen.push((t, j));
                     }
                 }
             }
             prob.solve(sp);
-            (**person, prob.track())
+            let mut out = prob.track();
+            drop_far_joints(&mut out, &prob.observations, &seen);
+            (**person, out)
         })
         .collect()
+}
+
+/// A solved joint farther than this (px at 960 px width; the median over the detections it came
+/// from) is a failed solve — a wrong fragment, a degenerate view pair — and becomes missing rather
+/// than an invented point.
+pub const FAR_JOINT_PX: f64 = 80.0;
+
+fn drop_far_joints(track: &mut Track3d, obs: &[solve::Observation], seen: &[(i64, usize)]) {
+    let mut errors: BTreeMap<(i64, usize), Vec<f64>> = BTreeMap::new();
+    for (o, &(t, j)) in obs.iter().zip(seen) {
+        let Some(Some(x)) = track.get(&t).map(|v| v[j]) else { continue };
+        let scale = o.camera.width.max(1) as f64 / 960.0;
+        let e = match crate::geometry::project(o.camera, o.frame, x) {
+            Some(px) => (px - o.pixel).norm() / scale,
+            None => f64::INFINITY, // behind the camera
+        };
+        errors.entry((t, j)).or_default().push(e);
+    }
+    for ((t, j), mut e) in errors {
+        e.sort_by(f64::total_cmp);
+        if e[e.len() / 2] > FAR_JOINT_PX {
+            if let Some(v) = track.get_mut(&t) {
+                v[j] = None;
+            }
+        }
+    }
+    track.retain(|_, v| v.iter().any(Option::is_some));
 }
 
 /// Tracks back from `skeletons3d.csv` rows (joints by name).
