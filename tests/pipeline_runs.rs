@@ -217,3 +217,22 @@ fn mixed_rates_and_start_times() {
     let sync = troupe::eval::evaluate(&s, &out).unwrap().sync.unwrap();
     assert!(sync.unknown.is_empty() && sync.max_error <= 1.0, "start times: {sync:?}");
 }
+
+/// Asking for one late stage after a full run reuses every artifact: the stages it needs are run
+/// (cached) all the way up, never recomputed from nothing.
+#[test]
+fn a_late_stage_alone_reuses_everything_before_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = scene(dir.path(), &SynthParams { seed: 4, people: 4, cameras: 3, frames: 90, ..Default::default() });
+    let out = dir.path().join("troupe");
+    run_all(&s, &out, &Stage::ALL);
+    let ids = std::fs::read(out.join("identities.csv")).unwrap();
+    let events = run_all(&s, &out, &[Stage::Reconstruct]);
+    let finished: Vec<(Stage, bool)> = events
+        .iter()
+        .filter_map(|e| if let Event::Finished { stage, cached, .. } = e { Some((*stage, *cached)) } else { None })
+        .collect();
+    assert_eq!(finished.iter().map(|f| f.0).collect::<Vec<_>>(), Stage::ALL.to_vec(), "{events:?}");
+    assert!(finished.iter().all(|f| f.1), "every stage up to date: {finished:?}");
+    assert_eq!(std::fs::read(out.join("identities.csv")).unwrap(), ids);
+}

@@ -103,16 +103,19 @@ pub fn run(
     cancel: Arc<AtomicBool>,
 ) -> Result<StageOutputs, PipelineError> {
     let mut store = Store::open(out)?;
-    let mut todo: Vec<Stage> = Vec::new();
-    for &s in wanted {
+    // every stage wanted and, transitively, every stage it needs (a stage whose inputs were not
+    // loaded would recompute from nothing and overwrite good artifacts)
+    fn add(s: Stage, todo: &mut Vec<Stage>) {
         for &n in s.needs() {
-            if !todo.contains(&n) {
-                todo.push(n);
-            }
+            add(n, todo);
         }
         if !todo.contains(&s) {
             todo.push(s);
         }
+    }
+    let mut todo: Vec<Stage> = Vec::new();
+    for &s in wanted {
+        add(s, &mut todo);
     }
     todo.sort();
     let fingerprint = scene_fingerprint(scene);
