@@ -14,22 +14,28 @@ use troupe::io::truth_csv::{read_identities, read_offsets, tracklets_csv, Trackl
 
 const SIZE: [f32; 2] = [1400.0, 860.0];
 
-/// A rendered scene (4 people, 3 cameras, 60 frames) whose `troupe/` holds the truth as the
-/// pipeline's outputs: each person's detections per camera in two tracklets.
-fn scene() -> tempfile::TempDir {
+/// A rendered synthetic scene of `people` people, 3 cameras × 60 frames at 480×270, nothing computed.
+fn rendered(people: usize, seed: u64) -> tempfile::TempDir {
     let dir = tempfile::tempdir().unwrap();
     let p = troupe::synth::SynthParams {
-        people: 4,
+        people,
         bystanders: 0,
         cameras: 3,
         frames: 60,
         width: 480,
         height: 270,
         render: true,
-        seed: 5,
+        seed,
         ..Default::default()
     };
     troupe::synth::write_scene(&troupe::synth::generate(&p), dir.path()).unwrap();
+    dir
+}
+
+/// A rendered scene (4 people, 3 cameras, 60 frames) whose `troupe/` holds the truth as the
+/// pipeline's outputs: each person's detections per camera in two tracklets.
+fn scene() -> tempfile::TempDir {
+    let dir = rendered(4, 5);
     let scene = troupe::ingest::open_scene(dir.path()).unwrap();
     let names: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();
     let gt = dir.path().join("gt");
@@ -380,19 +386,7 @@ fn wait_for_pipeline(h: &mut Harness<'_, State>, limit: Duration) {
 #[test]
 fn run_all_then_recluster_with_my_edits_in_the_background() {
     // a fresh rendered scene with nothing computed yet
-    let dir = tempfile::tempdir().unwrap();
-    let p = troupe::synth::SynthParams {
-        people: 3,
-        bystanders: 0,
-        cameras: 3,
-        frames: 60,
-        width: 480,
-        height: 270,
-        render: true,
-        seed: 8,
-        ..Default::default()
-    };
-    troupe::synth::write_scene(&troupe::synth::generate(&p), dir.path()).unwrap();
+    let dir = rendered(3, 8);
     let mut h = harness(dir.path());
     h.run_steps(2);
     assert_eq!(people_count(&h), 0, "nothing clustered yet");

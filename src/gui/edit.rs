@@ -4,7 +4,8 @@
 use super::session::Session;
 use crate::review::EditError;
 
-fn report(s: &mut Session, what: &str, r: Result<(), EditError>) {
+/// Says how an edit went: `what` when it took effect, the refusal or the log error when not.
+pub(super) fn report(s: &mut Session, what: &str, r: Result<(), EditError>) {
     match r {
         Ok(()) => s.say(what.to_string(), false),
         Err(e) => s.say(e.to_string(), true),

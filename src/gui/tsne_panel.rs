@@ -273,23 +273,16 @@ fn selection_bar(ui: &mut egui::Ui, s: &mut Session) {
         if ui.add_enabled(s.tsne.assign_to.is_some(), egui::Button::new("Assign selection")).clicked() {
             let person = s.tsne.assign_to.expect("enabled only with a person");
             let r = s.review.assign_many(&tracklets, person);
-            report(s, r, &format!("{} tracklets assigned to person {person}", tracklets.len()));
+            super::edit::report(s, &format!("{} tracklets assigned to person {person}", tracklets.len()), r);
         }
         if ui.button("Split selection into a new person").clicked() {
             let r = s.review.split_off(&tracklets);
-            report(s, r, &format!("{} tracklets are a new person", tracklets.len()));
+            super::edit::report(s, &format!("{} tracklets are a new person", tracklets.len()), r);
         }
         if ui.button("Clear").clicked() {
             s.tsne.picked.clear();
         }
     });
-}
-
-fn report(s: &mut Session, r: Result<(), crate::review::EditError>, ok: &str) {
-    match r {
-        Ok(()) => s.say(ok.to_string(), false),
-        Err(e) => s.say(e.to_string(), true),
-    }
 }
 
 fn scatter(ui: &mut egui::Ui, s: &mut Session) {
