@@ -21,6 +21,19 @@ pub struct BenchArgs {
     /// Also time this ONNX ReID model in the descriptor section.
     #[arg(long)]
     reid_model: Option<std::path::PathBuf>,
+    /// Only the 3D solve: write each person's reconstruct problem to this folder for
+    /// `benches/recon3d_scipy.py` and time troupe's solve of the same problems.
+    #[arg(long, value_name = "DIR")]
+    scipy: Option<std::path::PathBuf>,
+    /// People in the synthetic scenes (default 14; 6 with --quick).
+    #[arg(long)]
+    people: Option<usize>,
+    /// Frames per camera (default 600; 120 with --quick).
+    #[arg(long)]
+    frames: Option<usize>,
+    /// Cameras (default 10; 4 with --quick).
+    #[arg(long)]
+    cameras: Option<usize>,
 }
 
 fn time<T>(what: &str, f: impl FnOnce() -> T) -> (T, f64) {
@@ -33,7 +46,11 @@ fn time<T>(what: &str, f: impl FnOnce() -> T) -> (T, f64) {
 
 pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
     let (cams, frames, people) = if a.quick { (4, 120, 6) } else { (10, 600, 14) };
+    let (cams, frames, people) = (a.cameras.unwrap_or(cams), a.frames.unwrap_or(frames), a.people.unwrap_or(people));
     println!("threads: {}", rayon::current_num_threads());
+    if let Some(dir) = &a.scipy {
+        return crate::bench_recon3d::recon3d_vs_scipy(dir, people, frames, cams);
+    }
     if a.cut {
         cut_dp(a.quick);
         return Ok(());
@@ -173,7 +190,7 @@ fn descriptors_and_adaptation(quick: bool, reid: Option<&std::path::Path>) -> an
     let names: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();
     let ap = troupe::adapt::AdaptParams::default();
     let (a, s) = time("  adapt: mining + training, default rounds", || {
-        troupe::adapt::adapt(&d, &tracklets, &sync.matches, &names, &ap, &Job::default())
+        troupe::adapt::adapt(&d, &tracklets, &sync.matches, &names, None, &ap, &Job::default())
     });
     let a = a.expect("not cancelled").map_err(|e| anyhow::anyhow!(e))?;
     let seen: usize = a.rounds.iter().map(|r| r.0).sum::<usize>() * ap.train.epochs;

@@ -1,5 +1,6 @@
 mod bench_cmd;
 mod bench_gui;
+mod bench_recon3d;
 mod cut_cmd;
 mod detect_cmd;
 mod run_cmd;
@@ -198,6 +199,10 @@ struct SynthArgs {
     /// Write into a folder that is not empty.
     #[arg(long)]
     force: bool,
+    /// Also write a labelled person corpus (`<person>/<camera>_<frame>.png` crops, for `troupe run
+    /// --labelled`) from the rendered footage, every 5th frame.
+    #[arg(long, value_name = "DIR", requires = "render")]
+    labelled: Option<PathBuf>,
 }
 
 fn cmd_synth(a: SynthArgs) -> anyhow::Result<()> {
@@ -245,6 +250,10 @@ fn cmd_synth(a: SynthArgs) -> anyhow::Result<()> {
         a.bystanders,
         dets
     );
+    if let Some(dir) = &a.labelled {
+        let n = troupe::synth::write_labelled_corpus(&scene, &a.dir, dir, 5)?;
+        println!("wrote {}: {n} labelled crops of {} people", dir.display(), a.people + a.bystanders);
+    }
     Ok(())
 }
 

@@ -21,6 +21,14 @@ pub struct RunArgs {
     /// instead of discovering the people; scenes without footage ignore it.
     #[arg(long)]
     people: Option<usize>,
+    /// Reconstruct with the paper's per-frame baseline (triangulation refined per frame with
+    /// left/right symmetry, no temporal term) instead of the spatiotemporal solve — its Table 7.
+    #[arg(long)]
+    baseline_3d: bool,
+    /// A labelled person corpus (`<person_id>/<image>` folders or Market-1501 file names) for the
+    /// adaptation's multitask softmax term α·E_SM (paper §3.3), or `[adapt] labelled` in troupe.toml.
+    #[arg(long, value_name = "DIR")]
+    labelled: Option<PathBuf>,
     /// ONNX ReID model for the appearance descriptors (or `[reid] model` in troupe.toml; default:
     /// the built-in pose-guided descriptor).
     #[arg(long)]
@@ -84,12 +92,16 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
         }
         _ => scene,
     };
-    let reid = match (a.reid_model, troupe::ingest::read_config(&a.scene)?.reid) {
+    let config = troupe::ingest::read_config(&a.scene)?;
+    let labelled = a.labelled.clone().or_else(|| config.adapt.as_ref().and_then(|c| c.labelled.clone()));
+    let reid = match (a.reid_model, config.reid) {
         (Some(p), Some(c)) => Some(troupe::descriptor::reid::ReidCard { model: p, ..c }),
         (Some(p), None) => Some(troupe::descriptor::reid::ReidCard::new(p)),
         (None, c) => c,
     };
-    let params = Params { people: a.people, reid, ..Default::default() };
+    let mut params = Params { people: a.people, reid, ..Default::default() };
+    params.reconstruct.baseline_only = a.baseline_3d;
+    params.adapt.labelled = labelled;
     run_with_progress(scene, &out, stages, params)?;
     println!("outputs in {}", out.display());
     Ok(())

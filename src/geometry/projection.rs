@@ -69,6 +69,53 @@ pub fn project(cam: &Camera, frame: usize, x: Vector3<f64>) -> Option<Vector2<f6
     project_pose(cam, cam.pose(frame), x)
 }
 
+/// The projection and its 2×3 Jacobian with respect to the world point (rows: u, v). Analytic for
+/// the radial-tangential model; central differences for the fisheye one. `None` behind the camera.
+pub fn project_with_jacobian(
+    cam: &Camera,
+    frame: usize,
+    x: Vector3<f64>,
+) -> Option<(Vector2<f64>, nalgebra::Matrix2x3<f64>)> {
+    let pose = cam.pose(frame);
+    let xc = pose.r * x + pose.t;
+    if xc.z <= 1e-9 {
+        return None;
+    }
+    let k = &cam.k;
+    let d = &cam.distortion;
+    if d.fisheye {
+        let px = project_pose(cam, pose, x)?;
+        let mut j = nalgebra::Matrix2x3::zeros();
+        let h = 1e-6;
+        for c in 0..3 {
+            let mut dx = Vector3::zeros();
+            dx[c] = h;
+            let (a, b) = (project_pose(cam, pose, x + dx)?, project_pose(cam, pose, x - dx)?);
+            j.set_column(c, &((a - b) / (2.0 * h)));
+        }
+        return Some((px, j));
+    }
+    let (iz, nx, ny) = (1.0 / xc.z, xc.x / xc.z, xc.y / xc.z);
+    let [k1, k2, p1, p2, k3] = d.coeffs;
+    let r2 = nx * nx + ny * ny;
+    let radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3));
+    let dradial = k1 + r2 * (2.0 * k2 + 3.0 * r2 * k3); // d radial / d r²
+    let dx = nx * radial + 2.0 * p1 * nx * ny + p2 * (r2 + 2.0 * nx * nx);
+    let dy = ny * radial + p1 * (r2 + 2.0 * ny * ny) + 2.0 * p2 * nx * ny;
+    // d(distorted)/d(normalised)
+    let dd = nalgebra::Matrix2::new(
+        radial + 2.0 * nx * nx * dradial + 2.0 * p1 * ny + 6.0 * p2 * nx,
+        2.0 * nx * ny * dradial + 2.0 * p1 * nx + 2.0 * p2 * ny,
+        2.0 * nx * ny * dradial + 2.0 * p1 * nx + 2.0 * p2 * ny,
+        radial + 2.0 * ny * ny * dradial + 6.0 * p1 * ny + 2.0 * p2 * nx,
+    );
+    // d(normalised)/d(camera point)
+    let dn = nalgebra::Matrix2x3::new(iz, 0.0, -nx * iz, 0.0, iz, -ny * iz);
+    let kk = nalgebra::Matrix2::new(k[(0, 0)], k[(0, 1)], 0.0, k[(1, 1)]);
+    let px = Vector2::new(k[(0, 0)] * dx + k[(0, 1)] * dy + k[(0, 2)], k[(1, 1)] * dy + k[(1, 2)]);
+    Some((px, kk * dd * dn * pose.r))
+}
+
 /// Pixel → undistorted normalised image coordinates.
 pub fn undistort_pixel(cam: &Camera, px: Vector2<f64>) -> Vector2<f64> {
     let k = &cam.k;
@@ -92,6 +139,40 @@ mod tests {
             for p in [Vector2::new(0.3, -0.2), Vector2::new(-0.5, 0.4), Vector2::new(0.0, 0.0)] {
                 let back = undistort(&d, distort(&d, p));
                 assert!((back - p).norm() < 1e-10, "{d:?} {p:?} -> {back:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_projection_jacobian_matches_central_differences() {
+        use crate::scene::{Camera, Extrinsics};
+        for d in [
+            Distortion { coeffs: [-0.3, 0.1, 0.001, -0.002, 0.03], fisheye: false },
+            Distortion { coeffs: [0.05, -0.01, 0.002, -0.001, 0.0], fisheye: true },
+        ] {
+            let cam = Camera {
+                name: "c".into(),
+                width: 960,
+                height: 540,
+                fps: None,
+                k: nalgebra::Matrix3::new(700.0, 1.5, 480.0, 0.0, 690.0, 270.0, 0.0, 0.0, 1.0),
+                distortion: d,
+                extrinsics: Extrinsics::Static(crate::geometry::look_at(
+                    Vector3::new(4.0, -3.0, 1.7),
+                    Vector3::new(0.0, 0.0, 1.0),
+                    0.1,
+                )),
+                calibrated: true,
+            };
+            for x in [Vector3::new(0.3, 0.2, 1.1), Vector3::new(-1.0, 1.4, 0.1)] {
+                let (px, j) = project_with_jacobian(&cam, 0, x).unwrap();
+                assert!((px - project(&cam, 0, x).unwrap()).norm() < 1e-12);
+                for c in 0..3 {
+                    let mut h = Vector3::zeros();
+                    h[c] = 1e-6;
+                    let fd = (project(&cam, 0, x + h).unwrap() - project(&cam, 0, x - h).unwrap()) / 2e-6;
+                    assert!((fd - j.column(c)).norm() < 1e-4 * fd.norm().max(1.0), "{d:?} column {c}: {fd} vs {j}");
+                }
             }
         }
     }

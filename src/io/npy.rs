@@ -19,18 +19,34 @@ impl Matrix {
 
 /// The bytes of a `.npy` file holding `m` (`<f4`, C order).
 pub fn npy_bytes(m: &Matrix) -> Vec<u8> {
-    let mut header = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': ({}, {}), }}", m.rows, m.cols);
+    let mut out = npy_header("<f4", m.rows, m.cols, m.data.len() * 4);
+    for v in &m.data {
+        out.extend_from_slice(&v.to_le_bytes());
+    }
+    out
+}
+
+/// The bytes of a `.npy` file holding a row-major `rows × cols` float64 matrix (for exchanges
+/// that must not round, e.g. a solver's problem handed to a reference implementation).
+pub fn npy_f64_bytes(rows: usize, cols: usize, data: &[f64]) -> Vec<u8> {
+    assert_eq!(rows * cols, data.len(), "shape fits the data");
+    let mut out = npy_header("<f8", rows, cols, data.len() * 8);
+    for v in data {
+        out.extend_from_slice(&v.to_le_bytes());
+    }
+    out
+}
+
+fn npy_header(descr: &str, rows: usize, cols: usize, payload: usize) -> Vec<u8> {
+    let mut header = format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': ({rows}, {cols}), }}");
     // magic (6) + version (2) + length (2) + header + '\n', padded to a multiple of 64
     let total = 10 + header.len() + 1;
     header.push_str(&" ".repeat((64 - total % 64) % 64));
     header.push('\n');
-    let mut out = Vec::with_capacity(10 + header.len() + m.data.len() * 4);
+    let mut out = Vec::with_capacity(10 + header.len() + payload);
     out.extend_from_slice(b"\x93NUMPY\x01\x00");
     out.extend_from_slice(&(header.len() as u16).to_le_bytes());
     out.extend_from_slice(header.as_bytes());
-    for v in &m.data {
-        out.extend_from_slice(&v.to_le_bytes());
-    }
     out
 }
 

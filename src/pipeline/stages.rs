@@ -51,7 +51,13 @@ pub(super) fn stage_params(stage: Stage, store: &Store, params: &Params) -> Resu
         Stage::Tracklets => json(&params.tracklets),
         // (the fallback thresholds are part of what sync computes)
         Stage::Sync => serde_json::json!({ "sync": params.sync, "fallbacks": sync::FALLBACKS, "agreement": 1 }),
-        Stage::Adapt => json(&params.adapt),
+        Stage::Adapt => match &params.adapt.labelled {
+            Some(dir) => {
+                let corpus = crate::adapt::labelled::read_corpus(dir).map_err(StageError::Input)?;
+                serde_json::json!({ "adapt": params.adapt, "labelled_corpus": corpus.fingerprint() })
+            }
+            None => json(&params.adapt),
+        },
         Stage::Reconstruct => json(&params.reconstruct),
         Stage::Describe => match &params.reid {
             Some(card) => {
@@ -194,11 +200,12 @@ pub fn run_stage(
                 job.progress(0.0, "triangulating");
                 let mut tracks = crate::recon3d::triangulate_people(&synced, ids, &params.reconstruct);
                 job.check()?;
-                if !params.reconstruct.baseline_only {
-                    job.progress(0.3, "spatiotemporal solve");
-                    tracks = crate::recon3d::solve_people(&synced, ids, &tracks, &params.reconstruct);
-                    job.check()?;
-                }
+                job.progress(
+                    0.3,
+                    if params.reconstruct.baseline_only { "per-frame refinement" } else { "spatiotemporal solve" },
+                );
+                tracks = crate::recon3d::solve_people(&synced, ids, &tracks, &params.reconstruct);
+                job.check()?;
                 let rows = crate::recon3d::skeleton_rows(&tracks, layout);
                 store.write_file("skeletons3d.csv", crate::io::truth_csv::skeletons_csv(&rows).as_bytes())?;
                 let mut files = vec!["skeletons3d.csv".to_string(), "skeletons_stats.json".to_string()];
@@ -379,7 +386,27 @@ fn run_adapt(
     }
     let tracklets = outputs.tracklets.as_deref().unwrap_or_default();
     let matches = outputs.sync.as_ref().map(|s| s.matches.as_slice()).unwrap_or_default();
-    let adapted = match crate::adapt::adapt(pretrained, tracklets, matches, &names, &params.adapt, job)? {
+    // the multitask corpus, described by the scene's backbone (an unreadable corpus stops the stage)
+    let labelled = match (&params.adapt.labelled, scene.layout) {
+        (Some(dir), Some(layout)) => {
+            let corpus = crate::adapt::labelled::read_corpus(dir).map_err(StageError::Input)?;
+            job.progress(0.0, "describing the labelled corpus");
+            let f =
+                crate::adapt::labelled::corpus_features(&corpus, layout, params.reid.as_ref(), &job.part(0.0, 0.1))?;
+            Some(f.map_err(StageError::Input)?)
+        }
+        _ => None,
+    };
+    let train_job = if labelled.is_some() { job.part(0.1, 1.0) } else { job.clone() };
+    let adapted = match crate::adapt::adapt(
+        pretrained,
+        tracklets,
+        matches,
+        &names,
+        labelled.as_ref(),
+        &params.adapt,
+        &train_job,
+    )? {
         Ok(a) => a,
         Err(why) => return Ok((false, format!("not adapted ({why}); clustering uses the pretrained descriptors"))),
     };

@@ -20,7 +20,8 @@ pub struct ReconParams {
     /// RANSAC inlier threshold in px at 960 px width.
     pub ransac_px: f64,
     pub min_confidence: f32,
-    /// Only the per-frame baseline (the paper's Table 7 comparison), no spatiotemporal solve.
+    /// The paper's per-frame baseline instead of the spatiotemporal solve (its Table 7 comparison):
+    /// triangulation refined per frame with left/right symmetry, no temporal term.
     pub baseline_only: bool,
     pub solve: solve::SolveParams,
 }
@@ -166,7 +167,8 @@ pub fn person_stats(scene: &Scene, ids: &[IdentityRow], person: i64, track: &Tra
     }
 }
 
-/// The spatiotemporal solve for every person (in parallel), from the per-frame baseline.
+/// The spatiotemporal solve for every person (in parallel) from the per-frame triangulation — or,
+/// with `baseline_only`, the per-frame baseline refinement ([`solve::SolveParams::per_frame`]).
 pub fn solve_people(
     scene: &Scene,
     ids: &[IdentityRow],
@@ -174,37 +176,49 @@ pub fn solve_people(
     p: &ReconParams,
 ) -> BTreeMap<i64, Track3d> {
     use rayon::prelude::*;
-    let sp = &p.solve;
-    let Some(layout) = scene.layout else { return BTreeMap::new() };
     let people: Vec<(&i64, &Track3d)> = init.iter().collect();
+    let p = &if p.baseline_only { ReconParams { solve: p.solve.per_frame(), ..p.clone() } } else { p.clone() };
     people
         .par_iter()
-        .map(|(person, track)| {
-            let mut prob = solve::Problem::new(layout, track, scene.timeline.reference_fps, sp.max_gap);
-            // (reference frame, joint) of each observation, for the check after the solve
-            let mut seen: Vec<(i64, usize)> = Vec::new();
-            for r in ids.iter().filter(|r| r.person == **person) {
-                let Some(t) = reference_frame(scene, r.camera, r.frame) else { continue };
-                let Some(det) = scene.poses[r.camera].at(r.frame).get(r.detection) else { continue };
-                for (j, k) in det.keypoints.iter().enumerate() {
-                    if let (true, Some(&var)) = (k.visible() && k.c >= p.min_confidence, prob.vars.get(&(t, j))) {
-                        prob.observations.push(solve::Observation {
-                            var,
-                            camera: &scene.cameras[r.camera],
-                            frame: r.frame,
-                            pixel: Vector2::new(k.x as f64, k.y as f64),
-                            weight: k.c as f64,
-                        });
-                        seen.push((t, j));
-                    }
-                }
-            }
-            prob.solve(sp);
+        .filter_map(|(person, track)| {
+            let (mut prob, seen) = person_problem(scene, ids, **person, track, p)?;
+            prob.solve(&p.solve);
             let mut out = prob.track();
             drop_far_joints(&mut out, &prob.observations, &seen);
-            (**person, out)
+            Some((**person, out))
         })
         .collect()
+}
+
+/// One person's problem: variables from the per-frame track, and every confident keypoint of the
+/// person's detections as an observation; beside it the (reference frame, joint) of each observation.
+pub fn person_problem<'a>(
+    scene: &'a Scene,
+    ids: &[IdentityRow],
+    person: i64,
+    track: &Track3d,
+    p: &ReconParams,
+) -> Option<(solve::Problem<'a>, Vec<(i64, usize)>)> {
+    let layout = scene.layout?;
+    let mut prob = solve::Problem::new(layout, track, scene.timeline.reference_fps, p.solve.max_gap);
+    let mut seen: Vec<(i64, usize)> = Vec::new();
+    for r in ids.iter().filter(|r| r.person == person) {
+        let Some(t) = reference_frame(scene, r.camera, r.frame) else { continue };
+        let Some(det) = scene.poses[r.camera].at(r.frame).get(r.detection) else { continue };
+        for (j, k) in det.keypoints.iter().enumerate() {
+            if let (true, Some(&var)) = (k.visible() && k.c >= p.min_confidence, prob.vars.get(&(t, j))) {
+                prob.observations.push(solve::Observation {
+                    var,
+                    camera: &scene.cameras[r.camera],
+                    frame: r.frame,
+                    pixel: Vector2::new(k.x as f64, k.y as f64),
+                    weight: k.c as f64,
+                });
+                seen.push((t, j));
+            }
+        }
+    }
+    Some((prob, seen))
 }
 
 /// A solved joint farther than this (px at 960 px width; the median over the detections it came
@@ -249,6 +263,48 @@ pub fn tracks_from_rows(rows: &[SkeletonRow], layout: Layout) -> BTreeMap<i64, T
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn scene_with_truth(people: usize, frames: usize) -> (tempfile::TempDir, Scene, Vec<IdentityRow>) {
+        let dir = tempfile::tempdir().unwrap();
+        let p = crate::synth::SynthParams { seed: 3, people, bystanders: 0, cameras: 4, frames, ..Default::default() };
+        let synth = crate::synth::generate(&p);
+        crate::synth::write_scene(&synth, dir.path()).unwrap();
+        let mut s = crate::ingest::open_scene(dir.path()).unwrap();
+        s.timeline.offsets = synth.offsets.iter().map(|o| Some(*o as f64)).collect();
+        let mut ids = Vec::new();
+        for (c, per_frame) in synth.truth.iter().enumerate() {
+            for (f, dets) in per_frame.iter().enumerate() {
+                ids.extend(dets.iter().enumerate().map(|(d, &person)| IdentityRow {
+                    camera: c,
+                    frame: f,
+                    detection: d,
+                    person,
+                }));
+            }
+        }
+        (dir, s, ids)
+    }
+
+    #[test]
+    fn a_solved_joint_far_from_its_detections_becomes_missing() {
+        let (_dir, scene, ids) = scene_with_truth(1, 20);
+        let p = ReconParams::default();
+        let init = triangulate_people(&scene, &ids, &p);
+        let (mut prob, seen) = person_problem(&scene, &ids, 0, &init[&0], &p).unwrap();
+        prob.solve(&p.solve);
+        let mut track = prob.track();
+        let before: usize = track.values().map(|v| v.iter().flatten().count()).sum();
+        let t5 = *track.keys().nth(5).unwrap();
+        // a joint thrown 1 m off (a wrong fragment's solve) and one behind every camera
+        track.get_mut(&t5).unwrap()[0] = track[&t5][0].map(|x| x + Vector3::new(1.0, 0.0, 0.0));
+        let centre = scene.cameras.iter().map(|c| c.pose(0).centre()).sum::<Vector3<f64>>() / 4.0;
+        let far_behind = centre + (centre - scene.cameras[0].pose(0).centre()) * 1e3;
+        track.get_mut(&t5).unwrap()[1] = Some(far_behind);
+        drop_far_joints(&mut track, &prob.observations, &seen);
+        let after: usize = track.values().map(|v| v.iter().flatten().count()).sum();
+        assert!(track[&t5][0].is_none() && track[&t5][1].is_none(), "both bad joints dropped");
+        assert_eq!(after, before - 2, "every good joint kept");
+    }
 
     #[test]
     fn sub_frame_offsets_pair_with_the_nearest_frame() {

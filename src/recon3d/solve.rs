@@ -1,18 +1,28 @@
 //! The spatiotemporal skeleton (paper §5.2, Table 6): for one person over the whole sequence,
 //! minimise E = E_I + E_L + E_S + E_M over the joints K and the mean limb lengths L̄ — robust
 //! (Cauchy) reprojection residuals over σ_I, limb lengths against L̄ over σ_L, left/right limb
-//! symmetry over σ_S, and constant velocity (first differences over σ_M·Δt). Levenberg–Marquardt on
-//! the normal equations, solved matrix-free by block-Jacobi preconditioned conjugate gradients: the
-//! Jacobian is block-banded in time (a residual touches at most two joints and one limb length), so
-//! no dense matrix of the sequence is ever formed.
+//! symmetry over σ_S, and constant velocity (first differences over σ_M·Δt).
+//!
+//! Levenberg–Marquardt on the sparse normal equations JᵀWJ + λ·diag, factorised by faer's sparse
+//! Cholesky: the Jacobian is block-banded in time (a residual touches at most four joints and one
+//! limb length), so the normal matrix has a fixed sparsity pattern whose symbolic analysis (AMD
+//! ordering) is done once per person and reused by every iteration. The robust term uses IRLS
+//! weights ρ'(r²) (Gauss–Newton for the robust cost, as Ceres and scipy do without the second-order
+//! correction), and steps are accepted on the true robust cost.
 
 use super::Track3d;
-use crate::geometry::project;
+use crate::geometry::project_with_jacobian;
 use crate::scene::{Camera, Layout};
+use faer::linalg::solvers::Solve;
+use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
+use faer::{Mat, Side};
 use nalgebra::{Vector2, Vector3};
 use std::collections::BTreeMap;
 
 const Z: (usize, [f64; 3]) = (0, [0.0; 3]);
+/// The residual (in σ_I) standing for a projection behind the camera: the largest robust cost, no slope.
+const BEHIND: f64 = 1e3;
 
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct SolveParams {
@@ -26,9 +36,20 @@ pub struct SolveParams {
     pub sigma_motion: f64,
     /// Cauchy scale of the reprojection residual (in σ_I units).
     pub robust: f64,
+    /// Most Levenberg–Marquardt iterations.
     pub iterations: usize,
+    /// Stop when an accepted step lowers the cost by less than this fraction.
+    pub tolerance: f64,
     /// A joint unseen for longer than this (frames) stays missing rather than being invented.
     pub max_gap: i64,
+}
+
+impl SolveParams {
+    /// The paper's per-frame baseline (Table 7): image evidence and left/right symmetry within each
+    /// frame, no temporal term, no person-wide limb lengths, no gap filling.
+    pub fn per_frame(&self) -> SolveParams {
+        SolveParams { sigma_limb: f64::INFINITY, sigma_motion: f64::INFINITY, max_gap: 0, ..self.clone() }
+    }
 }
 
 impl Default for SolveParams {
@@ -39,7 +60,8 @@ impl Default for SolveParams {
             sigma_symmetry: 0.02,
             sigma_motion: 1.0,
             robust: 3.0,
-            iterations: 15,
+            iterations: 50,
+            tolerance: 1e-7,
             max_gap: 10,
         }
     }
@@ -58,9 +80,140 @@ pub struct Observation<'a> {
 struct Row {
     joints: [(usize, [f64; 3]); 4],
     n_joints: usize,
+    /// Each joint enters through this one coordinate only (the velocity rows).
+    axis: Option<usize>,
     limb: Option<(usize, f64)>,
+    /// The residual, in its σ units.
     value: f64,
+    /// The keypoint's confidence (image rows), else 1.
     weight: f64,
+    /// Image rows carry the Cauchy ρ; the prior rows are plain squares.
+    robust: bool,
+}
+
+impl Row {
+    /// This row's share of E: confidence · c² ln(1 + r²/c²) for image rows, r² for the priors.
+    fn cost(&self, c: f64) -> f64 {
+        if self.robust {
+            self.weight * c * c * (self.value * self.value / (c * c)).ln_1p()
+        } else {
+            self.weight * self.value * self.value
+        }
+    }
+    /// The IRLS weight ρ'(r²) · confidence.
+    fn irls(&self, c: f64) -> f64 {
+        if self.robust {
+            self.weight / (1.0 + self.value * self.value / (c * c))
+        } else {
+            self.weight
+        }
+    }
+    /// (scalar column, ∂r/∂column) — the same list, in the same order, at every estimate.
+    fn entries(&self, n_joint_vars: usize, out: &mut Vec<(usize, f64)>) {
+        out.clear();
+        for &(v, d) in &self.joints[..self.n_joints] {
+            match self.axis {
+                Some(k) => out.push((3 * v + k, d[k])),
+                None => out.extend((0..3).map(|k| (3 * v + k, d[k]))),
+            }
+        }
+        if let Some((q, s)) = self.limb {
+            out.push((3 * n_joint_vars + q, s));
+        }
+    }
+}
+
+/// The normal matrix's fixed pattern (upper triangle), where each row's products land, and the
+/// symbolic Cholesky factorisation of that pattern.
+struct Normal {
+    pattern: SymbolicSparseColMat<usize>,
+    symbolic: SymbolicLlt<usize>,
+    /// For each row, for each entry pair (a, b) with column(a) ≤ column(b): its slot in the values.
+    slots: Vec<u32>,
+    diagonal: Vec<usize>,
+}
+
+impl Normal {
+    fn new(rows: &[Row], nv: usize, dim: usize) -> Option<Normal> {
+        let mut pairs: Vec<(u32, u32)> = (0..dim as u32).map(|i| (i, i)).collect(); // (column, row)
+        let mut e = Vec::new();
+        for r in rows {
+            r.entries(nv, &mut e);
+            for a in &e {
+                for b in &e {
+                    if a.0 <= b.0 {
+                        pairs.push((b.0 as u32, a.0 as u32));
+                    }
+                }
+            }
+        }
+        pairs.sort_unstable();
+        pairs.dedup();
+        let mut col_ptr = vec![0usize; dim + 1];
+        for &(c, _) in &pairs {
+            col_ptr[c as usize + 1] += 1;
+        }
+        for i in 0..dim {
+            col_ptr[i + 1] += col_ptr[i];
+        }
+        let row_idx: Vec<usize> = pairs.iter().map(|&(_, r)| r as usize).collect();
+        let find = |row: usize, col: usize| -> usize {
+            let range = col_ptr[col]..col_ptr[col + 1];
+            range.start + row_idx[range].binary_search(&row).expect("in the pattern")
+        };
+        let mut slots = Vec::new();
+        for r in rows {
+            r.entries(nv, &mut e);
+            for a in &e {
+                for b in &e {
+                    if a.0 <= b.0 {
+                        slots.push(find(a.0, b.0) as u32);
+                    }
+                }
+            }
+        }
+        let diagonal = (0..dim).map(|i| find(i, i)).collect();
+        let pattern = SymbolicSparseColMat::new_checked(dim, dim, col_ptr, None, row_idx);
+        let symbolic = SymbolicLlt::try_new(pattern.as_ref(), Side::Upper).ok()?;
+        Some(Normal { pattern, symbolic, slots, diagonal })
+    }
+
+    /// JᵀWJ (upper triangle values) and the gradient JᵀWr at the rows' estimate.
+    fn assemble(&self, rows: &[Row], nv: usize, dim: usize, c: f64) -> (Vec<f64>, Vec<f64>) {
+        let mut h = vec![0.0; self.pattern.row_idx().len()];
+        let mut g = vec![0.0; dim];
+        let mut e = Vec::new();
+        let mut slot = self.slots.iter();
+        for r in rows {
+            let w = r.irls(c);
+            r.entries(nv, &mut e);
+            for a in &e {
+                g[a.0] += w * a.1 * r.value;
+                for b in &e {
+                    if a.0 <= b.0 {
+                        h[*slot.next().expect("one slot per pair") as usize] += w * a.1 * b.1;
+                    }
+                }
+            }
+        }
+        (h, g)
+    }
+
+    /// Solves (H + λ·diag(H)) δ = −g; `None` when the damped matrix is not positive definite.
+    fn solve(&self, h: &[f64], g: &[f64], damping: f64) -> Option<Vec<f64>> {
+        let mut vals = h.to_vec();
+        let scale = self.diagonal.iter().map(|&i| h[i]).fold(0.0, f64::max).max(1e-12);
+        for &i in &self.diagonal {
+            // Marquardt's scaling, with a floor for variables the rows barely touch
+            vals[i] += damping * h[i].max(1e-9 * scale);
+        }
+        let mat = SparseColMatRef::new(self.pattern.as_ref(), &vals);
+        let llt = Llt::try_new_with_symbolic(self.symbolic.clone(), mat, Side::Upper).ok()?;
+        let mut rhs = Mat::from_fn(g.len(), 1, |i, _| -g[i]);
+        llt.solve_in_place(rhs.as_mut());
+        let delta: Vec<f64> = (0..g.len()).map(|i| rhs[(i, 0)]).collect();
+        delta.iter().all(|d| d.is_finite()).then_some(delta)
+    }
 }
 
 /// The person's unknowns: which (frame, joint) has a variable, its index.
@@ -114,52 +267,38 @@ impl<'a> Problem<'a> {
     fn rows(&self, p: &SolveParams) -> Vec<Row> {
         let spec = self.layout.spec();
         let mut rows = Vec::new();
-        // E_I: reprojection, Jacobian by central differences (distortion included), Cauchy IRLS weight
+        // E_I: reprojection, one robust row per image coordinate
         for o in &self.observations {
-            let x = self.x[o.var];
-            let Some(px) = project(o.camera, o.frame, x) else { continue };
-            let e = (px - o.pixel) / p.sigma_image;
-            let r2 = e.norm_squared() / (p.robust * p.robust);
-            let robust = 1.0 / (1.0 + r2);
-            let h = 1e-5;
-            let mut d = [[0.0f64; 3]; 2];
-            for k in 0..3 {
-                let mut dx = Vector3::zeros();
-                dx[k] = h;
-                let (Some(a), Some(b)) = (project(o.camera, o.frame, x + dx), project(o.camera, o.frame, x - dx))
-                else {
-                    continue;
-                };
-                let g = (a - b) / (2.0 * h * p.sigma_image);
-                d[0][k] = g.x;
-                d[1][k] = g.y;
-            }
+            let (e, d) = match project_with_jacobian(o.camera, o.frame, self.x[o.var]) {
+                Some((px, j)) => ((px - o.pixel) / p.sigma_image, j / p.sigma_image),
+                None => (Vector2::new(BEHIND, BEHIND), nalgebra::Matrix2x3::zeros()),
+            };
             for c in 0..2 {
                 rows.push(Row {
-                    joints: [(o.var, d[c]), Z, Z, Z],
+                    joints: [(o.var, [d[(c, 0)], d[(c, 1)], d[(c, 2)]]), Z, Z, Z],
                     n_joints: 1,
+                    axis: None,
                     limb: None,
                     value: e[c],
-                    weight: o.weight * robust,
+                    weight: o.weight,
+                    robust: true,
                 });
             }
         }
         for (&(t, j), &v) in &self.vars {
-            // E_M: constant velocity between consecutive frames
-            if let Some(&w) = self.vars.get(&(t + 1, j)) {
+            // E_M: constant velocity between consecutive frames (an infinite σ_M turns it off)
+            if let (true, Some(&w)) = (p.sigma_motion.is_finite(), self.vars.get(&(t + 1, j))) {
                 let s = 1.0 / (p.sigma_motion / self.fps);
                 let diff = (self.x[w] - self.x[v]) * s;
                 for k in 0..3 {
-                    let mut a = [0.0; 3];
-                    a[k] = -s;
-                    let mut b = [0.0; 3];
-                    b[k] = s;
                     rows.push(Row {
-                        joints: [(v, a), (w, b), Z, Z],
+                        joints: [(v, [-s; 3]), (w, [s; 3]), Z, Z],
                         n_joints: 2,
+                        axis: Some(k),
                         limb: None,
                         value: diff[k],
                         weight: 1.0,
+                        robust: false,
                     });
                 }
             }
@@ -174,16 +313,19 @@ impl<'a> Problem<'a> {
                 let n = d.norm().max(1e-9);
                 Some((va, vb, d / n, n))
             };
-            for q in 0..spec.limbs.len() {
+            // (an infinite σ_L turns E_L off: the per-frame baseline has no person-wide lengths)
+            for q in (0..spec.limbs.len()).filter(|_| p.sigma_limb.is_finite()) {
                 if let Some((va, vb, u, n)) = limb(q) {
                     let s = 1.0 / p.sigma_limb;
                     // r = (L̄ − |xa − xb|)/σ
                     rows.push(Row {
                         joints: [(va, [-u.x * s, -u.y * s, -u.z * s]), (vb, [u.x * s, u.y * s, u.z * s]), Z, Z],
                         n_joints: 2,
+                        axis: None,
                         limb: Some((q, s)),
                         value: (self.lengths[q] - n) * s,
                         weight: 1.0,
+                        robust: false,
                     });
                 }
             }
@@ -199,9 +341,11 @@ impl<'a> Problem<'a> {
                             (rb, [ru.x * s, ru.y * s, ru.z * s]),
                         ],
                         n_joints: 4,
+                        axis: None,
                         limb: None,
                         value: (ln - rn) * s,
                         weight: 1.0,
+                        robust: false,
                     });
                 }
             }
@@ -209,130 +353,76 @@ impl<'a> Problem<'a> {
         rows
     }
 
-    /// ∇E = 2 JᵀW r over [joints…, limb lengths…] (for tests of the Jacobian).
+    fn dims(&self) -> (usize, usize) {
+        (self.x.len(), 3 * self.x.len() + self.lengths.len())
+    }
+
+    /// ∇E over [joints…, limb lengths…] (for tests of the Jacobian).
     pub fn gradient(&self, p: &SolveParams) -> Vec<f64> {
-        let nv = self.x.len();
-        let mut g = vec![0.0; 3 * nv + self.lengths.len()];
+        let (nv, dim) = self.dims();
+        let mut g = vec![0.0; dim];
+        let mut e = Vec::new();
         for r in self.rows(p) {
-            for &(v, d) in &r.joints[..r.n_joints] {
-                for k in 0..3 {
-                    g[3 * v + k] += 2.0 * r.weight * d[k] * r.value;
-                }
-            }
-            if let Some((q, s)) = r.limb {
-                g[3 * nv + q] += 2.0 * r.weight * s * r.value;
+            let w = 2.0 * r.irls(p.robust) * r.value;
+            r.entries(nv, &mut e);
+            for &(c, d) in &e {
+                g[c] += w * d;
             }
         }
         g
     }
 
-    /// E at the current estimate (with the robust weights fixed as IRLS uses them).
+    /// E at the current estimate (the robust cost itself).
     pub fn energy(&self, p: &SolveParams) -> f64 {
-        self.rows(p).iter().map(|r| r.weight * r.value * r.value).sum()
+        self.rows(p).iter().map(|r| r.cost(p.robust)).sum()
+    }
+
+    fn step(&mut self, delta: &[f64]) {
+        let nv = self.x.len();
+        for v in 0..nv {
+            self.x[v] += Vector3::new(delta[3 * v], delta[3 * v + 1], delta[3 * v + 2]);
+        }
+        for (l, x) in self.lengths.iter_mut().enumerate() {
+            *x += delta[3 * nv + l];
+        }
     }
 
     /// Levenberg–Marquardt; returns the energy after each accepted step.
     pub fn solve(&mut self, p: &SolveParams) -> Vec<f64> {
-        let nv = self.x.len();
-        let nl = self.lengths.len();
-        let dim = 3 * nv + nl;
-        let mut damping = 1e-3;
-        let mut history = vec![self.energy(p)];
-        for _ in 0..p.iterations {
-            let rows = self.rows(p);
-            // gradient g = Jᵀ W r and the block-Jacobi diagonal of JᵀWJ
-            let mut g = vec![0.0; dim];
-            let mut diag = vec![0.0; dim];
-            for r in &rows {
-                for &(v, d) in &r.joints[..r.n_joints] {
-                    for k in 0..3 {
-                        g[3 * v + k] += r.weight * d[k] * r.value;
-                        diag[3 * v + k] += r.weight * d[k] * d[k];
-                    }
-                }
-                if let Some((q, s)) = r.limb {
-                    g[3 * nv + q] += r.weight * s * r.value;
-                    diag[3 * nv + q] += r.weight * s * s;
-                }
-            }
-            let jv = |v: &[f64], r: &Row| -> f64 {
-                let mut s = 0.0;
-                for &(var, d) in &r.joints[..r.n_joints] {
-                    s += d[0] * v[3 * var] + d[1] * v[3 * var + 1] + d[2] * v[3 * var + 2];
-                }
-                if let Some((q, sc)) = r.limb {
-                    s += sc * v[3 * nv + q];
-                }
-                s
-            };
-            let hv = |v: &[f64], out: &mut [f64]| {
-                out.iter_mut().zip(v).zip(&diag).for_each(|((o, x), d)| *o = damping * d.max(1e-12) * x);
-                for r in &rows {
-                    let a = r.weight * jv(v, r);
-                    for &(var, d) in &r.joints[..r.n_joints] {
-                        for k in 0..3 {
-                            out[3 * var + k] += d[k] * a;
-                        }
-                    }
-                    if let Some((q, sc)) = r.limb {
-                        out[3 * nv + q] += sc * a;
-                    }
-                }
-            };
-            // solve (JᵀWJ + λ diag) δ = −g by Jacobi-preconditioned CG
-            let pre: Vec<f64> = diag.iter().map(|d| 1.0 / (d * (1.0 + damping)).max(1e-12)).collect();
-            let mut delta = vec![0.0; dim];
-            let mut res: Vec<f64> = g.iter().map(|x| -x).collect();
-            let mut z: Vec<f64> = res.iter().zip(&pre).map(|(a, b)| a * b).collect();
-            let mut dir = z.clone();
-            let mut rz: f64 = res.iter().zip(&z).map(|(a, b)| a * b).sum();
-            let g_norm = g.iter().map(|x| x * x).sum::<f64>().sqrt();
-            let mut q = vec![0.0; dim];
-            for _ in 0..300 {
-                if res.iter().map(|x| x * x).sum::<f64>().sqrt() < 1e-6 * g_norm.max(1e-30) {
-                    break;
-                }
-                hv(&dir, &mut q);
-                let pq: f64 = dir.iter().zip(&q).map(|(a, b)| a * b).sum();
-                if pq <= 0.0 {
-                    break;
-                }
-                let alpha = rz / pq;
-                for i in 0..dim {
-                    delta[i] += alpha * dir[i];
-                    res[i] -= alpha * q[i];
-                }
-                for i in 0..dim {
-                    z[i] = res[i] * pre[i];
-                }
-                let rz_new: f64 = res.iter().zip(&z).map(|(a, b)| a * b).sum();
-                let beta = rz_new / rz;
-                for i in 0..dim {
-                    dir[i] = z[i] + beta * dir[i];
-                }
-                rz = rz_new;
-            }
-            let before = (self.x.clone(), self.lengths.clone());
-            for v in 0..nv {
-                self.x[v] += Vector3::new(delta[3 * v], delta[3 * v + 1], delta[3 * v + 2]);
-            }
-            for l in 0..nl {
-                self.lengths[l] += delta[3 * nv + l];
-            }
-            let e = self.energy(p);
+        let (nv, dim) = self.dims();
+        let mut rows = self.rows(p);
+        let mut history = vec![rows.iter().map(|r| r.cost(p.robust)).sum::<f64>()];
+        if dim == 0 {
+            return history;
+        }
+        let Some(normal) = Normal::new(&rows, nv, dim) else { return history };
+        let mut damping = 1e-4;
+        'outer: for _ in 0..p.iterations {
+            let (h, g) = normal.assemble(&rows, nv, dim, p.robust);
             let last = *history.last().expect("not empty");
-            if e < last {
-                history.push(e);
-                damping = (damping * 0.3).max(1e-9);
-                if (last - e) / last.max(1e-30) < 1e-7 {
+            loop {
+                if damping > 1e10 {
+                    break 'outer;
+                }
+                let Some(delta) = normal.solve(&h, &g, damping) else {
+                    damping *= 10.0;
+                    continue;
+                };
+                let before = (self.x.clone(), self.lengths.clone());
+                self.step(&delta);
+                let new_rows = self.rows(p);
+                let e: f64 = new_rows.iter().map(|r| r.cost(p.robust)).sum();
+                if e < last {
+                    rows = new_rows;
+                    history.push(e);
+                    damping = (damping * 0.3).max(1e-12);
+                    if (last - e) / last.max(1e-300) < p.tolerance {
+                        break 'outer;
+                    }
                     break;
                 }
-            } else {
                 (self.x, self.lengths) = before;
                 damping *= 10.0;
-                if damping > 1e8 {
-                    break;
-                }
             }
         }
         history
@@ -350,6 +440,7 @@ impl<'a> Problem<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geometry::project;
     use crate::scene::{Distortion, Extrinsics};
     use nalgebra::Matrix3;
 
@@ -442,8 +533,8 @@ mod tests {
     fn the_jacobian_matches_finite_differences() {
         let cams = cams();
         let (mut p, _) = problem(&cams, 4, 2.0, 0.05);
-        // no robust reweighting, so that E is the plain weighted sum of squares the Jacobian differentiates
-        let sp = SolveParams { robust: 1e9, ..Default::default() };
+        // E is the robust cost itself, so its finite differences check the IRLS-weighted gradient too
+        let sp = SolveParams::default();
         let g = p.gradient(&sp);
         let h = 1e-6;
         for &i in &[0usize, 7, 31, 100, 3 * p.x.len() + 2] {
