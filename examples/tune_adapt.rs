@@ -34,6 +34,7 @@ fn main() {
         per_group,
         iterations,
         max_triplets: 100_000,
+        labelled: None,
         train: TrainParams { learning_rate: lr, epochs, hidden, ..t.clone() },
     };
     let variants: Vec<(&str, AdaptParams)> = vec![
@@ -45,7 +46,7 @@ fn main() {
     ];
     for (n, p) in variants {
         let t0 = std::time::Instant::now();
-        let a = troupe::adapt::adapt(&pre, &tracklets, &matches, &names, &p, &troupe::job::Job::default())
+        let a = troupe::adapt::adapt(&pre, &tracklets, &matches, &names, None, &p, &troupe::job::Job::default())
             .unwrap()
             .unwrap();
         println!(

@@ -63,6 +63,7 @@ fn adaptation_beats_the_pretrained_descriptor_without_labels() {
             o.tracklets.as_deref().unwrap(),
             &o.sync.as_ref().unwrap().matches,
             &names,
+            None,
             &troupe::adapt::AdaptParams { iterations: 2, per_group: 8, ..Default::default() },
             &troupe::job::Job::default(),
         )
@@ -72,4 +73,60 @@ fn adaptation_beats_the_pretrained_descriptor_without_labels() {
         .data
     };
     assert!(adapt() == adapt(), "not deterministic");
+}
+
+/// The multitask term α·E_SM: a labelled corpus of other people (cut by `troupe synth --labelled`
+/// from another rendered scene) trains the classifier beside the triplets; the adapted descriptor
+/// still beats the pretrained one, and the head carries the classifier.
+#[test]
+fn a_labelled_corpus_of_other_people_adds_the_softmax_term() {
+    let dir = tempfile::tempdir().unwrap();
+    let small = |seed, people, cameras, frames| SynthParams {
+        seed,
+        people,
+        bystanders: 0,
+        cameras,
+        frames,
+        render: true,
+        width: 640,
+        height: 360,
+        ..Default::default()
+    };
+    let other = generate(&small(9, 5, 2, 60));
+    let other_dir = dir.path().join("other");
+    write_scene(&other, &other_dir).unwrap();
+    let corpus = dir.path().join("corpus");
+    let n = troupe::synth::write_labelled_corpus(&other, &other_dir, &corpus, 5).unwrap();
+    assert!(n > 50, "{n} crops");
+    assert_eq!(std::fs::read_dir(&corpus).unwrap().count(), 5, "one folder per person");
+
+    let scene_dir = dir.path().join("scene");
+    write_scene(&generate(&small(5, 6, 4, 150)), &scene_dir).unwrap();
+    let scene = troupe::ingest::open_scene(&scene_dir).unwrap();
+    let out = scene_dir.join("troupe");
+    let mut params = Params::default();
+    params.adapt.labelled = Some(corpus.clone());
+    let (tx, _rx) = channel();
+    run(&scene, &out, &[Stage::Adapt], &params, &tx, Arc::new(AtomicBool::new(false))).unwrap();
+    let report = troupe::eval::evaluate(&scene, &out).unwrap();
+    let d = report.descriptors.unwrap();
+    eprintln!("cross-view 1-NN with E_SM: pretrained {:.1} %, adapted {:.1} %", d[0].nn_accuracy, d[1].nn_accuracy);
+    assert!(d[1].nn_accuracy >= d[0].nn_accuracy + 5.0, "{:.1} → {:.1}", d[0].nn_accuracy, d[1].nn_accuracy);
+    let head = std::fs::read(out.join("descriptors/head.safetensors")).unwrap();
+    let len = u64::from_le_bytes(head[..8].try_into().unwrap()) as usize;
+    let header = std::str::from_utf8(&head[8..8 + len]).unwrap();
+    assert!(header.contains("\"classifier_W\"") && header.contains("[150,5]"), "{header}");
+
+    // a corpus of one person is refused, naming the folder; nothing of the earlier run is lost
+    let one = dir.path().join("one");
+    std::fs::create_dir_all(one.join("0001")).unwrap();
+    std::fs::copy(
+        std::fs::read_dir(corpus.join("0000")).unwrap().next().unwrap().unwrap().path(),
+        one.join("0001/a.png"),
+    )
+    .unwrap();
+    params.adapt.labelled = Some(one.clone());
+    let err = run(&scene, &out, &[Stage::Adapt], &params, &tx, Arc::new(AtomicBool::new(false))).err().unwrap();
+    assert!(err.to_string().contains(&one.display().to_string()), "{err}");
+    assert!(out.join("descriptors/adapted.npy").exists());
 }

@@ -23,11 +23,13 @@ pub struct TrainParams {
     pub batch: usize,
     pub epochs: usize,
     pub seed: u64,
+    /// Weight α of the multitask softmax term E_SM when a labelled corpus is given (paper §3.3: 0.5).
+    pub alpha: f64,
 }
 
 impl Default for TrainParams {
     fn default() -> Self {
-        TrainParams { hidden: 128, margin: 2.0, learning_rate: 1e-2, batch: 256, epochs: 6, seed: 7 }
+        TrainParams { hidden: 128, margin: 2.0, learning_rate: 1e-2, batch: 256, epochs: 6, seed: 7, alpha: 0.5 }
     }
 }
 
@@ -37,6 +39,8 @@ pub struct Head {
     a: Var,
     bb: Var,
     dims: usize,
+    /// The identity classifier of the labelled corpus (E_SM), when there is one: logits = u·C + c.
+    classifier: Option<(Var, Var)>,
 }
 
 fn ce(e: candle_core::Error) -> String {
@@ -60,11 +64,25 @@ impl Head {
         let b = Var::from_tensor(&Tensor::zeros((1, dims), DType::F32, &dev).map_err(ce)?).map_err(ce)?;
         let a = Var::from_tensor(&Tensor::from_vec(normal, (dims, hidden), &dev).map_err(ce)?).map_err(ce)?;
         let bb = Var::from_tensor(&Tensor::zeros((hidden, dims), DType::F32, &dev).map_err(ce)?).map_err(ce)?;
-        Ok(Head { w, b, a, bb, dims })
+        Ok(Head { w, b, a, bb, dims, classifier: None })
+    }
+
+    /// Adds the softmax classifier over the labelled corpus's `classes` people (zero-initialised:
+    /// it starts uniform and learns from E_SM's gradient).
+    pub fn with_classifier(mut self, classes: usize) -> Result<Head, String> {
+        let dev = Device::Cpu;
+        let c = Var::from_tensor(&Tensor::zeros((self.dims, classes), DType::F32, &dev).map_err(ce)?).map_err(ce)?;
+        let bias = Var::from_tensor(&Tensor::zeros((1, classes), DType::F32, &dev).map_err(ce)?).map_err(ce)?;
+        self.classifier = Some((c, bias));
+        Ok(self)
     }
 
     fn vars(&self) -> Vec<Var> {
-        vec![self.w.clone(), self.b.clone(), self.a.clone(), self.bb.clone()]
+        let mut v = vec![self.w.clone(), self.b.clone(), self.a.clone(), self.bb.clone()];
+        if let Some((c, b)) = &self.classifier {
+            v.extend([c.clone(), b.clone()]);
+        }
+        v
     }
 
     fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
@@ -89,15 +107,32 @@ impl Head {
         Ok(out)
     }
 
-    /// Trains on triplets of feature rows; returns the mean loss of each epoch.
+    /// The labelled corpus's class of each feature row (argmax of the E_SM classifier); `None`
+    /// without a classifier.
+    pub fn classify(&self, features: &[f32], rows: usize) -> Result<Option<Vec<u32>>, String> {
+        let Some((c, b)) = &self.classifier else { return Ok(None) };
+        let x = Tensor::from_slice(features, (rows, self.dims), &Device::Cpu).map_err(ce)?;
+        let logits =
+            self.forward(&x).and_then(|u| u.matmul(c.as_tensor())?.broadcast_add(b.as_tensor())).map_err(ce)?;
+        Ok(Some(logits.argmax(1).map_err(ce)?.to_vec1::<u32>().map_err(ce)?))
+    }
+
+    /// Trains on triplets of feature rows — and, with a labelled corpus (and the classifier), on
+    /// α·E_SM too, each batch split evenly between triplets and labelled images as the paper does;
+    /// returns the mean loss of each epoch.
     pub fn train(
         &self,
         features: &[f32],
         triplets: &[Triplet],
+        labelled: Option<&super::labelled::LabelledFeatures>,
         p: &TrainParams,
         rng: &mut Rng,
         job: &Job,
     ) -> Result<Result<Vec<f32>, String>, Cancelled> {
+        let labelled = labelled.filter(|_| self.classifier.is_some());
+        let mut images: Vec<usize> = (0..labelled.map_or(0, |l| l.labels.len())).collect();
+        let mut next_image = images.len(); // reshuffled when used up
+        let batch = if labelled.is_some() { (p.batch / 2).max(1) } else { p.batch.max(1) };
         let mut opt =
             match AdamW::new(self.vars(), ParamsAdamW { lr: p.learning_rate, weight_decay: 0.0, ..Default::default() })
             {
@@ -112,9 +147,23 @@ impl Head {
                 order.swap(i, rng.below(i + 1));
             }
             let (mut sum, mut batches) = (0.0f32, 0usize);
-            for chunk in order.chunks(p.batch.max(1)) {
+            for chunk in order.chunks(batch) {
                 job.check()?;
-                match self.step(features, triplets, chunk, p.margin, &mut opt) {
+                let mut picked = Vec::new();
+                if labelled.is_some() {
+                    while picked.len() < chunk.len().min(images.len()) {
+                        if next_image == images.len() {
+                            for i in (1..images.len()).rev() {
+                                images.swap(i, rng.below(i + 1));
+                            }
+                            next_image = 0;
+                        }
+                        picked.push(images[next_image]);
+                        next_image += 1;
+                    }
+                }
+                let corpus = labelled.map(|l| (l, picked.as_slice()));
+                match self.step(features, triplets, chunk, corpus, p, &mut opt) {
                     Ok(l) => sum += l,
                     Err(e) => return Ok(Err(ce(e))),
                 }
@@ -132,9 +181,11 @@ impl Head {
         features: &[f32],
         triplets: &[Triplet],
         chunk: &[usize],
-        margin: f64,
+        corpus: Option<(&super::labelled::LabelledFeatures, &[usize])>,
+        p: &TrainParams,
         opt: &mut AdamW,
     ) -> candle_core::Result<f32> {
+        let margin = p.margin;
         let n = chunk.len();
         let gather = |k: usize| -> candle_core::Result<Tensor> {
             let mut v = Vec::with_capacity(n * self.dims);
@@ -152,7 +203,23 @@ impl Head {
         let l_s = (&dp + dn.affine(-1.0, margin)?.relu()? + dpn.affine(-1.0, margin)?.relu()?)?;
         // L_T: the positive closer than the negative by the margin
         let l_t = (&dp - &dn)?.affine(1.0, margin)?.relu()?;
-        let loss = (l_s + l_t)?.mean_all()?;
+        let mut loss = (l_s + l_t)?.mean_all()?;
+        if let (Some((l, picked)), Some((c, bias))) = (corpus, &self.classifier) {
+            // E_SM: softmax cross-entropy of the labelled images' identities on the adapted descriptor
+            let mut x = Vec::with_capacity(picked.len() * self.dims);
+            for &i in picked {
+                x.extend_from_slice(&l.data[i * self.dims..(i + 1) * self.dims]);
+            }
+            let x = Tensor::from_vec(x, (picked.len(), self.dims), &Device::Cpu)?;
+            let target = Tensor::from_vec(
+                picked.iter().map(|&i| l.labels[i]).collect::<Vec<u32>>(),
+                picked.len(),
+                &Device::Cpu,
+            )?;
+            let logits = self.forward(&x)?.matmul(c.as_tensor())?.broadcast_add(bias.as_tensor())?;
+            let e_sm = candle_nn::loss::cross_entropy(&logits, &target)?;
+            loss = (loss + e_sm.affine(p.alpha, 0.0)?)?;
+        }
         opt.backward_step(&loss)?;
         loss.to_scalar::<f32>()
     }
@@ -162,6 +229,10 @@ impl Head {
         let mut m: HashMap<String, Tensor> = HashMap::new();
         for (k, v) in [("W", &self.w), ("b", &self.b), ("A", &self.a), ("B", &self.bb)] {
             m.insert(k.to_string(), v.as_tensor().clone());
+        }
+        if let Some((c, b)) = &self.classifier {
+            m.insert("classifier_W".into(), c.as_tensor().clone());
+            m.insert("classifier_b".into(), b.as_tensor().clone());
         }
         let tmp = path.with_extension("safetensors.tmp");
         if let Some(dir) = path.parent() {
@@ -223,9 +294,67 @@ mod tests {
         let head = Head::new(dims, 16, 1).unwrap();
         let before = nn(&head.apply(&feats, 200).unwrap());
         let p = TrainParams { epochs: 20, batch: 64, learning_rate: 1e-2, ..Default::default() };
-        let losses = head.train(&feats, &triplets, &p, &mut Rng::new(5), &Job::default()).unwrap().unwrap();
+        let losses = head.train(&feats, &triplets, None, &p, &mut Rng::new(5), &Job::default()).unwrap().unwrap();
         let after = nn(&head.apply(&feats, 200).unwrap());
         assert!(losses.last() < losses.first(), "{losses:?}");
         assert!(after > before + 0.2 && after > 0.9, "1-NN {before} → {after}");
+    }
+
+    /// E_SM: a labelled corpus of 4 other people whose identity hides under noise, beside the scene's
+    /// triplets; the classifier learns their identities and the adapted descriptor groups them.
+    #[test]
+    fn the_softmax_term_learns_the_labelled_identities() {
+        let dims = 8;
+        let mut rng = Rng::new(11);
+        let (mut corpus, mut labels) = (Vec::new(), Vec::new());
+        for i in 0..160 {
+            let class = (i % 4) as u32;
+            let mut v: Vec<f32> = (0..dims).map(|_| rng.unit() as f32 * 1.2).collect();
+            v[2 + class as usize] += 1.0; // a per-identity direction under the noise
+            let n = v.iter().map(|x| x * x).sum::<f32>().sqrt();
+            corpus.extend(v.iter().map(|x| x / n));
+            labels.push(class);
+        }
+        let labelled =
+            crate::adapt::labelled::LabelledFeatures { data: corpus.clone(), labels: labels.clone(), classes: 4 };
+        // the scene's own triplets: two people apart along dimension 1
+        let (mut scene, mut triplets) = (Vec::new(), Vec::new());
+        for i in 0..100 {
+            let mut v: Vec<f32> = (0..dims).map(|_| rng.unit() as f32).collect();
+            v[1] = if i % 2 == 0 { 1.0 } else { -1.0 };
+            let n = v.iter().map(|x| x * x).sum::<f32>().sqrt();
+            scene.extend(v.iter().map(|x| x / n));
+        }
+        for a in 0..100 {
+            triplets.push([a, (a + 2) % 100, (a + 1) % 100]);
+        }
+        let nn = |d: &[f32]| {
+            let mut right = 0;
+            for q in 0..160 {
+                let best = (0..160)
+                    .filter(|&g| g != q)
+                    .max_by(|&x, &y| {
+                        let s = |g: usize| (0..dims).map(|k| d[q * dims + k] * d[g * dims + k]).sum::<f32>();
+                        s(x).total_cmp(&s(y))
+                    })
+                    .unwrap();
+                right += (labels[best] == labels[q]) as usize;
+            }
+            right as f64 / 160.0
+        };
+        let p = TrainParams { epochs: 80, batch: 64, hidden: 16, ..Default::default() };
+        let head = Head::new(dims, 16, 1).unwrap().with_classifier(4).unwrap();
+        let before = nn(&head.apply(&corpus, 160).unwrap());
+        head.train(&scene, &triplets, Some(&labelled), &p, &mut Rng::new(5), &Job::default()).unwrap().unwrap();
+        let predicted = head.classify(&corpus, 160).unwrap().unwrap();
+        let accuracy = predicted.iter().zip(&labels).filter(|(a, b)| a == b).count() as f64 / 160.0;
+        let after = nn(&head.apply(&corpus, 160).unwrap());
+        assert!(accuracy > 0.9, "classifier accuracy {accuracy}");
+        assert!(after > before + 0.05 && after > 0.95, "corpus 1-NN {before} → {after}");
+        // without the corpus, nothing pulls the labelled identities together
+        let plain = Head::new(dims, 16, 1).unwrap();
+        plain.train(&scene, &triplets, None, &p, &mut Rng::new(5), &Job::default()).unwrap().unwrap();
+        assert!(plain.classify(&corpus, 160).unwrap().is_none());
+        assert!(nn(&plain.apply(&corpus, 160).unwrap()) < after, "E_SM is what grouped them");
     }
 }

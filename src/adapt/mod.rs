@@ -4,6 +4,7 @@
 //! negatives only after the first round.
 
 pub mod head;
+pub mod labelled;
 pub mod mining;
 
 use crate::descriptor::Descriptors;
@@ -23,13 +24,21 @@ pub struct AdaptParams {
     /// At most this many triplets per round (a random subset): bounds the time on long scenes.
     pub max_triplets: usize,
     pub train: TrainParams,
+    /// A labelled person corpus (`--labelled DIR`) for the multitask term α·E_SM.
+    pub labelled: Option<std::path::PathBuf>,
 }
 
 impl Default for AdaptParams {
     fn default() -> Self {
         // tuned on the demo scene (examples/tune_adapt.rs): more triplets and rounds help,
         // a learning rate of 3e-2 diverges
-        AdaptParams { iterations: 4, per_group: 64, max_triplets: 100_000, train: TrainParams::default() }
+        AdaptParams {
+            iterations: 4,
+            per_group: 64,
+            max_triplets: 100_000,
+            train: TrainParams::default(),
+            labelled: None,
+        }
     }
 }
 
@@ -42,21 +51,36 @@ pub struct Adapted {
     pub rounds: Vec<(usize, usize, f32)>,
 }
 
-/// Adapts `pretrained` to the scene. `Ok(Err(_))`: nothing to learn from (a message why).
+/// Adapts `pretrained` to the scene, with the labelled corpus's E_SM when given (its features from
+/// the same backbone). `Ok(Err(_))`: nothing to learn from (a message why).
 pub fn adapt(
     pretrained: &Descriptors,
     tracklets: &[Tracklet],
     matches: &[TrackletMatch],
     camera_names: &[String],
+    labelled: Option<&labelled::LabelledFeatures>,
     p: &AdaptParams,
     job: &Job,
 ) -> Result<Result<Adapted, String>, Cancelled> {
     let row_of = pretrained.lookup();
     let input = mining::mining_input(tracklets, matches, camera_names, &row_of);
-    let head = match Head::new(pretrained.dims, p.train.hidden, p.train.seed) {
+    let mut head = match Head::new(pretrained.dims, p.train.hidden, p.train.seed) {
         Ok(h) => h,
         Err(e) => return Ok(Err(e)),
     };
+    if let Some(l) = labelled {
+        if l.data.len() != l.labels.len() * pretrained.dims {
+            return Ok(Err(format!(
+                "the labelled corpus's features have {} dimensions, the scene's descriptors {}",
+                l.data.len() / l.labels.len().max(1),
+                pretrained.dims
+            )));
+        }
+        head = match head.with_classifier(l.classes) {
+            Ok(h) => h,
+            Err(e) => return Ok(Err(e)),
+        };
+    }
     let mut rng = Rng::new(p.train.seed);
     let mut current = pretrained.data.clone();
     let mut rounds = Vec::new();
@@ -79,7 +103,7 @@ pub fn adapt(
             return Ok(Err("no triplets: no tracklet co-occurs with another in its camera".into()));
         }
         let sub = job.part(it as f64 / p.iterations as f64, (it + 1) as f64 / p.iterations as f64);
-        let losses = match head.train(&pretrained.data, &triplets, &p.train, &mut rng, &sub)? {
+        let losses = match head.train(&pretrained.data, &triplets, labelled, &p.train, &mut rng, &sub)? {
             Ok(l) => l,
             Err(e) => return Ok(Err(e)),
         };

@@ -20,6 +20,8 @@
 //! [reid]                         # an ONNX ReID backbone for the appearance descriptors
 //! model = "/models/osnet_x0_25_msmt17.onnx"
 //! # input = [128, 256]; mean = [0.485, 0.456, 0.406]; std = [0.229, 0.224, 0.225]; output = "features"
+//! [adapt]                        # a labelled person corpus for the multitask term α·E_SM
+//! labelled = "market1501/bounding_box_train"
 //! ```
 
 use crate::io::error::{line_of, read_text, FormatError, Result};
@@ -37,6 +39,14 @@ pub struct SceneConfig {
     pub cameras: BTreeMap<String, CameraConfig>,
     pub detect: Option<crate::detect::ModelCard>,
     pub reid: Option<crate::descriptor::reid::ReidCard>,
+    pub adapt: Option<AdaptConfig>,
+}
+
+/// `[adapt]`: the labelled person corpus for the multitask term (relative to the scene folder).
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AdaptConfig {
+    pub labelled: Option<PathBuf>,
 }
 
 #[derive(Debug, Clone, Default, Deserialize)]
@@ -81,6 +91,9 @@ pub fn read_config(root: &Path) -> Result<SceneConfig> {
     }
     if let Some(card) = &mut cfg.reid {
         card.model = root.join(&card.model);
+    }
+    if let Some(dir) = cfg.adapt.as_mut().and_then(|a| a.labelled.as_mut()) {
+        *dir = root.join(&*dir);
     }
     Ok(cfg)
 }

@@ -3,6 +3,7 @@
 //! with `gt/` beside it, in the same formats the pipeline writes.
 
 mod body;
+mod corpus;
 mod detector;
 mod motion;
 mod render;
@@ -10,6 +11,7 @@ mod rig;
 mod rng;
 
 pub use body::{pose_joints, Body, PoseState};
+pub use corpus::write_labelled_corpus;
 pub use detector::{project_capsules, Capsule2d, NoiseModel, CAPSULES};
 pub use motion::{Person, Role};
 pub use render::{background, render_frame, Look};
