@@ -84,7 +84,9 @@ pub fn merge(
         let mut best: Option<(f64, usize, usize)> = None;
         for (a, row) in adj.iter().enumerate() {
             for (&b, &w) in row {
-                if a < b && w > 0.0 && best.is_none_or(|x| w > x.0) && !forbidden.contains(&(a, b)) {
+                // ties broken by the pair, so that the result does not depend on hash order
+                let better = |x: &(f64, usize, usize)| w > x.0 || (w == x.0 && (a, b) < (x.1, x.2));
+                if a < b && w > 0.0 && best.as_ref().is_none_or(better) && !forbidden.contains(&(a, b)) {
                     best = Some((w, a, b));
                 }
             }

@@ -6,10 +6,12 @@ pub mod edits;
 mod graph;
 pub mod kmeans;
 pub mod rcc;
+mod resolve;
 mod trajectory;
 
 pub use agglomerative::{merge, Span};
 pub use graph::{multiview_edges, GraphParams, SignedEdges};
+pub use resolve::ResolveParams;
 pub use trajectory::{join_by_trajectory, TrajectoryParams};
 
 use crate::io::truth_csv::{IdentityRow, Tracklet};
@@ -20,6 +22,7 @@ use crate::scene::Scene;
 pub struct ClusterParams {
     pub graph: GraphParams,
     pub trajectory: TrajectoryParams,
+    pub resolve: ResolveParams,
     /// A cluster seen by one camera only needs this many detections to be a person.
     pub min_single_view_detections: usize,
 }
@@ -29,6 +32,7 @@ impl Default for ClusterParams {
         ClusterParams {
             graph: GraphParams::default(),
             trajectory: TrajectoryParams::default(),
+            resolve: ResolveParams::default(),
             min_single_view_detections: 60,
         }
     }
@@ -111,6 +115,14 @@ pub fn identities_from_geometry(
     let joined = join_by_trajectory(scene, &members, &cspans, &ccannot, appearance.as_deref(), &p.trajectory);
     let mut labels: Vec<Option<usize>> =
         first.iter().enumerate().map(|(k, &l)| (!spurious.contains(&k)).then(|| joined[pos(l)])).collect();
+    job.check()?;
+    // joins that mutual exclusion blocked over a few stray tracklets (human decisions untouched)
+    let protected: HashSet<usize> =
+        must.iter().flat_map(|&(a, b)| [a, b]).chain(cannot.iter().flat_map(|&(a, b)| [a, b])).collect();
+    let tracklet_members: Vec<Vec<trajectory::Member>> =
+        tracklets.iter().map(|t| t.members.iter().map(|&(f, d)| (t.camera, f, d)).collect()).collect();
+    let flat_spans: Vec<Span> = spans.iter().map(|s| s[0]).collect();
+    resolve::join_blocked(scene, &mut labels, &flat_spans, &tracklet_members, &protected, &cannot, &p.resolve);
     job.check()?;
     // locked people: exactly their tracklets; whatever else clustered with them is left unassigned
     let mut pinned: HashMap<usize, i64> = HashMap::new();

@@ -13,6 +13,9 @@ use std::collections::{BTreeMap, HashMap};
 pub struct TrajectoryParams {
     /// Same place (m) at the same time.
     pub together: f64,
+    /// Same place (m) when together at least `long_s` seconds.
+    pub together_long: f64,
+    pub long_s: f64,
     /// Surely different people (m) at the same time.
     pub apart: f64,
     /// Longest gap (s) bridged between the end of one cluster and the start of another.
@@ -31,6 +34,8 @@ impl Default for TrajectoryParams {
     fn default() -> Self {
         TrajectoryParams {
             together: 0.3,
+            together_long: 0.5,
+            long_s: 1.3,
             apart: 0.8,
             max_gap_s: 1.0,
             bridge_base: 0.35,
@@ -60,7 +65,7 @@ fn joints(layout: Layout, names: &[&str]) -> Vec<usize> {
 }
 
 /// Ground-plane (x, y) of each cluster at each reference frame.
-fn trajectories(scene: &Scene, clusters: &[Vec<Member>]) -> Vec<BTreeMap<i64, Vector2<f64>>> {
+pub(super) fn trajectories(scene: &Scene, clusters: &[Vec<Member>]) -> Vec<BTreeMap<i64, Vector2<f64>>> {
     let Some(layout) = scene.layout else {
         return vec![BTreeMap::new(); clusters.len()];
     };
@@ -200,6 +205,9 @@ pub fn join_by_trajectory(
                 let med = s[s.len() / 2];
                 if med < p.together {
                     shared.len() as f64
+                } else if med < p.together_long && shared.len() as f64 >= p.long_s * fps {
+                    // near each other for a long time: single-view ground estimates are noisy
+                    0.5 * shared.len() as f64
                 } else if med > p.apart {
                     -2.0 * shared.len() as f64
                 } else {

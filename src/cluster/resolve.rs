@@ -1,0 +1,187 @@
+//! Two clusters that stand in the same place for a long time are one person whose join mutual
+//! exclusion blocked: a few tracklets of someone else (a crossing, a swap the tracker made) put two
+//! detections of one camera at the same time in the merged person. Here such joins are made after
+//! all, and the blocking tracklets — the shorter of each conflicting pair — are taken out of the
+//! person (left unassigned), when they are a small share of it.
+
+use super::agglomerative::Span;
+use super::trajectory::{trajectories, Member};
+use crate::scene::Scene;
+use std::collections::HashSet;
+
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ResolveParams {
+    /// Same place (m): the median ground distance over the shared frames.
+    pub together: f64,
+    /// Shared frames needed (s).
+    pub min_shared_s: f64,
+    /// The evicted tracklets may hold at most this share of the smaller cluster's detections.
+    pub max_evicted: f64,
+}
+
+impl Default for ResolveParams {
+    fn default() -> Self {
+        ResolveParams { together: 0.3, min_shared_s: 1.0, max_evicted: 0.1 }
+    }
+}
+
+fn overlaps(a: &Span, b: &Span) -> bool {
+    a.camera == b.camera && a.first <= b.last && b.first <= a.last
+}
+
+/// `labels[k]`: tracklet k's cluster (None: spurious/unassigned); `span`/`size` per tracklet;
+/// `members(cluster)` via `tracklet_members`; `protected` tracklets (human constraints) are never
+/// evicted and `cannot` cluster pairs never joined. Rewrites `labels`.
+pub fn join_blocked(
+    scene: &Scene,
+    labels: &mut [Option<usize>],
+    spans: &[Span],
+    tracklet_members: &[Vec<Member>],
+    protected: &HashSet<usize>,
+    cannot: &[(usize, usize)],
+    p: &ResolveParams,
+) -> usize {
+    let mut ids: Vec<usize> = labels.iter().flatten().copied().collect();
+    ids.sort_unstable();
+    ids.dedup();
+    let pos = |l: usize| ids.binary_search(&l).expect("a label");
+    let mut tracks: Vec<Vec<usize>> = vec![Vec::new(); ids.len()];
+    for (k, l) in labels.iter().enumerate() {
+        if let Some(l) = l {
+            tracks[pos(*l)].push(k);
+        }
+    }
+    let members: Vec<Vec<Member>> =
+        tracks.iter().map(|ts| ts.iter().flat_map(|&k| tracklet_members[k].iter().copied()).collect()).collect();
+    let traj = trajectories(scene, &members);
+    let min_shared = (p.min_shared_s * scene.timeline.reference_fps).round() as usize;
+    // candidate joins, the longest shared stretch first
+    let mut pairs: Vec<(usize, usize, usize)> = Vec::new();
+    for a in 0..ids.len() {
+        for b in a + 1..ids.len() {
+            let d: Vec<f64> = traj[a].iter().filter_map(|(t, x)| traj[b].get(t).map(|y| (x - y).norm())).collect();
+            if d.len() < min_shared.max(3) {
+                continue;
+            }
+            let mut s = d.clone();
+            s.sort_by(f64::total_cmp);
+            if s[s.len() / 2] < p.together {
+                pairs.push((d.len(), a, b));
+            }
+        }
+    }
+    pairs.sort_by(|x, y| y.0.cmp(&x.0).then((x.1, x.2).cmp(&(y.1, y.2))));
+    let human_apart: HashSet<(usize, usize)> =
+        cannot.iter().filter_map(|&(a, b)| Some((pos(labels[a]?), pos(labels[b]?)))).collect();
+    let mut group: Vec<usize> = (0..ids.len()).collect(); // union-find over the clusters
+    fn root(g: &[usize], mut i: usize) -> usize {
+        while g[i] != i {
+            i = g[i];
+        }
+        i
+    }
+    let mut joined = 0;
+    for (_, a, b) in pairs {
+        let (ra, rb) = (root(&group, a), root(&group, b));
+        let apart = |x: usize, y: usize| (x == ra && y == rb) || (x == rb && y == ra);
+        if ra == rb || human_apart.iter().any(|&(x, y)| apart(root(&group, x), root(&group, y))) {
+            continue;
+        }
+        let in_group = |r: usize| -> Vec<usize> {
+            (0..ids.len())
+                .filter(|&c| root(&group, c) == r)
+                .flat_map(|c| tracks[c].iter().copied())
+                .filter(|&k| labels[k].is_some())
+                .collect()
+        };
+        let (ta, tb) = (in_group(ra), in_group(rb));
+        let size = |ts: &[usize]| ts.iter().map(|&k| tracklet_members[k].len()).sum::<usize>();
+        let mut evict: HashSet<usize> = HashSet::new();
+        for &x in &ta {
+            for &y in &tb {
+                if overlaps(&spans[x], &spans[y]) {
+                    evict.insert(if tracklet_members[x].len() <= tracklet_members[y].len() { x } else { y });
+                }
+            }
+        }
+        let evicted: usize = evict.iter().map(|&k| tracklet_members[k].len()).sum();
+        let target = ta.iter().find(|k| !evict.contains(k)).and_then(|&k| labels[k]);
+        if target.is_none()
+            || evict.iter().any(|k| protected.contains(k))
+            || evicted as f64 > p.max_evicted * size(&ta).min(size(&tb)) as f64
+        {
+            continue;
+        }
+        for &k in &evict {
+            labels[k] = None;
+        }
+        for &k in &tb {
+            if labels[k].is_some() {
+                labels[k] = target;
+            }
+        }
+        group[rb] = ra;
+        joined += 1;
+    }
+    joined
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Person 0 seen by four cameras, clustered as two halves (cameras 0–1 and 2–3), the second half
+    /// holding an `intruder`-frame stretch of person 1 in camera 0.
+    fn split_person(intruder: usize) -> (tempfile::TempDir, Scene, Vec<Vec<Member>>, Vec<Span>) {
+        let dir = tempfile::tempdir().unwrap();
+        let p = crate::synth::SynthParams {
+            seed: 4,
+            people: 2,
+            bystanders: 0,
+            cameras: 4,
+            frames: 60,
+            ..Default::default()
+        };
+        let synth = crate::synth::generate(&p);
+        crate::synth::write_scene(&synth, dir.path()).unwrap();
+        let mut scene = crate::ingest::open_scene(dir.path()).unwrap();
+        scene.timeline.offsets = vec![Some(0.0); 4];
+        let of = |person: i64, c: usize, frames: std::ops::Range<usize>| -> Vec<Member> {
+            frames.filter_map(|f| synth.truth[c][f].iter().position(|&q| q == person).map(|d| (c, f, d))).collect()
+        };
+        let mut members: Vec<Vec<Member>> = (0..4).map(|c| of(0, c, 0..60)).collect();
+        // the first `intruder` frames in which camera 0 sees person 1
+        members.push(of(1, 0, 0..60).into_iter().take(intruder).collect());
+        assert_eq!(members[4].len(), intruder, "camera 0 sees person 1 long enough");
+        let spans = members.iter().map(|m| Span { camera: m[0].0, first: m[0].1, last: m.last().unwrap().1 }).collect();
+        (dir, scene, members, spans)
+    }
+
+    #[test]
+    fn a_join_blocked_by_a_short_stray_tracklet_is_made_without_it() {
+        let (_d, scene, members, spans) = split_person(5);
+        assert!(members.iter().all(|m| m.len() >= 5), "every tracklet has detections");
+        let mut labels = vec![Some(0), Some(0), Some(1), Some(1), Some(1)];
+        let n = join_blocked(&scene, &mut labels, &spans, &members, &HashSet::new(), &[], &ResolveParams::default());
+        assert_eq!(n, 1);
+        assert!(labels[..4].iter().all(|l| *l == labels[0] && l.is_some()), "{labels:?}");
+        assert_eq!(labels[4], None, "the stray tracklet is left out");
+    }
+
+    #[test]
+    fn a_large_conflict_or_a_human_decision_keeps_them_apart() {
+        let (_d, scene, members, spans) = split_person(15);
+        let mut labels = vec![Some(0), Some(0), Some(1), Some(1), Some(1)];
+        let before = labels.clone();
+        join_blocked(&scene, &mut labels, &spans, &members, &HashSet::new(), &[], &ResolveParams::default());
+        assert_eq!(labels, before, "15 stray detections (> 10 % of the smaller half) are too many to evict");
+        let (_d, scene, members, spans) = split_person(5);
+        let mut labels = vec![Some(0), Some(0), Some(1), Some(1), Some(1)];
+        let protected: HashSet<usize> = [4].into();
+        join_blocked(&scene, &mut labels, &spans, &members, &protected, &[], &ResolveParams::default());
+        assert_eq!(labels, before, "a tracklet a human placed is never evicted");
+        let mut labels = before.clone();
+        join_blocked(&scene, &mut labels, &spans, &members, &HashSet::new(), &[(0, 2)], &ResolveParams::default());
+        assert_eq!(labels, before, "a human cannot-link holds");
+    }
+}
