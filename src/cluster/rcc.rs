@@ -3,8 +3,9 @@
 //! connected), edge weights w_pq = mean degree / √(deg_p·deg_q), the Geman–McClure penalty with
 //! line processes l_pq = (μ / (μ + ‖u_p − u_q‖²))², μ from 3·max edge² halved every 4 iterations
 //! until it falls below δ (the mean of the shortest 1 % of squared edges), λ = ‖X‖₂ / λ_max(L), and
-//! each step a sparse linear solve (I + λ L(w·l)) U = X — here Jacobi-preconditioned conjugate
-//! gradients over all columns at once. Clusters are the connected components of the edges whose
+//! each step a sparse linear solve (I + λ L(w·l)) U = X — here faer's sparse Cholesky (the graph's
+//! pattern analysed once, all columns solved at once), with Jacobi-preconditioned conjugate
+//! gradients as the fallback. Clusters are the connected components of the edges whose
 //! representatives ended closer than √δ.
 
 use crate::io::npy::Matrix;
@@ -34,28 +35,31 @@ pub struct RccResult {
     pub edges: usize,
 }
 
-/// The k nearest neighbours (squared Euclidean) of every row, by blocked matrix products.
+/// The k nearest neighbours (squared Euclidean) of every row, by blocked matrix products (float32
+/// products, as the data are float32; distances assembled in float64).
 pub fn knn(x: &Matrix, k: usize) -> Vec<Vec<(usize, f64)>> {
     let (n, d) = (x.rows, x.cols);
-    let xm = Mat::<f64>::from_fn(n, d, |i, j| x.data[i * d + j] as f64);
-    let norms: Vec<f64> = (0..n).map(|i| (0..d).map(|j| xm[(i, j)] * xm[(i, j)]).sum()).collect();
+    let xm = Mat::<f32>::from_fn(n, d, |i, j| x.data[i * d + j]);
+    let norms: Vec<f64> = (0..n).map(|i| x.row(i).iter().map(|v| (*v as f64) * (*v as f64)).sum()).collect();
     let block = 1024;
     let mut out = Vec::with_capacity(n);
     for start in (0..n).step_by(block) {
         let rows = block.min(n - start);
         let a = xm.subrows(start, rows);
-        let mut g = Mat::<f64>::zeros(rows, n);
-        matmul(g.as_mut(), Accum::Replace, a, xm.transpose(), 1.0, Par::rayon(0));
+        // n × rows, so that one query's products are one contiguous column
+        let mut g = Mat::<f32>::zeros(n, rows);
+        matmul(g.as_mut(), Accum::Replace, xm.as_ref(), a.transpose(), 1.0f32, Par::rayon(0));
         let part: Vec<Vec<(usize, f64)>> = (0..rows)
             .into_par_iter()
             .map(|r| {
                 let i = start + r;
+                let dots = g.col_as_slice(r);
                 let mut best: Vec<(usize, f64)> = Vec::with_capacity(k + 1);
                 for j in 0..n {
                     if j == i {
                         continue;
                     }
-                    let dist = (norms[i] + norms[j] - 2.0 * g[(r, j)]).max(0.0);
+                    let dist = (norms[i] + norms[j] - 2.0 * dots[j] as f64).max(0.0);
                     if best.len() < k || dist < best[best.len() - 1].1 {
                         let at = best.partition_point(|e| e.1 <= dist);
                         best.insert(at, (j, dist));
@@ -170,6 +174,73 @@ fn solve(edges: &[(usize, usize, f64)], n: usize, d: usize, x: &[f64], u: &mut [
     }
 }
 
+/// (I + L) U = X by sparse Cholesky (faer): the graph's pattern and its ordering analysed once,
+/// a numeric factorisation per iteration (the weights change), all columns solved at once.
+struct Direct {
+    pattern: faer::sparse::SymbolicSparseColMat<usize>,
+    symbolic: faer::sparse::linalg::solvers::SymbolicLlt<usize>,
+    /// Slot of each edge's off-diagonal entry and of each node's diagonal.
+    edge_slot: Vec<usize>,
+    diag_slot: Vec<usize>,
+    ends: Vec<(usize, usize)>,
+}
+
+impl Direct {
+    fn new(graph: &[(usize, usize, f64)], n: usize) -> Option<Direct> {
+        let mut pairs: Vec<(usize, usize)> = (0..n).map(|i| (i, i)).collect(); // (column, row), upper
+        pairs.extend(graph.iter().map(|&(a, b, _)| (a.max(b), a.min(b))));
+        pairs.sort_unstable();
+        pairs.dedup();
+        let mut col_ptr = vec![0usize; n + 1];
+        for &(c, _) in &pairs {
+            col_ptr[c + 1] += 1;
+        }
+        for i in 0..n {
+            col_ptr[i + 1] += col_ptr[i];
+        }
+        let row_idx: Vec<usize> = pairs.iter().map(|p| p.1).collect();
+        let find = |row: usize, col: usize| {
+            col_ptr[col] + row_idx[col_ptr[col]..col_ptr[col + 1]].binary_search(&row).expect("in the pattern")
+        };
+        let edge_slot = graph.iter().map(|&(a, b, _)| find(a.min(b), a.max(b))).collect();
+        let diag_slot = (0..n).map(|i| find(i, i)).collect();
+        let pattern = faer::sparse::SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
+        let symbolic = faer::sparse::linalg::solvers::SymbolicLlt::try_new(pattern.as_ref(), faer::Side::Upper).ok()?;
+        let ends = graph.iter().map(|&(a, b, _)| (a, b)).collect();
+        Some(Direct { pattern, symbolic, edge_slot, diag_slot, ends })
+    }
+
+    /// `weights[e]`: λ·w·l of graph edge e. False when the factorisation fails.
+    fn solve(&self, weights: &[f64], n: usize, d: usize, x: &[f64], u: &mut [f64]) -> bool {
+        use faer::linalg::solvers::Solve;
+        let mut vals = vec![0.0; self.pattern.row_idx().len()];
+        for &s in &self.diag_slot {
+            vals[s] = 1.0;
+        }
+        for (k, &w) in weights.iter().enumerate() {
+            vals[self.edge_slot[k]] -= w;
+        }
+        // the degree term: Σ w at both ends
+        for (&(a, b), &w) in self.ends.iter().zip(weights) {
+            vals[self.diag_slot[a]] += w;
+            vals[self.diag_slot[b]] += w;
+        }
+        let mat = faer::sparse::SparseColMatRef::new(self.pattern.as_ref(), &vals);
+        let Ok(llt) = faer::sparse::linalg::solvers::Llt::try_new_with_symbolic(self.symbolic.clone(), mat, faer::Side::Upper)
+        else {
+            return false;
+        };
+        let mut rhs = Mat::<f64>::from_fn(n, d, |i, j| x[i * d + j]);
+        llt.solve_in_place(rhs.as_mut());
+        for i in 0..n {
+            for j in 0..d {
+                u[i * d + j] = rhs[(i, j)];
+            }
+        }
+        u.iter().all(|v| v.is_finite())
+    }
+}
+
 /// Largest eigenvalue of the weighted Laplacian (power iteration).
 fn laplacian_max_eigen(edges: &[(usize, usize, f64)], n: usize) -> f64 {
     let mut v: Vec<f64> = (0..n).map(|i| ((i * 7919 % 104729) as f64 / 104729.0) - 0.5).collect();
@@ -245,6 +316,8 @@ pub fn rcc_on_graph(x: &Matrix, graph: &[(usize, usize, f64)], p: &RccParams) ->
         xi / laplacian_max_eigen(&wl, n).max(1e-12)
     };
     let mut lambda = lambda_of(&vec![1.0; graph.len()]);
+    // a direct solve when the factor fits (kNN graphs are sparse enough), else CG
+    let direct = Direct::new(graph, n);
     let mut iterations = 0;
     for it in 0..p.max_iterations {
         iterations = it + 1;
@@ -258,7 +331,11 @@ pub fn rcc_on_graph(x: &Matrix, graph: &[(usize, usize, f64)], p: &RccParams) ->
         let weighted: Vec<(usize, usize, f64)> =
             graph.iter().zip(w.iter().zip(&l)).map(|(e, (w, l))| (e.0, e.1, lambda * w * l)).collect();
         let before = u.clone();
-        solve(&weighted, n, d, &xs, &mut u, p);
+        let w_now: Vec<f64> = weighted.iter().map(|e| e.2).collect();
+        if !direct.as_ref().is_some_and(|s| s.solve(&w_now, n, d, &xs, &mut u)) {
+            u.clone_from(&before);
+            solve(&weighted, n, d, &xs, &mut u, p);
+        }
         if it % 4 == 3 && mu >= delta {
             mu /= 2.0;
             lambda = lambda_of(&l);
