@@ -25,6 +25,9 @@ pub struct ClusterParams {
     pub resolve: ResolveParams,
     /// A cluster seen by one camera only needs this many detections to be a person.
     pub min_single_view_detections: usize,
+    /// Any cluster needs this many (a second of footage): shorter leftovers no other stage could
+    /// place stay unassigned, for a human to see, rather than becoming people of their own.
+    pub min_detections: usize,
 }
 
 impl Default for ClusterParams {
@@ -34,6 +37,7 @@ impl Default for ClusterParams {
             trajectory: TrajectoryParams::default(),
             resolve: ResolveParams::default(),
             min_single_view_detections: 60,
+            min_detections: 30,
         }
     }
 }
@@ -123,6 +127,7 @@ pub fn identities_from_geometry(
         tracklets.iter().map(|t| t.members.iter().map(|&(f, d)| (t.camera, f, d)).collect()).collect();
     let flat_spans: Vec<Span> = spans.iter().map(|s| s[0]).collect();
     resolve::join_blocked(scene, &mut labels, &flat_spans, &tracklet_members, &protected, &cannot, &p.resolve);
+    resolve::absorb_fragments(scene, &mut labels, &flat_spans, &tracklet_members, &protected, &cannot, &p.resolve);
     job.check()?;
     // locked people: exactly their tracklets; whatever else clustered with them is left unassigned
     let mut pinned: HashMap<usize, i64> = HashMap::new();
@@ -148,7 +153,9 @@ pub fn identities_from_geometry(
     }
     let mut order: Vec<(usize, usize)> = size
         .iter()
-        .filter(|(l, (n, cams))| !pinned.contains_key(l) && (cams.len() >= 2 || *n >= p.min_single_view_detections))
+        .filter(|(l, (n, cams))| {
+            !pinned.contains_key(l) && *n >= p.min_detections && (cams.len() >= 2 || *n >= p.min_single_view_detections)
+        })
         .map(|(l, (n, _))| (*l, *n))
         .collect();
     order.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));

@@ -226,7 +226,8 @@ impl Direct {
             vals[self.diag_slot[b]] += w;
         }
         let mat = faer::sparse::SparseColMatRef::new(self.pattern.as_ref(), &vals);
-        let Ok(llt) = faer::sparse::linalg::solvers::Llt::try_new_with_symbolic(self.symbolic.clone(), mat, faer::Side::Upper)
+        let Ok(llt) =
+            faer::sparse::linalg::solvers::Llt::try_new_with_symbolic(self.symbolic.clone(), mat, faer::Side::Upper)
         else {
             return false;
         };

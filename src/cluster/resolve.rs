@@ -17,11 +17,15 @@ pub struct ResolveParams {
     pub min_shared_s: f64,
     /// The evicted tracklets may hold at most this share of the smaller cluster's detections.
     pub max_evicted: f64,
+    /// A cluster with fewer detections is a fragment: it joins the person it walks with, if any.
+    pub fragment: usize,
+    /// …within this median distance (m) over their shared frames.
+    pub fragment_together: f64,
 }
 
 impl Default for ResolveParams {
     fn default() -> Self {
-        ResolveParams { together: 0.3, min_shared_s: 1.0, max_evicted: 0.1 }
+        ResolveParams { together: 0.3, min_shared_s: 1.0, max_evicted: 0.1, fragment: 60, fragment_together: 0.5 }
     }
 }
 
@@ -126,6 +130,70 @@ pub fn join_blocked(
     joined
 }
 
+/// Small clusters (a tracker's leftovers, stretches the multi-view graph could not place) join the
+/// large cluster they stand with at the same time, when no camera would see that person twice.
+pub fn absorb_fragments(
+    scene: &Scene,
+    labels: &mut [Option<usize>],
+    spans: &[Span],
+    tracklet_members: &[Vec<Member>],
+    protected: &HashSet<usize>,
+    cannot: &[(usize, usize)],
+    p: &ResolveParams,
+) -> usize {
+    let mut ids: Vec<usize> = labels.iter().flatten().copied().collect();
+    ids.sort_unstable();
+    ids.dedup();
+    let pos = |l: usize| ids.binary_search(&l).expect("a label");
+    let mut tracks: Vec<Vec<usize>> = vec![Vec::new(); ids.len()];
+    for (k, l) in labels.iter().enumerate() {
+        if let Some(l) = l {
+            tracks[pos(*l)].push(k);
+        }
+    }
+    let members: Vec<Vec<Member>> =
+        tracks.iter().map(|ts| ts.iter().flat_map(|&k| tracklet_members[k].iter().copied()).collect()).collect();
+    let traj = trajectories(scene, &members);
+    let apart: HashSet<(usize, usize)> = cannot
+        .iter()
+        .filter_map(|&(a, b)| {
+            let (x, y) = (pos(labels[a]?), pos(labels[b]?));
+            Some((x.min(y), x.max(y)))
+        })
+        .collect();
+    let mut moves = Vec::new();
+    for s in (0..ids.len()).filter(|&c| members[c].len() < p.fragment) {
+        if tracks[s].iter().any(|k| protected.contains(k)) {
+            continue;
+        }
+        let mut best: Option<(f64, usize)> = None;
+        for b in (0..ids.len()).filter(|&c| members[c].len() >= p.fragment) {
+            if apart.contains(&(s.min(b), s.max(b))) {
+                continue;
+            }
+            let mut d: Vec<f64> = traj[s].iter().filter_map(|(t, x)| traj[b].get(t).map(|y| (x - y).norm())).collect();
+            if d.len() < 3 {
+                continue;
+            }
+            d.sort_by(f64::total_cmp);
+            let med = d[d.len() / 2];
+            let clash = tracks[s].iter().any(|&x| tracks[b].iter().any(|&y| overlaps(&spans[x], &spans[y])));
+            if med < p.fragment_together && !clash && best.is_none_or(|(m, _)| med < m) {
+                best = Some((med, b));
+            }
+        }
+        if let Some((_, b)) = best {
+            moves.push((s, ids[b]));
+        }
+    }
+    for &(s, to) in &moves {
+        for &k in &tracks[s] {
+            labels[k] = Some(to);
+        }
+    }
+    moves.len()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -183,5 +251,24 @@ mod tests {
         let mut labels = before.clone();
         join_blocked(&scene, &mut labels, &spans, &members, &HashSet::new(), &[(0, 2)], &ResolveParams::default());
         assert_eq!(labels, before, "a human cannot-link holds");
+    }
+
+    #[test]
+    fn a_fragment_joins_the_person_it_walks_with() {
+        let (_d, scene, mut members, _) = split_person(10);
+        // person 0 seen by cameras 1–3 (one cluster), camera 0's stretch of them as a fragment, and
+        // camera 0's stretch of person 1 as another
+        let stretch: Vec<Member> = members[0].iter().copied().filter(|m| (30..40).contains(&m.1)).collect();
+        members[0] = stretch;
+        let spans: Vec<Span> =
+            members.iter().map(|m| Span { camera: m[0].0, first: m[0].1, last: m.last().unwrap().1 }).collect();
+        let mut labels = vec![Some(5), Some(1), Some(1), Some(1), Some(7)];
+        let n =
+            absorb_fragments(&scene, &mut labels, &spans, &members, &HashSet::new(), &[], &ResolveParams::default());
+        assert_eq!(n, 1, "{labels:?}");
+        assert_eq!(labels, vec![Some(1), Some(1), Some(1), Some(1), Some(7)], "person 1's stretch stays apart");
+        let mut labels = vec![Some(5), Some(1), Some(1), Some(1), Some(7)];
+        absorb_fragments(&scene, &mut labels, &spans, &members, &[0].into(), &[], &ResolveParams::default());
+        assert_eq!(labels[0], Some(5), "a human's tracklet stays where it was put");
     }
 }

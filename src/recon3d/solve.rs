@@ -526,7 +526,7 @@ mod tests {
             .iter()
             .flat_map(|(t, v)| v.iter().zip(&truth[*t as usize]).map(|(a, b)| (a.unwrap() - b).norm()))
             .fold(0.0, f64::max);
-        assert!(err < 1e-5, "max joint error {err}");
+        assert!(err < 1e-6, "max joint error {err}");
     }
 
     #[test]
