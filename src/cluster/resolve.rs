@@ -2,7 +2,8 @@
 //! exclusion blocked: a few tracklets of someone else (a crossing, a swap the tracker made) put two
 //! detections of one camera at the same time in the merged person. Here such joins are made after
 //! all, and the blocking tracklets — the shorter of each conflicting pair — are taken out of the
-//! person (left unassigned), when they are a small share of it.
+//! person as clusters of their own (`absorb_fragments` then places them with the person they walk
+//! with, or they stay unassigned), when they are a small share of it.
 
 use super::agglomerative::Span;
 use super::trajectory::{trajectories, Member};
@@ -85,6 +86,7 @@ pub fn join_blocked(
         i
     }
     let mut joined = 0;
+    let mut out: HashSet<usize> = HashSet::new(); // evicted tracklets
     for (_, a, b) in pairs {
         let (ra, rb) = (root(&group, a), root(&group, b));
         let apart = |x: usize, y: usize| (x == ra && y == rb) || (x == rb && y == ra);
@@ -95,7 +97,7 @@ pub fn join_blocked(
             (0..ids.len())
                 .filter(|&c| root(&group, c) == r)
                 .flat_map(|c| tracks[c].iter().copied())
-                .filter(|&k| labels[k].is_some())
+                .filter(|&k| labels[k].is_some() && !out.contains(&k))
                 .collect()
         };
         let (ta, tb) = (in_group(ra), in_group(rb));
@@ -116,16 +118,20 @@ pub fn join_blocked(
         {
             continue;
         }
-        for &k in &evict {
-            labels[k] = None;
-        }
-        for &k in &tb {
-            if labels[k].is_some() {
-                labels[k] = target;
-            }
+        out.extend(evict.iter().copied());
+        for &k in tb.iter().filter(|k| !evict.contains(k)) {
+            labels[k] = target;
         }
         group[rb] = ra;
         joined += 1;
+    }
+    // each evicted tracklet: a cluster of its own
+    let mut fresh = labels.iter().flatten().max().map_or(0, |m| m + 1);
+    let mut out: Vec<usize> = out.into_iter().collect();
+    out.sort_unstable();
+    for k in out {
+        labels[k] = Some(fresh);
+        fresh += 1;
     }
     joined
 }
@@ -233,7 +239,10 @@ mod tests {
         let n = join_blocked(&scene, &mut labels, &spans, &members, &HashSet::new(), &[], &ResolveParams::default());
         assert_eq!(n, 1);
         assert!(labels[..4].iter().all(|l| *l == labels[0] && l.is_some()), "{labels:?}");
-        assert_eq!(labels[4], None, "the stray tracklet is left out");
+        assert!(
+            labels[4].is_some() && labels[4] != labels[0],
+            "the stray tracklet is left out, as a cluster of its own"
+        );
     }
 
     #[test]
