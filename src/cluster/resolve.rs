@@ -126,12 +126,11 @@ pub fn join_blocked(
         joined += 1;
     }
     // each evicted tracklet: a cluster of its own
-    let mut fresh = labels.iter().flatten().max().map_or(0, |m| m + 1);
+    let first_free = labels.iter().flatten().max().map_or(0, |m| m + 1);
     let mut out: Vec<usize> = out.into_iter().collect();
     out.sort_unstable();
-    for k in out {
+    for (fresh, k) in (first_free..).zip(out) {
         labels[k] = Some(fresh);
-        fresh += 1;
     }
     joined
 }
