@@ -109,7 +109,7 @@ pub fn detect_into(
         "min_person_score": opts.min_person_score, "min_keypoint_score": opts.min_keypoint_score });
     let key = hash_parts([
         b"detect".as_slice(),
-        env!("CARGO_PKG_VERSION").as_bytes(),
+        troupe::BUILD.as_bytes(),
         model_hash.as_bytes(),
         footage.as_bytes(),
         params.to_string().as_bytes(),

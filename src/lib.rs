@@ -4,6 +4,10 @@
 // numeric code indexes several parallel arrays by one index: clearer than zipped iterators
 #![allow(clippy::needless_range_loop)]
 
+/// The program's version and a hash of the code that computes the artifacts (build.rs): part of
+/// every cache key, since another build may compute another answer.
+pub const BUILD: &str = concat!(env!("CARGO_PKG_VERSION"), "+", env!("TROUPE_SOURCE_HASH"));
+
 pub mod adapt;
 pub mod cluster;
 pub mod cut;

@@ -82,9 +82,9 @@ fn json<T: serde::Serialize>(v: &T) -> serde_json::Value {
 }
 
 pub(super) fn stage_key(stage: Stage, fingerprint: &str, params: &serde_json::Value, outputs: &StageOutputs) -> String {
-    // the program's version is part of the key: another build may compute another answer
+    // the program's version and code are part of the key: another build may compute another answer
     let mut parts: Vec<Vec<u8>> =
-        vec![stage.name().into(), env!("CARGO_PKG_VERSION").into(), fingerprint.into(), params.to_string().into()];
+        vec![stage.name().into(), crate::BUILD.into(), fingerprint.into(), params.to_string().into()];
     for n in stage.needs() {
         parts.push(outputs.keys.get(n.name()).cloned().unwrap_or_default().into());
     }
