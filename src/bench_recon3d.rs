@@ -6,7 +6,6 @@
 use std::path::Path;
 use std::time::Instant;
 use troupe::io::npy::npy_f64_bytes;
-use troupe::io::truth_csv::IdentityRow;
 use troupe::recon3d::{person_problem, triangulate_people, ReconParams};
 use troupe::synth::{generate, write_scene, SynthParams};
 
@@ -20,14 +19,7 @@ pub fn recon3d_vs_scipy(out: &Path, people: usize, frames: usize, cameras: usize
         scene.timeline.offsets[c] = Some(*o as f64);
     }
     // the true identities, so that both solvers get the same, clean problem
-    let mut ids = Vec::new();
-    for (c, per_frame) in synth.truth.iter().enumerate() {
-        for (f, dets) in per_frame.iter().enumerate() {
-            for (d, &person) in dets.iter().enumerate() {
-                ids.push(IdentityRow { camera: c, frame: f, detection: d, person });
-            }
-        }
-    }
+    let ids = synth.truth_identities();
     let rp = ReconParams::default();
     let init = triangulate_people(&scene, &ids, &rp);
     std::fs::create_dir_all(out)?;

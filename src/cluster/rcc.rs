@@ -182,7 +182,6 @@ struct Direct {
     /// Slot of each edge's off-diagonal entry and of each node's diagonal.
     edge_slot: Vec<usize>,
     diag_slot: Vec<usize>,
-    ends: Vec<(usize, usize)>,
 }
 
 impl Direct {
@@ -206,22 +205,19 @@ impl Direct {
         let diag_slot = (0..n).map(|i| find(i, i)).collect();
         let pattern = faer::sparse::SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
         let symbolic = faer::sparse::linalg::solvers::SymbolicLlt::try_new(pattern.as_ref(), faer::Side::Upper).ok()?;
-        let ends = graph.iter().map(|&(a, b, _)| (a, b)).collect();
-        Some(Direct { pattern, symbolic, edge_slot, diag_slot, ends })
+        Some(Direct { pattern, symbolic, edge_slot, diag_slot })
     }
 
-    /// `weights[e]`: λ·w·l of graph edge e. False when the factorisation fails.
-    fn solve(&self, weights: &[f64], n: usize, d: usize, x: &[f64], u: &mut [f64]) -> bool {
+    /// `weighted`: the graph's edges in their order, each with λ·w·l. False when the factorisation fails.
+    fn solve(&self, weighted: &[(usize, usize, f64)], n: usize, d: usize, x: &[f64], u: &mut [f64]) -> bool {
         use faer::linalg::solvers::Solve;
         let mut vals = vec![0.0; self.pattern.row_idx().len()];
         for &s in &self.diag_slot {
             vals[s] = 1.0;
         }
-        for (k, &w) in weights.iter().enumerate() {
-            vals[self.edge_slot[k]] -= w;
-        }
-        // the degree term: Σ w at both ends
-        for (&(a, b), &w) in self.ends.iter().zip(weights) {
+        // −w off the diagonal, the degree term Σ w at both ends
+        for (&slot, &(a, b, w)) in self.edge_slot.iter().zip(weighted) {
+            vals[slot] -= w;
             vals[self.diag_slot[a]] += w;
             vals[self.diag_slot[b]] += w;
         }
@@ -332,8 +328,7 @@ pub fn rcc_on_graph(x: &Matrix, graph: &[(usize, usize, f64)], p: &RccParams) ->
         let weighted: Vec<(usize, usize, f64)> =
             graph.iter().zip(w.iter().zip(&l)).map(|(e, (w, l))| (e.0, e.1, lambda * w * l)).collect();
         let before = u.clone();
-        let w_now: Vec<f64> = weighted.iter().map(|e| e.2).collect();
-        if !direct.as_ref().is_some_and(|s| s.solve(&w_now, n, d, &xs, &mut u)) {
+        if !direct.as_ref().is_some_and(|s| s.solve(&weighted, n, d, &xs, &mut u)) {
             u.clone_from(&before);
             solve(&weighted, n, d, &xs, &mut u, p);
         }

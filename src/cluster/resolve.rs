@@ -30,6 +30,32 @@ impl Default for ResolveParams {
     }
 }
 
+/// The clusters of a labelling: their labels (sorted), tracklets, detections and ground trajectories.
+struct Clusters {
+    ids: Vec<usize>,
+    tracks: Vec<Vec<usize>>,
+    members: Vec<Vec<Member>>,
+    traj: Vec<std::collections::BTreeMap<i64, nalgebra::Vector2<f64>>>,
+}
+
+impl Clusters {
+    fn of(scene: &Scene, labels: &[Option<usize>], tracklet_members: &[Vec<Member>]) -> Clusters {
+        let mut ids: Vec<usize> = labels.iter().flatten().copied().collect();
+        ids.sort_unstable();
+        ids.dedup();
+        let mut tracks: Vec<Vec<usize>> = vec![Vec::new(); ids.len()];
+        for (k, l) in labels.iter().enumerate() {
+            if let Some(l) = l {
+                tracks[ids.binary_search(l).expect("a label")].push(k);
+            }
+        }
+        let members: Vec<Vec<Member>> =
+            tracks.iter().map(|ts| ts.iter().flat_map(|&k| tracklet_members[k].iter().copied()).collect()).collect();
+        let traj = trajectories(scene, &members);
+        Clusters { ids, tracks, members, traj }
+    }
+}
+
 fn overlaps(a: &Span, b: &Span) -> bool {
     a.camera == b.camera && a.first <= b.last && b.first <= a.last
 }
@@ -46,19 +72,8 @@ pub fn join_blocked(
     cannot: &[(usize, usize)],
     p: &ResolveParams,
 ) -> usize {
-    let mut ids: Vec<usize> = labels.iter().flatten().copied().collect();
-    ids.sort_unstable();
-    ids.dedup();
+    let Clusters { ids, tracks, traj, .. } = Clusters::of(scene, labels, tracklet_members);
     let pos = |l: usize| ids.binary_search(&l).expect("a label");
-    let mut tracks: Vec<Vec<usize>> = vec![Vec::new(); ids.len()];
-    for (k, l) in labels.iter().enumerate() {
-        if let Some(l) = l {
-            tracks[pos(*l)].push(k);
-        }
-    }
-    let members: Vec<Vec<Member>> =
-        tracks.iter().map(|ts| ts.iter().flat_map(|&k| tracklet_members[k].iter().copied()).collect()).collect();
-    let traj = trajectories(scene, &members);
     let min_shared = (p.min_shared_s * scene.timeline.reference_fps).round() as usize;
     // candidate joins, the longest shared stretch first
     let mut pairs: Vec<(usize, usize, usize)> = Vec::new();
@@ -146,19 +161,8 @@ pub fn absorb_fragments(
     cannot: &[(usize, usize)],
     p: &ResolveParams,
 ) -> usize {
-    let mut ids: Vec<usize> = labels.iter().flatten().copied().collect();
-    ids.sort_unstable();
-    ids.dedup();
+    let Clusters { ids, tracks, members, traj } = Clusters::of(scene, labels, tracklet_members);
     let pos = |l: usize| ids.binary_search(&l).expect("a label");
-    let mut tracks: Vec<Vec<usize>> = vec![Vec::new(); ids.len()];
-    for (k, l) in labels.iter().enumerate() {
-        if let Some(l) = l {
-            tracks[pos(*l)].push(k);
-        }
-    }
-    let members: Vec<Vec<Member>> =
-        tracks.iter().map(|ts| ts.iter().flat_map(|&k| tracklet_members[k].iter().copied()).collect()).collect();
-    let traj = trajectories(scene, &members);
     let apart: HashSet<(usize, usize)> = cannot
         .iter()
         .filter_map(|&(a, b)| {

@@ -271,17 +271,7 @@ mod tests {
         crate::synth::write_scene(&synth, dir.path()).unwrap();
         let mut s = crate::ingest::open_scene(dir.path()).unwrap();
         s.timeline.offsets = synth.offsets.iter().map(|o| Some(*o as f64)).collect();
-        let mut ids = Vec::new();
-        for (c, per_frame) in synth.truth.iter().enumerate() {
-            for (f, dets) in per_frame.iter().enumerate() {
-                ids.extend(dets.iter().enumerate().map(|(d, &person)| IdentityRow {
-                    camera: c,
-                    frame: f,
-                    detection: d,
-                    person,
-                }));
-            }
-        }
+        let ids = synth.truth_identities();
         (dir, s, ids)
     }
 

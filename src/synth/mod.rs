@@ -88,6 +88,22 @@ pub struct SynthScene {
 }
 
 impl SynthScene {
+    /// The true person of every detection (`gt/identities.csv`'s rows).
+    pub fn truth_identities(&self) -> Vec<IdentityRow> {
+        let mut rows = Vec::new();
+        for (c, frames) in self.truth.iter().enumerate() {
+            for (f, dets) in frames.iter().enumerate() {
+                rows.extend(dets.iter().enumerate().map(|(d, &person)| IdentityRow {
+                    camera: c,
+                    frame: f,
+                    detection: d,
+                    person,
+                }));
+            }
+        }
+        rows
+    }
+
     pub fn fps(&self, cam: usize) -> f64 {
         self.params.fps[cam.min(self.params.fps.len() - 1)]
     }
@@ -241,15 +257,7 @@ pub fn write_videos(scene: &SynthScene, dir: &Path) -> std::io::Result<()> {
 
 fn write_truth(scene: &SynthScene, gt: &Path) -> std::io::Result<()> {
     let names: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();
-    let mut rows = Vec::new();
-    for (c, frames) in scene.truth.iter().enumerate() {
-        for (f, dets) in frames.iter().enumerate() {
-            for (d, person) in dets.iter().enumerate() {
-                rows.push(IdentityRow { camera: c, frame: f, detection: d, person: *person });
-            }
-        }
-    }
-    std::fs::write(gt.join("identities.csv"), identities_csv(&names, &rows))?;
+    std::fs::write(gt.join("identities.csv"), identities_csv(&names, &scene.truth_identities()))?;
     let offsets: serde_json::Map<String, serde_json::Value> =
         names.iter().zip(&scene.offsets).map(|(n, o)| (n.clone(), serde_json::json!(o))).collect();
     std::fs::write(
