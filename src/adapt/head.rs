@@ -248,6 +248,19 @@ impl Head {
 mod tests {
     use super::*;
 
+    /// Share of rows whose most similar other row (dot product) has the same label.
+    fn nn_accuracy<L: PartialEq>(d: &[f32], dims: usize, labels: &[L]) -> f64 {
+        let n = labels.len();
+        let dot = |a: usize, b: usize| (0..dims).map(|k| d[a * dims + k] * d[b * dims + k]).sum::<f32>();
+        let right = (0..n)
+            .filter(|&q| {
+                let best = (0..n).filter(|&g| g != q).max_by(|&x, &y| dot(q, x).total_cmp(&dot(q, y))).unwrap();
+                labels[best] == labels[q]
+            })
+            .count();
+        right as f64 / n as f64
+    }
+
     /// Two "people" whose pretrained features are mixed up along one nuisance direction: training
     /// on their triplets separates them.
     #[test]
@@ -277,20 +290,7 @@ mod tests {
             let other: Vec<usize> = rows.iter().copied().filter(|&r| person[r] != person[a]).collect();
             triplets.push([a, same[rng.below(same.len())], other[rng.below(other.len())]]);
         }
-        let nn = |d: &[f32]| {
-            let mut right = 0;
-            for q in 0..200 {
-                let best = (0..200)
-                    .filter(|&g| g != q)
-                    .max_by(|&x, &y| {
-                        let s = |g: usize| (0..dims).map(|k| d[q * dims + k] * d[g * dims + k]).sum::<f32>();
-                        s(x).total_cmp(&s(y))
-                    })
-                    .unwrap();
-                right += (person[best] == person[q]) as usize;
-            }
-            right as f64 / 200.0
-        };
+        let nn = |d: &[f32]| nn_accuracy(d, dims, &person);
         let head = Head::new(dims, 16, 1).unwrap();
         let before = nn(&head.apply(&feats, 200).unwrap());
         let p = TrainParams { epochs: 20, batch: 64, learning_rate: 1e-2, ..Default::default() };
@@ -328,20 +328,7 @@ mod tests {
         for a in 0..100 {
             triplets.push([a, (a + 2) % 100, (a + 1) % 100]);
         }
-        let nn = |d: &[f32]| {
-            let mut right = 0;
-            for q in 0..160 {
-                let best = (0..160)
-                    .filter(|&g| g != q)
-                    .max_by(|&x, &y| {
-                        let s = |g: usize| (0..dims).map(|k| d[q * dims + k] * d[g * dims + k]).sum::<f32>();
-                        s(x).total_cmp(&s(y))
-                    })
-                    .unwrap();
-                right += (labels[best] == labels[q]) as usize;
-            }
-            right as f64 / 160.0
-        };
+        let nn = |d: &[f32]| nn_accuracy(d, dims, &labels);
         let p = TrainParams { epochs: 80, batch: 64, hidden: 16, ..Default::default() };
         let head = Head::new(dims, 16, 1).unwrap().with_classifier(4).unwrap();
         let before = nn(&head.apply(&corpus, 160).unwrap());
