@@ -28,6 +28,12 @@ pub struct TrajectoryParams {
     pub appearance_min: f64,
     pub appearance_gap_s: f64,
     pub walk_speed: f64,
+    /// A handover: the earlier cluster ends first, overlapping the later by at most this (s)…
+    pub max_overlap_s: f64,
+    /// …and the two are compared over this much (s) of each one's end and start.
+    pub end_window_s: f64,
+    /// The fastest a person moves (m/s), bounding the velocity a handover extrapolates with.
+    pub max_speed: f64,
 }
 
 impl Default for TrajectoryParams {
@@ -38,11 +44,14 @@ impl Default for TrajectoryParams {
             long_s: 1.3,
             apart: 0.8,
             max_gap_s: 1.0,
-            bridge_base: 0.35,
+            bridge_base: 0.5,
             bridge_per_s: 0.6,
             appearance_min: 0.9,
             appearance_gap_s: 8.0,
             walk_speed: 2.0,
+            max_overlap_s: 0.5,
+            end_window_s: 0.5,
+            max_speed: 4.0,
         }
     }
 }
@@ -187,67 +196,182 @@ pub fn join_by_trajectory(
 ) -> Vec<usize> {
     let traj = trajectories(scene, clusters);
     let fps = scene.timeline.reference_fps;
-    let max_gap = (p.max_gap_s * fps).round() as i64;
     let mut edges: HashMap<(usize, usize), f64> = HashMap::new();
     let n = clusters.len();
     for a in 0..n {
-        let (Some((&a0, _)), Some((&a1, _))) = (traj[a].first_key_value(), traj[a].last_key_value()) else {
-            continue;
-        };
         for b in (a + 1)..n {
-            let (Some((&b0, _)), Some((&b1, _))) = (traj[b].first_key_value(), traj[b].last_key_value()) else {
-                continue;
-            };
-            let shared: Vec<f64> = traj[a].iter().filter_map(|(t, x)| traj[b].get(t).map(|y| (x - y).norm())).collect();
-            let w = if shared.len() >= 3 {
-                let mut s = shared.clone();
-                s.sort_by(f64::total_cmp);
-                let med = s[s.len() / 2];
-                if med < p.together {
-                    shared.len() as f64
-                } else if med < p.together_long && shared.len() as f64 >= p.long_s * fps {
-                    // near each other for a long time: single-view ground estimates are noisy
-                    0.5 * shared.len() as f64
-                } else if med > p.apart {
-                    -2.0 * shared.len() as f64
-                } else {
-                    0.0
-                }
-            } else if shared.is_empty() {
-                // a bridge from the end of the earlier to the start of the later, as its motion predicts
-                let (first, later, gap) = if a1 < b0 {
-                    (a, b, b0 - a1)
-                } else if b1 < a0 {
-                    (b, a, a0 - b1)
-                } else {
-                    continue;
-                };
-                let similar = appearance.and_then(|ap| Some(cosine(ap[a].as_ref()?, ap[b].as_ref()?)));
-                // a longer gap is bridged only by someone who looks the same and could have walked it
-                let long_ok = similar.is_some_and(|s| s >= p.appearance_min) && gap as f64 <= p.appearance_gap_s * fps;
-                if gap > max_gap && !long_ok {
-                    continue;
-                }
-                let (end_t, end_p) = traj[first].last_key_value().map(|(t, x)| (*t, *x)).expect("non-empty");
-                let start_p = traj[later].first_key_value().map(|(_, x)| *x).expect("non-empty");
-                let back = traj[first].range(..=end_t - 5).next_back().map(|(t, x)| (end_t - t, *x));
-                let v = back.map(|(dt, x)| (end_p - x) / dt as f64).unwrap_or_else(Vector2::zeros);
-                let predicted = end_p + v * gap as f64;
-                let miss = (predicted - start_p).norm();
-                if gap <= max_gap && miss < p.bridge_base + p.bridge_per_s * gap as f64 / fps {
-                    4.0 * (1.0 - gap as f64 / (max_gap + 1) as f64) + 1.0
-                } else if long_ok && (end_p - start_p).norm() < 0.5 + p.walk_speed * gap as f64 / fps {
-                    1.0
-                } else {
-                    continue;
-                }
-            } else {
-                continue;
-            };
+            let similar = appearance.and_then(|ap| Some(cosine(ap[a].as_ref()?, ap[b].as_ref()?)));
+            let Some(w) = pair_weight(&traj[a], &traj[b], similar, p, fps) else { continue };
             if w != 0.0 {
                 edges.insert((a, b), w);
             }
         }
     }
     merge(spans, &edges, &[], cannot)
+}
+
+type Trajectory = BTreeMap<i64, Vector2<f64>>;
+
+/// The evidence that two clusters are one person, from their trajectories: together at the same
+/// time (+), apart at the same time (−), or one handing over to the other — it ends where the
+/// other begins, as its motion predicts (+). None: nothing to say.
+fn pair_weight(a: &Trajectory, b: &Trajectory, similar: Option<f64>, p: &TrajectoryParams, fps: f64) -> Option<f64> {
+    let (&a0, &a1) = (a.first_key_value()?.0, a.last_key_value()?.0);
+    let (&b0, &b1) = (b.first_key_value()?.0, b.last_key_value()?.0);
+    let shared: Vec<f64> = a.iter().filter_map(|(t, x)| b.get(t).map(|y| (x - y).norm())).collect();
+    // the earlier-starting one hands over when it also ends first, overlapping the other briefly
+    let (first, later, end, start, later_end) =
+        if (a0, a1) <= (b0, b1) { (a, b, a1, b0, b1) } else { (b, a, b1, a0, a1) };
+    let overlap = end - start + 1; // ≤ 0: a gap of 1 − overlap frames
+    let handover = end < later_end && overlap as f64 <= p.max_overlap_s * fps;
+    if shared.len() >= 3 {
+        let mut s = shared.clone();
+        s.sort_by(f64::total_cmp);
+        let med = s[s.len() / 2];
+        return Some(if med < p.together {
+            shared.len() as f64
+        } else if med < p.together_long && shared.len() as f64 >= p.long_s * fps {
+            // near each other for a long time: single-view ground estimates are noisy
+            0.5 * shared.len() as f64
+        } else if med > p.apart {
+            -2.0 * shared.len() as f64
+        } else if handover {
+            handover_weight(first, later, end, start, similar, p, fps).unwrap_or(0.0)
+        } else {
+            0.0
+        });
+    }
+    if !handover {
+        return None;
+    }
+    handover_weight(first, later, end, start, similar, p, fps)
+}
+
+/// A bridge from `first` (ending at `end`) to `later` (starting at `start`): each one's motion over
+/// its last / first half second, robustly fitted as single-view ground points are noisy, meets the
+/// other's in the middle.
+fn handover_weight(
+    first: &Trajectory,
+    later: &Trajectory,
+    end: i64,
+    start: i64,
+    similar: Option<f64>,
+    p: &TrajectoryParams,
+    fps: f64,
+) -> Option<f64> {
+    let max_gap = (p.max_gap_s * fps).round() as i64;
+    let gap = (start - end - 1).max(0);
+    // a longer gap is bridged only by someone who looks the same and could have walked it
+    let long_ok = similar.is_some_and(|s| s >= p.appearance_min) && gap as f64 <= p.appearance_gap_s * fps;
+    if gap > max_gap && !long_ok {
+        return None;
+    }
+    let w = (p.end_window_s * fps).round().max(1.0) as i64;
+    // each side carried on at its own velocity to the middle of the gap (or of the overlap): a
+    // person turning while hidden is met halfway rather than missed by a straight line
+    let mid = 0.5 * (end + start) as f64;
+    let max_speed = p.max_speed / fps;
+    let (pe, ve) = motion(first, end - w + 1, end, end as f64, max_speed)?;
+    let (ps, vs) = motion(later, start, start + w - 1, start as f64, max_speed)?;
+    let (ae, as_) = (pe + ve * (mid - end as f64), ps + vs * (mid - start as f64));
+    let miss = (ae - as_).norm();
+    let allowed = p.bridge_base + p.bridge_per_s * gap as f64 / fps;
+    if gap <= max_gap && miss < allowed {
+        // the closer and sooner, the likelier: the merge takes the best bridge first
+        Some((4.0 * (1.0 - gap as f64 / (max_gap + 1) as f64) + 1.0) * (1.0 - 0.5 * miss / allowed))
+    } else if long_ok && (pe - ps).norm() < 0.5 + p.walk_speed * gap as f64 / fps {
+        Some(1.0)
+    } else {
+        None
+    }
+}
+
+/// Where the trajectory is at time `at` and how fast it moves (m per frame, at most `max_speed`),
+/// from its points in frames `lo..=hi`: the Theil–Sen line (median of the pairwise slopes, then the
+/// median intercept), which a few bad single-view ground points do not tilt. None from fewer than
+/// three points: a cluster of a few single detections has no end to speak of (chains of them went
+/// anywhere).
+fn motion(traj: &Trajectory, lo: i64, hi: i64, at: f64, max_speed: f64) -> Option<(Vector2<f64>, Vector2<f64>)> {
+    let pts: Vec<(f64, Vector2<f64>)> = traj.range(lo..=hi).map(|(t, x)| (*t as f64, *x)).collect();
+    if pts.len() < 3 {
+        return None;
+    }
+    fn median(mut v: Vec<f64>) -> f64 {
+        v.sort_by(f64::total_cmp);
+        let n = v.len();
+        if n % 2 == 1 {
+            v[n / 2]
+        } else {
+            0.5 * (v[n / 2 - 1] + v[n / 2])
+        }
+    }
+    let mut slopes: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
+    for (i, (ti, xi)) in pts.iter().enumerate() {
+        for (tj, xj) in &pts[i + 1..] {
+            // slopes over a frame or two are mostly noise
+            if tj - ti >= 3.0 {
+                for k in 0..2 {
+                    slopes[k].push((xj[k] - xi[k]) / (tj - ti));
+                }
+            }
+        }
+    }
+    let mut v = if slopes[0].is_empty() {
+        Vector2::zeros()
+    } else {
+        let [sx, sy] = slopes;
+        Vector2::new(median(sx), median(sy))
+    };
+    if v.norm() > max_speed {
+        v *= max_speed / v.norm();
+    }
+    let at_x = |k: usize| median(pts.iter().map(|(t, x)| x[k] + v[k] * (at - t)).collect());
+    Some((Vector2::new(at_x(0), at_x(1)), v))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A walk from `from` at `v` (m per frame) over frames `t0..=t1`, with ±`noise` m of ground
+    /// estimate jitter and one wild point (a bad single-view estimate) at its last frame.
+    fn walk(t0: i64, t1: i64, from: Vector2<f64>, v: Vector2<f64>, noise: f64) -> Trajectory {
+        (t0..=t1)
+            .map(|t| {
+                let jitter = Vector2::new((t as f64 * 1.7).sin(), (t as f64 * 2.3).cos()) * noise;
+                let wild = if t == t1 { Vector2::new(-2.0, 1.0) } else { Vector2::zeros() };
+                (t, from + v * (t - t0) as f64 + jitter + wild)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_handover_through_a_turn_while_hidden_is_bridged() {
+        let p = TrajectoryParams::default();
+        // walking −x at 2.4 m/s, hidden for 3 frames, reappearing walking −y
+        let first = walk(0, 111, Vector2::new(4.5, 2.3), Vector2::new(-0.08, 0.0), 0.05);
+        let end = Vector2::new(4.5 - 0.08 * 111.0, 2.3);
+        let later = walk(115, 200, end + Vector2::new(-0.1, -0.3), Vector2::new(0.0, -0.08), 0.05);
+        let w = pair_weight(&first, &later, None, &p, 30.0).expect("a bridge");
+        assert!(w > 1.0, "{w}");
+        // the same reappearance 1.5 m further on is someone else
+        let elsewhere = walk(115, 200, end + Vector2::new(-0.1, -1.8), Vector2::new(0.0, -0.08), 0.05);
+        assert_eq!(pair_weight(&first, &elsewhere, None, &p, 30.0), None);
+        // and beyond the longest gap, nothing is bridged without appearance
+        let late = walk(160, 200, end + Vector2::new(-0.1, -0.3), Vector2::new(0.0, -0.08), 0.05);
+        assert_eq!(pair_weight(&first, &late, None, &p, 30.0), None);
+    }
+
+    #[test]
+    fn a_short_overlap_at_the_same_place_is_a_handover_and_stray_points_bridge_nothing() {
+        let p = TrajectoryParams::default();
+        // someone standing still; one cluster ends as the other begins, 5 frames of overlap 0.4 m apart
+        let here = Vector2::new(4.4, -2.35);
+        let first = walk(0, 152, here, Vector2::zeros(), 0.1);
+        let later = walk(148, 299, here + Vector2::new(0.3, 0.0), Vector2::zeros(), 0.1);
+        assert!(pair_weight(&first, &later, None, &p, 30.0).is_some_and(|w| w > 1.0));
+        // two single detections are no trajectory to hand over from
+        let stray: Trajectory = [(158, here), (160, here)].into_iter().collect();
+        assert_eq!(pair_weight(&first, &stray, None, &p, 30.0), None);
+    }
 }

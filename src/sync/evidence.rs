@@ -94,8 +94,11 @@ impl PairLines {
     }
 }
 
-/// Is the detection pair consistent? Each shared joint's bidirectional epipolar distance is
-/// 0.5·|x_bᵀ F x_a|·(1/‖F x_a‖ + 1/‖Fᵀ x_b‖).
+/// Is the detection pair consistent? Each shared joint's epipolar distance is taken in the image
+/// where it is the smaller, min(|x_bᵀ F x_a| / ‖F x_a‖, |x_bᵀ F x_a| / ‖Fᵀ x_b‖): that is the view
+/// where the person looks smaller. The symmetric mean carried the far view's pixel noise, magnified
+/// by the size ratio, into the near one — a person close to one camera and far from another never
+/// agreed with themself (a bystander 2 m from one camera and 15 m from the other: ~20 px vs ~5).
 fn consistent(la: &Lines, lb: &Lines, pb: &[Option<nalgebra::Vector2<f64>>], p: &EvidenceParams) -> Option<bool> {
     let (mut shared, mut good) = (0usize, 0usize);
     let n = la.len().min(lb.len());
@@ -103,7 +106,7 @@ fn consistent(la: &Lines, lb: &Lines, pb: &[Option<nalgebra::Vector2<f64>>], p: 
         if let (Some((l, ia)), Some((_, ib)), Some(x)) = (la[j], lb[j], pb[j]) {
             let e = (l.x * x.x + l.y * x.y + l.z).abs();
             shared += 1;
-            if 0.5 * e * (ia + ib) < p.tau {
+            if e * ia.min(ib) < p.tau {
                 good += 1;
             }
             // early out: too many disagreeing joints already
@@ -244,4 +247,66 @@ pub fn pair_residual(
         }
     }
     (n > 0).then(|| sum / n as f64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::{look_at, project_pose};
+    use crate::scene::{Distortion, Extrinsics};
+    use nalgebra::Vector2;
+
+    fn cam(centre: Vector3<f64>) -> Camera {
+        Camera {
+            name: "c".into(),
+            width: 960,
+            height: 540,
+            fps: None,
+            k: Matrix3::new(800.0, 0.0, 480.0, 0.0, 800.0, 270.0, 0.0, 0.0, 1.0),
+            distortion: Distortion::none(),
+            extrinsics: Extrinsics::Static(look_at(centre, Vector3::new(0.0, 0.0, 1.0), 0.0)),
+            calibrated: true,
+        }
+    }
+
+    /// Eight joints of an upright body standing at `at`.
+    fn body(at: Vector3<f64>) -> Vec<Vector3<f64>> {
+        [(0.0, 0.0, 1.7), (0.2, 0.0, 1.45), (-0.2, 0.0, 1.45), (0.15, 0.05, 0.95), (-0.15, -0.05, 0.95)]
+            .iter()
+            .chain(&[(0.15, 0.0, 0.5), (-0.15, 0.0, 0.5), (0.1, 0.1, 0.05)])
+            .map(|&(x, y, z)| at + Vector3::new(x, y, z))
+            .collect()
+    }
+
+    /// Pixels of the joints in `c`, each moved by `noise` px in a fixed pattern of directions.
+    fn seen(c: &Camera, joints: &[Vector3<f64>], noise: f64) -> Vec<Option<Vector2<f64>>> {
+        joints
+            .iter()
+            .enumerate()
+            .map(|(j, x)| {
+                let a = j as f64 * 2.1;
+                Some(project_pose(c, c.pose(0), *x).unwrap() + Vector2::new(a.cos(), a.sin()) * noise)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_person_near_one_camera_and_far_from_the_other_agrees_with_themself() {
+        // 2.5 m from a (large in its image), 15 m from b (small, and with the larger pixel noise
+        // the synthetic detector gives far people): the symmetric mean made this ~20 px
+        let (a, b) = (cam(Vector3::new(2.5, 0.0, 1.8)), cam(Vector3::new(-3.0, 14.5, 5.0)));
+        let f = fundamental_from_poses(&a.k, a.pose(0), &b.k, b.pose(0));
+        let p = EvidenceParams { tau: 8.0, min_joints: 5, joint_frac: 0.7, stride: 1, allowed: None };
+        let person = body(Vector3::zeros());
+        let (pa, pb) = (seen(&a, &person, 1.5), seen(&b, &person, 5.0));
+        let (la, lb) = (lines(&f, &pa), lines(&f.transpose(), &pb));
+        assert_eq!(consistent(&la, &lb, &pb, &p), Some(true));
+        // someone standing 0.7 m beside them, as b sees it, is not them
+        let other = seen(&b, &body(Vector3::new(0.5, 0.5, 0.0)), 5.0);
+        let lo = lines(&f.transpose(), &other);
+        assert_eq!(consistent(&la, &lo, &other, &p), Some(false));
+        // and too few shared joints say nothing
+        let few: Vec<Option<Vector2<f64>>> = pb.iter().enumerate().map(|(j, x)| x.filter(|_| j < 4)).collect();
+        assert_eq!(consistent(&la, &lines(&f.transpose(), &few), &few, &p), None);
+    }
 }
