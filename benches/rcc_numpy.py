@@ -36,6 +36,7 @@ from sklearn.neighbors import NearestNeighbors  # noqa: E402
 
 def rcc(X, k=10, max_iter=100):
     n = len(X)
+    t0 = time.perf_counter()
     X = X.astype(np.float64)
     nn = NearestNeighbors(n_neighbors=k + 1, algorithm="brute").fit(X)
     dist, idx = nn.kneighbors(X)
@@ -49,6 +50,7 @@ def rcc(X, k=10, max_iter=100):
     # an edge in both keeps one copy: recompute its squared length from X
     p, q = graph.row, graph.col
     e2 = ((X[p] - X[q]) ** 2).sum(1)
+    t_graph = time.perf_counter() - t0
     deg = np.bincount(np.concatenate([p, q]), minlength=n).astype(np.float64)
     w = deg.mean() / np.sqrt(deg[p] * deg[q])
     srt = np.sort(e2)
@@ -83,7 +85,7 @@ def rcc(X, k=10, max_iter=100):
     keep = r2 < delta
     c = sp.coo_matrix((np.ones(keep.sum()), (p[keep], q[keep])), shape=(n, n))
     _, labels = connected_components(c, directed=False)
-    return labels, it, len(p)
+    return labels, it, len(p), t_graph, time.perf_counter() - t0 - t_graph
 
 
 def main():
@@ -105,12 +107,12 @@ def main():
         t_troupe = time.perf_counter() - t
         ours = np.load(out).reshape(-1).astype(np.int64)
     t = time.perf_counter()
-    ref, iters, edges = rcc(X)
+    ref, iters, edges, t_graph, t_iter = rcc(X)
     t_ref = time.perf_counter() - t
     print(f"{a.n} × {a.d}, {a.clusters} blobs")
     print(f"troupe cluster : {t_troupe:8.2f} s  {len(set(ours)):5d} clusters  ARI {adjusted_rand_score(truth, ours):.4f}")
     print(f"numpy/scipy RCC: {t_ref:8.2f} s  {len(set(ref)):5d} clusters  ARI {adjusted_rand_score(truth, ref):.4f}"
-          f"  ({iters} iterations, {edges} edges)")
+          f"  ({iters} iterations, {edges} edges; kNN graph {t_graph:.2f} s, iterations {t_iter:.2f} s)")
     print(f"agreement between the two: ARI {adjusted_rand_score(ref, ours):.4f}; troupe {t_ref / t_troupe:.1f}× faster")
 
 

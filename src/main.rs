@@ -278,13 +278,15 @@ fn cmd_cluster(descriptors: &std::path::Path, out: &std::path::Path, k: usize) -
     let labels = Matrix { rows: x.rows, cols: 1, data: r.labels.iter().map(|l| *l as f32).collect() };
     troupe::store::write_atomic(out, &npy_bytes(&labels))?;
     println!(
-        "{} points × {} dims: {} clusters ({} edges, {} iterations) in {:.2} s → {}",
+        "{} points × {} dims: {} clusters ({} edges, {} iterations) in {:.2} s (kNN graph {:.2} s, iterations {:.2} s) → {}",
         x.rows,
         x.cols,
         r.clusters,
         r.edges,
         r.iterations,
         t.elapsed().as_secs_f64(),
+        r.graph_s,
+        r.iterations_s,
         out.display()
     );
     Ok(())

@@ -3,13 +3,17 @@
 //! connected), edge weights w_pq = mean degree / √(deg_p·deg_q), the Geman–McClure penalty with
 //! line processes l_pq = (μ / (μ + ‖u_p − u_q‖²))², μ from 3·max edge² halved every 4 iterations
 //! until it falls below δ (the mean of the shortest 1 % of squared edges), λ = ‖X‖₂ / λ_max(L), and
-//! each step a sparse linear solve (I + λ L(w·l)) U = X — here faer's sparse Cholesky (the graph's
-//! pattern analysed once, all columns solved at once), with Jacobi-preconditioned conjugate
-//! gradients as the fallback. Clusters are the connected components of the edges whose
+//! each step a sparse linear solve (I + λ L(w·l)) U = X — here a sparse Cholesky factor (faer's
+//! AMD ordering and symbolic analysis once, its numeric factorisation per step) with the triangular
+//! solves on row-major right-hand sides, in elimination order throughout; Jacobi-preconditioned
+//! conjugate gradients as the fallback. Clusters are the connected components of the edges whose
 //! representatives ended closer than √δ.
 
 use crate::io::npy::Matrix;
+use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::matmul::matmul;
+use faer::sparse::linalg::{amd, cholesky::simplicial};
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
 use faer::{Accum, Mat, Par};
 use rayon::prelude::*;
 
@@ -33,40 +37,76 @@ pub struct RccResult {
     pub clusters: usize,
     pub iterations: usize,
     pub edges: usize,
+    /// Wall time (s) of the kNN graph (0 when the graph was given) and of the iterations.
+    pub graph_s: f64,
+    pub iterations_s: f64,
 }
 
-/// The k nearest neighbours (squared Euclidean) of every row, by blocked matrix products (float32
-/// products, as the data are float32; distances assembled in float64).
+/// The k nearest neighbours (squared Euclidean) of every row, by blocked float32 matrix products
+/// (the data are float32): candidates ranked by ‖x_j‖² − 2 x_i·x_j (‖x_i‖² is common to all j),
+/// sixteen at a time so that a block none of which beats the current k-th is one vector compare;
+/// the chosen neighbours' distances are then computed exactly in float64.
 pub fn knn(x: &Matrix, k: usize) -> Vec<Vec<(usize, f64)>> {
+    const LANES: usize = 16;
     let (n, d) = (x.rows, x.cols);
     let xm = Mat::<f32>::from_fn(n, d, |i, j| x.data[i * d + j]);
-    let norms: Vec<f64> = (0..n).map(|i| x.row(i).iter().map(|v| (*v as f64) * (*v as f64)).sum()).collect();
-    let block = 1024;
+    // padded to whole chunks with +∞ norms, which never rank
+    let padded = n.div_ceil(LANES) * LANES;
+    let mut norms: Vec<f32> = (0..n).map(|i| x.row(i).iter().map(|v| v * v).sum()).collect();
+    norms.resize(padded, f32::INFINITY);
+    let block = 1024.min(n);
+    let mut g = Mat::<f32>::zeros(padded, block);
     let mut out = Vec::with_capacity(n);
     for start in (0..n).step_by(block) {
         let rows = block.min(n - start);
         let a = xm.subrows(start, rows);
         // n × rows, so that one query's products are one contiguous column
-        let mut g = Mat::<f32>::zeros(n, rows);
-        matmul(g.as_mut(), Accum::Replace, xm.as_ref(), a.transpose(), 1.0f32, Par::rayon(0));
+        matmul(
+            g.as_mut().submatrix_mut(0, 0, n, rows),
+            Accum::Replace,
+            xm.as_ref(),
+            a.transpose(),
+            1.0f32,
+            Par::rayon(0),
+        );
+        let g = &g;
+        let norms = &norms;
         let part: Vec<Vec<(usize, f64)>> = (0..rows)
             .into_par_iter()
             .map(|r| {
                 let i = start + r;
                 let dots = g.col_as_slice(r);
-                let mut best: Vec<(usize, f64)> = Vec::with_capacity(k + 1);
-                for j in 0..n {
-                    if j == i {
+                let mut best: Vec<(usize, f32)> = Vec::with_capacity(k + 1);
+                let mut worst = f32::INFINITY;
+                for (c, (dc, nc)) in dots.chunks_exact(LANES).zip(norms.chunks_exact(LANES)).enumerate() {
+                    let mut lane = [0f32; LANES];
+                    for o in 0..LANES {
+                        lane[o] = nc[o] - 2.0 * dc[o];
+                    }
+                    if lane.iter().all(|v| *v >= worst) {
                         continue;
                     }
-                    let dist = (norms[i] + norms[j] - 2.0 * dots[j] as f64).max(0.0);
-                    if best.len() < k || dist < best[best.len() - 1].1 {
-                        let at = best.partition_point(|e| e.1 <= dist);
-                        best.insert(at, (j, dist));
-                        best.truncate(k);
+                    for (o, &v) in lane.iter().enumerate() {
+                        let j = c * LANES + o;
+                        if j != i && v < worst {
+                            let at = best.partition_point(|e| e.1 <= v);
+                            best.insert(at, (j, v));
+                            best.truncate(k);
+                            if best.len() == k {
+                                worst = best[k - 1].1;
+                            }
+                        }
                     }
                 }
-                best
+                let xi = x.row(i);
+                let mut exact: Vec<(usize, f64)> = best
+                    .iter()
+                    .map(|&(j, _)| {
+                        (j, xi.iter().zip(x.row(j)).map(|(a, b)| (*a as f64 - *b as f64).powi(2)).sum::<f64>())
+                    })
+                    .collect();
+                exact.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
+                exact
             })
             .collect();
         out.extend(part);
@@ -174,43 +214,87 @@ fn solve(edges: &[(usize, usize, f64)], n: usize, d: usize, x: &[f64], u: &mut [
     }
 }
 
-/// (I + L) U = X by sparse Cholesky (faer): the graph's pattern and its ordering analysed once,
-/// a numeric factorisation per iteration (the weights change), all columns solved at once.
+/// (I + L) U = X by sparse Cholesky on a graph already in elimination order (`elimination_order`):
+/// faer's simplicial symbolic analysis of the pattern once, faer's numeric factorisation per
+/// iteration (the weights change), and the two triangular solves done here on row-major
+/// right-hand sides, so that each update of a row is one contiguous run of d values (faer's
+/// column-by-column solves of 256 columns were most of an iteration).
 struct Direct {
-    pattern: faer::sparse::SymbolicSparseColMat<usize>,
-    symbolic: faer::sparse::linalg::solvers::SymbolicLlt<usize>,
-    /// Slot of each edge's off-diagonal entry and of each node's diagonal.
+    pattern: SymbolicSparseColMat<usize>,
+    symbolic: simplicial::SymbolicSimplicialCholesky<usize>,
+    /// Slot of each edge's off-diagonal entry and of each node's diagonal, in the permuted pattern.
     edge_slot: Vec<usize>,
     diag_slot: Vec<usize>,
 }
 
+/// The upper-triangular pattern (diagonal included) of the graph's Laplacian, and the slots of the
+/// edges and of the diagonal.
+fn upper_pattern(graph: &[(usize, usize, f64)], n: usize) -> (SymbolicSparseColMat<usize>, Vec<usize>, Vec<usize>) {
+    let at = |a: usize, b: usize| (a.max(b), a.min(b)); // (column, row)
+    let mut pairs: Vec<(usize, usize)> = (0..n).map(|i| (i, i)).collect();
+    pairs.extend(graph.iter().map(|&(a, b, _)| at(a, b)));
+    pairs.sort_unstable();
+    pairs.dedup();
+    let mut col_ptr = vec![0usize; n + 1];
+    for &(c, _) in &pairs {
+        col_ptr[c + 1] += 1;
+    }
+    for i in 0..n {
+        col_ptr[i + 1] += col_ptr[i];
+    }
+    let row_idx: Vec<usize> = pairs.iter().map(|p| p.1).collect();
+    let find = |(col, row): (usize, usize)| {
+        col_ptr[col] + row_idx[col_ptr[col]..col_ptr[col + 1]].binary_search(&row).expect("in the pattern")
+    };
+    let edge_slot = graph.iter().map(|&(a, b, _)| find(at(a, b))).collect();
+    let diag_slot = (0..n).map(|i| find((i, i))).collect();
+    (SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx), edge_slot, diag_slot)
+}
+
+/// An elimination order that keeps the Cholesky factor of the graph's Laplacian sparse (faer's
+/// AMD): `position[i]` is node i's place in it. The identity when the ordering fails.
+fn elimination_order(graph: &[(usize, usize, f64)], n: usize) -> Vec<usize> {
+    let identity: Vec<usize> = (0..n).collect();
+    let (pattern, _, _) = upper_pattern(graph, n);
+    let (mut perm, mut perm_inv) = (vec![0usize; n], vec![0usize; n]);
+    let Ok(mut mem) = MemBuffer::try_new(amd::order_scratch::<usize>(n, pattern.row_idx().len())) else {
+        return identity;
+    };
+    match amd::order(&mut perm, &mut perm_inv, pattern.as_ref(), amd::Control::default(), MemStack::new(&mut mem)) {
+        // perm[k] is the k-th node eliminated: node i goes to position perm_inv[i]
+        Ok(_) => perm_inv,
+        Err(_) => identity,
+    }
+}
+
 impl Direct {
     fn new(graph: &[(usize, usize, f64)], n: usize) -> Option<Direct> {
-        let mut pairs: Vec<(usize, usize)> = (0..n).map(|i| (i, i)).collect(); // (column, row), upper
-        pairs.extend(graph.iter().map(|&(a, b, _)| (a.max(b), a.min(b))));
-        pairs.sort_unstable();
-        pairs.dedup();
-        let mut col_ptr = vec![0usize; n + 1];
-        for &(c, _) in &pairs {
-            col_ptr[c + 1] += 1;
-        }
-        for i in 0..n {
-            col_ptr[i + 1] += col_ptr[i];
-        }
-        let row_idx: Vec<usize> = pairs.iter().map(|p| p.1).collect();
-        let find = |row: usize, col: usize| {
-            col_ptr[col] + row_idx[col_ptr[col]..col_ptr[col + 1]].binary_search(&row).expect("in the pattern")
-        };
-        let edge_slot = graph.iter().map(|&(a, b, _)| find(a.min(b), a.max(b))).collect();
-        let diag_slot = (0..n).map(|i| find(i, i)).collect();
-        let pattern = faer::sparse::SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
-        let symbolic = faer::sparse::linalg::solvers::SymbolicLlt::try_new(pattern.as_ref(), faer::Side::Upper).ok()?;
+        let (pattern, edge_slot, diag_slot) = upper_pattern(graph, n);
+        let nnz = pattern.row_idx().len();
+        let mut etree = vec![0isize; n];
+        let mut counts = vec![0usize; n];
+        let mut mem = MemBuffer::try_new(simplicial::prefactorize_symbolic_cholesky_scratch::<usize>(n, nnz)).ok()?;
+        let tree = simplicial::prefactorize_symbolic_cholesky(
+            &mut etree,
+            &mut counts,
+            pattern.as_ref(),
+            MemStack::new(&mut mem),
+        );
+        let mut mem =
+            MemBuffer::try_new(simplicial::factorize_simplicial_symbolic_cholesky_scratch::<usize>(n)).ok()?;
+        let symbolic = simplicial::factorize_simplicial_symbolic_cholesky(
+            pattern.as_ref(),
+            tree,
+            &counts,
+            MemStack::new(&mut mem),
+        )
+        .ok()?;
         Some(Direct { pattern, symbolic, edge_slot, diag_slot })
     }
 
-    /// `weighted`: the graph's edges in their order, each with λ·w·l. False when the factorisation fails.
+    /// `weighted`: the graph's edges in their order, each with λ·w·l; `x`, `u` row-major n × d.
+    /// False (and `u` undefined) when the factorisation fails.
     fn solve(&self, weighted: &[(usize, usize, f64)], n: usize, d: usize, x: &[f64], u: &mut [f64]) -> bool {
-        use faer::linalg::solvers::Solve;
         let mut vals = vec![0.0; self.pattern.row_idx().len()];
         for &s in &self.diag_slot {
             vals[s] = 1.0;
@@ -221,21 +305,74 @@ impl Direct {
             vals[self.diag_slot[a]] += w;
             vals[self.diag_slot[b]] += w;
         }
-        let mat = faer::sparse::SparseColMatRef::new(self.pattern.as_ref(), &vals);
-        let Ok(llt) =
-            faer::sparse::linalg::solvers::Llt::try_new_with_symbolic(self.symbolic.clone(), mat, faer::Side::Upper)
+        let a = SparseColMatRef::new(self.pattern.as_ref(), &vals);
+        let mut l_vals = vec![0.0; self.symbolic.len_val()];
+        let Ok(mut mem) = MemBuffer::try_new(simplicial::factorize_simplicial_numeric_llt_scratch::<usize, f64>(n))
         else {
             return false;
         };
-        let mut rhs = Mat::<f64>::from_fn(n, d, |i, j| x[i * d + j]);
-        llt.solve_in_place(rhs.as_mut());
-        for i in 0..n {
-            for j in 0..d {
-                u[i * d + j] = rhs[(i, j)];
-            }
+        let factored = simplicial::factorize_simplicial_numeric_llt(
+            &mut l_vals,
+            a,
+            Default::default(),
+            &self.symbolic,
+            MemStack::new(&mut mem),
+        );
+        if factored.is_err() {
+            return false;
         }
+        let factor = self.symbolic.factor();
+        let (col_ptr, row_idx) = (factor.col_ptr(), factor.row_idx());
+        u.copy_from_slice(x);
+        // column ranges in parallel: each solves L Lᵀ Y = X for its share of the columns
+        let threads = rayon::current_num_threads().max(1);
+        let share = d.div_ceil(threads).max(1);
+        let ranges: Vec<(usize, usize)> = (0..d).step_by(share).map(|c| (c, (c + share).min(d))).collect();
+        let shared = SharedRows(u.as_mut_ptr());
+        ranges.par_iter().for_each(|&(c0, c1)| {
+            let shared = &shared;
+            // SAFETY: u outlives the tasks, and each task reads and writes only columns c0..c1 of
+            // each row (disjoint between tasks); within a task the two rows of one update differ
+            // (L's off-diagonal rows are below its diagonal).
+            let row = |i: usize| unsafe { std::slice::from_raw_parts_mut(shared.0.add(i * d + c0), c1 - c0) };
+            // forward: L z = x (each column of L stores its diagonal first)
+            for j in 0..n {
+                let (s, e) = (col_ptr[j], col_ptr[j + 1]);
+                let yj = row(j);
+                let inv = 1.0 / l_vals[s];
+                yj.iter_mut().for_each(|v| *v *= inv);
+                for k in s + 1..e {
+                    let (yi, lij) = (row(row_idx[k]), l_vals[k]);
+                    yi.iter_mut().zip(yj.iter()).for_each(|(a, b)| *a -= lij * b);
+                }
+            }
+            // backward: Lᵀ u = z
+            for j in (0..n).rev() {
+                let (s, e) = (col_ptr[j], col_ptr[j + 1]);
+                let yj = row(j);
+                for k in s + 1..e {
+                    let (yi, lij) = (row(row_idx[k]), l_vals[k]);
+                    yj.iter_mut().zip(yi.iter()).for_each(|(a, b)| *a -= lij * b);
+                }
+                let inv = 1.0 / l_vals[s];
+                yj.iter_mut().for_each(|v| *v *= inv);
+            }
+        });
         u.iter().all(|v| v.is_finite())
     }
+}
+
+/// The right-hand sides shared between the column-range tasks of one solve.
+struct SharedRows(*mut f64);
+// SAFETY: the tasks write disjoint column ranges (see `Direct::solve`)
+unsafe impl Sync for SharedRows {}
+
+/// ‖u_p − u_q‖² of every edge, U row-major n × d.
+fn edge_sq_dists(u: &[f64], d: usize, graph: &[(usize, usize, f64)]) -> Vec<f64> {
+    graph
+        .par_iter()
+        .map(|&(a, b, _)| u[a * d..(a + 1) * d].iter().zip(&u[b * d..(b + 1) * d]).map(|(x, y)| (x - y).powi(2)).sum())
+        .collect()
 }
 
 /// Largest eigenvalue of the weighted Laplacian (power iteration).
@@ -259,19 +396,15 @@ fn laplacian_max_eigen(edges: &[(usize, usize, f64)], n: usize) -> f64 {
     lambda
 }
 
-/// Spectral norm of X (power iteration on XᵀX).
-fn spectral_norm(x: &Matrix) -> f64 {
-    let (n, d) = (x.rows, x.cols);
+/// Spectral norm of X (row-major n × d): power iteration on the d × d Gram matrix XᵀX.
+fn spectral_norm(x: &[f64], n: usize, d: usize) -> f64 {
+    let xr = faer::MatRef::from_row_major_slice(x, n, d);
+    let mut g = Mat::<f64>::zeros(d, d);
+    matmul(g.as_mut(), Accum::Replace, xr.transpose(), xr, 1.0, Par::rayon(0));
     let mut v = vec![1.0 / (d as f64).sqrt(); d];
     let mut s = 0.0;
-    for _ in 0..40 {
-        let xv: Vec<f64> = (0..n).map(|i| (0..d).map(|j| x.data[i * d + j] as f64 * v[j]).sum()).collect();
-        let mut w = vec![0.0; d];
-        for i in 0..n {
-            for j in 0..d {
-                w[j] += x.data[i * d + j] as f64 * xv[i];
-            }
-        }
+    for _ in 0..100 {
+        let w: Vec<f64> = (0..d).map(|i| (0..d).map(|j| g[(i, j)] * v[j]).sum()).collect();
         let norm = w.iter().map(|a| a * a).sum::<f64>().sqrt();
         if norm < 1e-30 {
             return 0.0;
@@ -284,13 +417,16 @@ fn spectral_norm(x: &Matrix) -> f64 {
 
 pub fn rcc(x: &Matrix, p: &RccParams) -> RccResult {
     let n = x.rows;
+    let t = std::time::Instant::now();
     let graph = rcc_graph(&knn(x, p.k.min(n.saturating_sub(1)).max(1)));
-    rcc_on_graph(x, &graph, p)
+    let graph_s = t.elapsed().as_secs_f64();
+    RccResult { graph_s, ..rcc_on_graph(x, &graph, p) }
 }
 
 /// RCC on a given graph (p, q, ‖x_p − x_q‖²).
 pub fn rcc_on_graph(x: &Matrix, graph: &[(usize, usize, f64)], p: &RccParams) -> RccResult {
     let (n, d) = (x.rows, x.cols);
+    let started = std::time::Instant::now();
     let mut degree = vec![0usize; n];
     for &(a, b, _) in graph {
         degree[a] += 1;
@@ -304,9 +440,19 @@ pub fn rcc_on_graph(x: &Matrix, graph: &[(usize, usize, f64)], p: &RccParams) ->
     let m = (sq.len() / 100).max(1).min(sq.len());
     let delta = if sq.is_empty() { 0.0 } else { sq[..m].iter().sum::<f64>() / m as f64 };
     let mut mu = 3.0 * sq.last().copied().unwrap_or(0.0);
-    let xi = spectral_norm(x);
-    let xs: Vec<f64> = x.data.iter().map(|v| *v as f64).collect();
+    // everything below in elimination order: the factor stays sparse and no step permutes rows
+    let position = elimination_order(graph, n);
+    let graph: Vec<(usize, usize, f64)> = graph.iter().map(|&(a, b, e)| (position[a], position[b], e)).collect();
+    let mut xs = vec![0.0; n * d];
+    for (i, &at) in position.iter().enumerate() {
+        for (y, v) in xs[at * d..(at + 1) * d].iter_mut().zip(x.row(i)) {
+            *y = *v as f64;
+        }
+    }
+    let xi = spectral_norm(&xs, n, d);
+    let x_norm = xs.iter().map(|a| a * a).sum::<f64>().sqrt().max(1e-30);
     let mut u = xs.clone();
+    let mut next = vec![0.0; n * d];
     let lambda_of = |l: &[f64]| {
         let wl: Vec<(usize, usize, f64)> =
             graph.iter().zip(w.iter().zip(l)).map(|(e, (w, l))| (e.0, e.1, w * l)).collect();
@@ -314,38 +460,31 @@ pub fn rcc_on_graph(x: &Matrix, graph: &[(usize, usize, f64)], p: &RccParams) ->
     };
     let mut lambda = lambda_of(&vec![1.0; graph.len()]);
     // a direct solve when the factor fits (kNN graphs are sparse enough), else CG
-    let direct = Direct::new(graph, n);
+    let direct = Direct::new(&graph, n);
     let mut iterations = 0;
     for it in 0..p.max_iterations {
         iterations = it + 1;
-        let l: Vec<f64> = graph
-            .iter()
-            .map(|&(a, b, _)| {
-                let r2: f64 = (0..d).map(|c| (u[a * d + c] - u[b * d + c]).powi(2)).sum();
-                (mu / (mu + r2)).powi(2)
-            })
-            .collect();
+        let l: Vec<f64> = edge_sq_dists(&u, d, &graph).into_iter().map(|r2| (mu / (mu + r2)).powi(2)).collect();
         let weighted: Vec<(usize, usize, f64)> =
             graph.iter().zip(w.iter().zip(&l)).map(|(e, (w, l))| (e.0, e.1, lambda * w * l)).collect();
-        let before = u.clone();
-        if !direct.as_ref().is_some_and(|s| s.solve(&weighted, n, d, &xs, &mut u)) {
-            u.clone_from(&before);
-            solve(&weighted, n, d, &xs, &mut u, p);
+        if !direct.as_ref().is_some_and(|s| s.solve(&weighted, n, d, &xs, &mut next)) {
+            next.copy_from_slice(&u);
+            solve(&weighted, n, d, &xs, &mut next, p);
         }
         if it % 4 == 3 && mu >= delta {
             mu /= 2.0;
             lambda = lambda_of(&l);
         }
-        let change = u.iter().zip(&before).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt()
-            / xs.iter().map(|a| a * a).sum::<f64>().sqrt().max(1e-30);
+        let change = next.iter().zip(&u).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt() / x_norm;
+        std::mem::swap(&mut u, &mut next);
         if mu < delta && change < 1e-4 {
             break;
         }
     }
-    // components of the edges whose representatives met
+    // components of the edges whose representatives met, labelled in the nodes' own order
+    let r2 = edge_sq_dists(&u, d, &graph);
     let mut parent: Vec<usize> = (0..n).collect();
-    for &(a, b, _) in graph {
-        let r2: f64 = (0..d).map(|c| (u[a * d + c] - u[b * d + c]).powi(2)).sum();
+    for (&(a, b, _), r2) in graph.iter().zip(r2) {
         if r2 < delta {
             let (ra, rb) = (find(&mut parent, a), find(&mut parent, b));
             if ra != rb {
@@ -356,12 +495,13 @@ pub fn rcc_on_graph(x: &Matrix, graph: &[(usize, usize, f64)], p: &RccParams) ->
     let mut ids = std::collections::HashMap::new();
     let labels: Vec<usize> = (0..n)
         .map(|i| {
-            let r = find(&mut parent, i);
+            let r = find(&mut parent, position[i]);
             let k = ids.len();
             *ids.entry(r).or_insert(k)
         })
         .collect();
-    RccResult { clusters: ids.len(), labels, iterations, edges: graph.len() }
+    let iterations_s = started.elapsed().as_secs_f64();
+    RccResult { clusters: ids.len(), labels, iterations, edges: graph.len(), graph_s: 0.0, iterations_s }
 }
 
 #[cfg(test)]
