@@ -48,6 +48,10 @@ enum Command {
         /// Neighbours of the mutual-kNN graph.
         #[arg(long, default_value_t = 10)]
         k: usize,
+        /// Use this graph instead of the mutual-kNN one: float32 E×2 `.npy` of row-index pairs
+        /// (integral values, as the labels are); edge lengths come from the descriptors.
+        #[arg(long)]
+        graph: Option<PathBuf>,
     },
     /// Barnes-Hut t-SNE of raw vectors (research use): float32 N×D .npy in, N×2 out; prints the KL divergence.
     Tsne(tsne_cmd::TsneArgs),
@@ -106,7 +110,7 @@ fn main() -> ExitCode {
         Some(Command::Bench(a)) => bench_cmd::bench(a),
         Some(Command::Cut(a)) => cut_cmd::cut(a),
         Some(Command::Tsne(a)) => tsne_cmd::tsne(a),
-        Some(Command::Cluster { descriptors, out, k }) => cmd_cluster(&descriptors, &out, k),
+        Some(Command::Cluster { descriptors, out, k, graph }) => cmd_cluster(&descriptors, &out, k, graph.as_deref()),
         Some(Command::Eval { scene, out, json }) => cmd_eval(&scene, out, json),
     };
     match result {
@@ -269,16 +273,27 @@ fn cmd_eval(scene: &std::path::Path, out: Option<PathBuf>, json: bool) -> anyhow
     Ok(())
 }
 
-fn cmd_cluster(descriptors: &std::path::Path, out: &std::path::Path, k: usize) -> anyhow::Result<()> {
+fn cmd_cluster(
+    descriptors: &std::path::Path,
+    out: &std::path::Path,
+    k: usize,
+    graph: Option<&std::path::Path>,
+) -> anyhow::Result<()> {
+    use troupe::cluster::rcc::{rcc, rcc_on_graph, read_graph, RccParams};
     use troupe::io::npy::{npy_bytes, read_npy, Matrix};
     let x = read_npy(descriptors)?;
     anyhow::ensure!(x.rows >= 2, "{}: needs at least two rows", descriptors.display());
+    let edges = graph.map(|g| read_graph(g, &x)).transpose()?;
     let t = std::time::Instant::now();
-    let r = troupe::cluster::rcc::rcc(&x, &troupe::cluster::rcc::RccParams { k, ..Default::default() });
+    let p = RccParams { k, ..Default::default() };
+    let r = match &edges {
+        Some(e) => rcc_on_graph(&x, e, &p),
+        None => rcc(&x, &p),
+    };
     let labels = Matrix { rows: x.rows, cols: 1, data: r.labels.iter().map(|l| *l as f32).collect() };
     troupe::store::write_atomic(out, &npy_bytes(&labels))?;
     println!(
-        "{} points × {} dims: {} clusters ({} edges, {} iterations) in {:.2} s (kNN graph {:.2} s, iterations {:.2} s) → {}",
+        "{} points × {} dims: {} clusters ({} edges, {} iterations) in {:.2} s (graph {:.2} s, iterations {:.2} s) → {}",
         x.rows,
         x.cols,
         r.clusters,

@@ -45,8 +45,8 @@ fn unsynchronised_moving_scene_end_to_end() {
         assert!(t.noise_pct <= 1.0, "tracklet noise {} %", t.noise_pct);
         assert!(t.mean_length >= 10.0, "tracklets of {} frames", t.mean_length);
         let a = report.association.as_ref().unwrap();
-        // where geometry-only clustering stands today (issue 7 asks for 0.97 with descriptors)
-        assert!(a.ari > 0.85 && a.assigned_pct > 90.0, "{a:?}");
+        // issue 7's numbers, from geometry alone (these two measured ARI 0.992 / 0.989, 98.9–99.3 %)
+        assert!(a.ari >= 0.97 && a.accuracy >= 97.5 && a.clusters <= a.people + 2, "{a:?}");
         // the spatiotemporal skeletons: close to the truth, with steady bones (paper Table 7: ≤ 1.5 cm)
         let sk = report.skeletons.as_ref().unwrap();
         let mpjpe = sk.iter().map(|p| p.mpjpe).sum::<f64>() / sk.len() as f64;

@@ -415,6 +415,33 @@ fn spectral_norm(x: &[f64], n: usize, d: usize) -> f64 {
     s
 }
 
+/// A given graph for `rcc_on_graph`: float32 E×2 `.npy` of row-index pairs of `x` (integral
+/// values), their squared lengths from `x`; duplicates and (q, p) repeats kept once. Errors name
+/// the file and the row.
+pub fn read_graph(path: &std::path::Path, x: &Matrix) -> Result<Vec<(usize, usize, f64)>, crate::io::FormatError> {
+    let g = crate::io::npy::read_npy(path)?;
+    let bad = |m: String| crate::io::FormatError::new(path, m);
+    if g.cols != 2 {
+        return Err(bad(format!("{} columns, expected 2 (row-index pairs)", g.cols)));
+    }
+    let mut edges = Vec::with_capacity(g.rows);
+    for r in 0..g.rows {
+        let (a, b) = (g.data[2 * r], g.data[2 * r + 1]);
+        let index = |v: f32| (v >= 0.0 && v.fract() == 0.0 && (v as usize) < x.rows).then_some(v as usize);
+        let (Some(a), Some(b)) = (index(a), index(b)) else {
+            return Err(bad(format!("row {r}: ({a}, {b}) is not a pair of row indices below {}", x.rows)));
+        };
+        if a == b {
+            return Err(bad(format!("row {r}: an edge from row {a} to itself")));
+        }
+        let d2 = x.row(a).iter().zip(x.row(b)).map(|(p, q)| (*p as f64 - *q as f64).powi(2)).sum();
+        edges.push((a.min(b), a.max(b), d2));
+    }
+    edges.sort_by_key(|e| (e.0, e.1));
+    edges.dedup_by_key(|e| (e.0, e.1));
+    Ok(edges)
+}
+
 pub fn rcc(x: &Matrix, p: &RccParams) -> RccResult {
     let n = x.rows;
     let t = std::time::Instant::now();
@@ -507,6 +534,28 @@ pub fn rcc_on_graph(x: &Matrix, graph: &[(usize, usize, f64)], p: &RccParams) ->
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_given_graph_is_clustered_and_a_bad_one_refused_by_row() {
+        // two tight pairs far apart, and a graph that joins all four in a chain
+        let x = Matrix { rows: 4, cols: 2, data: vec![0.0, 0.0, 0.1, 0.0, 9.0, 9.0, 9.1, 9.0] };
+        let dir = tempfile::tempdir().unwrap();
+        let write = |name: &str, pairs: &[f32]| {
+            let path = dir.path().join(name);
+            let m = Matrix { rows: pairs.len() / 2, cols: 2, data: pairs.to_vec() };
+            std::fs::write(&path, crate::io::npy::npy_bytes(&m)).unwrap();
+            path
+        };
+        let graph = read_graph(&write("g.npy", &[0.0, 1.0, 1.0, 2.0, 2.0, 3.0, 1.0, 0.0]), &x).unwrap();
+        assert_eq!(graph.len(), 3, "the repeated (1, 0) kept once");
+        let r = rcc_on_graph(&x, &graph, &RccParams::default());
+        assert_eq!(r.clusters, 2);
+        assert!(r.labels[0] == r.labels[1] && r.labels[2] == r.labels[3] && r.labels[0] != r.labels[2]);
+        let e = read_graph(&write("bad.npy", &[0.0, 1.0, 2.0, 7.0]), &x).unwrap_err().to_string();
+        assert!(e.contains("bad.npy") && e.contains("row 1"), "{e}");
+        let e = read_graph(&write("self.npy", &[3.0, 3.0]), &x).unwrap_err().to_string();
+        assert!(e.contains("row 0") && e.contains("itself"), "{e}");
+    }
 
     #[test]
     fn separated_blobs_are_found_without_knowing_their_number() {
