@@ -33,28 +33,94 @@ pub fn adjusted_rand_index(a: &[i64], b: &[i64]) -> f64 {
 }
 
 /// Fraction of items in their cluster's matched class under the best one-to-one matching of
-/// clusters to classes.
+/// clusters to classes. Singletons (an unassigned detection is its own cluster) are reduced before
+/// the Hungarian step, exactly: a singleton cluster whose class is a singleton too is a pair that
+/// any best matching takes; of several singleton clusters in one class at most one can be matched,
+/// so one stands for all (and the same for singleton classes in one cluster). Thousands of
+/// unassigned detections made the dense problem take minutes.
 pub fn clustering_accuracy(pred: &[i64], truth: &[i64]) -> f64 {
+    let mut cells: HashMap<(i64, i64), f64> = HashMap::new();
+    let (mut np, mut nt): (HashMap<i64, usize>, HashMap<i64, usize>) = (HashMap::new(), HashMap::new());
+    for (p, t) in pred.iter().zip(truth) {
+        *cells.entry((*p, *t)).or_default() += 1.0;
+        *np.entry(*p).or_default() += 1;
+        *nt.entry(*t).or_default() += 1;
+    }
+    let mut matched = 0.0;
+    let mut kept: Vec<((i64, i64), f64)> = Vec::new();
+    let (mut single_pred_in, mut single_truth_in) =
+        (std::collections::HashSet::new(), std::collections::HashSet::new());
+    let mut keys: Vec<(i64, i64)> = cells.keys().copied().collect();
+    keys.sort_unstable();
+    for (p, t) in keys {
+        let w = cells[&(p, t)];
+        match (np[&p] == 1, nt[&t] == 1) {
+            (true, true) => matched += w,
+            (true, false) if !single_pred_in.insert(t) => {}
+            (false, true) if !single_truth_in.insert(p) => {}
+            _ => kept.push(((p, t), w)),
+        }
+    }
     let mut pi: HashMap<i64, usize> = HashMap::new();
     let mut ti: HashMap<i64, usize> = HashMap::new();
-    for (p, t) in pred.iter().zip(truth) {
-        let np = pi.len();
-        pi.entry(*p).or_insert(np);
-        let nt = ti.len();
-        ti.entry(*t).or_insert(nt);
+    for ((p, t), _) in &kept {
+        let n = pi.len();
+        pi.entry(*p).or_insert(n);
+        let n = ti.len();
+        ti.entry(*t).or_insert(n);
     }
     let mut w = vec![vec![0.0; ti.len()]; pi.len()];
-    for (p, t) in pred.iter().zip(truth) {
-        w[pi[p]][ti[t]] += 1.0;
+    for ((p, t), c) in &kept {
+        w[pi[p]][ti[t]] += c;
     }
     let a = max_weight_assignment(&w);
-    let matched: f64 = a.iter().enumerate().filter_map(|(i, j)| j.map(|j| w[i][j])).sum();
+    matched += a.iter().enumerate().filter_map(|(i, j)| j.map(|j| w[i][j])).sum::<f64>();
     matched / pred.len().max(1) as f64
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn singletons_are_reduced_exactly() {
+        // brute force over all one-to-one matchings of a small problem with many singletons
+        let pred: Vec<i64> = vec![0, 0, 0, 1, 1, -2, -3, -4, -5, 2, -6, -7];
+        let truth: Vec<i64> = vec![0, 0, 1, 1, 1, 1, 1, -8, 0, 2, -9, 2];
+        let best = {
+            let mut ps: Vec<i64> = pred.clone();
+            ps.sort();
+            ps.dedup();
+            let mut ts: Vec<i64> = truth.clone();
+            ts.sort();
+            ts.dedup();
+            let w = |p: i64, t: i64| pred.iter().zip(&truth).filter(|(a, b)| **a == p && **b == t).count();
+            // greedy would not be enough in general; exhaustive over classes for each cluster
+            fn search(i: usize, ps: &[i64], ts: &[i64], used: &mut Vec<bool>, w: &dyn Fn(i64, i64) -> usize) -> usize {
+                if i == ps.len() {
+                    return 0;
+                }
+                let mut best = search(i + 1, ps, ts, used, w);
+                for (j, &t) in ts.iter().enumerate() {
+                    if !used[j] {
+                        used[j] = true;
+                        best = best.max(w(ps[i], t) + search(i + 1, ps, ts, used, w));
+                        used[j] = false;
+                    }
+                }
+                best
+            }
+            search(0, &ps, &ts, &mut vec![false; ts.len()], &w)
+        };
+        let acc = clustering_accuracy(&pred, &truth);
+        assert!((acc - best as f64 / pred.len() as f64).abs() < 1e-12, "{acc} vs {best}");
+        // and ten thousand unassigned detections take no time
+        let n = 10_000;
+        let pred: Vec<i64> = (0..n).map(|i| if i % 3 == 0 { i % 7 } else { -i - 2 }).collect();
+        let truth: Vec<i64> = (0..n).map(|i| i % 7).collect();
+        let acc = clustering_accuracy(&pred, &truth);
+        assert!(acc > 0.3 && acc < 0.4, "{acc}");
+    }
 
     #[test]
     fn ari_of_a_relabelled_partition_is_one() {
