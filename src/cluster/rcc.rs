@@ -4,9 +4,9 @@
 //! line processes l_pq = (μ / (μ + ‖u_p − u_q‖²))², μ from 3·max edge² halved every 4 iterations
 //! until it falls below δ (the mean of the shortest 1 % of squared edges), λ = ‖X‖₂ / λ_max(L), and
 //! each step a sparse linear solve (I + λ L(w·l)) U = X — here a sparse Cholesky factor (faer's
-//! AMD ordering and symbolic analysis once, its numeric factorisation per step) with the triangular
-//! solves on row-major right-hand sides, in elimination order throughout; Jacobi-preconditioned
-//! conjugate gradients as the fallback. Clusters are the connected components of the edges whose
+//! AMD ordering and symbolic analysis once, its numeric factorisation per step) with the
+//! triangular solves on column panels of the right-hand sides, in elimination order throughout;
+//! Jacobi-preconditioned conjugate gradients as the fallback. Clusters are the connected components of the edges whose
 //! representatives ended closer than √δ.
 
 use crate::io::npy::Matrix;
@@ -43,75 +43,150 @@ pub struct RccResult {
 }
 
 /// The k nearest neighbours (squared Euclidean) of every row, by blocked float32 matrix products
-/// (the data are float32): candidates ranked by ‖x_j‖² − 2 x_i·x_j (‖x_i‖² is common to all j),
-/// sixteen at a time so that a block none of which beats the current k-th is one vector compare;
-/// the chosen neighbours' distances are then computed exactly in float64.
+/// (the data are float32) over each pair of row blocks once: a block of queries against itself
+/// and every later row, whose products serve the later rows too (the Gram matrix is symmetric:
+/// half the flops of all-against-all). Candidates rank by ‖x_j‖² − 2 x_i·x_j (‖x_i‖² is common),
+/// sixteen at a time, so that sixteen none of which beats the current k-th cost one vector
+/// compare; the chosen neighbours' distances are then computed exactly in float64.
 pub fn knn(x: &Matrix, k: usize) -> Vec<Vec<(usize, f64)>> {
-    const LANES: usize = 16;
     let (n, d) = (x.rows, x.cols);
-    let xm = Mat::<f32>::from_fn(n, d, |i, j| x.data[i * d + j]);
+    let xm = faer::MatRef::from_row_major_slice(&x.data, n, d);
     // padded to whole chunks with +∞ norms, which never rank
     let padded = n.div_ceil(LANES) * LANES;
-    let mut norms: Vec<f32> = (0..n).map(|i| x.row(i).iter().map(|v| v * v).sum()).collect();
+    let mut norms: Vec<f32> = (0..n).into_par_iter().map(|i| x.row(i).iter().map(|v| v * v).sum()).collect();
     norms.resize(padded, f32::INFINITY);
-    let block = 1024.min(n);
+    let block = 1024.min(n); // a multiple of LANES (or all of n)
     let mut g = Mat::<f32>::zeros(padded, block);
-    let mut out = Vec::with_capacity(n);
+    let mut tops: Vec<Nearest> = (0..n).map(|_| Nearest::new(k)).collect();
     for start in (0..n).step_by(block) {
-        let rows = block.min(n - start);
-        let a = xm.subrows(start, rows);
-        // n × rows, so that one query's products are one contiguous column
+        let (rows, later) = (block.min(n - start), n - start);
+        // later × rows: candidates start.. (rows) against the block's queries (columns), so that one
+        // query's products are one contiguous column
         matmul(
-            g.as_mut().submatrix_mut(0, 0, n, rows),
+            g.as_mut().submatrix_mut(0, 0, later, rows),
             Accum::Replace,
-            xm.as_ref(),
-            a.transpose(),
+            xm.subrows(start, later),
+            xm.subrows(start, rows).transpose(),
             1.0f32,
             Par::rayon(0),
         );
-        let g = &g;
-        let norms = &norms;
-        let part: Vec<Vec<(usize, f64)>> = (0..rows)
-            .into_par_iter()
-            .map(|r| {
-                let i = start + r;
-                let dots = g.col_as_slice(r);
-                let mut best: Vec<(usize, f32)> = Vec::with_capacity(k + 1);
-                let mut worst = f32::INFINITY;
-                for (c, (dc, nc)) in dots.chunks_exact(LANES).zip(norms.chunks_exact(LANES)).enumerate() {
-                    let mut lane = [0f32; LANES];
-                    for o in 0..LANES {
-                        lane[o] = nc[o] - 2.0 * dc[o];
-                    }
-                    if lane.iter().all(|v| *v >= worst) {
-                        continue;
-                    }
-                    for (o, &v) in lane.iter().enumerate() {
-                        let j = c * LANES + o;
-                        if j != i && v < worst {
-                            let at = best.partition_point(|e| e.1 <= v);
-                            best.insert(at, (j, v));
-                            best.truncate(k);
-                            if best.len() == k {
-                                worst = best[k - 1].1;
-                            }
-                        }
+        let (g, norms) = (&g, &norms[start..]);
+        let (mine, after) = tops[start..].split_at_mut(rows);
+        // the block's queries against all candidates from `start` on
+        mine.par_iter_mut().enumerate().for_each(|(r, top)| {
+            let column = &g.col_as_slice(r)[..later.div_ceil(LANES) * LANES];
+            wide(|| top.scan_candidates(column, norms, start, start + r))
+        });
+        // later queries against the block's rows as candidates, in spans that stream the columns
+        after.par_chunks_mut(SPAN).enumerate().for_each(|(c, span)| {
+            let at = rows + c * SPAN;
+            let padded = span.len().div_ceil(LANES) * LANES;
+            wide(|| scan_queries(span, |r| &g.col_as_slice(r)[at..at + padded], rows, norms, start))
+        });
+    }
+    tops.into_par_iter()
+        .enumerate()
+        .map(|(i, top)| {
+            let xi = x.row(i);
+            let exact_sq =
+                |j: usize| xi.iter().zip(x.row(j)).map(|(a, b)| (*a as f64 - *b as f64).powi(2)).sum::<f64>();
+            let mut exact: Vec<(usize, f64)> = top.best.iter().map(|&(j, _)| (j, exact_sq(j))).collect();
+            exact.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
+            exact
+        })
+        .collect()
+}
+
+/// Candidates compared per vector step in the kNN scans.
+const LANES: usize = 16;
+
+/// The k best candidates of one query so far (ascending score, ties in the order seen).
+struct Nearest {
+    k: usize,
+    best: Vec<(usize, f32)>,
+    worst: f32,
+}
+
+impl Nearest {
+    fn new(k: usize) -> Nearest {
+        Nearest { k, best: Vec::with_capacity(k + 1), worst: f32::INFINITY }
+    }
+
+    fn offer(&mut self, j: usize, v: f32) {
+        let at = self.best.partition_point(|e| e.1 <= v);
+        self.best.insert(at, (j, v));
+        self.best.truncate(self.k);
+        if self.best.len() == self.k {
+            self.worst = self.best[self.k - 1].1;
+        }
+    }
+
+    /// `dots[c]` = x_q · x_{first + c}, `norms[c]` = ‖x_{first + c}‖² (both padded to LANES).
+    #[inline(always)]
+    fn scan_candidates(&mut self, dots: &[f32], norms: &[f32], first: usize, query: usize) {
+        for (c, (dc, nc)) in dots.chunks_exact(LANES).zip(norms.chunks_exact(LANES)).enumerate() {
+            let lane: [f32; LANES] = std::array::from_fn(|o| nc[o] - 2.0 * dc[o]);
+            if lane.iter().fold(false, |hit, v| hit | (*v < self.worst)) {
+                for (o, &v) in lane.iter().enumerate() {
+                    let j = first + c * LANES + o;
+                    if v < self.worst && j != query {
+                        self.offer(j, v);
                     }
                 }
-                let xi = x.row(i);
-                let mut exact: Vec<(usize, f64)> = best
-                    .iter()
-                    .map(|&(j, _)| {
-                        (j, xi.iter().zip(x.row(j)).map(|(a, b)| (*a as f64 - *b as f64).powi(2)).sum::<f64>())
-                    })
-                    .collect();
-                exact.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
-                exact
-            })
-            .collect();
-        out.extend(part);
+            }
+        }
     }
-    out
+}
+
+/// Queries per task of the kNN's second scan.
+const SPAN: usize = 1024;
+
+/// A span of queries against `candidates` rows first.. in turn: `dots(r)` holds candidate r's
+/// products with the span's queries (padded to LANES), `norms[r]` its squared norm.
+#[inline(always)]
+fn scan_queries<'a>(
+    span: &mut [Nearest],
+    dots: impl Fn(usize) -> &'a [f32],
+    candidates: usize,
+    norms: &[f32],
+    first: usize,
+) {
+    // the queries' current k-th scores side by side (−∞ in the padding never admits anything)
+    let mut worst: Vec<f32> = span.iter().map(|t| t.worst).collect();
+    worst.resize(span.len().div_ceil(LANES) * LANES, f32::NEG_INFINITY);
+    for r in 0..candidates {
+        let norm = norms[r];
+        for (c, (dc, wc)) in dots(r).chunks_exact(LANES).zip(worst.chunks_exact_mut(LANES)).enumerate() {
+            let lane: [f32; LANES] = std::array::from_fn(|o| norm - 2.0 * dc[o]);
+            if lane.iter().zip(wc.iter()).fold(false, |hit, (v, w)| hit | (v < w)) {
+                for o in 0..LANES {
+                    if lane[o] < wc[o] {
+                        let top = &mut span[c * LANES + o];
+                        top.offer(first + r, lane[o]);
+                        wc[o] = top.worst;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Runs `f` compiled for AVX-512 when the CPU has it (the crate is built for baseline x86-64;
+/// the scans' and sweeps' fixed-width loops are then one instruction per sixteen floats).
+#[inline(always)]
+fn wide<R>(f: impl FnOnce() -> R) -> R {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx512f")]
+        unsafe fn avx512<R>(f: impl FnOnce() -> R) -> R {
+            f()
+        }
+        if is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has the feature just checked
+            return unsafe { avx512(f) };
+        }
+    }
+    f()
 }
 
 fn find(parent: &mut [usize], mut i: usize) -> usize {
@@ -214,11 +289,31 @@ fn solve(edges: &[(usize, usize, f64)], n: usize, d: usize, x: &[f64], u: &mut [
     }
 }
 
+/// The step by conjugate gradients from `u` (row-major `x`), when the direct solve is not possible.
+fn cg_step(
+    weighted: &[(usize, usize, f64)],
+    graph: &[(usize, usize, f64)],
+    x: &[f64],
+    u: &Panels,
+    p: &RccParams,
+) -> Step {
+    let n = u.0.first().map_or(0, |p| p.len());
+    let d = x.len() / n.max(1);
+    let old = u.to_rows(n, d);
+    let mut next = old.clone();
+    solve(weighted, n, d, x, &mut next, p);
+    let change = next.iter().zip(&old).map(|(a, b)| (a - b).powi(2)).sum();
+    let u = Panels::from_rows(&next, n, d);
+    Step { r2: u.edge_sq_dists(graph), u, change }
+}
+
 /// (I + L) U = X by sparse Cholesky on a graph already in elimination order (`elimination_order`):
 /// faer's simplicial symbolic analysis of the pattern once, faer's numeric factorisation per
-/// iteration (the weights change), and the two triangular solves done here on row-major
-/// right-hand sides, so that each update of a row is one contiguous run of d values (faer's
-/// column-by-column solves of 256 columns were most of an iteration).
+/// iteration (the weights change), and the two triangular solves done here, panel by panel of
+/// eight columns (`Panels`), in parallel over the panels: each update of a row is one vector of
+/// eight, and a panel's 20 000 rows stay in cache through a sweep (faer's column-by-column solves
+/// of 256 columns were most of an iteration; row-major sweeps over all 256 columns were
+/// memory-bound).
 struct Direct {
     pattern: SymbolicSparseColMat<usize>,
     symbolic: simplicial::SymbolicSimplicialCholesky<usize>,
@@ -292,9 +387,16 @@ impl Direct {
         Some(Direct { pattern, symbolic, edge_slot, diag_slot })
     }
 
-    /// `weighted`: the graph's edges in their order, each with λ·w·l; `x`, `u` row-major n × d.
-    /// False (and `u` undefined) when the factorisation fails.
-    fn solve(&self, weighted: &[(usize, usize, f64)], n: usize, d: usize, x: &[f64], u: &mut [f64]) -> bool {
+    /// The step from `u` to the solution of (I + L) U' = X, L from `weighted` (the graph's edges
+    /// in their order, each with λ·w·l); None when the factorisation fails.
+    fn solve(
+        &self,
+        weighted: &[(usize, usize, f64)],
+        graph: &[(usize, usize, f64)],
+        x: &Panels,
+        u: &Panels,
+    ) -> Option<Step> {
+        let n = self.diag_slot.len();
         let mut vals = vec![0.0; self.pattern.row_idx().len()];
         for &s in &self.diag_slot {
             vals[s] = 1.0;
@@ -307,10 +409,7 @@ impl Direct {
         }
         let a = SparseColMatRef::new(self.pattern.as_ref(), &vals);
         let mut l_vals = vec![0.0; self.symbolic.len_val()];
-        let Ok(mut mem) = MemBuffer::try_new(simplicial::factorize_simplicial_numeric_llt_scratch::<usize, f64>(n))
-        else {
-            return false;
-        };
+        let mut mem = MemBuffer::try_new(simplicial::factorize_simplicial_numeric_llt_scratch::<usize, f64>(n)).ok()?;
         let factored = simplicial::factorize_simplicial_numeric_llt(
             &mut l_vals,
             a,
@@ -318,61 +417,166 @@ impl Direct {
             &self.symbolic,
             MemStack::new(&mut mem),
         );
-        if factored.is_err() {
-            return false;
-        }
+        factored.ok()?;
         let factor = self.symbolic.factor();
-        let (col_ptr, row_idx) = (factor.col_ptr(), factor.row_idx());
-        u.copy_from_slice(x);
-        // column ranges in parallel: each solves L Lᵀ Y = X for its share of the columns
-        let threads = rayon::current_num_threads().max(1);
-        let share = d.div_ceil(threads).max(1);
-        let ranges: Vec<(usize, usize)> = (0..d).step_by(share).map(|c| (c, (c + share).min(d))).collect();
-        let shared = SharedRows(u.as_mut_ptr());
-        ranges.par_iter().for_each(|&(c0, c1)| {
-            let shared = &shared;
-            // SAFETY: u outlives the tasks, and each task reads and writes only columns c0..c1 of
-            // each row (disjoint between tasks); within a task the two rows of one update differ
-            // (L's off-diagonal rows are below its diagonal).
-            let row = |i: usize| unsafe { std::slice::from_raw_parts_mut(shared.0.add(i * d + c0), c1 - c0) };
-            // forward: L z = x (each column of L stores its diagonal first)
-            for j in 0..n {
-                let (s, e) = (col_ptr[j], col_ptr[j + 1]);
-                let yj = row(j);
-                let inv = 1.0 / l_vals[s];
-                yj.iter_mut().for_each(|v| *v *= inv);
-                for k in s + 1..e {
-                    let (yi, lij) = (row(row_idx[k]), l_vals[k]);
-                    yi.iter_mut().zip(yj.iter()).for_each(|(a, b)| *a -= lij * b);
-                }
-            }
-            // backward: Lᵀ u = z
-            for j in (0..n).rev() {
-                let (s, e) = (col_ptr[j], col_ptr[j + 1]);
-                let yj = row(j);
-                for k in s + 1..e {
-                    let (yi, lij) = (row(row_idx[k]), l_vals[k]);
-                    yj.iter_mut().zip(yi.iter()).for_each(|(a, b)| *a -= lij * b);
-                }
-                let inv = 1.0 / l_vals[s];
-                yj.iter_mut().for_each(|v| *v *= inv);
-            }
-        });
-        u.iter().all(|v| v.is_finite())
+        let lower = Lower { col_ptr: factor.col_ptr(), row_idx: factor.row_idx(), vals: &l_vals };
+        let solved: Vec<(Vec<[f64; PANEL]>, Vec<f64>, f64)> =
+            x.0.par_iter()
+                .zip(&u.0)
+                .map(|(xp, up)| {
+                    let mut y = xp.clone();
+                    lower.solve_llt(&mut y);
+                    let change = y.iter().zip(up).map(|(a, b)| sq_dist(a, b)).sum();
+                    let r2 = edge_sq_dists(&y, graph);
+                    (y, r2, change)
+                })
+                .collect();
+        let step = Step::sum(solved);
+        step.change.is_finite().then_some(step)
     }
 }
 
-/// The right-hand sides shared between the column-range tasks of one solve.
-struct SharedRows(*mut f64);
-// SAFETY: the tasks write disjoint column ranges (see `Direct::solve`)
-unsafe impl Sync for SharedRows {}
+/// ‖a − b‖² of two rows of a panel.
+fn sq_dist(a: &[f64; PANEL], b: &[f64; PANEL]) -> f64 {
+    a.iter().zip(b).map(|(p, q)| (p - q) * (p - q)).sum()
+}
 
-/// ‖u_p − u_q‖² of every edge, U row-major n × d.
-fn edge_sq_dists(u: &[f64], d: usize, graph: &[(usize, usize, f64)]) -> Vec<f64> {
-    graph
-        .par_iter()
-        .map(|&(a, b, _)| u[a * d..(a + 1) * d].iter().zip(&u[b * d..(b + 1) * d]).map(|(x, y)| (x - y).powi(2)).sum())
-        .collect()
+/// ‖u_p − u_q‖² over one panel's columns, for every edge.
+fn edge_sq_dists(y: &[[f64; PANEL]], graph: &[(usize, usize, f64)]) -> Vec<f64> {
+    graph.iter().map(|&(a, b, _)| sq_dist(&y[a], &y[b])).collect()
+}
+
+/// A row-major n × d matrix kept as panels of PANEL columns, each its own contiguous n × PANEL
+/// block (zeros past column d), so that one panel's rows stay in cache through a whole
+/// triangular sweep (256 columns of 20 000 rows do not) and the edge lengths need no gather.
+#[derive(Clone)]
+struct Panels(Vec<Vec<[f64; PANEL]>>);
+
+impl Panels {
+    fn from_rows(x: &[f64], n: usize, d: usize) -> Panels {
+        Panels(
+            (0..d.div_ceil(PANEL))
+                .into_par_iter()
+                .map(|p| {
+                    let c0 = p * PANEL;
+                    (0..n).map(|i| std::array::from_fn(|c| if c0 + c < d { x[i * d + c0 + c] } else { 0.0 })).collect()
+                })
+                .collect(),
+        )
+    }
+
+    fn to_rows(&self, n: usize, d: usize) -> Vec<f64> {
+        let mut rows = vec![0.0; n * d];
+        rows.par_chunks_mut(d).enumerate().for_each(|(i, row)| {
+            for (chunk, panel) in row.chunks_mut(PANEL).zip(&self.0) {
+                chunk.copy_from_slice(&panel[i][..chunk.len()]);
+            }
+        });
+        rows
+    }
+
+    /// ‖u_p − u_q‖² of every edge.
+    fn edge_sq_dists(&self, graph: &[(usize, usize, f64)]) -> Vec<f64> {
+        let parts: Vec<Vec<f64>> = self.0.par_iter().map(|y| edge_sq_dists(y, graph)).collect();
+        sum_columns(parts, graph.len())
+    }
+}
+
+fn sum_columns(parts: Vec<Vec<f64>>, len: usize) -> Vec<f64> {
+    let mut total = vec![0.0; len];
+    for part in parts {
+        total.iter_mut().zip(part).for_each(|(t, v)| *t += v);
+    }
+    total
+}
+
+/// One RCC step: the new representatives, the squared length of every edge between them, and
+/// ‖U_new − U_old‖²_F.
+struct Step {
+    u: Panels,
+    r2: Vec<f64>,
+    change: f64,
+}
+
+impl Step {
+    /// From per-panel results.
+    fn sum(parts: Vec<(Vec<[f64; PANEL]>, Vec<f64>, f64)>) -> Step {
+        let len = parts.first().map_or(0, |p| p.1.len());
+        let change = parts.iter().map(|p| p.2).sum();
+        let (panels, r2): (Vec<_>, Vec<_>) = parts.into_iter().map(|p| (p.0, p.1)).unzip();
+        Step { u: Panels(panels), r2: sum_columns(r2, len), change }
+    }
+}
+
+/// Columns per panel of the triangular solves: one 64-byte cache line of float64 per row.
+const PANEL: usize = 8;
+
+/// A sparse lower-triangular Cholesky factor, column-compressed, each column's diagonal first.
+struct Lower<'a> {
+    col_ptr: &'a [usize],
+    row_idx: &'a [usize],
+    vals: &'a [f64],
+}
+
+impl Lower<'_> {
+    /// y ← (L Lᵀ)⁻¹ y for one panel, with the widest vector instructions the CPU has (the crate
+    /// is built for baseline x86-64; the same loops compiled for AVX-512 or AVX2 are 2–4× wider).
+    fn solve_llt(&self, y: &mut [[f64; PANEL]]) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if is_x86_feature_detected!("avx512f") {
+                // SAFETY: the CPU has the feature just checked
+                return unsafe { self.solve_llt_avx512(y) };
+            }
+            if is_x86_feature_detected!("avx2") {
+                // SAFETY: as above
+                return unsafe { self.solve_llt_avx2(y) };
+            }
+        }
+        self.sweeps(y)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn solve_llt_avx512(&self, y: &mut [[f64; PANEL]]) {
+        self.sweeps(y)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn solve_llt_avx2(&self, y: &mut [[f64; PANEL]]) {
+        self.sweeps(y)
+    }
+
+    /// Forward L z = y, then backward Lᵀ y = z, one row of PANEL values per update.
+    #[inline(always)]
+    fn sweeps(&self, y: &mut [[f64; PANEL]]) {
+        let n = y.len();
+        for j in 0..n {
+            let (s, e) = (self.col_ptr[j], self.col_ptr[j + 1]);
+            let inv = 1.0 / self.vals[s];
+            let yj = y[j].map(|v| v * inv);
+            y[j] = yj;
+            for k in s + 1..e {
+                let (yi, lij) = (&mut y[self.row_idx[k]], self.vals[k]);
+                for c in 0..PANEL {
+                    yi[c] -= lij * yj[c];
+                }
+            }
+        }
+        for j in (0..n).rev() {
+            let (s, e) = (self.col_ptr[j], self.col_ptr[j + 1]);
+            let mut yj = y[j];
+            for k in s + 1..e {
+                let (yi, lij) = (&y[self.row_idx[k]], self.vals[k]);
+                for c in 0..PANEL {
+                    yj[c] -= lij * yi[c];
+                }
+            }
+            let inv = 1.0 / self.vals[s];
+            y[j] = yj.map(|v| v * inv);
+        }
+    }
 }
 
 /// Largest eigenvalue of the weighted Laplacian (power iteration).
@@ -478,8 +682,9 @@ pub fn rcc_on_graph(x: &Matrix, graph: &[(usize, usize, f64)], p: &RccParams) ->
     }
     let xi = spectral_norm(&xs, n, d);
     let x_norm = xs.iter().map(|a| a * a).sum::<f64>().sqrt().max(1e-30);
-    let mut u = xs.clone();
-    let mut next = vec![0.0; n * d];
+    let x_panels = Panels::from_rows(&xs, n, d);
+    let mut u = x_panels.clone();
+    let mut r2 = u.edge_sq_dists(&graph);
     let lambda_of = |l: &[f64]| {
         let wl: Vec<(usize, usize, f64)> =
             graph.iter().zip(w.iter().zip(l)).map(|(e, (w, l))| (e.0, e.1, w * l)).collect();
@@ -491,25 +696,24 @@ pub fn rcc_on_graph(x: &Matrix, graph: &[(usize, usize, f64)], p: &RccParams) ->
     let mut iterations = 0;
     for it in 0..p.max_iterations {
         iterations = it + 1;
-        let l: Vec<f64> = edge_sq_dists(&u, d, &graph).into_iter().map(|r2| (mu / (mu + r2)).powi(2)).collect();
+        let l: Vec<f64> = r2.iter().map(|r2| (mu / (mu + r2)).powi(2)).collect();
         let weighted: Vec<(usize, usize, f64)> =
             graph.iter().zip(w.iter().zip(&l)).map(|(e, (w, l))| (e.0, e.1, lambda * w * l)).collect();
-        if !direct.as_ref().is_some_and(|s| s.solve(&weighted, n, d, &xs, &mut next)) {
-            next.copy_from_slice(&u);
-            solve(&weighted, n, d, &xs, &mut next, p);
-        }
+        let step = direct
+            .as_ref()
+            .and_then(|s| s.solve(&weighted, &graph, &x_panels, &u))
+            .unwrap_or_else(|| cg_step(&weighted, &graph, &xs, &u, p));
         if it % 4 == 3 && mu >= delta {
             mu /= 2.0;
             lambda = lambda_of(&l);
         }
-        let change = next.iter().zip(&u).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt() / x_norm;
-        std::mem::swap(&mut u, &mut next);
+        let change = step.change.sqrt() / x_norm;
+        (u, r2) = (step.u, step.r2);
         if mu < delta && change < 1e-4 {
             break;
         }
     }
     // components of the edges whose representatives met, labelled in the nodes' own order
-    let r2 = edge_sq_dists(&u, d, &graph);
     let mut parent: Vec<usize> = (0..n).collect();
     for (&(a, b, _), r2) in graph.iter().zip(r2) {
         if r2 < delta {
@@ -555,6 +759,62 @@ mod tests {
         assert!(e.contains("bad.npy") && e.contains("row 1"), "{e}");
         let e = read_graph(&write("self.npy", &[3.0, 3.0]), &x).unwrap_err().to_string();
         assert!(e.contains("row 0") && e.contains("itself"), "{e}");
+    }
+
+    #[test]
+    fn the_direct_and_the_conjugate_gradient_steps_agree() {
+        let mut rng = crate::synth::Rng::new(2);
+        let (n, d) = (400, 11); // d not a multiple of the panel width
+        let data: Vec<f32> = (0..n * d).map(|_| rng.normal() as f32).collect();
+        let x = Matrix { rows: n, cols: d, data };
+        let graph = rcc_graph(&knn(&x, 6));
+        let weighted: Vec<(usize, usize, f64)> =
+            graph.iter().enumerate().map(|(e, &(a, b, _))| (a, b, 0.2 + (e % 5) as f64 * 0.3)).collect();
+        let xs: Vec<f64> = x.data.iter().map(|v| *v as f64).collect();
+        let xp = Panels::from_rows(&xs, n, d);
+        let u = Panels::from_rows(&xs.iter().map(|v| v * 0.5).collect::<Vec<_>>(), n, d);
+        let direct = Direct::new(&graph, n).unwrap().solve(&weighted, &graph, &xp, &u).unwrap();
+        let params = RccParams { cg_tolerance: 1e-12, cg_max_iterations: 2000, ..RccParams::default() };
+        let cg = cg_step(&weighted, &graph, &xs, &u, &params);
+        let (a, b) = (direct.u.to_rows(n, d), cg.u.to_rows(n, d));
+        let worst = a.iter().zip(&b).map(|(p, q)| (p - q).abs()).fold(0.0, f64::max);
+        assert!(worst < 1e-8, "largest difference {worst}");
+        assert!((direct.change - cg.change).abs() < 1e-6 * cg.change, "{} vs {}", direct.change, cg.change);
+        for (p, q) in direct.r2.iter().zip(&cg.r2) {
+            assert!((p - q).abs() < 1e-8);
+        }
+        // and the solution satisfies (I + L) U = X
+        let mut ax = vec![0.0; n * d];
+        let mut diag = vec![1.0; n];
+        for &(p, q, w) in &weighted {
+            diag[p] += w;
+            diag[q] += w;
+        }
+        apply(&weighted, &diag, &a, d, &mut ax);
+        let residual = ax.iter().zip(&xs).map(|(p, q)| (p - q).abs()).fold(0.0, f64::max);
+        assert!(residual < 1e-9, "residual {residual}");
+    }
+
+    #[test]
+    fn knn_matches_brute_force_across_blocks() {
+        // more rows than one block (1 024) and not a multiple of the lanes: both scans, the
+        // padding and the block boundaries are exercised
+        let mut rng = crate::synth::Rng::new(4);
+        let (n, d, k) = (2_333, 5, 7);
+        let data: Vec<f32> = (0..n * d).map(|_| rng.normal() as f32).collect();
+        let x = Matrix { rows: n, cols: d, data };
+        let got = knn(&x, k);
+        for i in (0..n).step_by(37).chain([0, 1023, 1024, 2047, 2048, n - 1]) {
+            let mut all: Vec<(usize, f64)> = (0..n)
+                .filter(|&j| j != i)
+                .map(|j| (j, x.row(i).iter().zip(x.row(j)).map(|(a, b)| (*a as f64 - *b as f64).powi(2)).sum()))
+                .collect();
+            all.sort_by(|a, b| a.1.total_cmp(&b.1));
+            let want: Vec<usize> = all[..k].iter().map(|e| e.0).collect();
+            let have: Vec<usize> = got[i].iter().map(|e| e.0).collect();
+            assert_eq!(have, want, "row {i}");
+            assert!((got[i][0].1 - all[0].1).abs() < 1e-12);
+        }
     }
 
     #[test]
