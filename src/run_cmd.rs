@@ -21,6 +21,11 @@ pub struct RunArgs {
     /// instead of discovering the people; scenes without footage ignore it.
     #[arg(long)]
     people: Option<usize>,
+    /// How detections become people: `geometry` (multi-view consistency, then trajectories),
+    /// `rcc` (the paper's RCC on the appearance descriptors over the tracklet graph), or `auto`:
+    /// geometry where two calibrated cameras are synced, else RCC.
+    #[arg(long, value_enum, default_value_t = troupe::cluster::Method::Auto)]
+    cluster: troupe::cluster::Method,
     /// Reconstruct with the paper's per-frame baseline (triangulation refined per frame with
     /// left/right symmetry, no temporal term) instead of the spatiotemporal solve — its Table 7.
     #[arg(long)]
@@ -101,6 +106,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
     };
     let mut params = Params { people: a.people, reid, ..Default::default() };
     params.reconstruct.baseline_only = a.baseline_3d;
+    params.cluster.method = a.cluster;
     params.adapt.labelled = labelled;
     run_with_progress(scene, &out, stages, params)?;
     println!("outputs in {}", out.display());

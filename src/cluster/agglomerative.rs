@@ -14,6 +14,22 @@ pub struct Span {
     pub last: usize,
 }
 
+impl Span {
+    /// The frames a tracklet covers in its camera.
+    pub fn of(t: &crate::io::truth_csv::Tracklet) -> Span {
+        Span {
+            camera: t.camera,
+            first: t.members.first().map_or(0, |m| m.0),
+            last: t.members.last().map_or(0, |m| m.0),
+        }
+    }
+
+    /// Same camera, overlapping frames: not one person.
+    pub fn overlaps(&self, o: &Span) -> bool {
+        self.camera == o.camera && self.first <= o.last && o.first <= self.last
+    }
+}
+
 fn conflict(a: &[Span], b: &[Span]) -> bool {
     a.iter().any(|x| b.iter().any(|y| x.camera == y.camera && x.first <= y.last && y.first <= x.last))
 }

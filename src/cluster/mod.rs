@@ -2,6 +2,7 @@
 //! descriptors (OpenPose-JSON-only scenes) cluster their tracklet graph by multi-view consistency.
 
 mod agglomerative;
+pub mod appearance;
 pub mod edits;
 mod graph;
 pub mod kmeans;
@@ -18,8 +19,38 @@ use crate::io::truth_csv::{IdentityRow, Tracklet};
 use crate::job::{Cancelled, Job};
 use crate::scene::Scene;
 
+/// How detections become people.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// The strongest the scene allows: geometry where two calibrated cameras are synced (it
+    /// measured stronger than appearance on every scene tried), else RCC on the descriptors.
+    #[default]
+    Auto,
+    /// Multi-view consistency of the tracklets, then trajectories (descriptors only break ties).
+    Geometry,
+    /// The paper's RCC over sampled detections' descriptors on the tracklet graph (§5.1).
+    Rcc,
+}
+
+impl Method {
+    /// `Auto` resolved for a synced scene.
+    pub fn for_scene(self, scene: &Scene, has_descriptors: bool) -> Method {
+        let synced_calibrated = (0..scene.cameras.len())
+            .filter(|&c| scene.cameras[c].calibrated && scene.timeline.offsets[c].is_some())
+            .count();
+        match self {
+            Method::Auto if synced_calibrated < 2 && has_descriptors => Method::Rcc,
+            Method::Auto => Method::Geometry,
+            m => m,
+        }
+    }
+}
+
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct ClusterParams {
+    pub method: Method,
+    pub appearance: appearance::AppearanceParams,
     pub graph: GraphParams,
     pub trajectory: TrajectoryParams,
     pub resolve: ResolveParams,
@@ -33,11 +64,57 @@ pub struct ClusterParams {
 impl Default for ClusterParams {
     fn default() -> Self {
         ClusterParams {
+            method: Method::Auto,
+            appearance: appearance::AppearanceParams::default(),
             graph: GraphParams::default(),
             trajectory: TrajectoryParams::default(),
             resolve: ResolveParams::default(),
             min_single_view_detections: 60,
             min_detections: 30,
+        }
+    }
+}
+
+/// The human edits resolved against this run's tracklets (indices into its tracklet list).
+struct Human {
+    must: Vec<(usize, usize)>,
+    cannot: Vec<(usize, usize)>,
+    spurious: std::collections::HashSet<usize>,
+    /// (person id, its tracklets) of each locked person.
+    locked: Vec<(i64, std::collections::BTreeSet<usize>)>,
+    /// Single detections marked spurious.
+    dropped: std::collections::HashSet<(usize, usize, usize)>,
+}
+
+impl Human {
+    fn resolve(scene: &Scene, tracklets: &[Tracklet], human: &edits::Constraints) -> Human {
+        use std::collections::HashMap;
+        let names: Vec<&str> = scene.cameras.iter().map(|c| c.name.as_str()).collect();
+        let index: HashMap<(usize, usize), usize> =
+            tracklets.iter().enumerate().map(|(k, t)| ((t.camera, t.id), k)).collect();
+        let find = |r: &edits::TrackletRef| {
+            names.iter().position(|n| *n == r.camera).and_then(|c| index.get(&(c, r.tracklet)).copied())
+        };
+        let pairs = |v: &[(edits::TrackletRef, edits::TrackletRef)]| -> Vec<(usize, usize)> {
+            v.iter().filter_map(|(a, b)| Some((find(a)?, find(b)?))).collect()
+        };
+        let locked: Vec<(i64, std::collections::BTreeSet<usize>)> =
+            human.locked.iter().map(|(id, group)| (*id, group.iter().filter_map(find).collect())).collect();
+        let mut must = pairs(&human.must);
+        for (_, g) in &locked {
+            let g: Vec<usize> = g.iter().copied().collect();
+            must.extend(g.windows(2).map(|w| (w[0], w[1])));
+        }
+        Human {
+            must,
+            cannot: pairs(&human.cannot),
+            spurious: human.spurious.iter().filter_map(find).collect(),
+            locked,
+            dropped: human
+                .spurious_detections
+                .iter()
+                .filter_map(|(c, f, d)| names.iter().position(|n| n == c).map(|c| (c, *f, *d)))
+                .collect(),
         }
     }
 }
@@ -53,40 +130,17 @@ pub fn identities_from_geometry(
     human: &edits::Constraints,
     job: &Job,
 ) -> Result<Vec<IdentityRow>, Cancelled> {
-    use std::collections::{BTreeSet, HashMap, HashSet};
-    let names: Vec<&str> = scene.cameras.iter().map(|c| c.name.as_str()).collect();
-    let index: HashMap<(usize, usize), usize> =
-        tracklets.iter().enumerate().map(|(k, t)| ((t.camera, t.id), k)).collect();
-    let find = |r: &edits::TrackletRef| {
-        names.iter().position(|n| *n == r.camera).and_then(|c| index.get(&(c, r.tracklet)).copied())
-    };
-    let pairs = |v: &[(edits::TrackletRef, edits::TrackletRef)]| -> Vec<(usize, usize)> {
-        v.iter().filter_map(|(a, b)| Some((find(a)?, find(b)?))).collect()
-    };
-    let spurious: HashSet<usize> = human.spurious.iter().filter_map(find).collect();
-    let mut must = pairs(&human.must);
-    for (_, group) in &human.locked {
-        let g: Vec<usize> = group.iter().filter_map(find).collect();
-        must.extend(g.windows(2).map(|w| (w[0], w[1])));
-    }
-    let cannot = pairs(&human.cannot);
+    use std::collections::HashSet;
+    let human = Human::resolve(scene, tracklets, human);
+    let (must, cannot, spurious) = (&human.must, &human.cannot, &human.spurious);
 
     job.progress(0.0, "multi-view evidence");
     let mut edges = multiview_edges(scene, tracklets, &p.graph);
     edges.retain(|(a, b), _| !spurious.contains(a) && !spurious.contains(b));
     job.check()?;
     job.progress(0.6, "merging tracklets");
-    let spans: Vec<Vec<Span>> = tracklets
-        .iter()
-        .map(|t| {
-            vec![Span {
-                camera: t.camera,
-                first: t.members.first().map_or(0, |m| m.0),
-                last: t.members.last().map_or(0, |m| m.0),
-            }]
-        })
-        .collect();
-    let first = merge(&spans, &edges, &must, &cannot);
+    let spans: Vec<Vec<Span>> = tracklets.iter().map(|t| vec![Span::of(t)]).collect();
+    let first = merge(&spans, &edges, must, cannot);
     job.check()?;
     // second pass: whole clusters joined by where they are over time
     job.progress(0.8, "joining clusters by trajectory");
@@ -126,13 +180,65 @@ pub fn identities_from_geometry(
     let tracklet_members: Vec<Vec<trajectory::Member>> =
         tracklets.iter().map(|t| t.members.iter().map(|&(f, d)| (t.camera, f, d)).collect()).collect();
     let flat_spans: Vec<Span> = spans.iter().map(|s| s[0]).collect();
-    resolve::join_blocked(scene, &mut labels, &flat_spans, &tracklet_members, &protected, &cannot, &p.resolve);
-    resolve::absorb_fragments(scene, &mut labels, &flat_spans, &tracklet_members, &protected, &cannot, &p.resolve);
+    resolve::join_blocked(scene, &mut labels, &flat_spans, &tracklet_members, &protected, cannot, &p.resolve);
+    resolve::absorb_fragments(scene, &mut labels, &flat_spans, &tracklet_members, &protected, cannot, &p.resolve);
     job.check()?;
+    let rows = identities_from_labels(scene, tracklets, labels, &human, p);
+    job.progress(1.0, "done");
+    Ok(rows)
+}
+
+/// The paper's method (§5.1, `appearance`): RCC over sampled detections' descriptors, sync's
+/// multi-view matches (`links`, tracklet index pairs) and a human's must-links as links,
+/// cannot-links and mutual exclusion pruning the graph; a locked person keeps its tracklets.
+pub fn identities_from_appearance(
+    scene: &Scene,
+    tracklets: &[Tracklet],
+    descriptors: &crate::descriptor::Descriptors,
+    links: &[(usize, usize)],
+    p: &ClusterParams,
+    human: &edits::Constraints,
+    job: &Job,
+) -> Result<Vec<IdentityRow>, Cancelled> {
+    let human = Human::resolve(scene, tracklets, human);
+    job.progress(0.0, "clustering appearance (RCC)");
+    let all_links: Vec<(usize, usize)> = links.iter().chain(&human.must).copied().collect();
+    let mut labels = appearance::cluster_tracklets(
+        scene,
+        tracklets,
+        descriptors,
+        &all_links,
+        &human.cannot,
+        &human.spurious,
+        &p.appearance,
+    );
+    job.check()?;
+    // a human's must-links hold whatever RCC found: the linked tracklets share the first's cluster
+    for &(a, b) in &human.must {
+        if let (Some(la), Some(lb)) = (labels[a], labels[b]) {
+            labels.iter_mut().filter(|l| **l == Some(lb)).for_each(|l| *l = Some(la));
+        }
+    }
+    let rows = identities_from_labels(scene, tracklets, labels, &human, p);
+    job.progress(1.0, "done");
+    Ok(rows)
+}
+
+/// One row per detection of the scene from each tracklet's cluster (None: unassigned): locked
+/// people keep exactly their tracklets and ids, the other clusters become people largest first,
+/// and clusters too small to be a person (`min_detections`, or `min_single_view_detections` when
+/// one camera saw them) stay unassigned.
+fn identities_from_labels(
+    scene: &Scene,
+    tracklets: &[Tracklet],
+    mut labels: Vec<Option<usize>>,
+    human: &Human,
+    p: &ClusterParams,
+) -> Vec<IdentityRow> {
+    use std::collections::{BTreeSet, HashMap, HashSet};
     // locked people: exactly their tracklets; whatever else clustered with them is left unassigned
     let mut pinned: HashMap<usize, i64> = HashMap::new();
-    for (id, group) in &human.locked {
-        let g: BTreeSet<usize> = group.iter().filter_map(find).collect();
+    for (id, g) in &human.locked {
         let Some(&anchor) = g.iter().next() else { continue };
         let Some(cluster) = labels[anchor] else { continue };
         for (k, l) in labels.iter_mut().enumerate() {
@@ -142,7 +248,6 @@ pub fn identities_from_geometry(
         }
         pinned.insert(cluster, *id);
     }
-    // clusters → people, largest first after the pinned ids; tiny single-view clusters stay unassigned
     let mut size: HashMap<usize, (usize, BTreeSet<usize>)> = HashMap::new();
     for (t, l) in tracklets.iter().zip(&labels) {
         if let Some(l) = l {
@@ -169,11 +274,6 @@ pub fn identities_from_geometry(
         person.insert(l, next);
         next += 1;
     }
-    let dropped: HashSet<(usize, usize, usize)> = human
-        .spurious_detections
-        .iter()
-        .filter_map(|(c, f, d)| names.iter().position(|n| n == c).map(|c| (c, *f, *d)))
-        .collect();
     let mut assigned: HashMap<(usize, usize, usize), i64> = HashMap::new();
     for (t, l) in tracklets.iter().zip(&labels) {
         if let Some(p) = l.and_then(|l| person.get(&l)) {
@@ -186,14 +286,16 @@ pub fn identities_from_geometry(
     for (c, track) in scene.poses.iter().enumerate() {
         for (f, dets) in track.frames.iter().enumerate() {
             for d in 0..dets.len() {
-                let who =
-                    if dropped.contains(&(c, f, d)) { -1 } else { assigned.get(&(c, f, d)).copied().unwrap_or(-1) };
+                let who = if human.dropped.contains(&(c, f, d)) {
+                    -1
+                } else {
+                    assigned.get(&(c, f, d)).copied().unwrap_or(-1)
+                };
                 rows.push(IdentityRow { camera: c, frame: f, detection: d, person: who });
             }
         }
     }
-    job.progress(1.0, "done");
-    Ok(rows)
+    rows
 }
 
 /// The paper's k-means baseline: the detections' descriptors in `people` clusters; detections with

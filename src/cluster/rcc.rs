@@ -23,11 +23,14 @@ pub struct RccParams {
     pub max_iterations: usize,
     pub cg_tolerance: f64,
     pub cg_max_iterations: usize,
+    /// δ given instead of the reference's rule (the mean of the shortest 1 % of squared edges),
+    /// for graphs whose shortest edges join near-duplicates (consecutive frames of one tracklet).
+    pub delta: Option<f64>,
 }
 
 impl Default for RccParams {
     fn default() -> Self {
-        RccParams { k: 10, max_iterations: 100, cg_tolerance: 1e-5, cg_max_iterations: 200 }
+        RccParams { k: 10, max_iterations: 100, cg_tolerance: 1e-5, cg_max_iterations: 200, delta: None }
     }
 }
 
@@ -669,7 +672,7 @@ pub fn rcc_on_graph(x: &Matrix, graph: &[(usize, usize, f64)], p: &RccParams) ->
     let mut sq: Vec<f64> = graph.iter().map(|e| e.2).collect();
     sq.sort_by(f64::total_cmp);
     let m = (sq.len() / 100).max(1).min(sq.len());
-    let delta = if sq.is_empty() { 0.0 } else { sq[..m].iter().sum::<f64>() / m as f64 };
+    let delta = p.delta.unwrap_or(if sq.is_empty() { 0.0 } else { sq[..m].iter().sum::<f64>() / m as f64 });
     let mut mu = 3.0 * sq.last().copied().unwrap_or(0.0);
     // everything below in elimination order: the factor stays sparse and no step permutes rows
     let position = elimination_order(graph, n);

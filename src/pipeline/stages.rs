@@ -278,9 +278,20 @@ pub fn run_stage(
             } else {
                 let tracklets = outputs.tracklets.as_deref().unwrap_or_default();
                 let synced = with_sync_offsets(scene, outputs.sync.as_ref());
-                let rows = match (params.people, outputs.descriptors.as_ref().filter(|d| !d.index.is_empty())) {
+                let described = outputs.descriptors.as_ref().filter(|d| !d.index.is_empty());
+                let method = params.cluster.method.for_scene(&synced, described.is_some());
+                let rows = match (params.people, described, method) {
                     // the number of people known and descriptors at hand: the paper's k-means baseline
-                    (Some(n), Some(d)) => cluster::identities_from_kmeans(&synced, d, n),
+                    (Some(n), Some(d), _) => cluster::identities_from_kmeans(&synced, d, n),
+                    (_, Some(d), cluster::Method::Rcc) => cluster::identities_from_appearance(
+                        &synced,
+                        tracklets,
+                        d,
+                        &sync_links(&names, tracklets, outputs.sync.as_ref()),
+                        &params.cluster,
+                        &human,
+                        job,
+                    )?,
                     _ => cluster::identities_from_geometry(
                         &synced,
                         tracklets,
@@ -355,6 +366,19 @@ fn with_sync_offsets(scene: &Scene, sync: Option<&SyncResult>) -> Scene {
         }
     }
     s
+}
+
+/// Sync's multi-view tracklet matches as pairs of indices into `tracklets`.
+fn sync_links(names: &[String], tracklets: &[Tracklet], sync: Option<&SyncResult>) -> Vec<(usize, usize)> {
+    let index: HashMap<(usize, usize), usize> =
+        tracklets.iter().enumerate().map(|(k, t)| ((t.camera, t.id), k)).collect();
+    let find = |camera: &str, id: usize| index.get(&(names.iter().position(|n| n == camera)?, id)).copied();
+    sync.map_or(Vec::new(), |s| {
+        s.matches
+            .iter()
+            .filter_map(|m| Some((find(&m.camera_a, m.tracklet_a)?, find(&m.camera_b, m.tracklet_b)?)))
+            .collect()
+    })
 }
 
 fn load_descriptors(store: &Store, names: &[String], set: &str) -> Result<crate::descriptor::Descriptors, StageError> {

@@ -1,0 +1,114 @@
+//! The paper's appearance clustering (RCC over sampled detections on the tracklet graph, §5.1) on
+//! a synthetic scene whose descriptors are made from the truth: each person a direction in
+//! descriptor space, each detection that direction plus noise. What it must find is then known.
+
+use std::sync::atomic::AtomicBool;
+use std::sync::mpsc::channel;
+use std::sync::Arc;
+use troupe::cluster::appearance::{cluster_tracklets, AppearanceParams};
+use troupe::descriptor::Descriptors;
+use troupe::pipeline::{run, Params, Stage};
+use troupe::synth::{generate, write_scene, Rng, SynthParams};
+
+/// Descriptors from the truth: person p in camera c at frame f → centre p + a drift that changes
+/// slowly from frame to frame (AR(1), N(0, noise²) per dimension at rest) + a trace of per-frame
+/// noise; spurious detections random. Like real descriptors, consecutive frames of one tracklet
+/// are near-duplicates, while views and moments far apart differ by ~noise.
+fn truth_descriptors(truth: &[Vec<Vec<i64>>], dims: usize, noise: f64, seed: u64) -> Descriptors {
+    let mut rng = Rng::new(seed);
+    let people = truth.iter().flatten().flatten().copied().max().unwrap_or(0) as usize + 1;
+    let centres: Vec<Vec<f64>> = (0..people).map(|_| (0..dims).map(|_| rng.normal()).collect()).collect();
+    let keep = 0.98f64;
+    let mut drift: std::collections::HashMap<(usize, i64), Vec<f64>> = Default::default();
+    let (mut index, mut data) = (Vec::new(), Vec::new());
+    for (c, frames) in truth.iter().enumerate() {
+        for (f, dets) in frames.iter().enumerate() {
+            for (d, &p) in dets.iter().enumerate() {
+                index.push((c, f, d));
+                let row: Vec<f64> = if p >= 0 {
+                    let s = drift.entry((c, p)).or_insert_with(|| (0..dims).map(|_| noise * rng.normal()).collect());
+                    for v in s.iter_mut() {
+                        *v = keep * *v + (1.0 - keep * keep).sqrt() * noise * rng.normal();
+                    }
+                    let s = s.clone();
+                    centres[p as usize].iter().zip(&s).map(|(m, s)| m + s + 0.01 * noise * rng.normal()).collect()
+                } else {
+                    (0..dims).map(|_| rng.normal()).collect()
+                };
+                data.extend(row.iter().map(|v| *v as f32));
+            }
+        }
+    }
+    Descriptors { index, dims, data }
+}
+
+#[test]
+fn rcc_on_the_tracklet_graph_finds_the_people_without_their_number() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = SynthParams { seed: 5, people: 8, bystanders: 0, cameras: 4, frames: 150, ..Default::default() };
+    let synth = generate(&p);
+    write_scene(&synth, dir.path()).unwrap();
+    let scene = troupe::ingest::open_scene(dir.path()).unwrap();
+    let (tx, _rx) = channel();
+    let out = dir.path().join("troupe");
+    let o = run(&scene, &out, &[Stage::Sync], &Params::default(), &tx, Arc::new(AtomicBool::new(false))).unwrap();
+    let tracklets = o.tracklets.unwrap();
+    // sync's multi-view matches, as the pipeline passes them
+    let at: std::collections::HashMap<(String, usize), usize> =
+        tracklets.iter().enumerate().map(|(k, t)| ((scene.cameras[t.camera].name.clone(), t.id), k)).collect();
+    let links: Vec<(usize, usize)> = o
+        .sync
+        .unwrap()
+        .matches
+        .iter()
+        .map(|m| (at[&(m.camera_a.clone(), m.tracklet_a)], at[&(m.camera_b.clone(), m.tracklet_b)]))
+        .collect();
+    let person = |t: &troupe::io::truth_csv::Tracklet, f: usize, d: usize| synth.truth[t.camera][f][d];
+    let score = |labels: &[Option<usize>]| {
+        let (mut pred, mut gt) = (Vec::new(), Vec::new());
+        for (t, l) in tracklets.iter().zip(labels) {
+            for &(f, d) in &t.members {
+                pred.push(l.map_or(-1, |l| l as i64));
+                gt.push(person(t, f, d));
+            }
+        }
+        let clusters: std::collections::HashSet<i64> = pred.iter().copied().filter(|&p| p >= 0).collect();
+        (troupe::eval::adjusted_rand_index(&pred, &gt), clusters.len())
+    };
+    let params = AppearanceParams::default();
+    // distinct people: found, nearly all detections right, without being told how many (0.960 with
+    // 18 clusters for 8; with the reference's δ rule 0.204: consecutive samples' near-duplicate
+    // edges set δ so small that nothing ends up joined)
+    let clean = truth_descriptors(&synth.truth, 32, 0.3, 1);
+    let labels = cluster_tracklets(&scene, &tracklets, &clean, &links, &[], &Default::default(), &params);
+    let (ari, clusters) = score(&labels);
+    eprintln!("ARI {ari:.3}, {clusters} clusters");
+    assert!(ari > 0.95, "ARI {ari} with {clusters} clusters");
+    // mutual exclusion holds: no cluster has two overlapping tracklets of one camera
+    for (a, ta) in tracklets.iter().enumerate() {
+        for (b, tb) in tracklets.iter().enumerate().skip(a + 1) {
+            if labels[a].is_some() && labels[a] == labels[b] {
+                let (sa, sb) = (troupe::cluster::Span::of(ta), troupe::cluster::Span::of(tb));
+                assert!(!sa.overlaps(&sb), "tracklets {a} and {b} overlap in one person");
+            }
+        }
+    }
+    // a human's cannot-link between two tracklets of one person in two cameras holds
+    let longest = |who: i64, camera: usize| {
+        (0..tracklets.len())
+            .filter(|&t| tracklets[t].camera == camera)
+            .filter(|&t| tracklets[t].members.iter().all(|&(f, d)| person(&tracklets[t], f, d) == who))
+            .max_by_key(|&t| tracklets[t].members.len())
+            .unwrap()
+    };
+    let (a, b) = (longest(0, 0), longest(0, 1));
+    assert!(
+        labels[a].is_some() && labels[a] == labels[b],
+        "one person's tracklets apart: {:?} {:?}",
+        labels[a],
+        labels[b]
+    );
+    let apart = cluster_tracklets(&scene, &tracklets, &clean, &links, &[(a, b)], &Default::default(), &params);
+    assert!(apart[a].is_some() && apart[b].is_some() && apart[a] != apart[b], "{:?} {:?}", apart[a], apart[b]);
+    assert!(score(&apart).0 > 0.9);
+}
