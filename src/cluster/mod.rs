@@ -6,6 +6,7 @@ pub mod appearance;
 pub mod edits;
 mod graph;
 pub mod kmeans;
+pub mod knn;
 pub mod rcc;
 mod resolve;
 mod trajectory;

@@ -9,6 +9,7 @@
 //! Jacobi-preconditioned conjugate gradients as the fallback. Clusters are the connected components of the edges whose
 //! representatives ended closer than √δ.
 
+pub use super::knn::knn;
 use crate::io::npy::Matrix;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::matmul::matmul;
@@ -43,153 +44,6 @@ pub struct RccResult {
     /// Wall time (s) of the kNN graph (0 when the graph was given) and of the iterations.
     pub graph_s: f64,
     pub iterations_s: f64,
-}
-
-/// The k nearest neighbours (squared Euclidean) of every row, by blocked float32 matrix products
-/// (the data are float32) over each pair of row blocks once: a block of queries against itself
-/// and every later row, whose products serve the later rows too (the Gram matrix is symmetric:
-/// half the flops of all-against-all). Candidates rank by ‖x_j‖² − 2 x_i·x_j (‖x_i‖² is common),
-/// sixteen at a time, so that sixteen none of which beats the current k-th cost one vector
-/// compare; the chosen neighbours' distances are then computed exactly in float64.
-pub fn knn(x: &Matrix, k: usize) -> Vec<Vec<(usize, f64)>> {
-    let (n, d) = (x.rows, x.cols);
-    let xm = faer::MatRef::from_row_major_slice(&x.data, n, d);
-    // padded to whole chunks with +∞ norms, which never rank
-    let padded = n.div_ceil(LANES) * LANES;
-    let mut norms: Vec<f32> = (0..n).into_par_iter().map(|i| x.row(i).iter().map(|v| v * v).sum()).collect();
-    norms.resize(padded, f32::INFINITY);
-    let block = 1024.min(n); // a multiple of LANES (or all of n)
-    let mut g = Mat::<f32>::zeros(padded, block);
-    let mut tops: Vec<Nearest> = (0..n).map(|_| Nearest::new(k)).collect();
-    for start in (0..n).step_by(block) {
-        let (rows, later) = (block.min(n - start), n - start);
-        // later × rows: candidates start.. (rows) against the block's queries (columns), so that one
-        // query's products are one contiguous column
-        matmul(
-            g.as_mut().submatrix_mut(0, 0, later, rows),
-            Accum::Replace,
-            xm.subrows(start, later),
-            xm.subrows(start, rows).transpose(),
-            1.0f32,
-            Par::rayon(0),
-        );
-        let (g, norms) = (&g, &norms[start..]);
-        let (mine, after) = tops[start..].split_at_mut(rows);
-        // the block's queries against all candidates from `start` on
-        mine.par_iter_mut().enumerate().for_each(|(r, top)| {
-            let column = &g.col_as_slice(r)[..later.div_ceil(LANES) * LANES];
-            wide(|| top.scan_candidates(column, norms, start, start + r))
-        });
-        // later queries against the block's rows as candidates, in spans that stream the columns
-        after.par_chunks_mut(SPAN).enumerate().for_each(|(c, span)| {
-            let at = rows + c * SPAN;
-            let padded = span.len().div_ceil(LANES) * LANES;
-            wide(|| scan_queries(span, |r| &g.col_as_slice(r)[at..at + padded], rows, norms, start))
-        });
-    }
-    tops.into_par_iter()
-        .enumerate()
-        .map(|(i, top)| {
-            let xi = x.row(i);
-            let exact_sq =
-                |j: usize| xi.iter().zip(x.row(j)).map(|(a, b)| (*a as f64 - *b as f64).powi(2)).sum::<f64>();
-            let mut exact: Vec<(usize, f64)> = top.best.iter().map(|&(j, _)| (j, exact_sq(j))).collect();
-            exact.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
-            exact
-        })
-        .collect()
-}
-
-/// Candidates compared per vector step in the kNN scans.
-const LANES: usize = 16;
-
-/// The k best candidates of one query so far (ascending score, ties in the order seen).
-struct Nearest {
-    k: usize,
-    best: Vec<(usize, f32)>,
-    worst: f32,
-}
-
-impl Nearest {
-    fn new(k: usize) -> Nearest {
-        Nearest { k, best: Vec::with_capacity(k + 1), worst: f32::INFINITY }
-    }
-
-    fn offer(&mut self, j: usize, v: f32) {
-        let at = self.best.partition_point(|e| e.1 <= v);
-        self.best.insert(at, (j, v));
-        self.best.truncate(self.k);
-        if self.best.len() == self.k {
-            self.worst = self.best[self.k - 1].1;
-        }
-    }
-
-    /// `dots[c]` = x_q · x_{first + c}, `norms[c]` = ‖x_{first + c}‖² (both padded to LANES).
-    #[inline(always)]
-    fn scan_candidates(&mut self, dots: &[f32], norms: &[f32], first: usize, query: usize) {
-        for (c, (dc, nc)) in dots.chunks_exact(LANES).zip(norms.chunks_exact(LANES)).enumerate() {
-            let lane: [f32; LANES] = std::array::from_fn(|o| nc[o] - 2.0 * dc[o]);
-            if lane.iter().fold(false, |hit, v| hit | (*v < self.worst)) {
-                for (o, &v) in lane.iter().enumerate() {
-                    let j = first + c * LANES + o;
-                    if v < self.worst && j != query {
-                        self.offer(j, v);
-                    }
-                }
-            }
-        }
-    }
-}
-
-/// Queries per task of the kNN's second scan.
-const SPAN: usize = 1024;
-
-/// A span of queries against `candidates` rows first.. in turn: `dots(r)` holds candidate r's
-/// products with the span's queries (padded to LANES), `norms[r]` its squared norm.
-#[inline(always)]
-fn scan_queries<'a>(
-    span: &mut [Nearest],
-    dots: impl Fn(usize) -> &'a [f32],
-    candidates: usize,
-    norms: &[f32],
-    first: usize,
-) {
-    // the queries' current k-th scores side by side (−∞ in the padding never admits anything)
-    let mut worst: Vec<f32> = span.iter().map(|t| t.worst).collect();
-    worst.resize(span.len().div_ceil(LANES) * LANES, f32::NEG_INFINITY);
-    for r in 0..candidates {
-        let norm = norms[r];
-        for (c, (dc, wc)) in dots(r).chunks_exact(LANES).zip(worst.chunks_exact_mut(LANES)).enumerate() {
-            let lane: [f32; LANES] = std::array::from_fn(|o| norm - 2.0 * dc[o]);
-            if lane.iter().zip(wc.iter()).fold(false, |hit, (v, w)| hit | (v < w)) {
-                for o in 0..LANES {
-                    if lane[o] < wc[o] {
-                        let top = &mut span[c * LANES + o];
-                        top.offer(first + r, lane[o]);
-                        wc[o] = top.worst;
-                    }
-                }
-            }
-        }
-    }
-}
-
-/// Runs `f` compiled for AVX-512 when the CPU has it (the crate is built for baseline x86-64;
-/// the scans' and sweeps' fixed-width loops are then one instruction per sixteen floats).
-#[inline(always)]
-fn wide<R>(f: impl FnOnce() -> R) -> R {
-    #[cfg(target_arch = "x86_64")]
-    {
-        #[target_feature(enable = "avx512f")]
-        unsafe fn avx512<R>(f: impl FnOnce() -> R) -> R {
-            f()
-        }
-        if is_x86_feature_detected!("avx512f") {
-            // SAFETY: the CPU has the feature just checked
-            return unsafe { avx512(f) };
-        }
-    }
-    f()
 }
 
 fn find(parent: &mut [usize], mut i: usize) -> usize {
@@ -603,21 +457,27 @@ fn laplacian_max_eigen(edges: &[(usize, usize, f64)], n: usize) -> f64 {
     lambda
 }
 
-/// Spectral norm of X (row-major n × d): power iteration on the d × d Gram matrix XᵀX.
-fn spectral_norm(x: &[f64], n: usize, d: usize) -> f64 {
-    let xr = faer::MatRef::from_row_major_slice(x, n, d);
-    let mut g = Mat::<f64>::zeros(d, d);
-    matmul(g.as_mut(), Accum::Replace, xr.transpose(), xr, 1.0, Par::rayon(0));
+/// Spectral norm of X: power iteration on the d × d Gram matrix XᵀX (formed in float32 from the
+/// float32 data: ξ only scales λ, and a relative error of 10⁻⁶ in it changes nothing).
+fn spectral_norm(x: &Matrix) -> f64 {
+    let (n, d) = (x.rows, x.cols);
+    let xr = faer::MatRef::from_row_major_slice(&x.data, n, d);
+    let mut g32 = Mat::<f32>::zeros(d, d);
+    matmul(g32.as_mut(), Accum::Replace, xr.transpose(), xr, 1.0, Par::rayon(0));
+    let g: Vec<f64> = (0..d).flat_map(|i| (0..d).map(move |j| (i, j))).map(|(i, j)| g32[(i, j)] as f64).collect();
     let mut v = vec![1.0 / (d as f64).sqrt(); d];
     let mut s = 0.0;
     for _ in 0..100 {
-        let w: Vec<f64> = (0..d).map(|i| (0..d).map(|j| g[(i, j)] * v[j]).sum()).collect();
+        let w: Vec<f64> = g.chunks_exact(d).map(|row| row.iter().zip(&v).map(|(a, b)| a * b).sum()).collect();
         let norm = w.iter().map(|a| a * a).sum::<f64>().sqrt();
         if norm < 1e-30 {
             return 0.0;
         }
-        s = norm.sqrt();
+        let previous = std::mem::replace(&mut s, norm.sqrt());
         v = w.into_iter().map(|a| a / norm).collect();
+        if (s - previous).abs() <= 1e-12 * s {
+            break;
+        }
     }
     s
 }
@@ -683,7 +543,7 @@ pub fn rcc_on_graph(x: &Matrix, graph: &[(usize, usize, f64)], p: &RccParams) ->
             *y = *v as f64;
         }
     }
-    let xi = spectral_norm(&xs, n, d);
+    let xi = spectral_norm(x);
     let x_norm = xs.iter().map(|a| a * a).sum::<f64>().sqrt().max(1e-30);
     let x_panels = Panels::from_rows(&xs, n, d);
     let mut u = x_panels.clone();
@@ -796,28 +656,6 @@ mod tests {
         apply(&weighted, &diag, &a, d, &mut ax);
         let residual = ax.iter().zip(&xs).map(|(p, q)| (p - q).abs()).fold(0.0, f64::max);
         assert!(residual < 1e-9, "residual {residual}");
-    }
-
-    #[test]
-    fn knn_matches_brute_force_across_blocks() {
-        // more rows than one block (1 024) and not a multiple of the lanes: both scans, the
-        // padding and the block boundaries are exercised
-        let mut rng = crate::synth::Rng::new(4);
-        let (n, d, k) = (2_333, 5, 7);
-        let data: Vec<f32> = (0..n * d).map(|_| rng.normal() as f32).collect();
-        let x = Matrix { rows: n, cols: d, data };
-        let got = knn(&x, k);
-        for i in (0..n).step_by(37).chain([0, 1023, 1024, 2047, 2048, n - 1]) {
-            let mut all: Vec<(usize, f64)> = (0..n)
-                .filter(|&j| j != i)
-                .map(|j| (j, x.row(i).iter().zip(x.row(j)).map(|(a, b)| (*a as f64 - *b as f64).powi(2)).sum()))
-                .collect();
-            all.sort_by(|a, b| a.1.total_cmp(&b.1));
-            let want: Vec<usize> = all[..k].iter().map(|e| e.0).collect();
-            let have: Vec<usize> = got[i].iter().map(|e| e.0).collect();
-            assert_eq!(have, want, "row {i}");
-            assert!((got[i][0].1 - all[0].1).abs() < 1e-12);
-        }
     }
 
     #[test]
