@@ -47,10 +47,10 @@ fn main() {
     let base = AppearanceParams::default();
     let variants: Vec<(&str, AppearanceParams, bool)> = vec![
         ("default", base.clone(), true),
-        ("min_k 5", AppearanceParams { min_k: 5, ..base.clone() }, true),
-        ("across_k 3", AppearanceParams { across_k: 3, ..base.clone() }, true),
-        ("min_k 0", AppearanceParams { min_k: 0, ..base.clone() }, true),
         ("reference δ", AppearanceParams { delta_rule: DeltaRule::Reference, ..base.clone() }, true),
+        ("no sync links", base.clone(), false),
+        ("min_k 0", AppearanceParams { min_k: 0, ..base.clone() }, true),
+        ("across_k 3", AppearanceParams { across_k: 3, ..base.clone() }, true),
     ];
     for (name, p, use_links) in variants {
         let t0 = std::time::Instant::now();
