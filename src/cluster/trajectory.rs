@@ -23,6 +23,9 @@ pub struct TrajectoryParams {
     /// Allowed miss (m) of a bridge: base and per second of gap.
     pub bridge_base: f64,
     pub bridge_per_s: f64,
+    /// …plus this many times the two ends' scatter about their fitted lines (noisy single-view
+    /// ground points make the ends themselves uncertain).
+    pub bridge_noise: f64,
     /// With descriptors: gaps up to this long are bridged between clusters this similar (cosine of
     /// their mean descriptors) whose ends a walk at `walk_speed` m/s connects.
     pub appearance_min: f64,
@@ -46,6 +49,7 @@ impl Default for TrajectoryParams {
             max_gap_s: 1.0,
             bridge_base: 0.5,
             bridge_per_s: 0.6,
+            bridge_noise: 1.5,
             appearance_min: 0.9,
             appearance_gap_s: 8.0,
             walk_speed: 2.0,
@@ -271,11 +275,11 @@ fn handover_weight(
     // person turning while hidden is met halfway rather than missed by a straight line
     let mid = 0.5 * (end + start) as f64;
     let max_speed = p.max_speed / fps;
-    let (pe, ve) = motion(first, end - w + 1, end, end as f64, max_speed)?;
-    let (ps, vs) = motion(later, start, start + w - 1, start as f64, max_speed)?;
+    let (pe, ve, se) = motion(first, end - w + 1, end, end as f64, max_speed)?;
+    let (ps, vs, ss) = motion(later, start, start + w - 1, start as f64, max_speed)?;
     let (ae, as_) = (pe + ve * (mid - end as f64), ps + vs * (mid - start as f64));
     let miss = (ae - as_).norm();
-    let allowed = p.bridge_base + p.bridge_per_s * gap as f64 / fps;
+    let allowed = p.bridge_base + p.bridge_per_s * gap as f64 / fps + p.bridge_noise * se.hypot(ss);
     if gap <= max_gap && miss < allowed {
         // the closer and sooner, the likelier: the merge takes the best bridge first
         Some((4.0 * (1.0 - gap as f64 / (max_gap + 1) as f64) + 1.0) * (1.0 - 0.5 * miss / allowed))
@@ -286,12 +290,13 @@ fn handover_weight(
     }
 }
 
-/// Where the trajectory is at time `at` and how fast it moves (m per frame, at most `max_speed`),
-/// from its points in frames `lo..=hi`: the Theil–Sen line (median of the pairwise slopes, then the
+/// Where the trajectory is at time `at`, how fast it moves (m per frame, at most `max_speed`) and
+/// how far its points scatter about that (robust σ, m), from its points in frames `lo..=hi`: the
+/// Theil–Sen line (median of the pairwise slopes, then the
 /// median intercept), which a few bad single-view ground points do not tilt. None from fewer than
 /// three points: a cluster of a few single detections has no end to speak of (chains of them went
 /// anywhere).
-fn motion(traj: &Trajectory, lo: i64, hi: i64, at: f64, max_speed: f64) -> Option<(Vector2<f64>, Vector2<f64>)> {
+fn motion(traj: &Trajectory, lo: i64, hi: i64, at: f64, max_speed: f64) -> Option<(Vector2<f64>, Vector2<f64>, f64)> {
     let pts: Vec<(f64, Vector2<f64>)> = traj.range(lo..=hi).map(|(t, x)| (*t as f64, *x)).collect();
     if pts.len() < 3 {
         return None;
@@ -326,7 +331,11 @@ fn motion(traj: &Trajectory, lo: i64, hi: i64, at: f64, max_speed: f64) -> Optio
         v *= max_speed / v.norm();
     }
     let at_x = |k: usize| median(pts.iter().map(|(t, x)| x[k] + v[k] * (at - t)).collect());
-    Some((Vector2::new(at_x(0), at_x(1)), v))
+    let here = Vector2::new(at_x(0), at_x(1));
+    // 1.4826 × the median absolute residual: σ of Gaussian scatter
+    let scatter =
+        |k: usize| 1.4826 * median(pts.iter().map(|(t, x)| (x[k] - here[k] - v[k] * (t - at)).abs()).collect());
+    Some((here, v, scatter(0).hypot(scatter(1))))
 }
 
 #[cfg(test)]
@@ -373,5 +382,23 @@ mod tests {
         // two single detections are no trajectory to hand over from
         let stray: Trajectory = [(158, here), (160, here)].into_iter().collect();
         assert_eq!(pair_weight(&first, &stray, None, &p, 30.0), None);
+    }
+
+    #[test]
+    fn the_noisier_the_ends_the_wider_the_bridge() {
+        let p = TrajectoryParams::default();
+        // a person standing, seen at a grazing angle by one camera: ground estimates scatter ±0.6 m;
+        // the next cluster starts 3 frames later 0.8 m away (beyond the 0.56 m a clean end gets)
+        let here = Vector2::new(0.2, 5.5);
+        let there = here + Vector2::new(-0.5, -0.62);
+        let noisy = walk(0, 60, here, Vector2::zeros(), 0.6);
+        let after = walk(64, 120, there, Vector2::zeros(), 0.1);
+        assert!(pair_weight(&noisy, &after, None, &p, 30.0).is_some(), "noisy ends bridged");
+        let strict = TrajectoryParams { bridge_noise: 0.0, ..p.clone() };
+        assert_eq!(pair_weight(&noisy, &after, None, &strict, 30.0), None, "only through the scatter");
+        // the same miss between two clean ends is someone else
+        let clean = walk(0, 60, here, Vector2::zeros(), 0.05);
+        let after_clean = walk(64, 120, there, Vector2::zeros(), 0.05);
+        assert_eq!(pair_weight(&clean, &after_clean, None, &p, 30.0), None);
     }
 }
