@@ -112,3 +112,22 @@ fn rcc_on_the_tracklet_graph_finds_the_people_without_their_number() {
     assert!(apart[a].is_some() && apart[b].is_some() && apart[a] != apart[b], "{:?} {:?}", apart[a], apart[b]);
     assert!(score(&apart).0 > 0.9);
 }
+
+#[test]
+fn asking_for_rcc_without_footage_is_a_clear_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = SynthParams { seed: 3, people: 3, bystanders: 0, cameras: 3, frames: 40, ..Default::default() };
+    write_scene(&generate(&p), dir.path()).unwrap();
+    let scene = troupe::ingest::open_scene(dir.path()).unwrap();
+    let mut params = Params::default();
+    params.cluster.method = troupe::cluster::Method::Rcc;
+    let (tx, _rx) = channel();
+    let out = dir.path().join("troupe");
+    let e = run(&scene, &out, &Stage::ALL, &params, &tx, Arc::new(AtomicBool::new(false))).unwrap_err().to_string();
+    assert!(e.contains("--cluster rcc") && e.contains("descriptors"), "{e}");
+    assert!(!out.join("identities.csv").exists(), "no identities written");
+    // auto clusters the same scene by geometry
+    params.cluster.method = troupe::cluster::Method::Auto;
+    run(&scene, &out, &Stage::ALL, &params, &tx, Arc::new(AtomicBool::new(false))).unwrap();
+    assert!(out.join("identities.csv").exists());
+}

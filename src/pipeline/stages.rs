@@ -280,6 +280,13 @@ pub fn run_stage(
                 let synced = with_sync_offsets(scene, outputs.sync.as_ref());
                 let described = outputs.descriptors.as_ref().filter(|d| !d.index.is_empty());
                 let method = params.cluster.method.for_scene(&synced, described.is_some());
+                if method == cluster::Method::Rcc && described.is_none() {
+                    return Err(StageError::Input(format!(
+                        "{}: clustering by appearance (--cluster rcc) needs descriptors, and this scene has no \
+                         footage to describe (videos/); --cluster geometry or auto clusters it by geometry",
+                        scene.root.display()
+                    )));
+                }
                 let rows = match (params.people, described, method) {
                     // the number of people known and descriptors at hand: the paper's k-means baseline
                     (Some(n), Some(d), _) => cluster::identities_from_kmeans(&synced, d, n),
