@@ -8,6 +8,7 @@
 //! inequality ‖q − x‖ ≥ ‖q − c‖ − r for a group of centre c and radius r: the result is the
 //! same as comparing all pairs, at a fraction of the products when the data have structure.
 
+use super::wide::wide_fn;
 use crate::io::npy::Matrix;
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatRef, Par};
@@ -33,10 +34,7 @@ fn exact_sorted(x: &Matrix, chosen: Vec<Vec<usize>>) -> Vec<Vec<(usize, f64)>> {
         .enumerate()
         .map(|(i, js)| {
             let xi = x.row(i);
-            let mut exact: Vec<(usize, f64)> = js
-                .into_iter()
-                .map(|j| (j, xi.iter().zip(x.row(j)).map(|(a, b)| (*a as f64 - *b as f64).powi(2)).sum::<f64>()))
-                .collect();
+            let mut exact: Vec<(usize, f64)> = js.into_iter().map(|j| (j, sq_dist(xi, x.row(j)))).collect();
             exact.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
             exact
         })
@@ -154,7 +152,8 @@ fn knn_grouped(x: &Matrix, k: usize) -> Vec<Vec<(usize, f64)>> {
     let groups = Groups::new(x);
     let stored = groups.origin.len();
     let all = MatRef::from_row_major_slice(&groups.data, stored, d);
-    let max_norm = x.data.chunks(d).map(|r| r.iter().map(|v| (*v as f64).powi(2)).sum::<f64>()).fold(0.0, f64::max);
+    let max_norm = groups.norms.iter().filter(|v| v.is_finite()).map(|v| *v as f64).fold(0.0, f64::max);
+    let centre_norms: Vec<f64> = groups.centres.iter().map(|c| c.iter().map(|v| (*v as f64).powi(2)).sum()).collect();
     let count = groups.range.len();
     let chosen: Vec<Vec<(usize, Vec<usize>)>> = (0..count)
         .into_par_iter()
@@ -162,8 +161,6 @@ fn knn_grouped(x: &Matrix, k: usize) -> Vec<Vec<(usize, f64)>> {
             let (q0, _) = groups.range[g];
             let m = groups.count[g];
             let queries = all.subrows(q0, m);
-            let centre_norms: Vec<f64> =
-                groups.centres.iter().map(|c| c.iter().map(|v| (*v as f64).powi(2)).sum()).collect();
             let mut order: Vec<usize> = (0..count).collect();
             let cg = &groups.centres[g];
             let between: Vec<f64> = groups.centres.iter().map(|c| sq_dist(c, cg)).collect();
@@ -191,8 +188,7 @@ fn knn_grouped(x: &Matrix, k: usize) -> Vec<Vec<(usize, f64)>> {
                 dots.resize_with(c1 - c0, m, |_, _| 0.0);
                 matmul(dots.as_mut(), Accum::Replace, all.subrows(c0, c1 - c0), queries.transpose(), 1.0f32, Par::Seq);
                 for (r, top) in tops.iter_mut().enumerate() {
-                    let column = dots.col_as_slice(r);
-                    wide(|| top.scan_candidates(column, &groups.norms[c0..c1], c0, q0 + r));
+                    scan_candidates(top, dots.col_as_slice(r), &groups.norms[c0..c1], c0, q0 + r);
                 }
             }
             tops.into_iter()
@@ -241,13 +237,12 @@ fn knn_all_pairs(x: &Matrix, k: usize) -> Vec<Vec<(usize, f64)>> {
         // the block's queries against all candidates from `start` on
         mine.par_iter_mut().enumerate().for_each(|(r, top)| {
             let column = &g.col_as_slice(r)[..later.div_ceil(LANES) * LANES];
-            wide(|| top.scan_candidates(column, norms, start, start + r))
+            scan_candidates(top, column, norms, start, start + r)
         });
         // later queries against the block's rows as candidates, in spans that stream the columns
         after.par_chunks_mut(SPAN).enumerate().for_each(|(c, span)| {
             let at = rows + c * SPAN;
-            let padded = span.len().div_ceil(LANES) * LANES;
-            wide(|| scan_queries(span, |r| &g.col_as_slice(r)[at..at + padded], rows, norms, start))
+            scan_queries(span, g, at, rows, norms, start)
         });
     }
     exact_sorted(x, tops.into_iter().map(|t| t.best.into_iter().map(|e| e.0).collect()).collect())
@@ -279,7 +274,7 @@ impl Nearest {
 
     /// `dots[c]` = x_q · x_{first + c}, `norms[c]` = ‖x_{first + c}‖² (both padded to LANES).
     #[inline(always)]
-    fn scan_candidates(&mut self, dots: &[f32], norms: &[f32], first: usize, query: usize) {
+    fn scan(&mut self, dots: &[f32], norms: &[f32], first: usize, query: usize) {
         for (c, (dc, nc)) in dots.chunks_exact(LANES).zip(norms.chunks_exact(LANES)).enumerate() {
             let lane: [f32; LANES] = std::array::from_fn(|o| nc[o] - 2.0 * dc[o]);
             if lane.iter().fold(false, |hit, v| hit | (*v < self.worst)) {
@@ -294,25 +289,24 @@ impl Nearest {
     }
 }
 
+wide_fn!(fn scan_candidates(top: &mut Nearest, dots: &[f32], norms: &[f32], first: usize, query: usize) = Nearest::scan;);
+
 /// Queries per task of the kNN's second scan.
 const SPAN: usize = 1024;
 
-/// A span of queries against `candidates` rows first.. in turn: `dots(r)` holds candidate r's
-/// products with the span's queries (padded to LANES), `norms[r]` its squared norm.
+/// A span of queries against `candidates` rows first.. in turn: column r of `g` holds candidate
+/// r's products with the queries, the span's from row `at` on (padded to LANES); `norms[r]` is its
+/// squared norm.
 #[inline(always)]
-fn scan_queries<'a>(
-    span: &mut [Nearest],
-    dots: impl Fn(usize) -> &'a [f32],
-    candidates: usize,
-    norms: &[f32],
-    first: usize,
-) {
+fn scan_span(span: &mut [Nearest], g: &Mat<f32>, at: usize, candidates: usize, norms: &[f32], first: usize) {
+    let padded = span.len().div_ceil(LANES) * LANES;
     // the queries' current k-th scores side by side (−∞ in the padding never admits anything)
     let mut worst: Vec<f32> = span.iter().map(|t| t.worst).collect();
     worst.resize(span.len().div_ceil(LANES) * LANES, f32::NEG_INFINITY);
     for r in 0..candidates {
         let norm = norms[r];
-        for (c, (dc, wc)) in dots(r).chunks_exact(LANES).zip(worst.chunks_exact_mut(LANES)).enumerate() {
+        let dots = &g.col_as_slice(r)[at..at + padded];
+        for (c, (dc, wc)) in dots.chunks_exact(LANES).zip(worst.chunks_exact_mut(LANES)).enumerate() {
             let lane: [f32; LANES] = std::array::from_fn(|o| norm - 2.0 * dc[o]);
             if lane.iter().zip(wc.iter()).fold(false, |hit, (v, w)| hit | (v < w)) {
                 for o in 0..LANES {
@@ -327,23 +321,7 @@ fn scan_queries<'a>(
     }
 }
 
-/// Runs `f` compiled for AVX-512 when the CPU has it (the crate is built for baseline x86-64;
-/// the scans' and sweeps' fixed-width loops are then one instruction per sixteen floats).
-#[inline(always)]
-fn wide<R>(f: impl FnOnce() -> R) -> R {
-    #[cfg(target_arch = "x86_64")]
-    {
-        #[target_feature(enable = "avx512f")]
-        unsafe fn avx512<R>(f: impl FnOnce() -> R) -> R {
-            f()
-        }
-        if is_x86_feature_detected!("avx512f") {
-            // SAFETY: the CPU has the feature just checked
-            return unsafe { avx512(f) };
-        }
-    }
-    f()
-}
+wide_fn!(fn scan_queries(span: &mut [Nearest], g: &Mat<f32>, at: usize, candidates: usize, norms: &[f32], first: usize) = scan_span;);
 
 #[cfg(test)]
 mod tests {

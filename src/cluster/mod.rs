@@ -10,6 +10,7 @@ pub mod knn;
 pub mod rcc;
 mod resolve;
 mod trajectory;
+mod wide;
 
 pub use agglomerative::{merge, Span};
 pub use graph::{multiview_edges, GraphParams, SignedEdges};

@@ -10,6 +10,7 @@
 //! representatives ended closer than √δ.
 
 pub use super::knn::knn;
+use super::wide::wide_fn;
 use crate::io::npy::Matrix;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::matmul::matmul;
@@ -376,33 +377,9 @@ struct Lower<'a> {
 }
 
 impl Lower<'_> {
-    /// y ← (L Lᵀ)⁻¹ y for one panel, with the widest vector instructions the CPU has (the crate
-    /// is built for baseline x86-64; the same loops compiled for AVX-512 or AVX2 are 2–4× wider).
+    /// y ← (L Lᵀ)⁻¹ y for one panel, with the widest vector instructions the CPU has.
     fn solve_llt(&self, y: &mut [[f64; PANEL]]) {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if is_x86_feature_detected!("avx512f") {
-                // SAFETY: the CPU has the feature just checked
-                return unsafe { self.solve_llt_avx512(y) };
-            }
-            if is_x86_feature_detected!("avx2") {
-                // SAFETY: as above
-                return unsafe { self.solve_llt_avx2(y) };
-            }
-        }
-        self.sweeps(y)
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f")]
-    unsafe fn solve_llt_avx512(&self, y: &mut [[f64; PANEL]]) {
-        self.sweeps(y)
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn solve_llt_avx2(&self, y: &mut [[f64; PANEL]]) {
-        self.sweeps(y)
+        solve_llt_wide(self, y)
     }
 
     /// Forward L z = y, then backward Lᵀ y = z, one row of PANEL values per update.
@@ -435,6 +412,8 @@ impl Lower<'_> {
         }
     }
 }
+
+wide_fn!(fn solve_llt_wide(l: &Lower<'_>, y: &mut [[f64; PANEL]]) = Lower::sweeps;);
 
 /// Largest eigenvalue of the weighted Laplacian (power iteration).
 fn laplacian_max_eigen(edges: &[(usize, usize, f64)], n: usize) -> f64 {
