@@ -1,20 +1,14 @@
 //! Tuning helper for the adapt stage: `cargo run --release --example tune_adapt <scene> <out>`
 //! (after `troupe run <scene> --out <out>`): adapts the stored pretrained descriptors under a few
 //! parameter sets and prints the cross-view 1-NN accuracy of each against gt/identities.csv.
-use std::collections::HashMap;
+mod common;
 use troupe::adapt::{head::TrainParams, AdaptParams};
 use troupe::io::npy::Matrix;
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let (dir, out) = (std::path::PathBuf::from(&args[1]), std::path::PathBuf::from(&args[2]));
-    let scene = troupe::ingest::open_scene(&dir).unwrap();
-    let names: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();
-    let truth: HashMap<_, _> = troupe::io::truth_csv::read_identities(&dir.join("gt/identities.csv"), &names)
-        .unwrap()
-        .into_iter()
-        .map(|r| ((r.camera, r.frame, r.detection), r.person))
-        .collect();
+    let (scene, names, truth) = common::scene_and_truth(&dir);
     let params = troupe::pipeline::Params::default();
     let (tx, _rx) = std::sync::mpsc::channel();
     let cancel = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));

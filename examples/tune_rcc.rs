@@ -2,19 +2,14 @@
 //! (after `troupe run <scene> --out <out>`): clusters the stored adapted descriptors with RCC over
 //! the tracklet graph under a few parameter sets and prints ARI / accuracy / clusters against
 //! gt/identities.csv.
+mod common;
 use std::collections::HashMap;
 use troupe::cluster::appearance::{cluster_tracklets, AppearanceParams, DeltaRule};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let (dir, out) = (std::path::PathBuf::from(&args[1]), std::path::PathBuf::from(&args[2]));
-    let scene = troupe::ingest::open_scene(&dir).unwrap();
-    let names: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();
-    let truth: HashMap<_, _> = troupe::io::truth_csv::read_identities(&dir.join("gt/identities.csv"), &names)
-        .unwrap()
-        .into_iter()
-        .map(|r| ((r.camera, r.frame, r.detection), r.person))
-        .collect();
+    let (scene, names, truth) = common::scene_and_truth(&dir);
     let tracklets = troupe::io::truth_csv::read_tracklets(&out.join("tracklets.csv"), &names).unwrap();
     let set = args.get(3).map_or("adapted", |s| s.as_str());
     let d = troupe::descriptor::load_descriptors(&out, &names, set).unwrap();

@@ -1,14 +1,8 @@
-use std::collections::HashMap;
+mod common;
 use troupe::track2d::{LinkParams, TrackletParams};
 fn main() {
     let dir = std::path::PathBuf::from(std::env::args().nth(1).unwrap());
-    let scene = troupe::ingest::open_scene(&dir).unwrap();
-    let names: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();
-    let truth: HashMap<_, _> = troupe::io::truth_csv::read_identities(&dir.join("gt/identities.csv"), &names)
-        .unwrap()
-        .into_iter()
-        .map(|r| ((r.camera, r.frame, r.detection), r.person))
-        .collect();
+    let (scene, _, truth) = common::scene_and_truth(&dir);
     let base = LinkParams::default();
     let variants = vec![
         ("motion only", TrackletParams { no_pixels: true, ..Default::default() }),
