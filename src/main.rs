@@ -1,10 +1,4 @@
-mod bench_cmd;
-mod bench_gui;
-mod bench_recon3d;
-mod cut_cmd;
-mod detect_cmd;
-mod run_cmd;
-mod tsne_cmd;
+mod cli;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -34,9 +28,9 @@ enum Command {
         json: bool,
     },
     /// Detect 2D poses in a scene's footage with an ONNX pose model: <out>/pose/<camera>_json/.
-    Detect(detect_cmd::DetectArgs),
+    Detect(cli::detect::DetectArgs),
     /// Run the pipeline's stages on a scene (those it allows, in order; up-to-date ones are reused).
-    Run(run_cmd::RunArgs),
+    Run(cli::run::RunArgs),
     /// Robust Continuous Clustering of raw vectors (research use): float32 N×D .npy in, labels out.
     Cluster {
         /// Descriptors, float32 N×D numpy `.npy`.
@@ -54,11 +48,11 @@ enum Command {
         graph: Option<PathBuf>,
     },
     /// Barnes-Hut t-SNE of raw vectors (research use): float32 N×D .npy in, N×2 out; prints the KL divergence.
-    Tsne(tsne_cmd::TsneArgs),
+    Tsne(cli::tsne::TsneArgs),
     /// The multi-angle cut of one person (after `troupe run`): cut/person_<P>.csv.
-    Cut(cut_cmd::CutArgs),
+    Cut(cli::cut::CutArgs),
     /// Time the stages on synthetic scenes (figures for BENCHMARKS.md).
-    Bench(bench_cmd::BenchArgs),
+    Bench(cli::bench::BenchArgs),
     /// Compare what the pipeline wrote with the scene's gt/ (association, tracklets, sync, 3D, …).
     Eval {
         scene: PathBuf,
@@ -105,11 +99,11 @@ fn main() -> ExitCode {
         Some(Command::Info { scene, json }) => cmd_info(&scene, json),
         Some(Command::Demo { dir, no_gui }) => cmd_demo(dir, no_gui),
         Some(Command::Synth(a)) => cmd_synth(a),
-        Some(Command::Run(a)) => run_cmd::run(a),
-        Some(Command::Detect(a)) => detect_cmd::detect(a),
-        Some(Command::Bench(a)) => bench_cmd::bench(a),
-        Some(Command::Cut(a)) => cut_cmd::cut(a),
-        Some(Command::Tsne(a)) => tsne_cmd::tsne(a),
+        Some(Command::Run(a)) => cli::run::run(a),
+        Some(Command::Detect(a)) => cli::detect::detect(a),
+        Some(Command::Bench(a)) => cli::bench::bench(a),
+        Some(Command::Cut(a)) => cli::cut::cut(a),
+        Some(Command::Tsne(a)) => cli::tsne::tsne(a),
         Some(Command::Cluster { descriptors, out, k, graph }) => cmd_cluster(&descriptors, &out, k, graph.as_deref()),
         Some(Command::Eval { scene, out, json }) => cmd_eval(&scene, out, json),
     };
@@ -148,7 +142,7 @@ fn cmd_demo(dir: Option<PathBuf>, no_gui: bool) -> anyhow::Result<()> {
     troupe::synth::write_scene(&troupe::synth::generate(&params), &dir)?;
     let scene = troupe::ingest::open_scene(&dir)?;
     let out = troupe::store::default_out_dir(&dir);
-    run_cmd::run_with_progress(scene, &out, troupe::pipeline::Stage::ALL.to_vec(), Default::default())?;
+    cli::run::run_with_progress(scene, &out, troupe::pipeline::Stage::ALL.to_vec(), Default::default())?;
     let scene = troupe::ingest::open_scene(&dir)?;
     println!("\nagainst the ground truth (troupe eval {}):", dir.display());
     print!("{}", troupe::eval::evaluate(&scene, &out)?.to_text());
@@ -203,6 +197,14 @@ struct SynthArgs {
     /// Write into a folder that is not empty.
     #[arg(long)]
     force: bool,
+    /// How the 2D detector errs: `clean` (noise, occlusion by people, misses, a few swaps) or
+    /// `openpose` (also what OpenPose does on a crowded studio: joints dropped in runs, low-confidence
+    /// joints with large errors, duplicates, half skeletons, swaps from behind, limbs of a neighbour).
+    #[arg(long, default_value = "clean")]
+    detector: String,
+    /// Large static occluders (shelves, pillars) hiding body parts from some cameras.
+    #[arg(long, default_value_t = 0)]
+    occluders: usize,
     /// Also write a labelled person corpus (`<person>/<camera>_<frame>.png` crops, for `troupe run
     /// --labelled`) from the rendered footage, every 5th frame.
     #[arg(long, value_name = "DIR", requires = "render")]
@@ -240,7 +242,12 @@ fn cmd_synth(a: SynthArgs) -> anyhow::Result<()> {
         height: h,
         render: a.render,
         uniforms: a.uniforms,
-        ..Default::default()
+        occluders: a.occluders,
+        noise: match a.detector.as_str() {
+            "clean" => troupe::synth::NoiseModel::default(),
+            "openpose" => troupe::synth::NoiseModel::openpose_studio(),
+            other => anyhow::bail!("--detector {other}: expected clean or openpose"),
+        },
     };
     let scene = troupe::synth::generate(&params);
     troupe::synth::write_scene(&scene, &a.dir).with_context(|| format!("writing {}", a.dir.display()))?;

@@ -201,4 +201,35 @@ fn troupe_run_on_pose2sim_footage_syncs_every_camera_and_reconstructs_both_peopl
     }
     let everywhere = cams.values().filter(|c| c.len() == 4).count();
     assert!(everywhere >= 2, "people seen in all four cameras: {everywhere} ({cams:?})");
+    // issue 20: the two central people (the most detections) complete in all 100 frames, every
+    // joint; no joint more than 0.3 m from where it was a frame earlier; reprojection ≤ 15 px
+    let mut count: std::collections::BTreeMap<i64, usize> = Default::default();
+    for r in ids.iter().filter(|r| r.person >= 0) {
+        *count.entry(r.person).or_default() += 1;
+    }
+    let mut by_count: Vec<(usize, i64)> = count.iter().map(|(p, n)| (*n, *p)).collect();
+    by_count.sort_unstable_by(|a, b| b.cmp(a));
+    let layout = troupe::scene::Layout::Coco17;
+    let tracks = troupe::recon3d::tracks_from_rows(&skeletons, layout);
+    for &(_, person) in &by_count[..2] {
+        let track = &tracks[&person];
+        let complete = track.values().filter(|v| v.iter().all(Option::is_some)).count();
+        assert_eq!(complete, 100, "person {person}: every joint in {complete} of 100 frames");
+        let mut worst = 0.0f64;
+        for (t, v) in track {
+            if let Some(prev) = track.get(&(t - 1)) {
+                for (a, b) in v.iter().zip(prev) {
+                    worst = worst.max((a.unwrap() - b.unwrap()).norm());
+                }
+            }
+        }
+        assert!(worst <= 0.3, "person {person}: a joint jumps {worst:.2} m between frames");
+    }
+    let stats: Vec<serde_json::Value> =
+        serde_json::from_slice(&std::fs::read(out.join("skeletons_stats.json")).unwrap()).unwrap();
+    for &(_, person) in &by_count[..2] {
+        let s = stats.iter().find(|s| s["person"] == person).unwrap();
+        let px = s["median_reprojection_px"].as_f64().unwrap();
+        assert!(px <= 15.0, "person {person}: median reprojection {px:.1} px");
+    }
 }

@@ -58,6 +58,12 @@ fn ground_truth_scores_perfectly_and_damage_shows() {
     let sk = r.skeletons.as_ref().unwrap();
     assert_eq!(sk.len(), 7);
     assert!(sk.iter().all(|p| p.mpjpe < 1e-4 && (p.pcp - 100.0).abs() < 1e-9 && p.person == p.truth));
+    let protocol = r.skeletons_protocol.as_ref().unwrap();
+    assert_eq!((protocol.average, protocol.people.len()), (100.0, 7));
+    // as JSON: plain objects per section
+    let json = serde_json::to_value(&r).unwrap();
+    assert_eq!(json["association"]["people"], 7);
+    assert_eq!(json["skeletons_protocol"]["average"], 100.0);
     let d = &r.descriptors.as_ref().unwrap()[0];
     assert_eq!(d.nn_accuracy, 100.0);
     let c = &r.cut.as_ref().unwrap()[0];
@@ -83,4 +89,32 @@ fn ground_truth_scores_perfectly_and_damage_shows() {
     let a = r.association.unwrap();
     assert!(a.ari < 0.95 && a.accuracy < 95.0 && a.clusters == 6, "{a:?}");
     assert_eq!(r.sync.unwrap().max_error, 3.0);
+}
+
+/// A truth file that is missing skips the sections that need it, with the reason, and the others
+/// are scored (a scene without gt/skeletons3d.csv used to fail with nothing printed).
+#[test]
+fn a_missing_truth_file_skips_its_sections_only() {
+    let dir = tempfile::tempdir().unwrap();
+    write_scene(
+        &generate(&SynthParams { seed: 32, people: 3, cameras: 2, frames: 20, ..Default::default() }),
+        dir.path(),
+    )
+    .unwrap();
+    let scene = troupe::ingest::open_scene(dir.path()).unwrap();
+    let (gt, out) = (dir.path().join("gt"), dir.path().join("troupe"));
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::copy(gt.join("identities.csv"), out.join("identities.csv")).unwrap();
+    std::fs::copy(gt.join("skeletons3d.csv"), out.join("skeletons3d.csv")).unwrap();
+    std::fs::remove_file(gt.join("skeletons3d.csv")).unwrap();
+    let r = troupe::eval::evaluate(&scene, &out).unwrap();
+    assert!(r.association.as_ref().unwrap().ari > 0.999);
+    let e = r.skeletons.as_ref().unwrap_err();
+    assert!(e.contains("gt") && e.contains("skeletons3d.csv"), "{e}");
+    let json = serde_json::to_value(&r).unwrap();
+    assert!(json["skeletons"]["error"].as_str().unwrap().contains("skeletons3d.csv"), "{json}");
+    std::fs::remove_file(gt.join("identities.csv")).unwrap();
+    let r = troupe::eval::evaluate(&scene, &out).unwrap();
+    assert!(r.to_text().lines().next().unwrap().contains("identities.csv"), "{}", r.to_text());
+    assert!(r.association.unwrap_err().contains("identities.csv"));
 }

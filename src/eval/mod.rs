@@ -12,7 +12,7 @@ pub use association::{adjusted_rand_index, clustering_accuracy};
 pub use cut::{cut_metrics, read_cut, CutMetrics};
 pub use descriptors::{descriptor_metrics, DescriptorMetrics};
 pub use hungarian::max_weight_assignment;
-pub use skeleton::{skeleton_accuracy, PersonAccuracy};
+pub use skeleton::{protocol_joints, protocol_pcp, skeleton_accuracy, PersonAccuracy, ProtocolPcp, ProtocolPerson};
 pub use tracklets::{tracklet_metrics, TrackletMetrics};
 
 use crate::io::error::{FormatError, Result};
@@ -44,13 +44,16 @@ pub struct SyncMetrics {
     pub per_camera: BTreeMap<String, Option<f64>>,
 }
 
-/// Each section is a result or the reason it could not be computed.
-#[derive(Debug, Serialize)]
+/// Each section is a result or the reason it could not be computed. As JSON: one plain object per
+/// section, `{"error": "…"}` for a section that could not be scored.
+#[derive(Debug)]
 pub struct EvalReport {
     pub association: std::result::Result<AssociationMetrics, String>,
     pub tracklets: std::result::Result<TrackletMetrics, String>,
     pub sync: std::result::Result<SyncMetrics, String>,
     pub skeletons: std::result::Result<Vec<PersonAccuracy>, String>,
+    /// PCP in the Shelf/Campus protocol (14 joints, missing = wrong).
+    pub skeletons_protocol: std::result::Result<ProtocolPcp, String>,
     pub descriptors: std::result::Result<Vec<DescriptorMetrics>, String>,
     pub cut: std::result::Result<Vec<CutMetrics>, String>,
 }
@@ -69,40 +72,89 @@ pub fn evaluate(scene: &Scene, out: &Path) -> Result<EvalReport> {
         return Err(FormatError::new(&gt, "no ground truth folder (eval needs gt/ as `troupe synth` writes it)"));
     }
     let names: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();
-    let truth_rows = read_identities(&gt.join("identities.csv"), &names)?;
-    let truth: HashMap<(usize, usize, usize), i64> =
-        truth_rows.iter().map(|r| ((r.camera, r.frame, r.detection), r.person)).collect();
+    // a truth file that is missing skips the sections that need it, with the reason
+    let truth_rows = if gt.join("identities.csv").exists() {
+        Ok(read_identities(&gt.join("identities.csv"), &names)?)
+    } else {
+        Err(missing(&gt, "identities.csv"))
+    };
+    let gt_offsets = if gt.join("offsets.json").exists() {
+        Ok(read_offsets(&gt.join("offsets.json"))?)
+    } else {
+        Err(missing(&gt, "offsets.json"))
+    };
+    let truth: HashMap<(usize, usize, usize), i64> = truth_rows
+        .as_ref()
+        .map(|rows| rows.iter().map(|r| ((r.camera, r.frame, r.detection), r.person)).collect())
+        .unwrap_or_default();
 
-    let association = if out.join("identities.csv").exists() {
-        let pred = read_identities(&out.join("identities.csv"), &names)?;
-        Ok(association(&truth_rows, &pred))
-    } else {
-        Err(missing(out, "identities.csv"))
+    let association = match (&truth_rows, out.join("identities.csv").exists()) {
+        (Err(e), _) => Err(e.clone()),
+        (Ok(t), true) => Ok(association(t, &read_identities(&out.join("identities.csv"), &names)?)),
+        (Ok(_), false) => Err(missing(out, "identities.csv")),
     };
-    let tracklets = if out.join("tracklets.csv").exists() {
-        Ok(tracklet_metrics(&read_tracklets(&out.join("tracklets.csv"), &names)?, &truth))
-    } else {
-        Err(missing(out, "tracklets.csv"))
+    let tracklets = match (&truth_rows, out.join("tracklets.csv").exists()) {
+        (Err(e), _) => Err(e.clone()),
+        (Ok(_), true) => Ok(tracklet_metrics(&read_tracklets(&out.join("tracklets.csv"), &names)?, &truth)),
+        (Ok(_), false) => Err(missing(out, "tracklets.csv")),
     };
-    let sync = if out.join("sync.json").exists() {
-        let est = read_offsets(&out.join("sync.json"))?;
-        let gt_off = read_offsets(&gt.join("offsets.json"))?;
-        Ok(sync_metrics(&names, &est, &gt_off))
-    } else {
-        Err(missing(out, "sync.json"))
+    let sync = match (&gt_offsets, out.join("sync.json").exists()) {
+        (Err(e), _) => Err(e.clone()),
+        (Ok(g), true) => Ok(sync_metrics(&names, &read_offsets(&out.join("sync.json"))?, g)),
+        (Ok(_), false) => Err(missing(out, "sync.json")),
     };
-    let skeletons = match (out.join("skeletons3d.csv").exists(), scene.layout) {
-        (true, Some(layout)) => Ok(skeleton_accuracy(
-            &read_skeletons(&out.join("skeletons3d.csv"))?,
-            &read_skeletons(&gt.join("skeletons3d.csv"))?,
-            layout,
-        )),
-        (true, None) => Err("the scene has no layout".into()),
-        (false, _) => Err(missing(out, "skeletons3d.csv")),
+    let (skeletons, skeletons_protocol) = skeleton_sections(scene, out, &gt, &truth_rows, &gt_offsets)?;
+    let (descriptors, cut) = match &truth_rows {
+        Ok(rows) => (descriptor_section(out, &names, &truth)?, cut_section(scene, out, &names, rows)?),
+        Err(e) => (Err(e.clone()), Err(e.clone())),
     };
-    let descriptors = descriptor_section(out, &names, &truth)?;
-    let cut = cut_section(scene, out, &names, &truth_rows)?;
-    Ok(EvalReport { association, tracklets, sync, skeletons, descriptors, cut })
+    Ok(EvalReport { association, tracklets, sync, skeletons, skeletons_protocol, descriptors, cut })
+}
+
+type Section<T> = std::result::Result<T, String>;
+
+/// MPJPE / per-joint PCP, and PCP in the benchmark protocol over the frames where each true person
+/// is detected in some camera (their presence).
+fn skeleton_sections(
+    scene: &Scene,
+    out: &Path,
+    gt: &Path,
+    truth_rows: &Section<Vec<crate::io::truth_csv::IdentityRow>>,
+    gt_offsets: &Section<BTreeMap<String, Option<f64>>>,
+) -> Result<(Section<Vec<PersonAccuracy>>, Section<ProtocolPcp>)> {
+    let Some(layout) = scene.layout else {
+        return Ok((Err("the scene has no layout".into()), Err("the scene has no layout".into())));
+    };
+    if !gt.join("skeletons3d.csv").exists() {
+        let m = missing(gt, "skeletons3d.csv");
+        return Ok((Err(m.clone()), Err(m)));
+    }
+    if !out.join("skeletons3d.csv").exists() {
+        let m = missing(out, "skeletons3d.csv");
+        return Ok((Err(m.clone()), Err(m)));
+    }
+    let pred = read_skeletons(&out.join("skeletons3d.csv"))?;
+    let truth = read_skeletons(&gt.join("skeletons3d.csv"))?;
+    let accuracy = Ok(skeleton_accuracy(&pred, &truth, layout));
+    let protocol = match (truth_rows, gt_offsets) {
+        (Ok(rows), Ok(off)) => {
+            let tl = &scene.timeline;
+            let mut present: Vec<(i64, i64)> = rows
+                .iter()
+                .filter(|r| r.person >= 0)
+                .filter_map(|r| {
+                    let o = off.get(&scene.cameras[r.camera].name).copied().flatten()?;
+                    let t = r.frame as f64 * tl.reference_fps / tl.fps[r.camera] + o;
+                    ((t - t.round()).abs() <= 0.25).then_some((r.person, t.round() as i64))
+                })
+                .collect();
+            present.sort_unstable();
+            present.dedup();
+            Ok(protocol_pcp(&pred, &truth, &present))
+        }
+        (Err(e), _) | (_, Err(e)) => Err(e.clone()),
+    };
+    Ok((accuracy, protocol))
 }
 
 fn descriptor_section(
@@ -165,7 +217,11 @@ fn cut_section(
     let pred = read_identities(&out.join("identities.csv"), names)?;
     let truth: HashMap<(usize, usize, usize), i64> =
         truth_rows.iter().map(|r| ((r.camera, r.frame, r.detection), r.person)).collect();
-    let gt_off = read_offsets(&scene.root.join("gt/offsets.json"))?;
+    let offsets = scene.root.join("gt/offsets.json");
+    if !offsets.exists() {
+        return Ok(Err(missing(&scene.root.join("gt"), "offsets.json")));
+    }
+    let gt_off = read_offsets(&offsets)?;
     let mut v = Vec::new();
     for (p, path) in files {
         let mut votes: HashMap<i64, usize> = HashMap::new();
@@ -256,6 +312,27 @@ fn sync_metrics(
     }
 }
 
+impl Serialize for EvalReport {
+    fn serialize<S: serde::Serializer>(&self, ser: S) -> std::result::Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        fn section<T: Serialize>(r: &Section<T>) -> serde_json::Value {
+            match r {
+                Ok(v) => serde_json::to_value(v).unwrap_or_else(|e| serde_json::json!({ "error": e.to_string() })),
+                Err(e) => serde_json::json!({ "error": e }),
+            }
+        }
+        let mut m = ser.serialize_map(Some(7))?;
+        m.serialize_entry("association", &section(&self.association))?;
+        m.serialize_entry("tracklets", &section(&self.tracklets))?;
+        m.serialize_entry("sync", &section(&self.sync))?;
+        m.serialize_entry("skeletons", &section(&self.skeletons))?;
+        m.serialize_entry("skeletons_protocol", &section(&self.skeletons_protocol))?;
+        m.serialize_entry("descriptors", &section(&self.descriptors))?;
+        m.serialize_entry("cut", &section(&self.cut))?;
+        m.end()
+    }
+}
+
 impl EvalReport {
     pub fn to_text(&self) -> String {
         let mut s = String::new();
@@ -309,6 +386,15 @@ impl EvalReport {
             Err(e) => {
                 let _ = writeln!(s, "3D            {e}");
             }
+        }
+        if let Ok(p) = &self.skeletons_protocol {
+            let each: Vec<String> = p.people.iter().map(|q| format!("{:.1}", q.pcp)).collect();
+            let _ = writeln!(
+                s,
+                "3D protocol   PCP {:.1} %   (Shelf/Campus: 14 joints, missing = wrong; per true person {})",
+                p.average,
+                each.join(" / ")
+            );
         }
         match &self.descriptors {
             Ok(v) => {

@@ -93,3 +93,194 @@ pub fn skeleton_accuracy(pred: &[SkeletonRow], truth: &[SkeletonRow], layout: La
         })
         .collect()
 }
+
+/// The ten parts the Shelf/Campus literature scores (MVPose, Dong et al. CVPR 2019; VoxelPose, Tu
+/// et al. ECCV 2020), over its 14-joint skeleton: 0 RAnkle, 1 RKnee, 2 RHip, 3 LHip, 4 LKnee,
+/// 5 LAnkle, 6 RWrist, 7 RElbow, 8 RShoulder, 9 LShoulder, 10 LElbow, 11 LWrist, 12 head bottom,
+/// 13 head top; the torso runs from the hips' midpoint to the head bottom.
+pub const PROTOCOL_PARTS: [(&str, usize, usize); 9] = [
+    ("right lower leg", 0, 1),
+    ("right upper leg", 1, 2),
+    ("left upper leg", 3, 4),
+    ("left lower leg", 4, 5),
+    ("right lower arm", 6, 7),
+    ("right upper arm", 7, 8),
+    ("left upper arm", 9, 10),
+    ("left lower arm", 10, 11),
+    ("head", 12, 13),
+];
+
+type P3 = nalgebra::Vector3<f64>;
+
+/// A skeleton's 14 protocol joints, mapped from the layout's joints by name as MVPose's evaluation
+/// maps COCO (`coco2shelf3D`, α = 0.75): the head bottom and top interpolated from the shoulders'
+/// midpoint, the nose and the ears' midpoint (world Z up). A joint whose sources are missing is
+/// missing.
+pub fn protocol_joints(joints: &HashMap<String, [f64; 3]>) -> [Option<P3>; 14] {
+    let g = |n: &str| joints.get(n).map(|x| P3::new(x[0], x[1], x[2]));
+    let mut out = [None; 14];
+    let limbs = [
+        "RAnkle",
+        "RKnee",
+        "RHip",
+        "LHip",
+        "LKnee",
+        "LAnkle",
+        "RWrist",
+        "RElbow",
+        "RShoulder",
+        "LShoulder",
+        "LElbow",
+        "LWrist",
+    ];
+    for (i, n) in limbs.iter().enumerate() {
+        out[i] = g(n);
+    }
+    if let (Some(rs), Some(ls), Some(nose), Some(le), Some(re)) =
+        (g("RShoulder"), g("LShoulder"), g("Nose"), g("LEar"), g("REar"))
+    {
+        const ALPHA: f64 = 0.75;
+        let neck = (rs + ls) / 2.0;
+        let head_bottom = (neck + nose) / 2.0;
+        let head_centre = (le + re) / 2.0;
+        let head_top = head_bottom + (head_centre - head_bottom) * 2.0;
+        let top = neck + (nose - neck).component_mul(&P3::new(0.75, 0.75, 1.5));
+        let bottom = neck + (nose - neck) * 0.5;
+        out[12] = Some(bottom * ALPHA + head_bottom * (1.0 - ALPHA));
+        out[13] = Some(top * ALPHA + head_top * (1.0 - ALPHA));
+    }
+    out
+}
+
+#[derive(Debug, Serialize)]
+pub struct ProtocolPerson {
+    pub truth: i64,
+    /// Percentage of the ten parts correct over the person's frames (missing counts as wrong).
+    pub pcp: f64,
+    pub frames: usize,
+}
+
+/// PCP as the Shelf/Campus literature scores it: for every true person in every frame where they
+/// are present, the reconstructed skeleton nearest to them in that frame (mean error over the
+/// protocol joints it has); a part is correct when the mean of its two ends' errors is at most half
+/// its true length, and a part with a missing end — or a person with no skeleton — is wrong.
+#[derive(Debug, Serialize)]
+pub struct ProtocolPcp {
+    pub people: Vec<ProtocolPerson>,
+    /// Mean over people of their PCP (the literature's "Average").
+    pub average: f64,
+    /// Each part's percentage correct over all people and frames.
+    pub parts: BTreeMap<String, f64>,
+}
+
+/// `present`: the (true person, reference frame) pairs to score.
+pub fn protocol_pcp(pred: &[SkeletonRow], truth: &[SkeletonRow], present: &[(i64, i64)]) -> ProtocolPcp {
+    let (p, t) = (by_person(pred), by_person(truth));
+    let mut at_frame: BTreeMap<i64, Vec<[Option<P3>; 14]>> = BTreeMap::new();
+    for track in p.values() {
+        for (f, joints) in track {
+            at_frame.entry(*f).or_default().push(protocol_joints(joints));
+        }
+    }
+    let n_parts = PROTOCOL_PARTS.len() + 1;
+    let mut per_person: BTreeMap<i64, (usize, usize)> = BTreeMap::new();
+    let mut per_part = vec![0usize; n_parts];
+    let mut scored = 0usize;
+    for &(person, f) in present {
+        let Some(gt) = t.get(&person).and_then(|tr| tr.get(&f)).map(protocol_joints) else { continue };
+        if gt.iter().any(Option::is_none) {
+            continue; // a truth without the protocol's joints cannot be scored
+        }
+        let gt: Vec<P3> = gt.iter().map(|x| x.expect("checked")).collect();
+        let error = |s: &[Option<P3>; 14]| {
+            let e: Vec<f64> = s.iter().zip(&gt).filter_map(|(x, g)| Some((x.as_ref()? - g).norm())).collect();
+            if e.is_empty() {
+                f64::INFINITY
+            } else {
+                e.iter().sum::<f64>() / e.len() as f64
+            }
+        };
+        let best = at_frame
+            .get(&f)
+            .and_then(|v| {
+                v.iter().map(|s| (error(s), s)).filter(|(e, _)| e.is_finite()).min_by(|a, b| a.0.total_cmp(&b.0))
+            })
+            .map(|(_, s)| s);
+        let ok = |a: Option<P3>, b: Option<P3>, ga: P3, gb: P3| match (a, b) {
+            (Some(a), Some(b)) => 0.5 * ((a - ga).norm() + (b - gb).norm()) <= 0.5 * (ga - gb).norm(),
+            _ => false,
+        };
+        let entry = per_person.entry(person).or_default();
+        entry.1 += 1;
+        scored += 1;
+        let Some(s) = best else { continue };
+        for (i, &(_, a, b)) in PROTOCOL_PARTS.iter().enumerate() {
+            if ok(s[a], s[b], gt[a], gt[b]) {
+                per_part[i] += 1;
+                entry.0 += 1;
+            }
+        }
+        let hip = s[2].zip(s[3]).map(|(r, l)| (r + l) / 2.0);
+        if ok(hip, s[12], (gt[2] + gt[3]) / 2.0, gt[12]) {
+            per_part[n_parts - 1] += 1;
+            entry.0 += 1;
+        }
+    }
+    let people: Vec<ProtocolPerson> = per_person
+        .into_iter()
+        .map(|(truth, (good, frames))| ProtocolPerson {
+            truth,
+            pcp: 100.0 * good as f64 / (n_parts * frames.max(1)) as f64,
+            frames,
+        })
+        .collect();
+    let names = PROTOCOL_PARTS.iter().map(|p| p.0).chain(["torso"]);
+    let parts = names.zip(&per_part).map(|(n, k)| (n.to_string(), 100.0 * *k as f64 / scored.max(1) as f64)).collect();
+    let average = people.iter().map(|p| p.pcp).sum::<f64>() / people.len().max(1) as f64;
+    ProtocolPcp { people, average, parts }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn standing(person: i64, frame: i64, shift: f64, drop: &[&str]) -> Vec<SkeletonRow> {
+        let layout = Layout::Coco18;
+        crate::recon3d::fill::standard_body(layout)
+            .into_iter()
+            .zip(layout.spec().joints)
+            .filter(|(_, n)| !drop.contains(n))
+            .map(|(x, n)| SkeletonRow {
+                person,
+                frame,
+                joint: n.to_string(),
+                xyz: [x.x + shift, x.y, x.z],
+                support: None,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_protocol_counts_a_missing_end_as_wrong_and_picks_the_nearest_skeleton() {
+        let truth = standing(0, 0, 0.0, &[]);
+        let present = [(0, 0)];
+        let exact = protocol_pcp(&truth, &truth, &present);
+        assert_eq!(exact.average, 100.0);
+        // a far skeleton and the right one without its right wrist: the right one is chosen, one part of ten lost
+        let mut pred = standing(7, 0, 5.0, &[]);
+        pred.extend(standing(3, 0, 0.01, &["RWrist"]));
+        let r = protocol_pcp(&pred, &truth, &present);
+        assert!((r.average - 90.0).abs() < 1e-9, "{}", r.average);
+        assert_eq!(r.parts["right lower arm"], 0.0);
+        assert_eq!(r.parts["torso"], 100.0);
+        // no skeleton at all in a present frame: every part wrong
+        let r = protocol_pcp(&pred, &truth, &[(0, 0), (0, 1)]);
+        let truth2: Vec<SkeletonRow> = truth.iter().cloned().chain(standing(0, 1, 0.0, &[])).collect();
+        let r2 = protocol_pcp(&pred, &truth2, &[(0, 0), (0, 1)]);
+        assert_eq!(r.people[0].frames, 1, "a frame without truth is not scored");
+        assert!((r2.average - 45.0).abs() < 1e-9, "{}", r2.average);
+        // a missing nose: no head bottom, so the head and the torso are wrong too
+        let r = protocol_pcp(&standing(0, 0, 0.0, &["Nose"]), &truth, &present);
+        assert!((r.average - 80.0).abs() < 1e-9, "{}", r.average);
+    }
+}

@@ -45,7 +45,9 @@ pub fn triangulate_dlt(views: &[View]) -> Option<Vector3<f64>> {
 
 /// The paper's per-frame RANSAC triangulation: every pair of views proposes a point, the one that
 /// most views reproject within `threshold` px of (ties: the lower total error) wins, and the point is
-/// re-triangulated from those inliers. Returns the point and which views are inliers.
+/// re-triangulated from those inliers. Returns the point and which views are inliers. Two views of
+/// one camera (a detector's duplicate of a person) never make a pair, and a point needs inliers in
+/// two cameras: their rays leave from one centre and say nothing of depth.
 pub fn triangulate_ransac(views: &[View], threshold: f64) -> Option<(Vector3<f64>, Vec<bool>)> {
     let usable: Vec<usize> = (0..views.len()).filter(|&i| views[i].weight > 0.0).collect();
     if usable.len() < 2 {
@@ -61,6 +63,9 @@ pub fn triangulate_ransac(views: &[View], threshold: f64) -> Option<(Vector3<f64
     let mut best: Option<(usize, f64, Vec<bool>)> = None;
     for (k, &i) in usable.iter().enumerate() {
         for &j in &usable[k + 1..] {
+            if std::ptr::eq(views[i].camera, views[j].camera) {
+                continue;
+            }
             let Some(x) = triangulate_dlt(&[views[i], views[j]]) else { continue };
             let s = score(x);
             if best.as_ref().is_none_or(|b| s.0 > b.0 || (s.0 == b.0 && s.1 < b.1)) {
@@ -68,14 +73,21 @@ pub fn triangulate_ransac(views: &[View], threshold: f64) -> Option<(Vector3<f64
             }
         }
     }
-    let (n, _, mask) = best?;
-    if n < 2 {
+    let (_, _, mask) = best?;
+    let cameras = |mask: &[bool]| {
+        let mut c: Vec<*const Camera> =
+            views.iter().zip(mask).filter(|(_, m)| **m).map(|(v, _)| v.camera as *const Camera).collect();
+        c.sort_unstable();
+        c.dedup();
+        c.len()
+    };
+    if cameras(&mask) < 2 {
         return None;
     }
     let inliers: Vec<View> = views.iter().zip(&mask).filter(|(_, m)| **m).map(|(v, _)| *v).collect();
     let x = triangulate_dlt(&inliers)?;
     let (_, _, mask) = score(x);
-    Some((x, mask))
+    (cameras(&mask) >= 2).then_some((x, mask))
 }
 
 /// Pixel reprojection error of a point in each view (`None` where it falls behind the camera).

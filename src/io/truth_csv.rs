@@ -65,39 +65,69 @@ pub struct SkeletonRow {
     pub frame: i64,
     pub joint: String,
     pub xyz: [f64; 3],
+    /// The pipeline's own: how many cameras support the joint (0 = inferred from the priors) and
+    /// its confidence; `None` in ground truth and in files of six columns.
+    pub support: Option<(u32, f64)>,
 }
 
 pub const SKELETONS_HEADER: &str = "person,frame,joint,x,y,z";
+/// The header of the pipeline's skeletons: the six columns, then each joint's support.
+pub const SKELETONS_SUPPORT_HEADER: &str = "person,frame,joint,x,y,z,views,confidence";
 
+/// `skeletons3d.csv`: six columns, and `views,confidence` after them when the rows have support.
 pub fn skeletons_csv(rows: &[SkeletonRow]) -> String {
-    let mut s = String::with_capacity(rows.len() * 40);
-    s.push_str(SKELETONS_HEADER);
+    let mut s = String::with_capacity(rows.len() * 48);
+    let with_support = rows.iter().any(|r| r.support.is_some());
+    s.push_str(if with_support { SKELETONS_SUPPORT_HEADER } else { SKELETONS_HEADER });
     s.push('\n');
     for r in rows {
-        let _ = writeln!(s, "{},{},{},{:.5},{:.5},{:.5}", r.person, r.frame, r.joint, r.xyz[0], r.xyz[1], r.xyz[2]);
+        let _ = write!(s, "{},{},{},{:.5},{:.5},{:.5}", r.person, r.frame, r.joint, r.xyz[0], r.xyz[1], r.xyz[2]);
+        match (with_support, r.support) {
+            (true, Some((v, c))) => {
+                let _ = write!(s, ",{v},{c:.3}");
+            }
+            (true, None) => s.push_str(",,"),
+            _ => {}
+        }
+        s.push('\n');
     }
     s
 }
 
+/// Reads `skeletons3d.csv`: six columns (ground truth, older outputs) or eight (with support).
 pub fn read_skeletons(path: &Path) -> Result<Vec<SkeletonRow>> {
     let text = read_text(path)?;
+    let header = if text.starts_with(SKELETONS_SUPPORT_HEADER) { SKELETONS_SUPPORT_HEADER } else { SKELETONS_HEADER };
+    let columns = header.split(',').count();
     let mut rows = Vec::new();
-    for (i, line) in data_lines(&text, SKELETONS_HEADER) {
+    for (i, line) in data_lines(&text, header) {
         let err = |m: String| FormatError::at(path, format!("line {}", i + 1), m);
         let f: Vec<&str> = line.split(',').map(str::trim).collect();
-        if f.len() != 6 {
-            return Err(err(format!("{} fields, expected 6 ({SKELETONS_HEADER})", f.len())));
+        if f.len() != columns {
+            return Err(err(format!("{} fields, expected {columns} ({header})", f.len())));
         }
         let int = |s: &str| s.parse::<i64>().map_err(|_| err(format!("`{s}` is not an integer")));
         let flt = |s: &str| match s.parse::<f64>() {
             Ok(v) if v.is_finite() => Ok(v),
             _ => Err(err(format!("`{s}` is not a finite number"))),
         };
+        let support = match (f.get(6), f.get(7)) {
+            (Some(v), Some(c)) if !v.is_empty() || !c.is_empty() => {
+                let views = v.parse::<u32>().map_err(|_| err(format!("views `{v}` is not a count")))?;
+                let c = flt(c)?;
+                if !(0.0..=1.0).contains(&c) {
+                    return Err(err(format!("confidence {c} is outside [0, 1]")));
+                }
+                Some((views, c))
+            }
+            _ => None,
+        };
         rows.push(SkeletonRow {
             person: int(f[0])?,
             frame: int(f[1])?,
             joint: f[2].to_string(),
             xyz: [flt(f[3])?, flt(f[4])?, flt(f[5])?],
+            support,
         });
     }
     Ok(rows)

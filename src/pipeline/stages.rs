@@ -198,24 +198,32 @@ pub fn run_stage(
                 let ids = outputs.identities.as_deref().unwrap_or_default();
                 let synced = with_sync_offsets(scene, outputs.sync.as_ref());
                 job.progress(0.0, "triangulating");
-                let mut tracks = crate::recon3d::triangulate_people(&synced, ids, &params.reconstruct);
+                let init = crate::recon3d::triangulate_people(&synced, ids, &params.reconstruct);
                 job.check()?;
                 job.progress(
                     0.3,
                     if params.reconstruct.baseline_only { "per-frame refinement" } else { "spatiotemporal solve" },
                 );
-                tracks = crate::recon3d::solve_people(&synced, ids, &tracks, &params.reconstruct);
+                let skeletons = crate::recon3d::solve_people(&synced, ids, &init, &params.reconstruct);
                 job.check()?;
-                let rows = crate::recon3d::skeleton_rows(&tracks, layout);
+                let rows = crate::recon3d::skeleton_rows(&skeletons, layout);
                 store.write_file("skeletons3d.csv", crate::io::truth_csv::skeletons_csv(&rows).as_bytes())?;
                 let mut files = vec!["skeletons3d.csv".to_string(), "skeletons_stats.json".to_string()];
                 let mut stats = Vec::new();
-                for (person, track) in &tracks {
+                for (person, skeleton) in &skeletons {
+                    let track = &skeleton.track;
                     let rel = format!("trc/person_{person}.trc");
                     let name = format!("person_{person}.trc");
                     store.write_file(
                         &rel,
                         crate::recon3d::trc_text(&name, track, layout, synced.timeline.reference_fps).as_bytes(),
+                    )?;
+                    files.push(rel);
+                    let rel = format!("bvh/person_{person}.bvh");
+                    let fps = synced.timeline.reference_fps;
+                    store.write_file(
+                        &rel,
+                        crate::recon3d::bvh::bvh_text(track, layout, &skeleton.lengths, fps).as_bytes(),
                     )?;
                     files.push(rel);
                     stats.push(crate::recon3d::person_stats(&synced, ids, *person, track, layout));
@@ -226,12 +234,19 @@ pub fn run_stage(
                 )?;
                 store.record(stage.name(), ArtifactRecord::new(files, key.clone(), p))?;
                 let n = stats.len().max(1) as f64;
+                let share = |views: u32| {
+                    let k = rows.iter().filter(|r| r.support.is_some_and(|s| s.0 == views)).count();
+                    100.0 * k as f64 / rows.len().max(1) as f64
+                };
+                let (inferred, single) = (share(0), share(1));
                 if stats.is_empty() {
                     "no person is seen by two synced cameras at once: no skeletons".to_string()
                 } else {
                     format!(
-                        "{} people; bone-length deviation {:.2} cm, symmetry deviation {:.2} cm, reprojection {:.1} px ({})",
+                        "{} people, {} joint positions ({inferred:.1} % inferred, {single:.1} % from one view); \
+                         bone-length deviation {:.2} cm, symmetry deviation {:.2} cm, reprojection {:.1} px ({})",
                         stats.len(),
+                        rows.len(),
                         100.0 * stats.iter().map(|s| s.bone_length_deviation).sum::<f64>() / n,
                         100.0 * stats.iter().map(|s| s.symmetry_deviation).sum::<f64>() / n,
                         stats.iter().map(|s| s.mean_reprojection_px).sum::<f64>() / n,

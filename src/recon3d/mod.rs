@@ -3,6 +3,8 @@
 //! spatiotemporal solve of E_I + E_L + E_S + E_M (`solve`), with the per-person statistics the paper
 //! reports: bone-length and left/right symmetry deviation.
 
+pub mod bvh;
+pub mod fill;
 pub mod solve;
 mod trc;
 
@@ -44,6 +46,9 @@ pub struct PersonStats {
     /// Mean over left/right limb pairs of |left − right| length (m).
     pub symmetry_deviation: f64,
     pub mean_reprojection_px: f64,
+    /// The median over every keypoint of the person's detections (robust to the outliers that the
+    /// solve rejected, which the mean includes).
+    pub median_reprojection_px: f64,
 }
 
 /// The reference frame a camera frame is paired with: offsets rounded to whole frames (a sub-frame
@@ -69,8 +74,11 @@ pub fn triangulate_people(scene: &Scene, ids: &[IdentityRow], p: &ReconParams) -
     for (person, frames) in seen {
         let mut track = Track3d::new();
         for (t, dets) in frames {
-            if dets.len() < 2 {
-                continue;
+            let mut cams: Vec<usize> = dets.iter().map(|d| d.0).collect();
+            cams.sort_unstable();
+            cams.dedup();
+            if cams.len() < 2 {
+                continue; // one camera (twice, if its detector duplicated the person) gives no depth
             }
             let joints: Vec<Option<Vector3<f64>>> = (0..layout.joint_count())
                 .map(|j| {
@@ -101,19 +109,21 @@ pub fn triangulate_people(scene: &Scene, ids: &[IdentityRow], p: &ReconParams) -
     out
 }
 
-/// The rows of `skeletons3d.csv`.
-pub fn skeleton_rows(tracks: &BTreeMap<i64, Track3d>, layout: Layout) -> Vec<SkeletonRow> {
+/// The rows of `skeletons3d.csv` (with each joint's support).
+pub fn skeleton_rows(skeletons: &BTreeMap<i64, Skeleton>, layout: Layout) -> Vec<SkeletonRow> {
     let names = layout.spec().joints;
     let mut rows = Vec::new();
-    for (person, track) in tracks {
-        for (t, joints) in track {
+    for (person, s) in skeletons {
+        for (t, joints) in &s.track {
             for (j, x) in joints.iter().enumerate() {
                 if let Some(x) = x {
+                    let support = s.support.get(t).and_then(|v| v[j]).map(|s| (s.views, s.confidence));
                     rows.push(SkeletonRow {
                         person: *person,
                         frame: *t,
                         joint: names[j].to_string(),
                         xyz: [x.x, x.y, x.z],
+                        support,
                     });
                 }
             }
@@ -143,7 +153,7 @@ pub fn person_stats(scene: &Scene, ids: &[IdentityRow], person: i64, track: &Tra
             }
         }
     }
-    let (mut err, mut n) = (0.0, 0usize);
+    let mut errors = Vec::new();
     for r in ids.iter().filter(|r| r.person == person) {
         let Some(t) = reference_frame(scene, r.camera, r.frame) else { continue };
         let (Some(joints), Some(det)) = (track.get(&t), scene.poses[r.camera].at(r.frame).get(r.detection)) else {
@@ -152,8 +162,7 @@ pub fn person_stats(scene: &Scene, ids: &[IdentityRow], person: i64, track: &Tra
         for (k, x) in det.keypoints.iter().zip(joints) {
             if let (true, Some(x)) = (k.visible(), x) {
                 if let Some(px) = crate::geometry::project(&scene.cameras[r.camera], r.frame, *x) {
-                    err += ((px.x - k.x as f64).powi(2) + (px.y - k.y as f64).powi(2)).sqrt();
-                    n += 1;
+                    errors.push(((px.x - k.x as f64).powi(2) + (px.y - k.y as f64).powi(2)).sqrt());
                 }
             }
         }
@@ -163,34 +172,60 @@ pub fn person_stats(scene: &Scene, ids: &[IdentityRow], person: i64, track: &Tra
         frames: track.len(),
         bone_length_deviation: devs.iter().sum::<f64>() / devs.len().max(1) as f64,
         symmetry_deviation: sym.iter().sum::<f64>() / sym.len().max(1) as f64,
-        mean_reprojection_px: err / n.max(1) as f64,
+        mean_reprojection_px: errors.iter().sum::<f64>() / errors.len().max(1) as f64,
+        median_reprojection_px: {
+            errors.sort_by(f64::total_cmp);
+            errors.get(errors.len() / 2).copied().unwrap_or(0.0)
+        },
     }
 }
 
 /// The spatiotemporal solve for every person (in parallel) from the per-frame triangulation — or,
 /// with `baseline_only`, the per-frame baseline refinement ([`solve::SolveParams::per_frame`]).
+/// Complete (the default): every joint of every frame of each person's presence; observations the
+/// solve cannot explain are removed and their joints re-solved from the priors. The baseline drops
+/// such joints instead.
 pub fn solve_people(
     scene: &Scene,
     ids: &[IdentityRow],
     init: &BTreeMap<i64, Track3d>,
     p: &ReconParams,
-) -> BTreeMap<i64, Track3d> {
+) -> BTreeMap<i64, Skeleton> {
     use rayon::prelude::*;
     let people: Vec<(&i64, &Track3d)> = init.iter().collect();
     let p = &if p.baseline_only { ReconParams { solve: p.solve.per_frame(), ..p.clone() } } else { p.clone() };
+    let fps = scene.timeline.reference_fps;
     people
         .par_iter()
         .filter_map(|(person, track)| {
-            let (mut prob, seen) = person_problem(scene, ids, **person, track, p)?;
+            let (mut prob, mut seen) = person_problem(scene, ids, **person, track, p)?;
             prob.solve(&p.solve);
-            let mut out = prob.track();
-            drop_far_joints(&mut out, &prob.observations, &seen);
-            Some((**person, out))
+            let inlier = p.ransac_px;
+            let skeleton = if p.solve.complete {
+                if reject_far_observations(&mut prob, &mut seen) > 0 {
+                    prob.solve(&p.solve);
+                }
+                joint_support(&prob, &seen, inlier, fps)
+            } else {
+                let mut s = joint_support(&prob, &seen, inlier, fps);
+                drop_far_joints(&mut s.track, &prob.observations, &seen);
+                s.support.retain(|t, _| s.track.contains_key(t));
+                for (t, v) in s.support.iter_mut() {
+                    for (j, x) in v.iter_mut().enumerate() {
+                        if s.track[t][j].is_none() {
+                            *x = None;
+                        }
+                    }
+                }
+                s
+            };
+            (!skeleton.track.is_empty()).then_some((**person, skeleton))
         })
         .collect()
 }
 
-/// One person's problem: variables from the per-frame track, and every confident keypoint of the
+/// One person's problem: variables from the per-frame track (complete: every joint of every frame
+/// of the person's presence, gaps of up to `max_gap_s` bridged), and every confident keypoint of the
 /// person's detections as an observation; beside it the (reference frame, joint) of each observation.
 pub fn person_problem<'a>(
     scene: &'a Scene,
@@ -200,12 +235,32 @@ pub fn person_problem<'a>(
     p: &ReconParams,
 ) -> Option<(solve::Problem<'a>, Vec<(i64, usize)>)> {
     let layout = scene.layout?;
-    let mut prob = solve::Problem::new(layout, track, scene.timeline.reference_fps, p.solve.max_gap);
+    let fps = scene.timeline.reference_fps;
+    let mine: Vec<(i64, &IdentityRow)> = ids
+        .iter()
+        .filter(|r| r.person == person)
+        .filter_map(|r| Some((reference_frame(scene, r.camera, r.frame)?, r)))
+        .collect();
+    let mut prob = if p.solve.complete {
+        let mut present: Vec<i64> = mine.iter().map(|(t, _)| *t).collect();
+        present.sort_unstable();
+        present.dedup();
+        let max_gap = (p.solve.max_gap_s * fps).round() as i64;
+        let mut guess = BTreeMap::new();
+        for (lo, hi) in fill::presence_runs(&present, max_gap) {
+            // a run that no triangulation reaches (one camera only) cannot be placed in depth
+            if let Some(g) = fill::initial_guess(layout, track, lo, hi) {
+                guess.extend(g);
+            }
+        }
+        solve::Problem::complete(layout, track, &guess, fps)
+    } else {
+        solve::Problem::new(layout, track, fps, p.solve.max_gap)
+    };
     let mut seen: Vec<(i64, usize)> = Vec::new();
-    for r in ids.iter().filter(|r| r.person == person) {
-        let Some(t) = reference_frame(scene, r.camera, r.frame) else { continue };
+    for (t, r) in mine {
         let Some(det) = scene.poses[r.camera].at(r.frame).get(r.detection) else { continue };
-        for (j, k) in det.keypoints.iter().enumerate() {
+        for (j, k) in det.keypoints.iter().enumerate().take(layout.joint_count()) {
             if let (true, Some(&var)) = (k.visible() && k.c >= p.min_confidence, prob.vars.get(&(t, j))) {
                 prob.observations.push(solve::Observation {
                     var,
@@ -218,7 +273,199 @@ pub fn person_problem<'a>(
             }
         }
     }
+    if p.solve.complete {
+        place_single_views(&mut prob, layout);
+    }
     Some((prob, seen))
+}
+
+/// A joint that one camera sees and the triangulation did not find starts on that camera's ray,
+/// a limb's length from its parent (the ray–sphere intersection nearer to its first guess; the
+/// ray's point nearest the parent when the ray misses): the observation fixes two of its three
+/// coordinates and E_L the third up to front/back, which the guess from its neighbours in time
+/// decides. Parents before children, so that an arm seen by one camera is placed joint by joint.
+fn place_single_views(prob: &mut solve::Problem, layout: Layout) {
+    let h = bvh::hierarchy(layout);
+    let spec = layout.spec();
+    let mut order = vec![h.root];
+    let mut i = 0;
+    while i < order.len() {
+        order.extend(h.children[order[i]].iter().copied());
+        i += 1;
+    }
+    let anchored: HashMap<usize, usize> = prob.anchors.iter().enumerate().map(|(k, (v, _))| (*v, k)).collect();
+    // each anchored variable's observations: the one camera, else nothing to place it by
+    let mut single: HashMap<usize, Option<usize>> = HashMap::new();
+    for (k, o) in prob.observations.iter().enumerate() {
+        if !anchored.contains_key(&o.var) {
+            continue;
+        }
+        single
+            .entry(o.var)
+            .and_modify(|s| {
+                if s.is_some_and(|first| !std::ptr::eq(prob.observations[first].camera, o.camera)) {
+                    *s = None;
+                }
+            })
+            .or_insert(Some(k));
+    }
+    let frames: Vec<i64> =
+        prob.vars.keys().map(|k| k.0).collect::<std::collections::BTreeSet<_>>().into_iter().collect();
+    for &j in &order {
+        let Some(parent) = h.parent[j] else { continue };
+        let Some(q) = spec.limbs.iter().position(|&(a, b)| (a, b) == (parent, j) || (a, b) == (j, parent)) else {
+            continue;
+        };
+        let length = prob.lengths[q];
+        for &t in &frames {
+            let (Some(&v), Some(&pv)) = (prob.vars.get(&(t, j)), prob.vars.get(&(t, parent))) else { continue };
+            let Some(Some(k)) = single.get(&v).copied() else { continue };
+            let o = &prob.observations[k];
+            let pose = o.camera.pose(o.frame);
+            let n = crate::geometry::undistort_pixel(o.camera, o.pixel);
+            let (c, d) = (pose.centre(), (pose.r.transpose() * Vector3::new(n.x, n.y, 1.0)).normalize());
+            let (centre, guess) = (prob.x[pv], prob.x[v]);
+            let m = c - centre;
+            let (b, cc) = (d.dot(&m), m.norm_squared() - length * length);
+            let disc = b * b - cc;
+            let point = if disc >= 0.0 {
+                [-b - disc.sqrt(), -b + disc.sqrt()]
+                    .into_iter()
+                    .filter(|s| *s > 0.0)
+                    .map(|s| c + d * s)
+                    .min_by(|x, y| (x - guess).norm().total_cmp(&(y - guess).norm()))
+            } else {
+                Some(c + d * (-b).max(0.0))
+            };
+            if let Some(x) = point {
+                prob.x[v] = x;
+                prob.anchors[anchored[&v]].1 = x;
+            }
+        }
+    }
+}
+
+/// How a solved joint is supported: by how many cameras (within the inlier distance; 0 = inferred
+/// from the priors alone) and a confidence in [0, 1] — see [`joint_support`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointSupport {
+    pub views: u32,
+    pub confidence: f64,
+}
+
+/// A person's solved skeleton and the support of each joint (same frames and joints as `track`).
+#[derive(Debug, Clone, Default)]
+pub struct Skeleton {
+    pub track: Track3d,
+    pub support: BTreeMap<i64, Vec<Option<JointSupport>>>,
+    /// The person's limb lengths (m, the layout's limb order): E_L's L̄.
+    pub lengths: Vec<f64>,
+}
+
+/// Reprojection error (px at 960 px width) of each observation at the current estimate.
+fn observation_errors(prob: &solve::Problem) -> Vec<f64> {
+    prob.observations
+        .iter()
+        .map(|o| {
+            let scale = o.camera.width.max(1) as f64 / 960.0;
+            match crate::geometry::project(o.camera, o.frame, prob.x[o.var]) {
+                Some(px) => (px - o.pixel).norm() / scale,
+                None => f64::INFINITY, // behind the camera
+            }
+        })
+        .collect()
+}
+
+/// Removes the observations that the solve could not explain (farther than [`FAR_JOINT_PX`]): of a
+/// joint whose median observation is that far, all of them (a wrong fragment, a swapped limb — the
+/// joint is then re-solved from the priors and anchored where its neighbours in time put it), else
+/// each one alone. Returns how many were removed.
+fn reject_far_observations(prob: &mut solve::Problem, seen: &mut Vec<(i64, usize)>) -> usize {
+    let errors = observation_errors(prob);
+    let mut by_joint: BTreeMap<usize, Vec<f64>> = BTreeMap::new();
+    for (o, e) in prob.observations.iter().zip(&errors) {
+        by_joint.entry(o.var).or_default().push(*e);
+    }
+    let lost: std::collections::BTreeSet<usize> = by_joint
+        .into_iter()
+        .filter_map(|(v, mut e)| {
+            e.sort_by(f64::total_cmp);
+            (e[e.len() / 2] > FAR_JOINT_PX).then_some(v)
+        })
+        .collect();
+    let before = prob.observations.len();
+    let keep: Vec<bool> = errors.iter().map(|e| *e <= FAR_JOINT_PX).collect();
+    let mut i = 0;
+    prob.observations.retain(|_| {
+        i += 1;
+        keep[i - 1]
+    });
+    let mut i = 0;
+    seen.retain(|_| {
+        i += 1;
+        keep[i - 1]
+    });
+    // a joint that lost every view starts again between its neighbours in time, held there by E_P
+    let var_of: BTreeMap<usize, (i64, usize)> = prob.vars.iter().map(|(k, v)| (*v, *k)).collect();
+    for v in lost {
+        let (t, j) = var_of[&v];
+        let near: Vec<Vector3<f64>> =
+            [t - 1, t + 1].iter().filter_map(|s| prob.vars.get(&(*s, j))).map(|&w| prob.x[w]).collect();
+        let g = if near.is_empty() { prob.x[v] } else { near.iter().sum::<Vector3<f64>>() / near.len() as f64 };
+        prob.x[v] = g;
+        match prob.anchors.iter_mut().find(|(w, _)| *w == v) {
+            Some(a) => a.1 = g,
+            None => prob.anchors.push((v, g)),
+        }
+    }
+    before - prob.observations.len()
+}
+
+/// Each solved joint's support. `views`: the cameras whose keypoint lies within the inlier
+/// distance (`ransac_px`) of the joint's projection. `confidence`, a score (not a calibrated
+/// probability): the mean keypoint confidence of those views with two or more; half the keypoint's
+/// with one (depth from the priors); with none, 0.25 halving every second away from the nearest
+/// frame where the joint was seen.
+pub fn joint_support(prob: &solve::Problem, seen: &[(i64, usize)], inlier_px: f64, fps: f64) -> Skeleton {
+    let errors = observation_errors(prob);
+    let mut support: BTreeMap<(i64, usize), (Vec<usize>, f64)> = BTreeMap::new();
+    for ((o, e), key) in prob.observations.iter().zip(&errors).zip(seen) {
+        if *e <= inlier_px {
+            let cam = o.camera as *const crate::scene::Camera as usize;
+            let s = support.entry(*key).or_default();
+            if !s.0.contains(&cam) {
+                s.0.push(cam);
+                s.1 += o.weight;
+            }
+        }
+    }
+    let track = prob.track();
+    let nj = prob.layout.joint_count();
+    let mut out = BTreeMap::new();
+    for j in 0..nj {
+        let frames: Vec<i64> = track.iter().filter(|(_, v)| v[j].is_some()).map(|(t, _)| *t).collect();
+        let seen_at: Vec<i64> = frames.iter().copied().filter(|t| support.contains_key(&(*t, j))).collect();
+        for t in frames {
+            let s = match support.get(&(t, j)) {
+                Some((cams, sum)) if cams.len() >= 2 => {
+                    JointSupport { views: cams.len() as u32, confidence: sum / cams.len() as f64 }
+                }
+                Some((_, sum)) => JointSupport { views: 1, confidence: 0.5 * sum },
+                None => {
+                    let i = seen_at.partition_point(|s| *s < t);
+                    let d = [i.checked_sub(1).map(|k| seen_at[k]), seen_at.get(i).copied()]
+                        .into_iter()
+                        .flatten()
+                        .map(|s| (s - t).abs())
+                        .min();
+                    let confidence = d.map_or(0.0, |d| 0.25 * 0.5f64.powf(d as f64 / fps.max(1.0)));
+                    JointSupport { views: 0, confidence }
+                }
+            };
+            out.entry(t).or_insert_with(|| vec![None; nj])[j] = Some(s);
+        }
+    }
+    Skeleton { track, support: out, lengths: prob.lengths.clone() }
 }
 
 /// A solved joint farther than this (px at 960 px width; the median over the detections it came

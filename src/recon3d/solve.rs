@@ -40,15 +40,31 @@ pub struct SolveParams {
     pub iterations: usize,
     /// Stop when an accepted step lowers the cost by less than this fraction.
     pub tolerance: f64,
-    /// A joint unseen for longer than this (frames) stays missing rather than being invented.
+    /// A joint unseen for longer than this (frames) stays missing rather than being invented (the
+    /// per-frame baseline's interpolation; the complete solve bridges `max_gap_s` instead).
     pub max_gap: i64,
+    /// Complete skeletons: every joint of every frame of a person's presence, gaps in their detections
+    /// of up to `max_gap_s` bridged; joints that fewer than two views see are held by the priors.
+    pub complete: bool,
+    /// The longest gap in a person's detections (s) that the complete solve bridges.
+    pub max_gap_s: f64,
+    /// How far (m) a joint that fewer than two views see may move from its first guess (E_P: a weak
+    /// prior that keeps such a joint where its neighbours in time and in the body put it, along the
+    /// directions that the rays and the other terms leave free).
+    pub sigma_prior: f64,
 }
 
 impl SolveParams {
     /// The paper's per-frame baseline (Table 7): image evidence and left/right symmetry within each
     /// frame, no temporal term, no person-wide limb lengths, no gap filling.
     pub fn per_frame(&self) -> SolveParams {
-        SolveParams { sigma_limb: f64::INFINITY, sigma_motion: f64::INFINITY, max_gap: 0, ..self.clone() }
+        SolveParams {
+            sigma_limb: f64::INFINITY,
+            sigma_motion: f64::INFINITY,
+            max_gap: 0,
+            complete: false,
+            ..self.clone()
+        }
     }
 }
 
@@ -63,6 +79,9 @@ impl Default for SolveParams {
             iterations: 50,
             tolerance: 1e-7,
             max_gap: 10,
+            complete: true,
+            max_gap_s: 1.0,
+            sigma_prior: 0.3,
         }
     }
 }
@@ -216,6 +235,24 @@ impl Normal {
     }
 }
 
+/// Each limb's median length over the frames where both its ends were triangulated (0.3 m if never).
+fn median_lengths(layout: Layout, init: &Track3d) -> Vec<f64> {
+    (0..layout.spec().limbs.len())
+        .map(|q| median_length(layout, init.values().map(|v| v.as_slice()), q).unwrap_or(0.3))
+        .collect()
+}
+
+fn median_length<'v>(
+    layout: Layout,
+    frames: impl Iterator<Item = &'v [Option<Vector3<f64>>]>,
+    q: usize,
+) -> Option<f64> {
+    let (a, b) = layout.spec().limbs[q];
+    let mut l: Vec<f64> = frames.filter_map(|v| Some((v[a]? - v[b]?).norm())).collect();
+    l.sort_by(f64::total_cmp);
+    l.get(l.len() / 2).copied()
+}
+
 /// The person's unknowns: which (frame, joint) has a variable, its index.
 pub struct Problem<'a> {
     pub layout: Layout,
@@ -224,6 +261,8 @@ pub struct Problem<'a> {
     pub lengths: Vec<f64>,
     pub observations: Vec<Observation<'a>>,
     pub fps: f64,
+    /// E_P: (variable, first guess) for the joints that the per-frame triangulation did not find.
+    pub anchors: Vec<(usize, Vector3<f64>)>,
 }
 
 impl<'a> Problem<'a> {
@@ -251,22 +290,57 @@ impl<'a> Problem<'a> {
                 x.push(p);
             }
         }
-        let spec = layout.spec();
-        let lengths = spec
-            .limbs
-            .iter()
-            .map(|&(a, b)| {
-                let mut l: Vec<f64> = init.values().filter_map(|v| Some((v[a]? - v[b]?).norm())).collect();
-                l.sort_by(f64::total_cmp);
-                l.get(l.len() / 2).copied().unwrap_or(0.3)
+        let lengths = median_lengths(layout, init);
+        Problem { layout, vars, x, lengths, observations: Vec::new(), fps, anchors: Vec::new() }
+    }
+
+    /// Variables for every joint of every frame of `guess` (frame → one first guess per joint);
+    /// the joints that `init` (the per-frame triangulation) lacks are anchored to their guess (E_P).
+    pub fn complete(layout: Layout, init: &Track3d, guess: &BTreeMap<i64, Vec<Vector3<f64>>>, fps: f64) -> Problem<'a> {
+        let (mut vars, mut x, mut anchors) = (BTreeMap::new(), Vec::new(), Vec::new());
+        for (&t, joints) in guess {
+            for (j, g) in joints.iter().enumerate() {
+                vars.insert((t, j), x.len());
+                match init.get(&t).and_then(|v| v[j]) {
+                    Some(p) => x.push(p),
+                    None => {
+                        anchors.push((x.len(), *g));
+                        x.push(*g);
+                    }
+                }
+            }
+        }
+        // a limb never triangulated starts at its length in the guess (which the body template placed)
+        let guessed: Vec<Vec<Option<Vector3<f64>>>> =
+            guess.values().map(|v| v.iter().map(|p| Some(*p)).collect()).collect();
+        let lengths = (0..layout.spec().limbs.len())
+            .map(|q| {
+                median_length(layout, init.values().map(|v| v.as_slice()), q)
+                    .or_else(|| median_length(layout, guessed.iter().map(|v| v.as_slice()), q))
+                    .unwrap_or(0.3)
             })
             .collect();
-        Problem { layout, vars, x, lengths, observations: Vec::new(), fps }
+        Problem { layout, vars, x, lengths, observations: Vec::new(), fps, anchors }
     }
 
     fn rows(&self, p: &SolveParams) -> Vec<Row> {
         let spec = self.layout.spec();
         let mut rows = Vec::new();
+        // E_P: the weak prior of the joints without a triangulation, per coordinate
+        for &(v, g) in self.anchors.iter().filter(|_| p.sigma_prior.is_finite()) {
+            let s = 1.0 / p.sigma_prior;
+            for k in 0..3 {
+                rows.push(Row {
+                    joints: [(v, [s; 3]), Z, Z, Z],
+                    n_joints: 1,
+                    axis: Some(k),
+                    limb: None,
+                    value: (self.x[v][k] - g[k]) * s,
+                    weight: 1.0,
+                    robust: false,
+                });
+            }
+        }
         // E_I: reprojection, one robust row per image coordinate
         for o in &self.observations {
             let (e, d) = match project_with_jacobian(o.camera, o.frame, self.x[o.var]) {

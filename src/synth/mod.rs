@@ -12,7 +12,7 @@ mod rng;
 
 pub use body::{pose_joints, Body, PoseState};
 pub use corpus::write_labelled_corpus;
-pub use detector::{project_capsules, Capsule2d, NoiseModel, CAPSULES};
+pub use detector::{project_capsules, Capsule2d, NoiseModel, Occluder, CAPSULES};
 pub use motion::{Person, Role};
 pub use render::{background, render_frame, Look};
 pub use rng::Rng;
@@ -48,6 +48,9 @@ pub struct SynthParams {
     pub render: bool,
     /// Clothing kits shared by the actors (0: one per 3 actors).
     pub uniforms: usize,
+    /// Large static occluders (shelves, pillars) in the area, hiding body parts from some cameras
+    /// (detections only: the renderer does not draw them).
+    pub occluders: usize,
 }
 
 impl Default for SynthParams {
@@ -67,6 +70,7 @@ impl Default for SynthParams {
             noise: NoiseModel::default(),
             render: false,
             uniforms: 0,
+            occluders: 0,
         }
     }
 }
@@ -83,6 +87,7 @@ pub struct SynthScene {
     /// Offsets on the reference timeline (camera 0's frames): camera frame = t − offset.
     pub offsets: Vec<i64>,
     pub detections: Vec<PoseTrack>,
+    pub occluders: Vec<Occluder>,
     /// Who each detection is (−1 spurious), `[camera][frame][detection]`.
     pub truth: Vec<Vec<Vec<i64>>>,
 }
@@ -157,6 +162,7 @@ pub fn generate(params: &SynthParams) -> SynthScene {
         })
         .collect();
     let people = motion::simulate(&mut root.fork(3), params.people, &spots, area_radius, duration);
+    let occluders = make_occluders(&mut root.fork(5), params.occluders, area_radius);
     let per_cam: Vec<detector::CameraDetections> = (0..n_cams)
         .into_par_iter()
         .map(|c| {
@@ -165,6 +171,7 @@ pub fn generate(params: &SynthParams) -> SynthScene {
                 &mut r,
                 &cameras[c],
                 &people,
+                &occluders,
                 starts[c],
                 params.frames,
                 params.layout,
@@ -175,7 +182,27 @@ pub fn generate(params: &SynthParams) -> SynthScene {
     let (detections, truth) = per_cam.into_iter().map(|d| (d.track, d.truth)).unzip();
     let uniforms = if params.uniforms > 0 { params.uniforms } else { params.people.div_ceil(3).max(1) };
     let looks = render::make_looks(&mut root.fork(4), params.people, params.bystanders, uniforms);
-    SynthScene { params: params.clone(), cameras, people, looks, starts, offsets, detections, truth }
+    SynthScene { params: params.clone(), cameras, people, looks, starts, offsets, detections, occluders, truth }
+}
+
+/// Shelves (1.8 m wide, 0.5 m deep, 1.8 m high) and pillars (0.5 m square, 2.5 m high), alternately,
+/// at random places inside the area.
+fn make_occluders(rng: &mut Rng, n: usize, area_radius: f64) -> Vec<Occluder> {
+    (0..n)
+        .map(|i| {
+            let (r, a) = (area_radius * rng.range(0.3, 0.8), rng.range(0.0, std::f64::consts::TAU));
+            let half = if i % 2 == 0 {
+                nalgebra::Vector3::new(0.9, 0.25, 0.9)
+            } else {
+                nalgebra::Vector3::new(0.25, 0.25, 1.25)
+            };
+            Occluder {
+                centre: nalgebra::Vector3::new(r * a.cos(), r * a.sin(), 0.0),
+                half,
+                yaw: rng.range(0.0, std::f64::consts::PI),
+            }
+        })
+        .collect()
 }
 
 /// Writes the scene folder: calibration, troupe.toml, pose JSON, gt/.
@@ -272,7 +299,13 @@ fn write_truth(scene: &SynthScene, gt: &Path) -> std::io::Result<()> {
         for t in lo..=hi {
             let j = pose_joints(&person.body, &person.at(scene.reference_time(t))).for_layout(layout);
             for (name, x) in joint_names.iter().zip(j) {
-                sk.push(SkeletonRow { person: pi as i64, frame: t, joint: name.to_string(), xyz: [x.x, x.y, x.z] });
+                sk.push(SkeletonRow {
+                    person: pi as i64,
+                    frame: t,
+                    joint: name.to_string(),
+                    xyz: [x.x, x.y, x.z],
+                    support: None,
+                });
             }
         }
     }
@@ -283,5 +316,11 @@ fn write_truth(scene: &SynthScene, gt: &Path) -> std::io::Result<()> {
         .enumerate()
         .map(|(i, p)| serde_json::json!({"person": i, "role": if p.role == Role::Actor { "actor" } else { "bystander" }, "height": p.body.height}))
         .collect();
-    std::fs::write(gt.join("people.json"), serde_json::to_string_pretty(&roles)? + "\n")
+    std::fs::write(gt.join("people.json"), serde_json::to_string_pretty(&roles)? + "\n")?;
+    let occluders: Vec<serde_json::Value> = scene
+        .occluders
+        .iter()
+        .map(|o| serde_json::json!({"centre": [o.centre.x, o.centre.y, o.centre.z], "half_extents": [o.half.x, o.half.y, o.half.z], "yaw": o.yaw}))
+        .collect();
+    std::fs::write(gt.join("occluders.json"), serde_json::to_string_pretty(&occluders)? + "\n")
 }

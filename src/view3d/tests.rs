@@ -40,7 +40,13 @@ fn skeletons_read_by_frame_and_picking_finds_the_nearest_person() {
     let mut rows = Vec::new();
     for (p, x) in [(0, -1.0), (4, 1.0)] {
         for (j, name) in names.iter().enumerate() {
-            rows.push(SkeletonRow { person: p, frame: 10, joint: name.to_string(), xyz: [x, 0.0, 0.1 * j as f64] });
+            rows.push(SkeletonRow {
+                person: p,
+                frame: 10,
+                joint: name.to_string(),
+                xyz: [x, 0.0, 0.1 * j as f64],
+                support: None,
+            });
         }
     }
     let s = Skeletons::from_rows(&rows, layout);
@@ -84,7 +90,13 @@ fn trails_follow_each_person_over_the_window() {
     let mut rows = Vec::new();
     for f in 0..20 {
         for name in names.iter() {
-            rows.push(SkeletonRow { person: 1, frame: f, joint: name.to_string(), xyz: [f as f64 * 0.1, 0.0, 1.0] });
+            rows.push(SkeletonRow {
+                person: 1,
+                frame: f,
+                joint: name.to_string(),
+                xyz: [f as f64 * 0.1, 0.0, 1.0],
+                support: None,
+            });
         }
     }
     let s = Skeletons::from_rows(&rows, layout);

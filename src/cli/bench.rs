@@ -25,6 +25,19 @@ pub struct BenchArgs {
     /// `benches/recon3d_scipy.py` and time troupe's solve of the same problems.
     #[arg(long, value_name = "DIR")]
     scipy: Option<std::path::PathBuf>,
+    /// Only the 3D stage over N fresh random scenes (real-detector errors, occluders; median and
+    /// worst of completeness, protocol PCP and MPJPE, beside the per-frame baseline).
+    #[arg(long, value_name = "N")]
+    skeletons: Option<usize>,
+    /// The first seed of a random matrix (default: from the clock).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// The detector model of the random matrix: openpose (real-detector errors) or clean.
+    #[arg(long, default_value = "openpose")]
+    detector: String,
+    /// The most occluders in a scene of the random matrix (each has 1 to this many; 0: none).
+    #[arg(long, default_value_t = 3)]
+    occluders: usize,
     /// People in the synthetic scenes (default 14; 6 with --quick).
     #[arg(long)]
     people: Option<usize>,
@@ -49,14 +62,22 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
     let (cams, frames, people) = (a.cameras.unwrap_or(cams), a.frames.unwrap_or(frames), a.people.unwrap_or(people));
     println!("threads: {}", rayon::current_num_threads());
     if let Some(dir) = &a.scipy {
-        return crate::bench_recon3d::recon3d_vs_scipy(dir, people, frames, cams);
+        return super::bench_recon3d::recon3d_vs_scipy(dir, people, frames, cams);
+    }
+    if let Some(n) = a.skeletons {
+        let noise = match a.detector.as_str() {
+            "openpose" => troupe::synth::NoiseModel::openpose_studio(),
+            "clean" => troupe::synth::NoiseModel::default(),
+            other => anyhow::bail!("--detector {other}: expected openpose or clean"),
+        };
+        return super::bench_skeletons::skeletons(n, a.seed, noise, a.occluders);
     }
     if a.cut {
         cut_dp(a.quick);
         return Ok(());
     }
     if a.gui {
-        return crate::bench_gui::gui(a.quick);
+        return super::bench_gui::gui(a.quick);
     }
     if a.descriptors_only {
         return descriptors_and_adaptation(a.quick, a.reid_model.as_deref());
@@ -119,7 +140,7 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
             troupe::recon3d::solve_people(&synced, &ids, &init, &rp)
         });
         let joints: usize =
-            solved.values().map(|t| t.values().map(|v| v.iter().flatten().count()).sum::<usize>()).sum();
+            solved.values().map(|s| s.track.values().map(|v| v.iter().flatten().count()).sum::<usize>()).sum();
         println!("  {:<56} {:>8} people, {joints} joint positions", "", solved.len());
     }
     Ok(())

@@ -119,7 +119,7 @@ pub fn cut(a: CutArgs) -> anyhow::Result<()> {
         );
         let (b, n) = (bar.clone(), c.len() as f64);
         let job = troupe::job::Job::new(
-            crate::run_cmd::cancel_flag(),
+            super::cancel_flag(),
             std::sync::Arc::new(move |f, _: &str| b.set_position((f * n) as u64)),
         );
         let t = std::time::Instant::now();

@@ -38,7 +38,7 @@ pub fn tsne(a: TsneArgs) -> anyhow::Result<()> {
     );
     let b = bar.clone();
     let job = troupe::job::Job::new(
-        crate::run_cmd::cancel_flag(),
+        super::cancel_flag(),
         Arc::new(move |f, m: &str| {
             b.set_position((f * 1000.0) as u64);
             b.set_message(m.to_string());

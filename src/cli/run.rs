@@ -1,10 +1,10 @@
 //! `troupe run`: the pipeline with progress bars; Ctrl-C cancels cleanly.
 
+use super::cancel_flag;
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use std::collections::HashMap;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
+
 use troupe::pipeline::{self, Event, Params, Stage};
 
 #[derive(clap::Args)]
@@ -40,22 +40,7 @@ pub struct RunArgs {
     reid_model: Option<PathBuf>,
     /// Detect 2D poses in the footage first (needed when the scene has no pose files).
     #[command(flatten)]
-    model: crate::detect_cmd::ModelArgs,
-}
-
-/// The process's cancel flag, set by Ctrl-C (the handler is installed once).
-pub fn cancel_flag() -> Arc<AtomicBool> {
-    static FLAG: std::sync::OnceLock<Arc<AtomicBool>> = std::sync::OnceLock::new();
-    FLAG.get_or_init(|| {
-        let c = Arc::new(AtomicBool::new(false));
-        let h = c.clone();
-        let _ = ctrlc::set_handler(move || {
-            eprintln!("\ncancelling… (finished artifacts are kept)");
-            h.store(true, Ordering::Relaxed);
-        });
-        c
-    })
-    .clone()
+    model: super::detect::ModelArgs,
 }
 
 pub fn run(a: RunArgs) -> anyhow::Result<()> {
@@ -78,10 +63,9 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
             .collect::<anyhow::Result<_>>()?
     };
     let out = a.out.unwrap_or_else(|| troupe::store::default_out_dir(&a.scene));
-    let scene = match crate::detect_cmd::model_card(&a.model, &a.scene)? {
+    let scene = match super::detect::model_card(&a.model, &a.scene)? {
         Some(card) if scene.media.iter().any(Option::is_some) => {
-            let (scene, summary) =
-                crate::detect_cmd::detect_into(scene, &card, &crate::detect_cmd::options(&a.model), &out)?;
+            let (scene, summary) = super::detect::detect_into(scene, &card, &super::detect::options(&a.model), &out)?;
             eprintln!("{:>10} {}", "detect", summary.trim_start_matches("detect: "));
             scene
         }

@@ -1,7 +1,7 @@
 //! `troupe detect` (and the detect step of `troupe run`): 2D poses from footage with a pose model,
 //! written as OpenPose JSON to `<out>/pose/`, reused while model, options and footage are unchanged.
 
-use crate::run_cmd::cancel_flag;
+use super::cancel_flag;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
