@@ -66,15 +66,9 @@ enum Command {
     /// Write a synthetic scene with ground truth (Pose2Sim layout + gt/), deterministic for a seed.
     Synth(SynthArgs),
     /// Run the demo: make a synthetic scene with ground truth, run the pipeline on it, evaluate,
-    /// then open it in the review window (when there is a display).
-    Demo {
-        /// Where to put the demo scene (default: a fresh temporary folder).
-        #[arg(long)]
-        dir: Option<PathBuf>,
-        /// Do not open the review window afterwards.
-        #[arg(long)]
-        no_gui: bool,
-    },
+    /// cut one person, then open it in the review window (when there is a display); `--real`: the
+    /// same on real footage (Pose2Sim's demo clip, shipped) with the bundled pose model.
+    Demo(cli::demo::DemoArgs),
     /// The review window: synced camera views, people, edits, the pipeline (also: `troupe` alone).
     Gui {
         /// A scene folder to open.
@@ -97,7 +91,7 @@ fn main() -> ExitCode {
             other => Err(anyhow::anyhow!("--tab {other}: expected cameras, tsne, 3d or cut")),
         },
         Some(Command::Info { scene, json }) => cmd_info(&scene, json),
-        Some(Command::Demo { dir, no_gui }) => cmd_demo(dir, no_gui),
+        Some(Command::Demo(a)) => cli::demo::demo(a),
         Some(Command::Synth(a)) => cmd_synth(a),
         Some(Command::Run(a)) => cli::run::run(a),
         Some(Command::Detect(a)) => cli::detect::detect(a),
@@ -123,34 +117,6 @@ fn cmd_info(scene: &std::path::Path, json: bool) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         print!("{}", report.to_text());
-    }
-    Ok(())
-}
-
-/// The demo: a synthetic scene with ground truth (10 people, 2 bystanders, 6 unsynchronised
-/// cameras), every pipeline stage, and the evaluation against the truth.
-fn cmd_demo(dir: Option<PathBuf>, no_gui: bool) -> anyhow::Result<()> {
-    let dir = dir.unwrap_or_else(|| std::env::temp_dir().join(format!("troupe-demo-{}", std::process::id())));
-    if dir.exists() && std::fs::read_dir(&dir)?.next().is_some() {
-        anyhow::bail!("{} is not empty: give --dir an empty or new folder", dir.display());
-    }
-    let params = troupe::synth::SynthParams { max_offset: 30, render: true, ..Default::default() };
-    println!(
-        "demo scene: {} people + {} bystanders, {} cameras × {} frames, unsynchronised (up to {} frames)",
-        params.people, params.bystanders, params.cameras, params.frames, params.max_offset
-    );
-    troupe::synth::write_scene(&troupe::synth::generate(&params), &dir)?;
-    let scene = troupe::ingest::open_scene(&dir)?;
-    let out = troupe::store::default_out_dir(&dir);
-    cli::run::run_with_progress(scene, &out, troupe::pipeline::Stage::ALL.to_vec(), Default::default())?;
-    let scene = troupe::ingest::open_scene(&dir)?;
-    println!("\nagainst the ground truth (troupe eval {}):", dir.display());
-    print!("{}", troupe::eval::evaluate(&scene, &out)?.to_text());
-    println!("\nscene in {}, outputs in {}", dir.display(), out.display());
-    let display = ["DISPLAY", "WAYLAND_DISPLAY"].iter().any(|v| std::env::var_os(v).is_some_and(|x| !x.is_empty()));
-    if !no_gui && display {
-        println!("opening the review window (troupe gui {})", dir.display());
-        troupe::gui::run(Some(dir), troupe::gui::Tab::Cameras)?;
     }
     Ok(())
 }

@@ -233,3 +233,37 @@ fn troupe_run_on_pose2sim_footage_syncs_every_camera_and_reconstructs_both_peopl
         assert!(px <= 15.0, "person {person}: median reprojection {px:.1} px");
     }
 }
+
+/// Issue 28: `troupe demo --real` from the shipped clip and the bundled model alone — no model
+/// path, no ORT_DYLIB_PATH (ONNX Runtime found through python3) — ends with 3D skeletons of the
+/// two central people and the cut of one of them.
+#[test]
+fn the_real_demo_runs_from_what_is_shipped() {
+    if std::process::Command::new("python3")
+        .args(["-c", "import onnxruntime"])
+        .output()
+        .map_or(true, |o| !o.status.success())
+    {
+        eprintln!("skipped: python3 has no onnxruntime (scripts/setup installs it)");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("real");
+    let cache = dir.path().join("cache");
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_troupe"))
+        .args(["demo", "--real", "--no-gui", "--dir", scene.to_str().unwrap()])
+        .env_remove("ORT_DYLIB_PATH")
+        .env("XDG_CACHE_HOME", &cache)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&run.stdout).to_string() + &String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{text}");
+    assert!(text.contains("bundled"), "says which model it used: {text}");
+    assert!(cache.join("troupe/onnxruntime-library").is_file(), "the library's place is cached");
+    let out = scene.join("troupe");
+    let skeletons = troupe::io::truth_csv::read_skeletons(&out.join("skeletons3d.csv")).unwrap();
+    let people: std::collections::BTreeSet<i64> = skeletons.iter().map(|r| r.person).collect();
+    assert!(people.len() >= 2, "{people:?}");
+    let cuts: Vec<_> = std::fs::read_dir(out.join("cut")).unwrap().flatten().collect();
+    assert!(cuts.iter().any(|e| e.file_name().to_string_lossy().ends_with(".csv")), "a cut was made");
+}

@@ -137,3 +137,31 @@ fn info_prints_cameras_as_json() {
     assert!(!out.status.success() && err.contains("Calib_scene.toml") && err.contains("missing `matrix`"), "{err}");
     assert!(!err.contains("panicked"));
 }
+
+/// Footage and pose files that disagree in length: a warning that names the camera, the pose
+/// folder and both counts (pose files made from other footage would otherwise pass silently).
+#[test]
+fn pose_files_and_footage_of_different_lengths_are_reported() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = troupe::synth::SynthParams {
+        seed: 3,
+        people: 1,
+        bystanders: 0,
+        cameras: 2,
+        frames: 12,
+        width: 160,
+        height: 96,
+        render: true,
+        ..Default::default()
+    };
+    troupe::synth::write_scene(&troupe::synth::generate(&p), dir.path()).unwrap();
+    let s = troupe::ingest::open_scene(dir.path()).unwrap();
+    assert!(!s.warnings.iter().any(|w| w.contains("pose files up to frame")), "{:?}", s.warnings);
+    let pd = dir.path().join("pose/cam02_json");
+    for f in 8..12 {
+        std::fs::remove_file(pd.join(openpose::pose_file_name("cam02", f))).unwrap();
+    }
+    let s = troupe::ingest::open_scene(dir.path()).unwrap();
+    let w = s.warnings.iter().find(|w| w.contains("pose files up to frame")).expect("a warning");
+    assert!(w.contains("cam02") && w.contains("frame 8") && w.contains("12 frames"), "{w}");
+}

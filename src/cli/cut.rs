@@ -40,6 +40,29 @@ fn parse_size(s: &str) -> Result<(u32, u32), String> {
     Ok((w, h))
 }
 
+/// The cut of the person with the most 3D frames, with the default parameters (for the demos).
+pub fn cut_main_person(scene: &std::path::Path, out: &std::path::Path) -> anyhow::Result<()> {
+    let rows = troupe::io::truth_csv::read_skeletons(&out.join("skeletons3d.csv"))?;
+    let mut frames: std::collections::BTreeMap<i64, std::collections::BTreeSet<i64>> = Default::default();
+    for r in &rows {
+        frames.entry(r.person).or_default().insert(r.frame);
+    }
+    let Some((&person, _)) = frames.iter().max_by_key(|(p, f)| (f.len(), -**p)) else {
+        println!("cut: nobody has a 3D skeleton, so there is no one to follow");
+        return Ok(());
+    };
+    cut(CutArgs {
+        scene: scene.to_path_buf(),
+        person,
+        out: Some(out.to_path_buf()),
+        switch: 0.7,
+        min_shot: 15,
+        render: None,
+        overlay: false,
+        size: None,
+    })
+}
+
 pub fn cut(a: CutArgs) -> anyhow::Result<()> {
     use anyhow::Context as _;
     let out = a.out.unwrap_or_else(|| troupe::store::default_out_dir(&a.scene));

@@ -12,7 +12,8 @@ use troupe::store::{hash_parts, ArtifactRecord, Store};
 
 #[derive(clap::Args, Clone, Default)]
 pub struct ModelArgs {
-    /// Pose model (ONNX) for footage without pose files; or `[detect] model` in troupe.toml.
+    /// Pose model (ONNX) for footage without pose files; or `[detect] model` in troupe.toml
+    /// (default: the bundled MoveNet MultiPose Lightning).
     #[arg(long)]
     pub pose_model: Option<PathBuf>,
     /// Model family: movenet, yolo-pose, rtmo (default: recognised from the model's outputs).
@@ -49,8 +50,12 @@ pub struct DetectArgs {
 pub fn detect(a: DetectArgs) -> anyhow::Result<()> {
     let scene = troupe::ingest::open_scene(&a.scene)?;
     let out = a.out.unwrap_or_else(|| troupe::store::default_out_dir(&a.scene));
-    let Some(card) = model_card(&a.model, &a.scene)? else {
-        anyhow::bail!("no pose model: give --pose-model FILE or `[detect] model` in troupe.toml (README: Models)");
+    let card = match model_card(&a.model, &a.scene)? {
+        Some(card) => card,
+        None => {
+            eprintln!("no pose model given: detecting with {}", troupe::detect::bundled::MOVENET_NAME);
+            troupe::detect::bundled::movenet_card().map_err(anyhow::Error::msg)?
+        }
     };
     let (_, summary) = detect_into(scene, &card, &options(&a.model), &out)?;
     println!("{summary}");

@@ -6,6 +6,7 @@ mod bench_gui;
 mod bench_recon3d;
 mod bench_skeletons;
 pub mod cut;
+pub mod demo;
 pub mod detect;
 pub mod run;
 pub mod tsne;

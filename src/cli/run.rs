@@ -74,10 +74,16 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
             troupe::ingest::open_scene_with_detections(&a.scene, &out)?
         }
         _ if scene.poses.iter().all(|t| t.detection_count() == 0) && scene.media.iter().any(Option::is_some) => {
-            anyhow::bail!(
-                "{}: footage but no pose files: give a pose model (--pose-model FILE, or `[detect] model` in troupe.toml; README: Models)",
-                a.scene.display()
-            )
+            // footage, no poses, no model named: the bundled MoveNet
+            let card = troupe::detect::bundled::movenet_card().map_err(anyhow::Error::msg)?;
+            eprintln!(
+                "{:>10} no pose files and no pose model given: detecting with {}",
+                "detect",
+                troupe::detect::bundled::MOVENET_NAME
+            );
+            let (scene, summary) = super::detect::detect_into(scene, &card, &super::detect::options(&a.model), &out)?;
+            eprintln!("{:>10} {}", "detect", summary.trim_start_matches("detect: "));
+            scene
         }
         _ => scene,
     };

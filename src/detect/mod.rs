@@ -2,6 +2,7 @@
 //! for the one-stage multi-person families, aspect-keeping pre-processing, a pipelined runner that
 //! writes OpenPose JSON so that later stages read detected and imported poses the same way.
 
+pub mod bundled;
 pub mod check;
 pub mod decode;
 pub mod letterbox;

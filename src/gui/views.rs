@@ -79,8 +79,19 @@ fn camera_view(ui: &mut egui::Ui, s: &mut Session, c: usize, cell: Rect) {
         painter.image(tex.id(), pic, Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0)), Color32::WHITE);
     } else {
         painter.rect_filled(pic, 0.0, Color32::from_gray(32));
-        let why = if s.scene.media[c].is_none() { "no footage: detections only" } else { "decoding…" };
-        painter.text(pic.center(), Align2::CENTER_CENTER, why, FontId::proportional(13.0), Color32::GRAY);
+        if s.scene.media[c].is_none() {
+            // in the corner: the skeletons drawn over this cell are the view's content
+            let at = pic.left_bottom() + Vec2::new(6.0, -4.0);
+            painter.text(
+                at,
+                Align2::LEFT_BOTTOM,
+                "no footage: detections only",
+                FontId::proportional(11.0),
+                Color32::GRAY,
+            );
+        } else {
+            painter.text(pic.center(), Align2::CENTER_CENTER, "decoding…", FontId::proportional(13.0), Color32::GRAY);
+        }
     }
     let to_screen = |x: f32, y: f32| Pos2::new(pic.min.x + x * scale, pic.min.y + y * scale);
     let hover = response.hover_pos();

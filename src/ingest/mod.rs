@@ -187,6 +187,18 @@ pub fn open_scene(root: &Path) -> Result<Scene> {
             }
         }
         layout = layout.or(l);
+        // pose files made from other footage (or another cut of it) disagree with it in length
+        if sources[i].is_some() && frames[i] > 0 && !track.frames.is_empty() && track.frames.len() != frames[i] {
+            let dir = pose_paths[i].clone().unwrap_or_default();
+            warnings.push(format!(
+                "camera {}: {} has pose files up to frame {} but the footage has {} frames — were they made from \
+                 this footage? (frames past the shorter one have no detections; remove the pose folder to detect again)",
+                cameras[i].name,
+                dir.display(),
+                track.frames.len(),
+                frames[i]
+            ));
+        }
         frames[i] = frames[i].max(track.frames.len());
         poses.push(track);
     }

@@ -1,5 +1,5 @@
 //! ONNX Runtime through `ort` (load-dynamic): the shared library of the PyPI `onnxruntime` wheel,
-//! found through `ORT_DYLIB_PATH`, loaded once per process; models opened by path, their inputs and
+//! found through `ORT_DYLIB_PATH` or by asking python3 where its wheel is (cached), loaded once per process; models opened by path, their inputs and
 //! outputs described so that callers can check a model before any work starts.
 
 use ort::session::builder::GraphOptimizationLevel;
@@ -72,23 +72,84 @@ pub struct Output {
 // kept for the process's lifetime: ONNX Runtime allows one environment per process
 static RUNTIME: OnceLock<Result<ort::environment::Environment, String>> = OnceLock::new();
 
-/// Where the ONNX Runtime shared library is: `ORT_DYLIB_PATH`.
-pub fn library_path() -> Option<PathBuf> {
-    std::env::var_os("ORT_DYLIB_PATH").map(PathBuf::from).filter(|p| !p.as_os_str().is_empty())
+/// Where Troupe keeps what it can make again: `$XDG_CACHE_HOME/troupe`, else `~/.cache/troupe`,
+/// else the temporary folder.
+pub fn cache_dir() -> PathBuf {
+    let base = std::env::var_os("XDG_CACHE_HOME")
+        .filter(|v| !v.is_empty())
+        .map(PathBuf::from)
+        .or_else(|| std::env::var_os("HOME").filter(|v| !v.is_empty()).map(|h| PathBuf::from(h).join(".cache")))
+        .unwrap_or_else(std::env::temp_dir);
+    base.join("troupe")
+}
+
+/// The wheel's shared library in an `onnxruntime` package folder (`capi/libonnxruntime.so.<version>`,
+/// `.dylib` on macOS, `onnxruntime.dll` on Windows).
+fn library_in(package: &Path) -> Option<PathBuf> {
+    let capi = package.join("capi");
+    let mut found: Vec<PathBuf> = std::fs::read_dir(&capi)
+        .ok()?
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| {
+            let n = p.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
+            (n.starts_with("libonnxruntime.so") || n.starts_with("libonnxruntime.") && n.ends_with(".dylib"))
+                && !n.contains("providers")
+                || n == "onnxruntime.dll"
+        })
+        .collect();
+    found.sort();
+    found.pop()
+}
+
+/// Where the ONNX Runtime shared library is: `ORT_DYLIB_PATH` when set; else the answer cached in
+/// [`cache_dir`] while that file exists; else the `onnxruntime` wheel of the `python3` on PATH,
+/// asked once and cached. The error says what was tried and what to install.
+pub fn library_path() -> Result<PathBuf, String> {
+    if let Some(p) = std::env::var_os("ORT_DYLIB_PATH").map(PathBuf::from).filter(|p| !p.as_os_str().is_empty()) {
+        return if p.is_file() { Ok(p) } else { Err(format!("ORT_DYLIB_PATH={} is not a file", p.display())) };
+    }
+    let cache = cache_dir().join("onnxruntime-library");
+    if let Ok(text) = std::fs::read_to_string(&cache) {
+        let p = PathBuf::from(text.trim());
+        if p.is_file() {
+            return Ok(p);
+        }
+    }
+    let install = "install it with `python3 -m pip install onnxruntime==1.31.1` (scripts/setup does), \
+                   or point ORT_DYLIB_PATH at a libonnxruntime.so";
+    let asked = std::process::Command::new("python3")
+        .args(["-c", "import onnxruntime, os; print(os.path.dirname(onnxruntime.__file__))"])
+        .output();
+    let package = match asked {
+        Ok(o) if o.status.success() => PathBuf::from(String::from_utf8_lossy(&o.stdout).trim()),
+        Ok(_) => {
+            return Err(format!(
+                "ONNX Runtime not found: ORT_DYLIB_PATH is not set and python3 has no onnxruntime; {install}"
+            ))
+        }
+        Err(_) => {
+            return Err(format!(
+                "ONNX Runtime not found: ORT_DYLIB_PATH is not set and there is no python3 on PATH; {install}"
+            ))
+        }
+    };
+    let lib = library_in(&package).ok_or_else(|| {
+        format!(
+            "ONNX Runtime not found: python3's onnxruntime at {} has no capi/libonnxruntime.*; {install}",
+            package.display()
+        )
+    })?;
+    // best effort: a cache that cannot be written only means asking again next time
+    let _ = crate::store::write_atomic(&cache, lib.to_string_lossy().as_bytes());
+    Ok(lib)
 }
 
 /// Loads ONNX Runtime once per process.
 pub fn init() -> Result<ort::environment::Environment, OnnxError> {
     RUNTIME
         .get_or_init(|| {
-            let lib = library_path().ok_or_else(|| {
-                "ORT_DYLIB_PATH is not set: point it at libonnxruntime.so.* of the PyPI wheel \
-                 (pip install onnxruntime; see README)"
-                    .to_string()
-            })?;
-            if !lib.is_file() {
-                return Err(format!("ORT_DYLIB_PATH={} is not a file", lib.display()));
-            }
+            let lib = library_path()?;
             let builder = ort::init_from(&lib).map_err(|e| format!("cannot load {}: {e}", lib.display()))?;
             builder.with_name("troupe").build().map_err(|e| format!("cannot start: {e}"))
         })
