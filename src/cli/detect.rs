@@ -54,7 +54,7 @@ pub fn detect(a: DetectArgs) -> anyhow::Result<()> {
         Some(card) => card,
         None => {
             eprintln!("no pose model given: detecting with {}", troupe::detect::bundled::MOVENET_NAME);
-            troupe::detect::bundled::movenet_card().map_err(anyhow::Error::msg)?
+            bundled_card(&a.model)?
         }
     };
     let (_, summary) = detect_into(scene, &card, &options(&a.model), &out)?;
@@ -63,15 +63,24 @@ pub fn detect(a: DetectArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The model card from the flags over troupe.toml's `[detect]`.
+/// The model card from the flags over troupe.toml's `[detect]`; `None` when neither names a model.
 pub fn model_card(a: &ModelArgs, scene_root: &Path) -> anyhow::Result<Option<ModelCard>> {
     let cfg = troupe::ingest::read_config(scene_root)?;
-    let mut card = match (&a.pose_model, cfg.detect) {
+    let card = match (&a.pose_model, cfg.detect) {
         (Some(p), Some(c)) => ModelCard { model: p.clone(), ..c },
         (Some(p), None) => ModelCard { model: p.clone(), ..Default::default() },
         (None, Some(c)) => c,
         (None, None) => return Ok(None),
     };
+    with_flags(card, a).map(Some)
+}
+
+/// The bundled model's card, with the flags (input size, family) applied.
+pub fn bundled_card(a: &ModelArgs) -> anyhow::Result<ModelCard> {
+    with_flags(troupe::detect::bundled::movenet_card().map_err(anyhow::Error::msg)?, a)
+}
+
+fn with_flags(mut card: ModelCard, a: &ModelArgs) -> anyhow::Result<ModelCard> {
     if let Some(f) = &a.family {
         card.family =
             Some(Family::parse(f).ok_or_else(|| anyhow::anyhow!("--family {f}: not movenet, yolo-pose or rtmo"))?);
@@ -83,7 +92,7 @@ pub fn model_card(a: &ModelArgs, scene_root: &Path) -> anyhow::Result<Option<Mod
             _ => anyhow::bail!("--input {s}: expected WxH in multiples of 32, e.g. 256x448"),
         }
     }
-    Ok(Some(card))
+    Ok(card)
 }
 
 pub fn options(a: &ModelArgs) -> DetectOptions {

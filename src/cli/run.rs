@@ -75,7 +75,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
         }
         _ if scene.poses.iter().all(|t| t.detection_count() == 0) && scene.media.iter().any(Option::is_some) => {
             // footage, no poses, no model named: the bundled MoveNet
-            let card = troupe::detect::bundled::movenet_card().map_err(anyhow::Error::msg)?;
+            let card = super::detect::bundled_card(&a.model)?;
             eprintln!(
                 "{:>10} no pose files and no pose model given: detecting with {}",
                 "detect",
