@@ -267,3 +267,30 @@ fn the_real_demo_runs_from_what_is_shipped() {
     let cuts: Vec<_> = std::fs::read_dir(out.join("cut")).unwrap().flatten().collect();
     assert!(cuts.iter().any(|e| e.file_name().to_string_lossy().ends_with(".csv")), "a cut was made");
 }
+
+/// Without ORT_DYLIB_PATH, a cached answer or a python3 to ask, detection stops before any work
+/// with a message that says what to install.
+#[test]
+fn no_onnx_runtime_anywhere_is_a_clear_message() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("scene");
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/pose2sim_demo");
+    for sub in ["calibration", "videos"] {
+        std::fs::create_dir_all(scene.join(sub)).unwrap();
+        for e in std::fs::read_dir(root.join(sub)).unwrap() {
+            let e = e.unwrap();
+            std::fs::copy(e.path(), scene.join(sub).join(e.file_name())).unwrap();
+        }
+    }
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_troupe"))
+        .args(["detect", scene.to_str().unwrap()])
+        .env_remove("ORT_DYLIB_PATH")
+        .env("PATH", dir.path().join("nothing-here"))
+        .env("XDG_CACHE_HOME", dir.path().join("cache"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(!run.status.success());
+    assert!(err.contains("ONNX Runtime not found") && err.contains("pip install onnxruntime"), "{err}");
+    assert!(!scene.join("troupe/pose").exists() || std::fs::read_dir(scene.join("troupe/pose")).unwrap().count() == 0);
+}

@@ -545,3 +545,38 @@ fn pinning_a_range_of_the_cut_resolves_around_it_and_undo_restores_the_cut() {
     let info = troupe::io::video::probe(&mp4).unwrap();
     assert_eq!(info.frames, session(&h).cut.frames.len());
 }
+
+/// Issue 28: footage without pose files in the review window — the pipeline panel says what Run
+/// will do, and Run all detects with the bundled model first, then the scene shows its people.
+#[test]
+fn run_all_on_footage_without_poses_detects_with_the_bundled_model_first() {
+    if std::process::Command::new("python3")
+        .args(["-c", "import onnxruntime"])
+        .output()
+        .map_or(true, |o| !o.status.success())
+    {
+        eprintln!("skipped: python3 has no onnxruntime (scripts/setup installs it)");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/pose2sim_demo");
+    for sub in ["calibration", "videos"] {
+        std::fs::create_dir_all(dir.path().join(sub)).unwrap();
+        for e in std::fs::read_dir(root.join(sub)).unwrap() {
+            let e = e.unwrap();
+            std::fs::copy(e.path(), dir.path().join(sub).join(e.file_name())).unwrap();
+        }
+    }
+    let mut h = harness(dir.path());
+    h.run_steps(2);
+    assert!(session(&h).needs_detection());
+    h.get_by_label_contains("running detects them first with MoveNet");
+    h.get_by_label("Run all (Ctrl+R)").click();
+    h.run_steps(2);
+    wait_for_pipeline(&mut h, Duration::from_secs(400));
+    let s = session(&h);
+    assert!(s.stage_errors.is_empty(), "{:?}", s.stage_errors);
+    assert!(!s.needs_detection(), "the scene was reopened with the detected poses");
+    assert!(dir.path().join("troupe/pose/cam01_json").is_dir());
+    assert!(s.review.people().len() >= 2, "{} people", s.review.people().len());
+}

@@ -7,8 +7,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use troupe::detect::{self, DetectOptions, Family, ModelCard};
 use troupe::job::Job;
-use troupe::scene::{MediaSource, Scene};
-use troupe::store::{hash_parts, ArtifactRecord, Store};
+use troupe::scene::Scene;
 
 #[derive(clap::Args, Clone, Default)]
 pub struct ModelArgs {
@@ -106,80 +105,28 @@ pub fn options(a: &ModelArgs) -> DetectOptions {
     o
 }
 
-/// Runs detection unless `<out>/pose` is up to date, then gives the scene the detected poses.
-/// Returns the scene and a one-line summary.
+/// Runs detection unless `<out>/pose` is up to date (with a progress bar; Ctrl-C cancels), then
+/// gives the scene the detected poses. Returns the scene and a one-line summary.
 pub fn detect_into(
     mut scene: Scene,
     card: &ModelCard,
     opts: &DetectOptions,
     out: &Path,
 ) -> anyhow::Result<(Scene, String)> {
-    let mut store = Store::open(out)?;
-    let model_hash = troupe::onnx::file_hash(&card.model)
-        .map_err(|e| anyhow::anyhow!("{}: cannot read the pose model: {e}", card.model.display()))?;
-    let footage = footage_fingerprint(&scene);
-    // worker count and threads change speed, not results
-    let params = serde_json::json!({ "card": card, "every": opts.every, "tiles": opts.tiles,
-        "min_person_score": opts.min_person_score, "min_keypoint_score": opts.min_keypoint_score });
-    let key = hash_parts([
-        b"detect".as_slice(),
-        troupe::BUILD.as_bytes(),
-        model_hash.as_bytes(),
-        footage.as_bytes(),
-        params.to_string().as_bytes(),
-    ]);
-    let pose_root = out.join("pose");
-    let summary = if store.is_fresh("detect", &key) {
-        "detect: up to date".to_string()
-    } else {
-        let bar = ProgressBar::new(1000)
-            .with_style(
-                ProgressStyle::with_template("{prefix:>10} [{bar:30}] {percent:>3}% {msg}")?.progress_chars("=> "),
-            )
-            .with_prefix("detect");
-        let b = bar.clone();
-        let job = Job::new(
-            cancel_flag(),
-            Arc::new(move |f, m: &str| {
-                b.set_position((f * 1000.0) as u64);
-                b.set_message(m.to_string());
-            }),
-        );
-        let t0 = std::time::Instant::now();
-        let cams = detect::detect_scene(&scene, card, opts, &pose_root, &job);
-        bar.finish_and_clear();
-        let cams = cams?;
-        let frames: usize = cams.iter().map(|c| c.frames).sum();
-        let files: Vec<String> = cams.iter().map(|c| format!("pose/{}_json", c.camera)).collect();
-        store.record("detect", ArtifactRecord::new(files, key, params))?;
-        let per: Vec<String> = cams.iter().map(|c| format!("{} {}/{}", c.camera, c.people, c.frames)).collect();
-        format!(
-            "detect: done: {frames} frames in {:.1} s ({:.1} frames/s); people/frames per camera: {}",
-            t0.elapsed().as_secs_f64(),
-            frames as f64 / t0.elapsed().as_secs_f64().max(1e-9),
-            per.join(", ")
-        )
-    };
-    troupe::ingest::attach_pose_folders(&mut scene, &pose_root)?;
+    let bar = ProgressBar::new(1000)
+        .with_style(ProgressStyle::with_template("{prefix:>10} [{bar:30}] {percent:>3}% {msg}")?.progress_chars("=> "))
+        .with_prefix("detect");
+    let b = bar.clone();
+    let job = Job::new(
+        cancel_flag(),
+        Arc::new(move |f, m: &str| {
+            b.set_position((f * 1000.0) as u64);
+            b.set_message(m.to_string());
+        }),
+    );
+    let summary = detect::cached::detect_cached(&scene, card, opts, out, &job);
+    bar.finish_and_clear();
+    let summary = summary?;
+    troupe::ingest::attach_pose_folders(&mut scene, &out.join("pose"))?;
     Ok((scene, summary))
-}
-
-/// Paths, sizes and modification times of the footage (a changed video invalidates its poses).
-fn footage_fingerprint(scene: &Scene) -> String {
-    let mut parts = Vec::new();
-    for m in scene.media.iter().flatten() {
-        let files: Vec<&PathBuf> = match m {
-            MediaSource::Video(p) => vec![p],
-            MediaSource::Images(v) => v.iter().collect(),
-        };
-        for f in files {
-            let meta = std::fs::metadata(f).ok();
-            let mtime = meta
-                .as_ref()
-                .and_then(|m| m.modified().ok())
-                .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok());
-            parts.push(format!("{}|{:?}|{:?}", f.display(), meta.map(|m| m.len()), mtime.map(|d| d.as_nanos())));
-        }
-    }
-    parts.join("\n")
 }

@@ -3,6 +3,7 @@
 //! writes OpenPose JSON so that later stages read detected and imported poses the same way.
 
 pub mod bundled;
+pub mod cached;
 pub mod check;
 pub mod decode;
 pub mod letterbox;

@@ -36,6 +36,16 @@ pub fn pipeline_panel(ui: &mut egui::Ui, s: &mut Session) {
             ui.end_row();
         }
     });
+    if s.needs_detection() {
+        // what Run does first on footage without poses, said before it happens
+        ui.label(
+            RichText::new(format!(
+                "footage without pose files: running detects them first with {}",
+                crate::detect::bundled::MOVENET_NAME
+            ))
+            .weak(),
+        );
+    }
     if let Some((stage, fraction, message, cancelling)) = &running {
         let name = stage.map_or("starting", |s| s.name());
         ui.add(egui::ProgressBar::new(*fraction as f32).show_percentage().text(format!("{name}: {message}")));

@@ -239,12 +239,19 @@ impl Session {
         let finished = match &mut self.pipeline {
             Some(run) => match run.poll() {
                 PipelinePoll::Running => None,
-                PipelinePoll::Finished(r) => Some((r, std::mem::take(&mut run.outcomes))),
+                PipelinePoll::Finished(r) => Some((r, std::mem::take(&mut run.outcomes), run.detects)),
             },
             None => None,
         };
-        if let Some((result, outcomes)) = finished {
+        if let Some((result, outcomes, detected)) = finished {
             self.pipeline = None;
+            if detected {
+                // the poses are new: the scene is opened again with them
+                match crate::ingest::open_scene_with_detections(&self.root, &self.out) {
+                    Ok(scene) => self.scene = Arc::new(scene),
+                    Err(e) => self.say(format!("cannot read the detected poses: {e}"), true),
+                }
+            }
             for (stage, o) in outcomes {
                 match o {
                     Ok(_) => {
@@ -300,13 +307,34 @@ impl Session {
             return;
         }
         self.stage_errors.clear();
+        // footage without poses: detect first with the bundled model, as `troupe run` does
+        let detect = if self.needs_detection() {
+            match crate::detect::bundled::movenet_card() {
+                Ok(card) => {
+                    self.say(format!("no pose files: detecting with {}", crate::detect::bundled::MOVENET_NAME), false);
+                    Some(card)
+                }
+                Err(e) => {
+                    self.say(e, true);
+                    return;
+                }
+            }
+        } else {
+            None
+        };
         self.pipeline = Some(PipelineRun::start(
             self.scene.clone(),
             self.out.clone(),
             stages,
             self.params.clone(),
+            detect,
             self.repaint.clone(),
         ));
+    }
+
+    /// The scene has footage but no poses (nor detected ones): running the pipeline detects first.
+    pub fn needs_detection(&self) -> bool {
+        self.scene.media.iter().any(Option::is_some) && self.scene.poses.iter().all(|t| t.detection_count() == 0)
     }
 
     pub fn cancel_work(&self) {

@@ -1,5 +1,6 @@
 //! Background work the GUI starts and watches without blocking: the pipeline (the same runner as
-//! `troupe run`, its events over a channel) and the proxies. Each can be cancelled.
+//! `troupe run`, its events over a channel; footage without poses is first detected with the
+//! bundled model, as `troupe run` does) and the proxies. Each can be cancelled.
 
 use crate::job::Job;
 use crate::pipeline::{self, Event, Params, Stage};
@@ -19,6 +20,8 @@ pub struct PipelineRun {
     pub message: String,
     /// Per finished stage: Ok(summary) or Err(error).
     pub outcomes: Vec<(Stage, Result<String, String>)>,
+    /// The run detected poses first (the session then reopens the scene with them).
+    pub detects: bool,
 }
 
 /// What a poll saw.
@@ -29,13 +32,16 @@ pub enum PipelinePoll {
 }
 
 impl PipelineRun {
+    /// `detect`: a model to detect poses with first (into `<out>/pose`, cached as `troupe run` does).
     pub fn start(
         scene: Arc<Scene>,
         out: PathBuf,
         stages: Vec<Stage>,
         params: Params,
+        detect: Option<crate::detect::ModelCard>,
         repaint: egui::Context,
     ) -> PipelineRun {
+        let detects = detect.is_some();
         let (tx, events) = channel();
         let (done_tx, done) = channel();
         let cancel = Arc::new(AtomicBool::new(false));
@@ -56,15 +62,33 @@ impl PipelineRun {
                         }
                     })
                 };
-                let r =
-                    pipeline::run(&scene, &out, &stages, &params, &relay_tx, c).map(|_| ()).map_err(|e| e.to_string());
+                let first = stages.first().copied().unwrap_or(Stage::Tracklets);
+                let detected = match &detect {
+                    Some(card) => detect_first(&scene, &out, card, first, &relay_tx, &c).map(Some),
+                    None => Ok(None),
+                };
+                let r = detected.and_then(|d| {
+                    let s: &Scene = d.as_ref().unwrap_or(&scene);
+                    pipeline::run(s, &out, &stages, &params, &relay_tx, c.clone())
+                        .map(|_| ())
+                        .map_err(|e| e.to_string())
+                });
                 drop(relay_tx);
                 let _ = forward.join();
                 let _ = done_tx.send(r);
                 repaint.request_repaint();
             })
             .expect("a pipeline thread");
-        PipelineRun { events, done, cancel, stage: None, fraction: 0.0, message: String::new(), outcomes: Vec::new() }
+        PipelineRun {
+            events,
+            done,
+            cancel,
+            stage: None,
+            fraction: 0.0,
+            message: String::new(),
+            outcomes: Vec::new(),
+            detects,
+        }
     }
 
     pub fn cancel(&self) {
@@ -105,6 +129,31 @@ impl PipelineRun {
             Err(_) => PipelinePoll::Running,
         }
     }
+}
+
+/// Detects the scene's poses into `<out>/pose` (reused when up to date), reporting as `stage`'s
+/// progress; returns the scene with them.
+fn detect_first(
+    scene: &Scene,
+    out: &std::path::Path,
+    card: &crate::detect::ModelCard,
+    stage: Stage,
+    tx: &std::sync::mpsc::Sender<Event>,
+    cancel: &Arc<AtomicBool>,
+) -> Result<Scene, String> {
+    let progress = tx.clone();
+    let job = Job::new(
+        cancel.clone(),
+        Arc::new(move |f, m: &str| {
+            let _ = progress.send(Event::Progress { stage, fraction: f, message: format!("detecting poses: {m}") });
+        }),
+    );
+    let summary =
+        crate::detect::cached::detect_cached(scene, card, &Default::default(), out, &job).map_err(|e| e.to_string())?;
+    let _ = tx.send(Event::Progress { stage, fraction: 1.0, message: summary });
+    let mut s = scene.clone();
+    crate::ingest::attach_pose_folders(&mut s, &out.join("pose")).map_err(|e| e.to_string())?;
+    Ok(s)
 }
 
 /// Proxies of every camera with footage, made one camera after another.

@@ -171,4 +171,24 @@ mod tests {
         assert!(!back[0].keypoints[3].visible());
         std::fs::remove_dir_all(dir).ok();
     }
+
+    #[test]
+    fn a_negative_confidence_is_a_missing_joint_and_a_nan_is_a_clear_error() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join(pose_file_name("cam01", 0));
+        let mut values = [100.0f64, 50.0, 0.9].repeat(17);
+        values[2] = -0.5; // negative confidence
+        values[5] = 0.7;
+        let text = format!(
+            "{{\"people\": [{{\"pose_keypoints_2d\": [{}]}}]}}",
+            values.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(",")
+        );
+        std::fs::write(&p, text).unwrap();
+        let (dets, _) = read_frame(&p, 0, None).unwrap();
+        assert!(!dets[0].keypoints[0].visible(), "a negative confidence is a missing joint");
+        assert!(dets[0].keypoints[1].visible());
+        std::fs::write(&p, "{\"people\": [{\"pose_keypoints_2d\": [NaN, 1, 1]}]}").unwrap();
+        let e = read_frame(&p, 0, None).unwrap_err().to_string();
+        assert!(e.contains("not OpenPose JSON"), "{e}");
+    }
 }

@@ -198,12 +198,23 @@ pub fn solve_people(
     people
         .par_iter()
         .filter_map(|(person, track)| {
+            let t0 = std::time::Instant::now();
             let (mut prob, mut seen) = person_problem(scene, ids, **person, track, p)?;
-            prob.solve(&p.solve);
+            let t1 = t0.elapsed().as_secs_f64();
+            let first = prob.solve(&p.solve).len() - 1;
+            let t2 = t0.elapsed().as_secs_f64();
             let inlier = p.ransac_px;
             let skeleton = if p.solve.complete {
-                if reject_far_observations(&mut prob, &mut seen) > 0 {
-                    prob.solve(&p.solve);
+                let removed = reject_far_observations(&mut prob, &mut seen);
+                let second = if removed > 0 { prob.solve(&p.solve).len() - 1 } else { 0 };
+                if std::env::var_os("TROUPE_DEBUG").is_some() {
+                    eprintln!(
+                        "person {person}: {} joints, {} observations; setup {t1:.3} s, {first} steps {:.3} s, {removed} removed, {second} steps {:.3} s",
+                        prob.x.len(),
+                        prob.observations.len(),
+                        t2 - t1,
+                        t0.elapsed().as_secs_f64() - t2
+                    );
                 }
                 joint_support(&prob, &seen, inlier, fps)
             } else {
