@@ -169,13 +169,7 @@ fn troupe_run_on_pose2sim_footage_syncs_every_camera_and_reconstructs_both_peopl
     };
     let dir = tempfile::tempdir().unwrap();
     let scene = dir.path().join("scene");
-    for sub in ["calibration", "videos"] {
-        std::fs::create_dir_all(scene.join(sub)).unwrap();
-        for e in std::fs::read_dir(root.join(sub)).unwrap() {
-            let e = e.unwrap();
-            std::fs::copy(e.path(), scene.join(sub).join(e.file_name())).unwrap();
-        }
-    }
+    common::copy_footage_scene(&root, &scene);
     let run = std::process::Command::new(env!("CARGO_BIN_EXE_troupe"))
         .args(["run", scene.to_str().unwrap(), "--pose-model", model.to_str().unwrap()])
         .output()
@@ -239,12 +233,7 @@ fn troupe_run_on_pose2sim_footage_syncs_every_camera_and_reconstructs_both_peopl
 /// two central people and the cut of one of them.
 #[test]
 fn the_real_demo_runs_from_what_is_shipped() {
-    if std::process::Command::new("python3")
-        .args(["-c", "import onnxruntime"])
-        .output()
-        .map_or(true, |o| !o.status.success())
-    {
-        eprintln!("skipped: python3 has no onnxruntime (scripts/setup installs it)");
+    if !common::onnxruntime_installed() {
         return;
     }
     let dir = tempfile::tempdir().unwrap();
@@ -274,14 +263,7 @@ fn the_real_demo_runs_from_what_is_shipped() {
 fn no_onnx_runtime_anywhere_is_a_clear_message() {
     let dir = tempfile::tempdir().unwrap();
     let scene = dir.path().join("scene");
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/pose2sim_demo");
-    for sub in ["calibration", "videos"] {
-        std::fs::create_dir_all(scene.join(sub)).unwrap();
-        for e in std::fs::read_dir(root.join(sub)).unwrap() {
-            let e = e.unwrap();
-            std::fs::copy(e.path(), scene.join(sub).join(e.file_name())).unwrap();
-        }
-    }
+    common::copy_footage_scene(&common::shipped_demo(), &scene);
     let run = std::process::Command::new(env!("CARGO_BIN_EXE_troupe"))
         .args(["detect", scene.to_str().unwrap()])
         .env_remove("ORT_DYLIB_PATH")

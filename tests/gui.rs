@@ -3,6 +3,7 @@
 //! The scene's `troupe/` holds the ground truth as the pipeline's outputs, so the GUI is tested on
 //! a known association.
 
+mod common;
 use egui::{Key, Modifiers};
 use egui_kittest::kittest::Queryable;
 use egui_kittest::Harness;
@@ -550,23 +551,11 @@ fn pinning_a_range_of_the_cut_resolves_around_it_and_undo_restores_the_cut() {
 /// will do, and Run all detects with the bundled model first, then the scene shows its people.
 #[test]
 fn run_all_on_footage_without_poses_detects_with_the_bundled_model_first() {
-    if std::process::Command::new("python3")
-        .args(["-c", "import onnxruntime"])
-        .output()
-        .map_or(true, |o| !o.status.success())
-    {
-        eprintln!("skipped: python3 has no onnxruntime (scripts/setup installs it)");
+    if !common::onnxruntime_installed() {
         return;
     }
     let dir = tempfile::tempdir().unwrap();
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/pose2sim_demo");
-    for sub in ["calibration", "videos"] {
-        std::fs::create_dir_all(dir.path().join(sub)).unwrap();
-        for e in std::fs::read_dir(root.join(sub)).unwrap() {
-            let e = e.unwrap();
-            std::fs::copy(e.path(), dir.path().join(sub).join(e.file_name())).unwrap();
-        }
-    }
+    common::copy_footage_scene(&common::shipped_demo(), dir.path());
     let mut h = harness(dir.path());
     h.run_steps(2);
     assert!(session(&h).needs_detection());

@@ -38,3 +38,31 @@ pub fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
 }
+
+/// A scene of the footage and calibration of a Pose2Sim-layout folder (no poses, no outputs).
+pub fn copy_footage_scene(from: &std::path::Path, to: &std::path::Path) {
+    for sub in ["calibration", "videos"] {
+        std::fs::create_dir_all(to.join(sub)).unwrap();
+        for e in std::fs::read_dir(from.join(sub)).unwrap() {
+            let e = e.unwrap();
+            std::fs::copy(e.path(), to.join(sub).join(e.file_name())).unwrap();
+        }
+    }
+}
+
+/// Whether the python3 on PATH has onnxruntime (what Troupe loads ONNX Runtime from); a note if not.
+pub fn onnxruntime_installed() -> bool {
+    let ok = std::process::Command::new("python3")
+        .args(["-c", "import onnxruntime"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !ok {
+        eprintln!("skipped: python3 has no onnxruntime (scripts/setup installs it)");
+    }
+    ok
+}
+
+/// The Pose2Sim demo shipped in assets/.
+pub fn shipped_demo() -> PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/pose2sim_demo")
+}
