@@ -324,8 +324,16 @@ impl<'a> Problem<'a> {
     }
 
     fn rows(&self, p: &SolveParams) -> Vec<Row> {
-        let spec = self.layout.spec();
         let mut rows = Vec::new();
+        self.rows_into(p, &mut rows);
+        rows
+    }
+
+    /// The residual rows at the current estimate, into `rows` (cleared; its allocation is reused:
+    /// the solve evaluates them at every trial step, tens of thousands of rows each time).
+    fn rows_into(&self, p: &SolveParams, rows: &mut Vec<Row>) {
+        let spec = self.layout.spec();
+        rows.clear();
         // E_P: the weak prior of the joints without a triangulation, per coordinate
         for &(v, g) in self.anchors.iter().filter(|_| p.sigma_prior.is_finite()) {
             let s = 1.0 / p.sigma_prior;
@@ -424,7 +432,6 @@ impl<'a> Problem<'a> {
                 }
             }
         }
-        rows
     }
 
     fn dims(&self) -> (usize, usize) {
@@ -465,6 +472,7 @@ impl<'a> Problem<'a> {
     pub fn solve(&mut self, p: &SolveParams) -> Vec<f64> {
         let (nv, dim) = self.dims();
         let mut rows = self.rows(p);
+        let mut trial = Vec::with_capacity(rows.len());
         let mut history = vec![rows.iter().map(|r| r.cost(p.robust)).sum::<f64>()];
         if dim == 0 {
             return history;
@@ -484,10 +492,10 @@ impl<'a> Problem<'a> {
                 };
                 let before = (self.x.clone(), self.lengths.clone());
                 self.step(&delta);
-                let new_rows = self.rows(p);
-                let e: f64 = new_rows.iter().map(|r| r.cost(p.robust)).sum();
+                self.rows_into(p, &mut trial);
+                let e: f64 = trial.iter().map(|r| r.cost(p.robust)).sum();
                 if e < last {
-                    rows = new_rows;
+                    std::mem::swap(&mut rows, &mut trial);
                     history.push(e);
                     damping = (damping * 0.3).max(1e-12);
                     if (last - e) / last.max(1e-300) < p.tolerance {
