@@ -163,10 +163,11 @@ struct SynthArgs {
     /// Write into a folder that is not empty.
     #[arg(long)]
     force: bool,
-    /// How the 2D detector errs: `clean` (noise, occlusion by people, misses, a few swaps) or
-    /// `openpose` (also what OpenPose does on a crowded studio: joints dropped in runs, low-confidence
-    /// joints with large errors, duplicates, half skeletons, swaps from behind, limbs of a neighbour).
-    #[arg(long, default_value = "clean")]
+    /// How the 2D detector errs: `openpose` (what OpenPose does on a crowded studio: noise, occlusion,
+    /// joints dropped in runs, low-confidence joints with large errors, duplicates, half skeletons,
+    /// swaps from behind, limbs of a neighbour) or `clean` (noise, occlusion by people, misses, a few
+    /// swaps: the model the figures in BENCHMARKS.md before session 7 were made with).
+    #[arg(long, default_value = "openpose")]
     detector: String,
     /// Large static occluders (shelves, pillars) hiding body parts from some cameras.
     #[arg(long, default_value_t = 0)]
