@@ -77,7 +77,7 @@ impl Default for SolveParams {
             sigma_motion: 1.0,
             robust: 3.0,
             iterations: 50,
-            tolerance: 1e-7,
+            tolerance: 1e-4,
             max_gap: 10,
             complete: true,
             max_gap_s: 1.0,
