@@ -169,7 +169,7 @@ struct SynthArgs {
     /// swaps: the model the figures in BENCHMARKS.md before session 7 were made with).
     #[arg(long, default_value = "openpose")]
     detector: String,
-    /// Large static occluders (shelves, pillars) hiding body parts from some cameras.
+    /// Large static occluders (shelves, pillars) hiding body parts from some cameras (also rendered).
     #[arg(long, default_value_t = 0)]
     occluders: usize,
     /// Also write a labelled person corpus (`<person>/<camera>_<frame>.png` crops, for `troupe run

@@ -203,3 +203,34 @@ fn pixel_tracklets_pure(seed: u64) {
     let m = troupe::eval::tracklet_metrics(&t, &truth);
     assert!(m.noise_pct <= 1.0 && m.mean_length > 8.0, "{m:?}");
 }
+
+/// A shelf between a camera and the only person hides them in the rendered frame (no pixel of
+/// theirs in the mask) as it does in the detections; without it they are there.
+#[test]
+fn a_rendered_occluder_hides_who_stands_behind_it() {
+    let p =
+        SynthParams { seed: 6, people: 1, bystanders: 0, cameras: 1, frames: 5, render: true, ..Default::default() };
+    let mut s = generate(&p);
+    let cam = &s.cameras[0];
+    let t = s.starts[0] + 2.0 / s.fps(0);
+    let at = s.people[0].at(t);
+    let c = cam.pose(2).centre();
+    let (dx, dy) = (at.x - c.x, at.y - c.y);
+    let mid = Vector3::new(c.x + 0.5 * dx, c.y + 0.5 * dy, 0.0);
+    let (w, h) = (cam.width as usize, cam.height as usize);
+    let bg = troupe::synth::background(cam, cam.pose(2), 6);
+    let mut rgb = vec![0u8; w * h * 3];
+    let mut mask = vec![0u16; w * h];
+    let seen = |s: &troupe::synth::SynthScene, rgb: &mut Vec<u8>, mask: &mut Vec<u16>| {
+        troupe::synth::render_frame(s, 0, 2, &bg, rgb, Some(mask));
+        mask.iter().filter(|m| **m == 1).count()
+    };
+    assert!(seen(&s, &mut rgb, &mut mask) > 500, "the person is in view without the shelf");
+    // 3 m wide, 2.6 m high, across the line of sight halfway
+    s.occluders = vec![troupe::synth::Occluder {
+        centre: mid,
+        half: Vector3::new(1.5, 0.25, 1.3),
+        yaw: dy.atan2(dx) + std::f64::consts::FRAC_PI_2,
+    }];
+    assert_eq!(seen(&s, &mut rgb, &mut mask), 0, "hidden behind the shelf");
+}

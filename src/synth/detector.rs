@@ -111,6 +111,31 @@ pub struct Occluder {
 }
 
 impl Occluder {
+    /// Where a ray `origin + t·dir` (t > 0) enters the box: `t` and the axis (0, 1, 2 in the box's
+    /// own frame) of the face it enters through; `None` when it misses.
+    pub fn entry(&self, origin: Vector3<f64>, dir: Vector3<f64>) -> Option<(f64, usize)> {
+        let (c, s) = (self.yaw.cos(), self.yaw.sin());
+        let d0 = origin - self.centre;
+        let p = Vector3::new(c * d0.x + s * d0.y, -s * d0.x + c * d0.y, d0.z - self.half.z);
+        let d = Vector3::new(c * dir.x + s * dir.y, -s * dir.x + c * dir.y, dir.z);
+        let (mut lo, mut hi, mut axis) = (f64::NEG_INFINITY, f64::INFINITY, 0);
+        for k in 0..3 {
+            if d[k].abs() < 1e-12 {
+                if p[k].abs() > self.half[k] {
+                    return None;
+                }
+                continue;
+            }
+            let (t0, t1) = ((-self.half[k] - p[k]) / d[k], (self.half[k] - p[k]) / d[k]);
+            if t0.min(t1) > lo {
+                lo = t0.min(t1);
+                axis = k;
+            }
+            hi = hi.min(t0.max(t1));
+        }
+        (lo <= hi && lo > 0.0).then_some((lo, axis))
+    }
+
     /// Whether the segment from `a` to `b` passes through the box (slab test in its own frame).
     pub fn blocks(&self, a: Vector3<f64>, b: Vector3<f64>) -> bool {
         let (c, s) = (self.yaw.cos(), self.yaw.sin());

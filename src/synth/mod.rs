@@ -49,7 +49,7 @@ pub struct SynthParams {
     /// Clothing kits shared by the actors (0: one per 3 actors).
     pub uniforms: usize,
     /// Large static occluders (shelves, pillars) in the area, hiding body parts from some cameras
-    /// (detections only: the renderer does not draw them).
+    /// (in the detections and in the rendered footage; people still walk through them).
     pub occluders: usize,
 }
 

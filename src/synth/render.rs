@@ -122,6 +122,77 @@ pub fn camera_gain(seed: u64, cam: usize) -> [f32; 3] {
     [r.range(0.85, 1.15) as f32, r.range(0.85, 1.15) as f32, r.range(0.85, 1.15) as f32]
 }
 
+/// The scene's shelves and pillars, in front of whatever is farther at each pixel: per pixel the
+/// ray (pinhole, ignoring the lens distortion: an edge may sit a pixel or two off the detector's
+/// occlusion test) enters the box at a camera depth, compared with the depth drawn there.
+fn draw_occluders(
+    scene: &SynthScene,
+    cam: usize,
+    frame: usize,
+    canvas: &mut [f32],
+    depth: &mut [f32],
+    mut mask: Option<&mut [u16]>,
+) {
+    let c = &scene.cameras[cam];
+    let pose = c.pose(frame);
+    let (w, h) = (c.width as usize, c.height as usize);
+    let (fx, fy, cx, cy) = (c.k[(0, 0)], c.k[(1, 1)], c.k[(0, 2)], c.k[(1, 2)]);
+    let centre = pose.centre();
+    for (i, o) in scene.occluders.iter().enumerate() {
+        // the image box of its corners (all of the image when a corner is behind the camera)
+        let mut bx = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+        let mut behind = false;
+        for k in 0..8 {
+            let l = nalgebra::Vector3::new(
+                if k & 1 == 0 { -o.half.x } else { o.half.x },
+                if k & 2 == 0 { -o.half.y } else { o.half.y },
+                if k & 4 == 0 { 0.0 } else { 2.0 * o.half.z },
+            );
+            let (cs, sn) = (o.yaw.cos(), o.yaw.sin());
+            let x = o.centre + nalgebra::Vector3::new(cs * l.x - sn * l.y, sn * l.x + cs * l.y, l.z);
+            let xc = pose.r * x + pose.t;
+            if xc.z <= 0.05 {
+                behind = true;
+                continue;
+            }
+            let (u, v) = (fx * xc.x / xc.z + cx, fy * xc.y / xc.z + cy);
+            bx = (bx.0.min(u), bx.1.max(u), bx.2.min(v), bx.3.max(v));
+        }
+        let (x0, x1, y0, y1) = if behind {
+            (0, w, 0, h)
+        } else {
+            (
+                (bx.0 - 2.0).max(0.0) as usize,
+                ((bx.1 + 2.0).max(0.0) as usize).min(w),
+                (bx.2 - 2.0).max(0.0) as usize,
+                ((bx.3 + 2.0).max(0.0) as usize).min(h),
+            )
+        };
+        // shelves wood-brown, pillars concrete-grey; faces shaded by which one the ray enters
+        let base: [f32; 3] = if i % 2 == 0 { [0.46, 0.36, 0.26] } else { [0.58, 0.58, 0.56] };
+        for y in y0..y1 {
+            for x in x0..x1 {
+                let d_cam = nalgebra::Vector3::new((x as f64 + 0.5 - cx) / fx, (y as f64 + 0.5 - cy) / fy, 1.0);
+                // with d_cam's z = 1, the ray parameter is the camera depth
+                let dir = pose.r.transpose() * d_cam;
+                let Some((t, axis)) = o.entry(centre, dir) else { continue };
+                let p = y * w + x;
+                if (t as f32) >= depth[p] {
+                    continue;
+                }
+                depth[p] = t as f32;
+                let shade = [0.72f32, 0.86, 1.0][axis];
+                for k in 0..3 {
+                    canvas[p * 3 + k] = base[k] * shade;
+                }
+                if let Some(m) = mask.as_deref_mut() {
+                    m[p] = 0;
+                }
+            }
+        }
+    }
+}
+
 /// Renders one camera frame as packed RGB8; `mask` (if given) gets 1 + the person index of the
 /// nearest body at each pixel (0 = background).
 pub fn render_frame(
@@ -138,6 +209,8 @@ pub fn render_frame(
     let t = scene.starts[cam] + frame as f64 / scene.fps(cam);
     let f_px = c.k[(0, 0)] as f32;
     let mut canvas: Vec<f32> = bg.to_vec();
+    // camera depth of what each pixel shows (for the occluders, drawn after the people)
+    let mut depth = vec![f32::INFINITY; if scene.occluders.is_empty() { 0 } else { w * h }];
     if let Some(m) = mask.as_deref_mut() {
         m.fill(0);
     }
@@ -205,10 +278,14 @@ pub fn render_frame(
                     if let Some(m) = mask.as_deref_mut() {
                         m[y * w + x] = *pi as u16 + 1;
                     }
+                    if let Some(z) = depth.get_mut(y * w + x) {
+                        *z = cap.depth as f32;
+                    }
                 }
             }
         }
     }
+    draw_occluders(scene, cam, frame, &mut canvas, &mut depth, mask.as_deref_mut());
     let gain = camera_gain(scene.params.seed, cam);
     let seed = scene.params.seed;
     for (i, px) in rgb.chunks_exact_mut(3).enumerate() {
