@@ -285,7 +285,7 @@ pub fn render_frame(
             }
         }
     }
-    draw_occluders(scene, cam, frame, &mut canvas, &mut depth, mask.as_deref_mut());
+    draw_occluders(scene, cam, frame, &mut canvas, &mut depth, mask);
     let gain = camera_gain(scene.params.seed, cam);
     let seed = scene.params.seed;
     for (i, px) in rgb.chunks_exact_mut(3).enumerate() {
