@@ -42,13 +42,7 @@ fn solve(seed: u64, people: usize, cameras: usize, frames: usize, params: ReconP
 
 /// (person, reference frame) where the person has a detection in a camera.
 fn presence(s: &Solved) -> Vec<(i64, i64)> {
-    let mut v: BTreeSet<(i64, i64)> = BTreeSet::new();
-    for r in s.synth.truth_identities().iter().filter(|r| r.person >= 0) {
-        if let Some(t) = troupe::recon3d::reference_frame(&s.scene, r.camera, r.frame) {
-            v.insert((r.person, t));
-        }
-    }
-    v.into_iter().collect()
+    troupe::recon3d::presence(&s.scene, &s.synth.truth_identities())
 }
 
 #[test]

@@ -66,13 +66,7 @@ pub fn skeletons(n: usize, seed: Option<u64>, noise: NoiseModel, max_occluders: 
         let layout = scene.layout.expect("synth writes a layout");
         let ids = synth.truth_identities();
         let truth = troupe::io::truth_csv::read_skeletons(&dir.path().join("gt/skeletons3d.csv"))?;
-        let present: Vec<(i64, i64)> = ids
-            .iter()
-            .filter(|r| r.person >= 0)
-            .filter_map(|r| Some((r.person, troupe::recon3d::reference_frame(&scene, r.camera, r.frame)?)))
-            .collect::<BTreeSet<_>>()
-            .into_iter()
-            .collect();
+        let present = troupe::recon3d::presence(&scene, &ids);
         let score = |params: &ReconParams| {
             let t = Instant::now();
             let init = triangulate_people(&scene, &ids, params);

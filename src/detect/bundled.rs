@@ -24,7 +24,9 @@ pub fn movenet_path() -> Result<PathBuf, String> {
 }
 
 fn movenet_path_in(cache: &std::path::Path) -> Result<PathBuf, String> {
-    let found = sha256(MOVENET);
+    // the embedded bytes cannot change while the process runs: hashed once
+    static EMBEDDED: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    let found = EMBEDDED.get_or_init(|| sha256(MOVENET));
     if found != MOVENET_SHA256 {
         return Err(format!(
             "the bundled pose model is not the file that was shipped (assets/models/movenet_multipose_lightning.onnx: \

@@ -60,6 +60,19 @@ pub fn reference_frame(scene: &Scene, cam: usize, frame: usize) -> Option<i64> {
     ((t - t.round()).abs() <= 0.25).then_some(t.round() as i64)
 }
 
+/// Each person's presence: the (person, reference frame) pairs where they have a detection in a
+/// synced camera, sorted and distinct.
+pub fn presence(scene: &Scene, ids: &[IdentityRow]) -> Vec<(i64, i64)> {
+    let mut v: Vec<(i64, i64)> = ids
+        .iter()
+        .filter(|r| r.person >= 0)
+        .filter_map(|r| Some((r.person, reference_frame(scene, r.camera, r.frame)?)))
+        .collect();
+    v.sort_unstable();
+    v.dedup();
+    v
+}
+
 /// Per-frame triangulation of every person with a known offset in ≥ 2 cameras.
 pub fn triangulate_people(scene: &Scene, ids: &[IdentityRow], p: &ReconParams) -> BTreeMap<i64, Track3d> {
     let Some(layout) = scene.layout else { return BTreeMap::new() };

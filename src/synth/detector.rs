@@ -111,9 +111,10 @@ pub struct Occluder {
 }
 
 impl Occluder {
-    /// Where a ray `origin + t·dir` (t > 0) enters the box: `t` and the axis (0, 1, 2 in the box's
-    /// own frame) of the face it enters through; `None` when it misses.
-    pub fn entry(&self, origin: Vector3<f64>, dir: Vector3<f64>) -> Option<(f64, usize)> {
+    /// The ray `origin + t·dir` in the box's slabs: the interval of t inside the box (unbounded
+    /// before clipping) and the axis (0, 1, 2, in the box's own frame) of the face it enters by;
+    /// `None` when it misses.
+    fn slabs(&self, origin: Vector3<f64>, dir: Vector3<f64>) -> Option<(f64, f64, usize)> {
         let (c, s) = (self.yaw.cos(), self.yaw.sin());
         let d0 = origin - self.centre;
         let p = Vector3::new(c * d0.x + s * d0.y, -s * d0.x + c * d0.y, d0.z - self.half.z);
@@ -133,34 +134,18 @@ impl Occluder {
             }
             hi = hi.min(t0.max(t1));
         }
-        (lo <= hi && lo > 0.0).then_some((lo, axis))
+        (lo <= hi).then_some((lo, hi, axis))
     }
 
-    /// Whether the segment from `a` to `b` passes through the box (slab test in its own frame).
+    /// Where a ray `origin + t·dir` (t > 0) enters the box: `t` and the axis of the face it
+    /// enters by; `None` when it misses (or starts inside).
+    pub fn entry(&self, origin: Vector3<f64>, dir: Vector3<f64>) -> Option<(f64, usize)> {
+        self.slabs(origin, dir).filter(|(lo, _, _)| *lo > 0.0).map(|(lo, _, axis)| (lo, axis))
+    }
+
+    /// Whether the segment from `a` to `b` passes through the box.
     pub fn blocks(&self, a: Vector3<f64>, b: Vector3<f64>) -> bool {
-        let (c, s) = (self.yaw.cos(), self.yaw.sin());
-        let local = |p: Vector3<f64>| {
-            let d = p - self.centre;
-            Vector3::new(c * d.x + s * d.y, -s * d.x + c * d.y, d.z - self.half.z)
-        };
-        let (p, q) = (local(a), local(b));
-        let d = q - p;
-        let (mut lo, mut hi) = (0.0f64, 1.0f64);
-        for k in 0..3 {
-            if d[k].abs() < 1e-12 {
-                if p[k].abs() > self.half[k] {
-                    return false;
-                }
-                continue;
-            }
-            let (t0, t1) = ((-self.half[k] - p[k]) / d[k], (self.half[k] - p[k]) / d[k]);
-            lo = lo.max(t0.min(t1));
-            hi = hi.min(t0.max(t1));
-            if lo > hi {
-                return false;
-            }
-        }
-        true
+        self.slabs(a, b - a).is_some_and(|(lo, hi, _)| lo.max(0.0) <= hi.min(1.0))
     }
 }
 
