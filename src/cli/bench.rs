@@ -70,7 +70,7 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
             "clean" => troupe::synth::NoiseModel::default(),
             other => anyhow::bail!("--detector {other}: expected openpose or clean"),
         };
-        return super::bench_skeletons::skeletons(n, a.seed, noise, a.occluders);
+        return super::bench_skeletons::skeletons(n, a.seed, noise, a.occluders, a.cameras);
     }
     if a.cut {
         cut_dp(a.quick);

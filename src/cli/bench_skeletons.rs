@@ -21,7 +21,14 @@ struct Row {
     seconds: f64,
 }
 
-pub fn skeletons(n: usize, seed: Option<u64>, noise: NoiseModel, max_occluders: usize) -> anyhow::Result<()> {
+/// `cameras`: every scene with this many cameras instead of 6–10.
+pub fn skeletons(
+    n: usize,
+    seed: Option<u64>,
+    noise: NoiseModel,
+    max_occluders: usize,
+    cameras: Option<usize>,
+) -> anyhow::Result<()> {
     let first = seed.unwrap_or_else(|| {
         std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(1, |d| d.as_secs() % 1_000_000)
     });
@@ -45,6 +52,7 @@ pub fn skeletons(n: usize, seed: Option<u64>, noise: NoiseModel, max_occluders: 
     for i in 0..n {
         let seed = first * 1000 + i as u64;
         let cams = 6 + pick.below(5);
+        let cams = cameras.unwrap_or(cams);
         let people = 8 + pick.below(7);
         let frames = 150 + 30 * pick.below(6);
         let occluders = if max_occluders == 0 { 0 } else { 1 + pick.below(max_occluders) };
