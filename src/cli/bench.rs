@@ -29,6 +29,14 @@ pub struct BenchArgs {
     /// worst of completeness, protocol PCP and MPJPE, beside the per-frame baseline).
     #[arg(long, value_name = "N")]
     skeletons: Option<usize>,
+    /// Only synchronisation over N fresh random scenes (calibrated and not, 3–12 cameras, 2–20
+    /// people, offsets up to 3 s): per camera the error against the reported confidence, and the
+    /// reliability table (share within 1 frame per confidence bin).
+    #[arg(long, value_name = "N")]
+    sync: Option<usize>,
+    /// Which scenes of the --sync matrix keep their calibration: both (alternating), yes or no.
+    #[arg(long, default_value = "both")]
+    calibration: String,
     /// The first seed of a random matrix (default: from the clock).
     #[arg(long)]
     seed: Option<u64>,
@@ -64,13 +72,22 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
     if let Some(dir) = &a.scipy {
         return super::bench_recon3d::recon3d_vs_scipy(dir, people, frames, cams);
     }
+    let noise = || match a.detector.as_str() {
+        "openpose" => Ok(troupe::synth::NoiseModel::openpose_studio()),
+        "clean" => Ok(troupe::synth::NoiseModel::default()),
+        other => anyhow::bail!("--detector {other}: expected openpose or clean"),
+    };
     if let Some(n) = a.skeletons {
-        let noise = match a.detector.as_str() {
-            "openpose" => troupe::synth::NoiseModel::openpose_studio(),
-            "clean" => troupe::synth::NoiseModel::default(),
-            other => anyhow::bail!("--detector {other}: expected openpose or clean"),
+        return super::bench_skeletons::skeletons(n, a.seed, noise()?, a.occluders, a.cameras);
+    }
+    if let Some(n) = a.sync {
+        let calibration = match a.calibration.as_str() {
+            "both" => None,
+            "yes" => Some(true),
+            "no" => Some(false),
+            other => anyhow::bail!("--calibration {other}: expected both, yes or no"),
         };
-        return super::bench_skeletons::skeletons(n, a.seed, noise, a.occluders, a.cameras);
+        return super::bench_sync::sync(n, a.seed, noise()?, a.cameras, calibration);
     }
     if a.cut {
         cut_dp(a.quick);

@@ -5,6 +5,7 @@ pub mod bench;
 mod bench_gui;
 mod bench_recon3d;
 mod bench_skeletons;
+mod bench_sync;
 pub mod cut;
 pub mod demo;
 pub mod detect;

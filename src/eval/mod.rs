@@ -288,9 +288,10 @@ fn sync_metrics(
 ) -> SyncMetrics {
     let mut per_camera = BTreeMap::new();
     let mut unknown = Vec::new();
-    // both are relative to the first camera; compare after re-referencing to it
-    let e0 = est.get(&names[0]).copied().flatten().unwrap_or(0.0);
-    let g0 = gt.get(&names[0]).copied().flatten().unwrap_or(0.0);
+    // each is relative to its own reference camera: compare after re-referencing both to the
+    // first camera that both place
+    let both = |n: &String| Some((est.get(n).copied().flatten()?, gt.get(n).copied().flatten()?));
+    let (e0, g0) = names.iter().find_map(both).unwrap_or((0.0, 0.0));
     for n in names {
         let e = est.get(n).copied().flatten();
         let g = gt.get(n).copied().flatten();

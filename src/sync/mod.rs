@@ -4,12 +4,14 @@
 //! (rejecting pairs that break cycle consistency); the matched tracklet pairs are kept as the
 //! multi-view positives and must-links of the later stages.
 
+mod duplicates;
 mod evidence;
 mod scan;
 mod solve;
 
+pub use duplicates::duplicated_cameras;
 pub use evidence::{matches, pair_evidence, pair_residual, CameraView, EvidenceParams, PairCounts, PairLines};
-pub use scan::{scan_pair, scan_pair_uncalibrated, PairScan};
+pub use scan::{confirm_uncalibrated, scan_pair, scan_pair_uncalibrated, PairScan};
 pub use solve::{solve_offsets, PairOffset};
 
 use crate::geometry::{undistort_track, UndistortedTrack};
@@ -25,6 +27,9 @@ pub struct SyncParams {
     pub window: Option<i64>,
     /// Epipolar agreement threshold in px at 960 px image width (scaled with the image).
     pub tau_px: f64,
+    /// The same for uncalibrated pairs, whose F is estimated from the keypoints themselves: it is
+    /// not loosened by the [`FALLBACKS`] (a loose band lets a wrong F "explain" anyone).
+    pub keypoint_tau_px: f64,
     pub min_joints: usize,
     pub joint_frac: f64,
     pub stride: usize,
@@ -43,6 +48,7 @@ impl Default for SyncParams {
         SyncParams {
             window: None,
             tau_px: 8.0,
+            keypoint_tau_px: 8.0,
             min_joints: 6,
             joint_frac: 0.75,
             stride: 2,
@@ -73,6 +79,10 @@ pub struct PairReport {
     pub score: f64,
     pub runner_up: f64,
     pub used: bool,
+    /// Offset placed by testing the pair at the offset the other cameras predict for it (its own
+    /// scan had no clear peak).
+    #[serde(default)]
+    pub confirmed: bool,
 }
 
 /// `sync.json`.
@@ -90,6 +100,10 @@ pub struct SyncResult {
     /// noisy the calibration is, which clustering's multi-view evidence takes over.
     #[serde(default)]
     pub agreement: Option<(f64, f64)>,
+    /// Per camera left without an offset: why (no detections, no reliable pair, no cycle to verify
+    /// an uncalibrated camera's offset, pairs that disagree with the rest).
+    #[serde(default)]
+    pub unsynchronised: std::collections::BTreeMap<String, String>,
 }
 
 /// Per camera: `[frame][detection]` → index of its tracklet in `tracklets` of that camera.
@@ -122,8 +136,9 @@ pub fn synchronise_robust(
     let aligned = |r: &SyncResult| r.offsets.values().filter(|o| o.is_some()).count();
     let mut best = synchronise(scene, tracklets, descriptors, p, job)?;
     let n = scene.cameras.len();
+    let calibrated_pairs = scene.cameras.iter().filter(|c| c.calibrated).count() >= 2;
     for (k, frac) in FALLBACKS {
-        if aligned(&best) == n {
+        if aligned(&best) == n || !calibrated_pairs {
             break;
         }
         let loose = SyncParams { tau_px: p.tau_px * k, joint_frac: frac, ..p.clone() };
@@ -185,14 +200,26 @@ pub fn synchronise(
             ));
         }
     }
+    let duplicates = duplicated_cameras(&scene.poses);
+    for &(d, o, shift) in &duplicates {
+        messages.push(format!(
+            "{}: its detections are {}'s (shifted by {shift} frames) — the same footage under two names? \
+             A copy is not a second view: left unsynchronised",
+            names[d], names[o]
+        ));
+    }
+    let duplicate = |c: usize| duplicates.iter().find(|x| x.0 == c);
     let usable = |c: usize| {
-        scene.poses[c].detection_count() > 0 && (scene.cameras[c].calibrated || !scene.cameras[c].is_moving())
+        scene.poses[c].detection_count() > 0
+            && (scene.cameras[c].calibrated || !scene.cameras[c].is_moving())
+            && duplicate(c).is_none()
     };
     let pairs: Vec<(usize, usize)> =
         (0..n).flat_map(|a| ((a + 1)..n).map(move |b| (a, b))).filter(|&(a, b)| usable(a) && usable(b)).collect();
     // (an uncalibrated camera without footage has no known size: take the reference width)
-    let tau =
-        |a: usize| p.tau_px * if scene.cameras[a].width > 0 { scene.cameras[a].width as f64 / 960.0 } else { 1.0 };
+    let scale = |a: usize| if scene.cameras[a].width > 0 { scene.cameras[a].width as f64 / 960.0 } else { 1.0 };
+    let tau = |a: usize| p.tau_px * scale(a);
+    let keypoint_tau = |a: usize| p.keypoint_tau_px * scale(a);
     let gate = appearance_gate(&per_cam, descriptors);
     let allowed = |a: usize, b: usize| gate.as_ref().map(|g| pair_gate(&g[a], &g[b]));
     let done = std::sync::atomic::AtomicUsize::new(0);
@@ -212,7 +239,8 @@ pub fn synchronise(
             let scan = if calibrated {
                 scan_pair(&views[a], &views[b], centre, window, tau(a).max(tau(b)), p, gate.as_deref())
             } else {
-                scan_pair_uncalibrated(&views[a], &views[b], centre, window, tau(a).max(tau(b)), p, gate.as_deref())
+                let tau = keypoint_tau(a).max(keypoint_tau(b));
+                scan_pair_uncalibrated(&views[a], &views[b], centre, window, tau, p, gate.as_deref())
             };
             let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
             job.progress(0.9 * k as f64 / pairs.len() as f64, &format!("scanned {k}/{} camera pairs", pairs.len()));
@@ -223,13 +251,16 @@ pub fn synchronise(
     let mut estimates = Vec::new();
     let mut reports = Vec::new();
     let mut estimated_f: std::collections::HashMap<(usize, usize), nalgebra::Matrix3<f64>> = Default::default();
+    let mut curves: std::collections::HashMap<(usize, usize), Vec<(i64, f64)>> = Default::default();
     for (a, b, scan) in scans.into_iter().flatten() {
+        curves.insert((a, b), scan.curve);
         if let Some(f) = scan.fundamental {
             estimated_f.insert((a, b), f);
         }
         if let Some(o) = scan.offset {
-            let weight = (1.0 - scan.runner_up / scan.score).max(0.05) * scan.score.sqrt();
-            estimates.push(PairOffset { a, b, offset: o, weight });
+            let reliability = (1.0 - scan.runner_up / scan.score).clamp(0.0, 0.95);
+            let weight = 1.0 / scan.precision.unwrap_or(CALIBRATED_PRECISION).powi(2);
+            estimates.push(PairOffset { a, b, offset: o, weight, reliability });
         }
         reports.push(PairReport {
             cameras: [names[a].clone(), names[b].clone()],
@@ -237,9 +268,60 @@ pub fn synchronise(
             score: scan.score,
             runner_up: scan.runner_up,
             used: false,
+            confirmed: false,
         });
     }
-    let solved = solve_offsets(n, &estimates, 1.0);
+    let mut solved = solve_offsets(n, &estimates, 1.0);
+    // uncalibrated cameras that one pair alone places get a second look: each of their other pairs
+    // is tested at the offset the solution predicts for it (no search, so a weaker peak suffices);
+    // a confirmed pair closes a cycle
+    for _round in 0..2 {
+        let calibrated = |c: usize| scene.cameras[c].calibrated;
+        let wanted: Vec<(usize, usize, f64, i64)> = pairs
+            .iter()
+            .filter(|&&(a, b)| !(calibrated(a) && calibrated(b)))
+            .filter(|&&(a, b)| !solved.verified[a] || !solved.verified[b])
+            .filter(|&&(a, b)| !solved.inliers.contains(&(a, b)))
+            .filter_map(|&(a, b)| Some((a, b, solved.offsets[b]? - solved.offsets[a]?, 1)))
+            .collect();
+        if wanted.is_empty() {
+            break;
+        }
+        job.check()?;
+        let confirmed: Vec<(usize, usize, scan::Confirmed)> = wanted
+            .par_iter()
+            .filter_map(|&(a, b, predicted, slack)| {
+                let tau = keypoint_tau(a).max(keypoint_tau(b));
+                let gate = allowed(a, b);
+                let curve = curves.get(&(a, b))?;
+                let c = confirm_uncalibrated(
+                    &views[a],
+                    &views[b],
+                    predicted,
+                    slack,
+                    tau,
+                    p.peak_ratio,
+                    curve,
+                    gate.as_deref(),
+                )?;
+                Some((a, b, c))
+            })
+            .collect();
+        if confirmed.is_empty() {
+            break;
+        }
+        for (a, b, c) in confirmed {
+            let (o, reliability) = (c.offset, (1.0 - c.chance).clamp(0.0, 0.95));
+            estimates.retain(|e| (e.a, e.b) != (a, b));
+            estimates.push(PairOffset { a, b, offset: o, weight: 1.0 / c.precision.powi(2), reliability });
+            estimated_f.insert((a, b), c.f);
+            if let Some(r) = reports.iter_mut().find(|r| r.cameras == [names[a].clone(), names[b].clone()]) {
+                r.offset = Some(o);
+                r.confirmed = true;
+            }
+        }
+        solved = solve_offsets(n, &estimates, 1.0);
+    }
     for r in reports.iter_mut() {
         let (a, b) = (
             names.iter().position(|x| *x == r.cameras[0]).unwrap(),
@@ -247,9 +329,46 @@ pub fn synchronise(
         );
         r.used = solved.inliers.iter().any(|&(x, y)| (x, y) == (a, b));
     }
-    for (c, o) in solved.offsets.iter().enumerate() {
-        if o.is_none() && usable(c) {
-            messages.push(format!("{}: no camera pair aligned it reliably (views may not overlap, or too little motion); its offset stays unknown", names[c]));
+    let mut unsynchronised = std::collections::BTreeMap::new();
+    for c in 0..n {
+        if solved.offsets[c].is_none() || solved.verified[c] || scene.cameras[c].calibrated {
+            continue;
+        }
+        // an uncalibrated camera's pair estimated F and offset from the same keypoints: with no
+        // cycle to check it against, a self-consistent wrong answer cannot be told from a right one
+        solved.offsets[c] = None;
+        solved.confidence[c] = 0.0;
+        unsynchronised.insert(
+            names[c].clone(),
+            "uncalibrated, and only one camera pair places it: no cycle of cameras confirms the offset".to_string(),
+        );
+    }
+    if let Some(root) = solved.root {
+        if solved.offsets.iter().filter(|o| o.is_some()).count() == 1 {
+            solved.offsets[root] = None;
+            solved.confidence[root] = 0.0;
+        }
+    }
+    for c in 0..n {
+        if solved.offsets[c].is_some() || unsynchronised.contains_key(&names[c]) {
+            continue;
+        }
+        let why = if let Some(&(_, o, shift)) = duplicate(c) {
+            format!("the same detections as {} (shifted by {shift} frames): duplicated footage", names[o])
+        } else if scene.poses[c].detection_count() == 0 {
+            "no detections".to_string()
+        } else if !usable(c) {
+            "uncalibrated and moving: F changes every frame and cannot be estimated".to_string()
+        } else if reports.iter().any(|r| r.cameras.contains(&names[c]) && r.offset.is_some()) {
+            "its camera pairs disagree with the offsets the other cameras agree on".to_string()
+        } else {
+            "no camera pair aligned it reliably (views may not overlap, or too little motion)".to_string()
+        };
+        unsynchronised.insert(names[c].clone(), why);
+    }
+    for (c, why) in &unsynchronised {
+        if usable(names.iter().position(|x| x == c).unwrap()) {
+            messages.push(format!("{c}: unsynchronised — {why}"));
         }
     }
     // the matched tracklets at the final offsets: multi-view positives and must-links
@@ -261,7 +380,11 @@ pub fn synchronise(
         .map(|&(a, b)| {
             let w = (solved.offsets[b].unwrap() - solved.offsets[a].unwrap()).round() as i64;
             let ep = EvidenceParams {
-                tau: tau(a).max(tau(b)),
+                tau: if estimated_f.contains_key(&(a, b)) {
+                    keypoint_tau(a).max(keypoint_tau(b))
+                } else {
+                    tau(a).max(tau(b))
+                },
                 min_joints: p.min_joints,
                 joint_frac: p.joint_frac,
                 stride: 1,
@@ -316,8 +439,14 @@ pub fn synchronise(
         fundamental,
         messages,
         agreement: Some((p.tau_px, p.joint_frac)),
+        unsynchronised,
     })
 }
+
+/// Standard error (frames) taken for a calibrated pair's offset: its scan places the peak by a
+/// parabola through a residual that the given F makes sharp (a tenth of a frame is what the
+/// calibrated synthetic scenes reach: BENCHMARKS.md).
+const CALIBRATED_PRECISION: f64 = 0.1;
 
 /// First and last frame of a tracklet.
 pub fn span_of(t: &Tracklet) -> (usize, usize) {

@@ -5,7 +5,7 @@
 //! keypoints of candidate tracklet pairs (8-point in RANSAC), scored by how many other pairs it explains.
 
 use super::evidence::{
-    matches, one_to_one, pair_evidence, pair_residual, span_in_a, CameraView, EvidenceParams, PairLines,
+    matches, pair_evidence, pair_residual, span_in_a, CameraView, EvidenceParams, PairLines,
 };
 use super::SyncParams;
 use crate::geometry::{ransac_fundamental, sampson_distance};
@@ -21,6 +21,11 @@ pub struct PairScan {
     pub runner_up: f64,
     /// F estimated from keypoints (uncalibrated pairs).
     pub fundamental: Option<Matrix3<f64>>,
+    /// The coarse score at each offset searched.
+    pub curve: Vec<(i64, f64)>,
+    /// Standard error of the offset in frames, where measured (uncalibrated pairs: from placing
+    /// it again on each half of the people the two cameras share).
+    pub precision: Option<f64>,
 }
 
 /// Baseline-subtracted peak of a score curve and its runner-up outside the peak's lobe; `Ok` when
@@ -108,7 +113,7 @@ pub fn scan_pair(
         .collect();
     let (found, score, runner_up) = peak(&raw, p);
     let offset = found.ok().map(|best| fine(a, b, raw[best].0, &coarse, cache.as_ref(), None, p));
-    PairScan { offset, score, runner_up, fundamental: None }
+    PairScan { offset, score, runner_up, fundamental: None, curve: raw, precision: None }
 }
 
 /// Keypoint correspondences of two tracklets with camera b `w` frames behind, every `stride` frames.
@@ -139,6 +144,238 @@ fn correspondences(
     (xa, xb)
 }
 
+/// A tracklet pair that may be one person at the offset under test, with its keypoints there.
+struct Candidate {
+    a: usize,
+    b: usize,
+    overlap: i64,
+    xa: Vec<Vector2<f64>>,
+    xb: Vec<Vector2<f64>>,
+}
+
+/// How much of the candidates `f` explains: the pairs whose median Sampson distance is under
+/// `threshold`, one-to-one (best explained first), each counting its overlap only when it is
+/// *distinct* — no other pair on its row or column explained nearly as well (under 1.5 × its
+/// median). A near-degenerate F puts many people on one epipolar band: explained, but not
+/// distinctly, so it cannot win on the number of people it "explains". Returns the score and the
+/// indices of the counted pairs.
+fn consensus(f: &Matrix3<f64>, judged: &[Candidate], threshold: f64) -> (f64, Vec<usize>) {
+    let medians: Vec<f64> = judged
+        .iter()
+        .map(|c| {
+            let mut d: Vec<f64> = c.xa.iter().zip(&c.xb).map(|(x, y)| sampson_distance(f, *x, *y)).collect();
+            d.sort_by(f64::total_cmp);
+            d[d.len() / 2]
+        })
+        .collect();
+    let mut order: Vec<usize> = (0..judged.len()).filter(|&k| medians[k] < threshold).collect();
+    order.sort_by(|&x, &y| medians[x].total_cmp(&medians[y]));
+    let distinct = |k: usize| {
+        order.iter().all(|&o| {
+            o == k
+                || (judged[o].a != judged[k].a && judged[o].b != judged[k].b)
+                || medians[o] >= 1.5 * medians[k]
+        })
+    };
+    let (mut used_a, mut used_b) = (std::collections::HashSet::new(), std::collections::HashSet::new());
+    let mut score = 0.0;
+    let mut counted = Vec::new();
+    for &k in &order {
+        if used_a.contains(&judged[k].a) || used_b.contains(&judged[k].b) {
+            continue;
+        }
+        used_a.insert(judged[k].a);
+        used_b.insert(judged[k].b);
+        if distinct(k) {
+            score += judged[k].overlap as f64;
+            counted.push(k);
+        }
+    }
+    (score, counted)
+}
+
+/// An F hypothesis at one offset: its score, F, and the tracklet pairs it distinctly explains.
+type Hypothesis = (f64, Option<(Matrix3<f64>, Vec<(usize, usize)>)>);
+
+/// The keypoint evidence of one uncalibrated pair: the tracklets that propose and judge F.
+struct KeypointPair<'a, 'v> {
+    a: &'a CameraView<'v>,
+    b: &'a CameraView<'v>,
+    /// The longest tracklets of each camera: they carry the most motion.
+    ca: Vec<usize>,
+    cb: Vec<usize>,
+    tau: f64,
+    allowed: Option<&'a [Vec<bool>]>,
+}
+
+impl<'a, 'v> KeypointPair<'a, 'v> {
+    fn new(a: &'a CameraView<'v>, b: &'a CameraView<'v>, tau: f64, allowed: Option<&'a [Vec<bool>]>) -> Self {
+        let longest = |v: &CameraView, n: usize| {
+            let mut idx: Vec<usize> = (0..v.spans.len()).filter(|&t| v.spans[t].1 >= v.spans[t].0 + 12).collect();
+            idx.sort_by_key(|&t| std::cmp::Reverse(v.spans[t].1 - v.spans[t].0));
+            idx.truncate(n);
+            idx
+        };
+        KeypointPair { a, b, ca: longest(a, 25), cb: longest(b, 25), tau, allowed }
+    }
+
+    fn overlap(&self, ta: usize, tb: usize, w: i64) -> i64 {
+        let (a0, a1) = self.a.spans[ta];
+        let (b0, b1) = span_in_a(self.a, self.b, tb, w);
+        ((a1 as i64).min(b1.floor() as i64) - (a0 as i64).max(b0.ceil() as i64) + 1).max(0)
+    }
+
+    /// The best F at offset `w`: each of the 20 longest-overlapping tracklet pairs proposes one
+    /// (8-point in RANSAC), refined on what it explains, scored by [`consensus`].
+    fn hypothesis_at(&self, w: i64) -> Hypothesis {
+        let (a, b, tau) = (self.a, self.b, self.tau);
+        let mut pairs: Vec<(usize, usize, i64)> = self
+            .ca
+            .iter()
+            .flat_map(|&ta| self.cb.iter().map(move |&tb| (ta, tb)))
+            .filter(|&(ta, tb)| self.allowed.is_none_or(|g| g[ta][tb]))
+            .map(|(ta, tb)| (ta, tb, self.overlap(ta, tb, w)))
+            .filter(|x| x.2 >= 10)
+            .collect();
+        pairs.sort_by_key(|x| std::cmp::Reverse(x.2));
+        // every candidate pair's keypoints at this offset, gathered once for all the hypotheses
+        let judged: Vec<Candidate> = pairs
+            .iter()
+            .map(|&(qa, qb, o)| {
+                let (xa, xb) = correspondences(a, b, qa, qb, w, 3);
+                Candidate { a: qa, b: qb, overlap: o, xa, xb }
+            })
+            .filter(|c| c.xa.len() >= 12)
+            .collect();
+        let mut best = (0.0, None);
+        for &(ta, tb, _) in pairs.iter().take(20) {
+            let (xa, xb) = correspondences(a, b, ta, tb, w, 1);
+            let Some((f, mask)) = ransac_fundamental(&xa, &xb, 0.5 * tau, 40, (ta * 7919 + tb) as u64) else {
+                continue;
+            };
+            if (mask.iter().filter(|m| **m).count() as f64) < 0.6 * xa.len() as f64 {
+                continue; // this pair is not one person, or does not move enough
+            }
+            let (mut score, mut explained) = consensus(&f, &judged, 0.5 * tau);
+            let mut f = f;
+            // local optimisation: one person's keypoints leave F poorly conditioned (near-degenerate,
+            // explaining anything along a band of the image); refit on every pair it explains —
+            // several people spread over the area — and keep the refit if it explains more. A
+            // hypothesis at a wrong offset fits mismatched people and falls apart here.
+            for round in 0..2 {
+                if explained.len() < 2 {
+                    break;
+                }
+                let (ya, yb): (Vec<_>, Vec<_>) = explained
+                    .iter()
+                    .flat_map(|&k| judged[k].xa.iter().copied().zip(judged[k].xb.iter().copied()))
+                    .unzip();
+                let Some((g, _)) = ransac_fundamental(&ya, &yb, 0.5 * tau, 60, 31 + round) else { break };
+                let (s2, e2) = consensus(&g, &judged, 0.5 * tau);
+                if s2 <= score {
+                    break;
+                }
+                (score, explained, f) = (s2, e2, g);
+            }
+            if score > best.0 {
+                best = (score, Some((f, explained.iter().map(|&k| (judged[k].a, judged[k].b)).collect())));
+            }
+        }
+        best
+    }
+
+    /// Robust cost of one F refitted to `people`'s keypoints at offset `w` (and that F), starting
+    /// from `f`. Deterministic — robust reweighting, no sampling — so that costs at different
+    /// offsets compare.
+    fn fit_at(&self, w: i64, f: &Matrix3<f64>, people: &[(usize, usize)]) -> Option<(f64, Matrix3<f64>)> {
+        let sigma = 0.25 * self.tau;
+        let (mut xa, mut xb) = (Vec::new(), Vec::new());
+        for &(ta, tb) in people {
+            let (pa, pb) = correspondences(self.a, self.b, ta, tb, w, 1);
+            xa.extend(pa);
+            xb.extend(pb);
+        }
+        if xa.len() < 16 {
+            return None;
+        }
+        let cost = |g: &Matrix3<f64>| {
+            xa.iter().zip(&xb).map(|(x, y)| (sampson_distance(g, *x, *y) / sigma).powi(2).ln_1p()).sum::<f64>()
+                / xa.len() as f64
+        };
+        let mut g = *f;
+        for _ in 0..4 {
+            let wts: Vec<f64> =
+                xa.iter().zip(&xb).map(|(x, y)| 1.0 / (1.0 + (sampson_distance(&g, *x, *y) / sigma).powi(2))).collect();
+            let Some(h) = crate::geometry::eight_point(&xa, &xb, Some(&wts)) else { break };
+            if cost(&h) >= cost(&g) {
+                break;
+            }
+            g = h;
+        }
+        Some((cost(&g), g))
+    }
+
+    /// The offset to a fraction of a frame near a coarse one, with its F. The tracklet pairs F
+    /// distinctly explains there are people the two cameras share; F is refitted to them at each
+    /// nearby offset: only at the true one are their keypoints simultaneous, so only there does one
+    /// F fit them all tightly (F fitted at the coarse peak absorbs a few frames of motion and would
+    /// hold the offset there). While the cost still falls at an end of the range, the search walks
+    /// on downhill, up to `reach` frames from the coarse offset.
+    fn place(
+        &self,
+        w0: i64,
+        f: &Matrix3<f64>,
+        people: &[(usize, usize)],
+        reach: i64,
+    ) -> Option<(f64, Matrix3<f64>)> {
+        let start = reach.min(6);
+        let mut fits: Vec<(i64, f64, Matrix3<f64>)> =
+            ((w0 - start)..=(w0 + start)).filter_map(|w| self.fit_at(w, f, people).map(|(r, g)| (w, r, g))).collect();
+        loop {
+            let k = (0..fits.len()).min_by(|&x, &y| fits[x].1.total_cmp(&fits[y].1))?;
+            let w = if k == 0 {
+                fits[0].0 - 1
+            } else if k + 1 == fits.len() {
+                fits[k].0 + 1
+            } else {
+                break;
+            };
+            if (w - w0).abs() > reach {
+                break;
+            }
+            let Some((r, g)) = self.fit_at(w, f, people) else { break };
+            if k == 0 {
+                fits.insert(0, (w, r, g));
+            } else {
+                fits.push((w, r, g));
+            }
+        }
+        let k = (0..fits.len()).min_by(|&x, &y| fits[x].1.total_cmp(&fits[y].1))?;
+        let mut offset = fits[k].0 as f64;
+        if k > 0 && k + 1 < fits.len() && fits[k - 1].0 == fits[k].0 - 1 && fits[k + 1].0 == fits[k].0 + 1 {
+            let (l, c, r) = (fits[k - 1].1, fits[k].1, fits[k + 1].1);
+            let den = l - 2.0 * c + r;
+            if den > 0.0 {
+                offset += (0.5 * (l - r) / den).clamp(-0.5, 0.5);
+            }
+        }
+        Some((offset, fits[k].2))
+    }
+
+    /// Standard error of an offset placed from `people`: placed again from each half of them (every
+    /// other pair), the two agree to within about twice it. A floor of 0.15 frame: two estimates
+    /// can agree by luck.
+    fn precision(&self, offset: f64, f: &Matrix3<f64>, people: &[(usize, usize)]) -> f64 {
+        let half = |k: usize| -> Vec<(usize, usize)> { people.iter().skip(k).step_by(2).copied().collect() };
+        let w0 = offset.round() as i64;
+        match (self.place(w0, f, &half(0), 6), self.place(w0, f, &half(1), 6)) {
+            (Some((o1, _)), Some((o2, _))) => (0.5 * (o1 - o2).abs()).max(0.15),
+            // too few people to split: as unsure as the search range allows
+            _ => 3.0,
+        }
+    }
+}
+
 /// Uncalibrated pair: F and offset together.
 pub fn scan_pair_uncalibrated(
     a: &CameraView,
@@ -149,83 +386,74 @@ pub fn scan_pair_uncalibrated(
     p: &SyncParams,
     allowed: Option<&[Vec<bool>]>,
 ) -> PairScan {
-    // the longest tracklets carry the most motion: they propose and judge the hypotheses
-    let longest = |v: &CameraView, n: usize| {
-        let mut idx: Vec<usize> = (0..v.spans.len()).filter(|&t| v.spans[t].1 >= v.spans[t].0 + 12).collect();
-        idx.sort_by_key(|&t| std::cmp::Reverse(v.spans[t].1 - v.spans[t].0));
-        idx.truncate(n);
-        idx
-    };
-    let (ca, cb) = (longest(a, 25), longest(b, 25));
-    let overlap = |ta: usize, tb: usize, w: i64| {
-        let (a0, a1) = a.spans[ta];
-        let (b0, b1) = span_in_a(a, b, tb, w);
-        ((a1 as i64).min(b1.floor() as i64) - (a0 as i64).max(b0.ceil() as i64) + 1).max(0)
-    };
-    let hypotheses_at = |w: i64| -> (f64, Option<Matrix3<f64>>) {
-        let mut pairs: Vec<(usize, usize, i64)> = ca
-            .iter()
-            .flat_map(|&ta| cb.iter().map(move |&tb| (ta, tb)))
-            .map(|(ta, tb)| (ta, tb, overlap(ta, tb, w)))
-            .filter(|x| x.2 >= 10)
-            .collect();
-        pairs.sort_by_key(|x| std::cmp::Reverse(x.2));
-        let mut best = (0.0, None);
-        for &(ta, tb, _) in pairs.iter().take(20) {
-            let (xa, xb) = correspondences(a, b, ta, tb, w, 1);
-            let Some((f, mask)) = ransac_fundamental(&xa, &xb, 0.5 * tau, 40, (ta * 7919 + tb) as u64) else {
-                continue;
-            };
-            if (mask.iter().filter(|m| **m).count() as f64) < 0.6 * xa.len() as f64 {
-                continue; // this pair is not one person, or does not move enough
-            }
-            // the consensus: pairs this F explains (median Sampson under τ), one-to-one, by overlap
-            let mut explained: Vec<(usize, usize, i64)> = pairs
-                .iter()
-                .filter(|&&(qa, qb, _)| {
-                    let (ya, yb) = correspondences(a, b, qa, qb, w, 3);
-                    if ya.len() < 12 {
-                        return false;
-                    }
-                    let mut d: Vec<f64> = ya.iter().zip(&yb).map(|(x, y)| sampson_distance(&f, *x, *y)).collect();
-                    d.sort_by(f64::total_cmp);
-                    d[d.len() / 2] < 0.5 * tau
-                })
-                .copied()
-                .collect();
-            explained.sort_by_key(|x| std::cmp::Reverse(x.2));
-            let score: f64 = one_to_one(explained).iter().map(|x| x.2 as f64).sum();
-            if score > best.0 {
-                best = (score, Some(f));
-            }
-        }
-        best
-    };
-    let ws: Vec<i64> = (centre - 2 * window..=centre + 2 * window).step_by(2).collect();
-    let found: Vec<(i64, f64, Option<Matrix3<f64>>)> = ws
-        .iter()
-        .map(|&w| {
-            let (s, f) = hypotheses_at(w);
-            (w, s, f)
-        })
-        .collect();
-    let raw: Vec<(i64, f64)> = found.iter().map(|x| (x.0, x.1)).collect();
-    let (peak_at, score, runner_up) = peak(&raw, p);
-    let Ok(best) = peak_at else { return PairScan { offset: None, score, runner_up, fundamental: None } };
-    let (w_best, _, f) = &found[best];
-    let Some(f) = f else { return PairScan { offset: None, score, runner_up, fundamental: None } };
-    // refit F on every pair it explains at the peak, then place the offset like a calibrated pair
-    let coarse = EvidenceParams { tau, min_joints: p.min_joints, joint_frac: p.joint_frac, stride: 1, allowed };
-    let lines = PairLines::with_fundamental(a, b, f);
-    let m = matches(&pair_evidence(a, b, *w_best, &coarse, Some(&lines), false), p.min_pair_frames, p.match_frac);
-    let (mut xa, mut xb) = (Vec::new(), Vec::new());
-    for (ta, tb, _) in &m {
-        let (pa, pb) = correspondences(a, b, *ta, *tb, *w_best, 1);
-        xa.extend(pa);
-        xb.extend(pb);
+    let pair = KeypointPair::new(a, b, tau, allowed);
+    let found: Vec<(i64, Hypothesis)> =
+        (centre - 2 * window..=centre + 2 * window).step_by(2).map(|w| (w, pair.hypothesis_at(w))).collect();
+    let curve: Vec<(i64, f64)> = found.iter().map(|x| (x.0, x.1 .0)).collect();
+    let (peak_at, score, runner_up) = peak(&curve, p);
+    let none = |curve| PairScan { offset: None, score, runner_up, fundamental: None, curve, precision: None };
+    let Ok(best) = peak_at else { return none(curve) };
+    let (w_best, (_, hypothesis)) = &found[best];
+    let Some((f, people)) = hypothesis else { return none(curve) };
+    let Some((offset, f)) = pair.place(*w_best, f, people, 24) else { return none(curve) };
+    let precision = Some(pair.precision(offset, &f, people));
+    PairScan { offset: Some(offset), score, runner_up, fundamental: Some(f), curve, precision }
+}
+
+/// A pair offset found by [`confirm_uncalibrated`].
+pub struct Confirmed {
+    pub offset: f64,
+    pub f: Matrix3<f64>,
+    /// The coarse score there.
+    pub score: f64,
+    /// The chance that a wrong prediction would have scored as high.
+    pub chance: f64,
+    /// Standard error of the offset (frames).
+    pub precision: f64,
+}
+
+/// A second look at an uncalibrated pair whose own scan gave no clear peak, at the offset that the
+/// other cameras predict for it (to within `slack` frames). Without the search over the whole
+/// window there is no look-elsewhere effect to guard against: the prediction is confirmed when the
+/// pair's score there stands in the top tenth of its curve (the top twentieth when the prediction
+/// is loose, `slack` > 1) and F, refitted there, places the offset within the slack of the prediction. Returns the placed offset, F, the score there and the
+/// chance that an offset picked at random would have scored as high (the curve's share above it,
+/// times the offsets tried).
+#[allow(clippy::too_many_arguments)]
+pub fn confirm_uncalibrated(
+    a: &CameraView,
+    b: &CameraView,
+    predicted: f64,
+    slack: i64,
+    tau: f64,
+    peak_ratio: f64,
+    curve: &[(i64, f64)],
+    allowed: Option<&[Vec<bool>]>,
+) -> Option<Confirmed> {
+    if curve.is_empty() {
+        return None;
     }
-    let f = ransac_fundamental(&xa, &xb, 0.5 * tau, 200, 17).map(|r| r.0).unwrap_or(*f);
-    let lines = PairLines::with_fundamental(a, b, &f);
-    let offset = fine(a, b, *w_best, &coarse, Some(&lines), Some(&f), p);
-    PairScan { offset: Some(offset), score, runner_up, fundamental: Some(f) }
+    let pair = KeypointPair::new(a, b, tau, allowed);
+    let w0 = predicted.round() as i64;
+    let (w, (score, hypothesis)) = ((w0 - slack)..=(w0 + slack))
+        .map(|w| (w, pair.hypothesis_at(w)))
+        .max_by(|x, y| x.1 .0.total_cmp(&y.1 .0))?;
+    let above = curve.iter().filter(|x| x.1 >= score).count() as f64 / curve.len() as f64;
+    if above > if slack > 1 { 0.05 } else { 0.1 } {
+        return None;
+    }
+    // the pair's own evidence must not point clearly elsewhere: a peak that its scan would have
+    // taken over this one (by the detection's own ratio) contradicts the prediction
+    let mut sorted: Vec<f64> = curve.iter().map(|x| x.1).collect();
+    sorted.sort_by(f64::total_cmp);
+    let baseline = sorted[sorted.len() / 2];
+    let elsewhere = curve.iter().filter(|x| (x.0 - w).abs() > 6).map(|x| x.1).fold(baseline, f64::max);
+    if elsewhere - baseline > peak_ratio * (score - baseline) {
+        return None;
+    }
+    let (f, people) = hypothesis?;
+    let (offset, f) = pair.place(w, &f, &people, slack + 2)?;
+    let chance = (above * (2 * slack + 1) as f64).min(1.0);
+    let precision = pair.precision(offset, &f, &people);
+    ((offset - predicted).abs() <= slack as f64).then_some(Confirmed { offset, f, score, chance, precision })
 }

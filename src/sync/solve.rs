@@ -1,6 +1,9 @@
-//! One offset per camera from pairwise ones: weighted least squares over the camera graph with the
-//! first reachable camera fixed, dropping the worst pair while any residual breaks cycle
-//! consistency by more than a tolerance.
+//! One offset per camera from pairwise ones, robustly: the assignment that the most pairwise
+//! evidence agrees with (RANSAC over spanning trees of the camera graph: each tree fixes every
+//! offset, the pairs within a tolerance of it are its inliers), then weighted least squares over
+//! those inliers. A camera is *verified* when it lies on a cycle of inlier pairs — two independent
+//! routes through the graph give it the same offset within the tolerance; a camera that hangs on
+//! one pair alone has nothing to check it against.
 
 use nalgebra::{DMatrix, DVector};
 
@@ -10,28 +13,94 @@ pub struct PairOffset {
     pub a: usize,
     pub b: usize,
     pub offset: f64,
+    /// Least-squares weight: 1 / variance (frames⁻²).
     pub weight: f64,
+    /// 0..1: how much this pair alone is to be believed (from the clarity of its peak).
+    pub reliability: f64,
 }
 
 #[derive(Debug, Clone)]
 pub struct Solved {
-    /// Relative to camera 0 (`None`: not connected to camera 0 by reliable pairs).
+    /// Relative to the root camera (`None`: not connected to it by agreeing pairs).
     pub offsets: Vec<Option<f64>>,
     /// 0..1 per camera.
     pub confidence: Vec<f64>,
+    /// On a cycle of inlier pairs (see the module's comment).
+    pub verified: Vec<bool>,
     pub inliers: Vec<(usize, usize)>,
+    /// The camera the offsets are relative to (the first of the best-supported component).
+    pub root: Option<usize>,
 }
 
-fn component(n: usize, pairs: &[PairOffset], root: usize) -> Vec<bool> {
+/// Maximum spanning forest under the given edge order (Kruskal); returns the chosen edges.
+fn spanning_forest(n: usize, order: &[usize], pairs: &[PairOffset]) -> Vec<usize> {
+    let mut parent: Vec<usize> = (0..n).collect();
+    fn find(p: &mut [usize], x: usize) -> usize {
+        let mut r = x;
+        while p[r] != r {
+            r = p[r];
+        }
+        let mut y = x;
+        while p[y] != r {
+            let next = p[y];
+            p[y] = r;
+            y = next;
+        }
+        r
+    }
+    let mut chosen = Vec::new();
+    for &e in order {
+        let (ra, rb) = (find(&mut parent, pairs[e].a), find(&mut parent, pairs[e].b));
+        if ra != rb {
+            parent[ra] = rb;
+            chosen.push(e);
+        }
+    }
+    chosen
+}
+
+/// Offsets implied by a forest, each component relative to its lowest camera.
+fn offsets_of_forest(n: usize, edges: &[usize], pairs: &[PairOffset]) -> Vec<Option<f64>> {
+    let mut o: Vec<Option<f64>> = vec![None; n];
+    for start in 0..n {
+        if o[start].is_some() {
+            continue;
+        }
+        o[start] = Some(0.0);
+        let mut changed = true;
+        while changed {
+            changed = false;
+            for &e in edges {
+                let p = &pairs[e];
+                match (o[p.a], o[p.b]) {
+                    (Some(x), None) => {
+                        o[p.b] = Some(x + p.offset);
+                        changed = true;
+                    }
+                    (None, Some(y)) => {
+                        o[p.a] = Some(y - p.offset);
+                        changed = true;
+                    }
+                    _ => {}
+                }
+            }
+        }
+        // (a camera with no edge stays at 0 on its own: harmless, it has no inliers)
+    }
+    o
+}
+
+/// Cameras connected to `root` through `edges`.
+fn reach(n: usize, edges: &[(usize, usize)], root: usize) -> Vec<bool> {
     let mut seen = vec![false; n];
     seen[root] = true;
     let mut changed = true;
     while changed {
         changed = false;
-        for p in pairs {
-            if seen[p.a] != seen[p.b] {
-                seen[p.a] = true;
-                seen[p.b] = true;
+        for &(a, b) in edges {
+            if seen[a] != seen[b] {
+                seen[a] = true;
+                seen[b] = true;
                 changed = true;
             }
         }
@@ -40,62 +109,163 @@ fn component(n: usize, pairs: &[PairOffset], root: usize) -> Vec<bool> {
 }
 
 pub fn solve_offsets(n: usize, pairs: &[PairOffset], tolerance: f64) -> Solved {
-    let mut used: Vec<PairOffset> = pairs.to_vec();
-    loop {
-        let reach = component(n, &used, 0);
-        let vars: Vec<usize> = (1..n).filter(|&c| reach[c]).collect();
-        let col = |c: usize| vars.iter().position(|&v| v == c);
-        let eqs: Vec<&PairOffset> = used.iter().filter(|p| reach[p.a] && reach[p.b]).collect();
-        let mut offsets = vec![None; n];
-        offsets[0] = Some(0.0);
-        if !vars.is_empty() {
-            let mut a = DMatrix::<f64>::zeros(eqs.len(), vars.len());
-            let mut rhs = DVector::<f64>::zeros(eqs.len());
-            for (r, p) in eqs.iter().enumerate() {
-                let w = p.weight.sqrt();
-                if let Some(j) = col(p.b) {
-                    a[(r, j)] += w;
-                }
-                if let Some(i) = col(p.a) {
-                    a[(r, i)] -= w;
-                }
-                rhs[r] = w * p.offset;
-            }
-            let ata = a.transpose() * &a;
-            let atb = a.transpose() * &rhs;
-            let x = ata.cholesky().map(|c| c.solve(&atb)).unwrap_or_else(|| DVector::zeros(vars.len()));
-            for (j, &c) in vars.iter().enumerate() {
-                offsets[c] = Some(x[j]);
-            }
-        }
-        let residual = |p: &PairOffset| (offsets[p.b].unwrap_or(0.0) - offsets[p.a].unwrap_or(0.0) - p.offset).abs();
-        let worst = eqs.iter().enumerate().max_by(|x, y| residual(x.1).total_cmp(&residual(y.1)));
-        match worst {
-            Some((_, w)) if residual(w) > tolerance => {
-                let (wa, wb) = (w.a, w.b);
-                used.retain(|p| !(p.a == wa && p.b == wb));
-            }
-            _ => {
-                let confidence = (0..n)
-                    .map(|c| {
-                        if offsets[c].is_none() {
-                            return 0.0;
-                        }
-                        if c == 0 && eqs.is_empty() {
-                            return if n == 1 { 1.0 } else { 0.0 };
-                        }
-                        // independent supporting pairs: 1 − Π(1 − c_ij), c_ij from each pair's weight
-                        1.0 - eqs
-                            .iter()
-                            .filter(|p| p.a == c || p.b == c)
-                            .map(|p| 1.0 - (p.weight / 4.0).min(0.95))
-                            .product::<f64>()
-                    })
-                    .collect();
-                return Solved { offsets, confidence, inliers: eqs.iter().map(|p| (p.a, p.b)).collect() };
-            }
+    let residual = |o: &[Option<f64>], p: &PairOffset| match (o[p.a], o[p.b]) {
+        (Some(x), Some(y)) => (y - x - p.offset).abs(),
+        _ => f64::INFINITY,
+    };
+    // RANSAC over spanning forests: the one of the most reliable pairs first, then forests of
+    // randomly perturbed reliabilities (xorshift, fixed seed: the same input gives the same answer)
+    let mut state = 0x2545_F491_4F6C_DD1Du64;
+    let mut next = || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut best: (f64, Vec<usize>) = (-1.0, Vec::new());
+    let total_weight = pairs.iter().map(|p| p.weight).sum::<f64>() + 1.0;
+    let tries = if pairs.is_empty() { 0 } else { 300 };
+    for k in 0..tries {
+        let keys: Vec<f64> =
+            pairs.iter().map(|p| if k == 0 { p.reliability } else { p.reliability * (0.05 + next()) }).collect();
+        let mut order: Vec<usize> = (0..pairs.len()).collect();
+        order.sort_by(|&x, &y| keys[y].total_cmp(&keys[x]));
+        let forest = spanning_forest(n, &order, pairs);
+        let o = offsets_of_forest(n, &forest, pairs);
+        let inliers: Vec<usize> = (0..pairs.len()).filter(|&e| residual(&o, &pairs[e]) <= tolerance).collect();
+        // agreement is counted in pairs (each an independent measurement), their weight only
+        // breaking ties: one heavy pair must not outvote several that agree with each other
+        let support = inliers.len() as f64 + inliers.iter().map(|&e| pairs[e].weight).sum::<f64>() / total_weight;
+        if support > best.0 {
+            best = (support, inliers);
         }
     }
+    // the best-supported component of the inlier graph, rooted at its first camera
+    let inlier_edges: Vec<(usize, usize)> = best.1.iter().map(|&e| (pairs[e].a, pairs[e].b)).collect();
+    let mut root = None;
+    let mut root_support = 0.0;
+    for c in 0..n {
+        let r = reach(n, &inlier_edges, c);
+        if root.is_some_and(|x: usize| r[x]) {
+            continue;
+        }
+        let mine: Vec<usize> = best.1.iter().copied().filter(|&e| r[pairs[e].a]).collect();
+        let support = mine.len() as f64 + mine.iter().map(|&e| pairs[e].weight).sum::<f64>() / total_weight;
+        if support > root_support {
+            (root, root_support) = (Some(c), support);
+        }
+    }
+    let Some(root) = root else {
+        if n == 1 {
+            return Solved {
+                offsets: vec![Some(0.0)],
+                confidence: vec![1.0],
+                verified: vec![true],
+                inliers: Vec::new(),
+                root: Some(0),
+            };
+        }
+        return Solved {
+            offsets: vec![None; n],
+            confidence: vec![0.0; n],
+            verified: vec![false; n],
+            inliers: Vec::new(),
+            root: None,
+        };
+    };
+    let mut used: Vec<PairOffset> = best.1.iter().map(|&e| pairs[e]).collect();
+    let offsets = loop {
+        let edges: Vec<(usize, usize)> = used.iter().map(|p| (p.a, p.b)).collect();
+        let inside = reach(n, &edges, root);
+        used.retain(|p| inside[p.a] && inside[p.b]);
+        let (o, _) = least_squares(n, &used, root, &inside);
+        // the least-squares solution can push a tree inlier past the tolerance: drop the worst
+        match used.iter().enumerate().max_by(|x, y| residual(&o, x.1).total_cmp(&residual(&o, y.1))) {
+            Some((k, p)) if residual(&o, p) > tolerance => {
+                used.remove(k);
+            }
+            _ => break o,
+        }
+    };
+    let edges: Vec<(usize, usize)> = used.iter().map(|p| (p.a, p.b)).collect();
+    let inside = reach(n, &edges, root);
+    let (_, unscaled) = least_squares(n, &used, root, &inside);
+    // the offsets' standard errors: the weights are the pairs' inverse variances; where the
+    // residuals around cycles say the pairs scatter more than that (χ² over the degrees of
+    // freedom above 1), the variances are scaled up by it
+    let dof = used.len() as f64 - (inside.iter().filter(|x| **x).count() as f64 - 1.0);
+    let chi2: f64 = used.iter().map(|p| p.weight * residual(&offsets, p).powi(2)).sum();
+    let sigma0_sq = if dof >= 1.0 { (chi2 / dof).max(1.0) } else { 1.0 };
+    // an edge is on a cycle when its ends stay connected without it
+    let on_cycle: Vec<bool> = (0..edges.len())
+        .map(|k| {
+            let rest: Vec<(usize, usize)> = edges.iter().enumerate().filter(|(j, _)| *j != k).map(|(_, e)| *e).collect();
+            reach(n, &rest, edges[k].0)[edges[k].1]
+        })
+        .collect();
+    let verified: Vec<bool> =
+        (0..n).map(|c| edges.iter().zip(&on_cycle).any(|(e, &cyc)| cyc && (e.0 == c || e.1 == c))).collect();
+    let confidence = (0..n)
+        .map(|c| {
+            if offsets[c].is_none() {
+                return 0.0;
+            }
+            let doubt: f64 = used.iter().filter(|p| p.a == c || p.b == c).map(|p| 1.0 - p.reliability).product();
+            // the cycle's agreement is a second, independent measurement of each of its pairs
+            let right = if verified[c] { 1.0 - doubt * doubt } else { 1.0 - doubt };
+            // and, if right, the chance that it is within a frame: P(|N(0, σ²)| ≤ 1)
+            let sigma = (sigma0_sq * unscaled[c]).sqrt();
+            let within = if sigma > 0.0 { erf(1.0 / (sigma * std::f64::consts::SQRT_2)) } else { 1.0 };
+            right * within
+        })
+        .collect();
+    Solved { offsets, confidence, verified, inliers: edges, root: Some(root) }
+}
+
+/// Weighted least squares over `pairs` with `root` fixed at 0; cameras outside `inside` stay `None`.
+/// Also the diagonal of (AᵀWA)⁻¹ per camera (0 for the root and outside): the offsets' variances
+/// up to the scale of the weights.
+fn least_squares(n: usize, pairs: &[PairOffset], root: usize, inside: &[bool]) -> (Vec<Option<f64>>, Vec<f64>) {
+    let vars: Vec<usize> = (0..n).filter(|&c| c != root && inside[c]).collect();
+    let col = |c: usize| vars.iter().position(|&v| v == c);
+    let mut offsets = vec![None; n];
+    let mut variance = vec![0.0; n];
+    offsets[root] = Some(0.0);
+    if vars.is_empty() {
+        return (offsets, variance);
+    }
+    let mut a = DMatrix::<f64>::zeros(pairs.len(), vars.len());
+    let mut rhs = DVector::<f64>::zeros(pairs.len());
+    for (r, p) in pairs.iter().enumerate() {
+        let w = p.weight.sqrt();
+        if let Some(j) = col(p.b) {
+            a[(r, j)] += w;
+        }
+        if let Some(i) = col(p.a) {
+            a[(r, i)] -= w;
+        }
+        rhs[r] = w * p.offset;
+    }
+    let ata = a.transpose() * &a;
+    let atb = a.transpose() * &rhs;
+    let Some(chol) = ata.cholesky() else { return (offsets, variance) };
+    let x = chol.solve(&atb);
+    let inverse = chol.inverse();
+    for (j, &c) in vars.iter().enumerate() {
+        offsets[c] = Some(x[j]);
+        variance[c] = inverse[(j, j)];
+    }
+    (offsets, variance)
+}
+
+/// The error function (Abramowitz & Stegun 7.1.26, |error| < 1.5e-7).
+fn erf(x: f64) -> f64 {
+    let t = 1.0 / (1.0 + 0.327_591_1 * x.abs());
+    let y = 1.0
+        - (((((1.061_405_429 * t - 1.453_152_027) * t) + 1.421_413_741) * t - 0.284_496_736) * t + 0.254_829_592)
+            * t
+            * (-x * x).exp();
+    y.copysign(x)
 }
 
 #[cfg(test)]
@@ -108,7 +278,7 @@ mod tests {
         let mut pairs = Vec::new();
         for a in 0..4 {
             for b in (a + 1)..4 {
-                pairs.push(PairOffset { a, b, offset: truth[b] - truth[a], weight: 4.0 });
+                pairs.push(PairOffset { a, b, offset: truth[b] - truth[a], weight: 4.0, reliability: 0.5 });
             }
         }
         pairs[2].offset += 25.0; // (0, 3) is wrong
@@ -119,9 +289,47 @@ mod tests {
         assert!(!s.inliers.contains(&(0, 3)));
     }
 
+    fn pair(a: usize, b: usize, offset: f64) -> PairOffset {
+        PairOffset { a, b, offset, weight: 100.0, reliability: 0.6 }
+    }
+
+    #[test]
+    fn a_camera_on_one_pair_is_placed_but_not_verified_and_is_less_sure() {
+        // 0, 1, 2 form a cycle; 3 hangs on (2, 3) alone
+        let pairs = [pair(0, 1, 10.0), pair(1, 2, 5.0), pair(0, 2, 15.2), pair(2, 3, -8.0)];
+        let s = solve_offsets(4, &pairs, 1.0);
+        assert_eq!(s.verified, vec![true, true, true, false]);
+        assert!((s.offsets[3].unwrap() - (s.offsets[2].unwrap() - 8.0)).abs() < 1e-9);
+        assert!(s.confidence[3] < s.confidence[1] && s.confidence[3] < s.confidence[2], "{:?}", s.confidence);
+    }
+
+    #[test]
+    fn the_majority_of_pairs_wins_over_one_heavy_wrong_pair() {
+        let truth = [0.0, 20.0, 35.0, -12.0];
+        let mut pairs: Vec<PairOffset> =
+            [(0, 2), (0, 3), (1, 2), (1, 3), (2, 3)].iter().map(|&(a, b)| pair(a, b, truth[b] - truth[a])).collect();
+        pairs.push(PairOffset { a: 0, b: 1, offset: 60.0, weight: 40.0, reliability: 0.9 });
+        let s = solve_offsets(4, &pairs, 1.0);
+        for c in 0..4 {
+            assert!((s.offsets[c].unwrap() - s.offsets[0].unwrap() - truth[c]).abs() < 1e-9, "{:?}", s.offsets);
+        }
+        assert!(!s.inliers.contains(&(0, 1)));
+    }
+
+    #[test]
+    fn a_loose_cycle_is_less_sure_than_a_tight_one() {
+        let tight = [pair(0, 1, 10.0), pair(1, 2, 5.0), pair(0, 2, 15.05), pair(0, 3, 3.0), pair(1, 3, -7.0)];
+        let loose = [pair(0, 1, 10.0), pair(1, 2, 5.0), pair(0, 2, 15.9), pair(0, 3, 3.0), pair(1, 3, -7.9)];
+        let (t, l) = (solve_offsets(4, &tight, 1.0), solve_offsets(4, &loose, 1.0));
+        assert!(t.verified.iter().all(|v| *v) && l.verified.iter().all(|v| *v));
+        for c in 1..4 {
+            assert!(l.confidence[c] < t.confidence[c], "loose {:?} tight {:?}", l.confidence, t.confidence);
+        }
+    }
+
     #[test]
     fn an_unconnected_camera_stays_unknown() {
-        let pairs = [PairOffset { a: 0, b: 1, offset: 3.0, weight: 1.0 }];
+        let pairs = [PairOffset { a: 0, b: 1, offset: 3.0, weight: 1.0, reliability: 0.5 }];
         let s = solve_offsets(3, &pairs, 1.0);
         assert_eq!(s.offsets[2], None);
         assert_eq!(s.confidence[2], 0.0);
