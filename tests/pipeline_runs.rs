@@ -148,31 +148,43 @@ fn cameras_sync_cannot_align_are_marked_unknown() {
     assert_eq!(sync["offsets"]["cam01"].as_f64(), Some(0.0));
 }
 
-/// Without calibration, F is estimated from the keypoints jointly with the offset.
+/// Without calibration, F is estimated from the keypoints jointly with the offset; an offset is
+/// reported only when a cycle of cameras confirms it.
 #[test]
 fn uncalibrated_cameras_are_synchronised_from_keypoints() {
+    let uncalibrated = |p: &SynthParams, dir: &std::path::Path| {
+        write_scene(&generate(p), dir).unwrap();
+        std::fs::remove_dir_all(dir.join("calibration")).unwrap();
+        let s = troupe::ingest::open_scene(dir).unwrap();
+        assert!(s.cameras.iter().all(|c| !c.calibrated));
+        let out = dir.join("troupe");
+        run_all(&s, &out, &[Stage::Sync]);
+        let json: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("sync.json")).unwrap()).unwrap();
+        (troupe::eval::evaluate(&s, &out).unwrap().sync.unwrap(), json)
+    };
     let dir = tempfile::tempdir().unwrap();
     let p = SynthParams {
-        seed: 12,
-        people: 8,
-        bystanders: 2,
-        cameras: 3,
+        seed: 13,
+        people: 6,
+        bystanders: 1,
+        cameras: 5,
         frames: 200,
         max_offset: 40,
         ..Default::default()
     };
-    write_scene(&generate(&p), dir.path()).unwrap();
-    std::fs::remove_dir_all(dir.path().join("calibration")).unwrap();
-    let s = troupe::ingest::open_scene(dir.path()).unwrap();
-    assert!(s.cameras.iter().all(|c| !c.calibrated));
-    let out = dir.path().join("troupe");
-    run_all(&s, &out, &[Stage::Sync]);
-    let report = troupe::eval::evaluate(&s, &out).unwrap();
-    let sync = report.sync.unwrap();
+    let (sync, json) = uncalibrated(&p, dir.path());
     assert!(sync.unknown.is_empty() && sync.max_error <= 1.0, "{sync:?}");
-    let json: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("sync.json")).unwrap()).unwrap();
     let estimated = json["fundamental"].as_object().unwrap().values().filter(|f| f.is_array()).count();
-    assert!(estimated >= 2, "the estimated F of the aligned pairs is reported: {}", json["fundamental"]);
+    assert!(estimated >= 4, "the estimated F of the aligned pairs is reported: {}", json["fundamental"]);
+    // three cameras, one of which no pair places clearly: a single cycle cannot be closed, and
+    // the answer is "unsynchronised, because …" — never an offset made up from one pair
+    let dir = tempfile::tempdir().unwrap();
+    let p = SynthParams { seed: 12, people: 8, bystanders: 2, cameras: 3, max_offset: 40, ..p };
+    let (sync, json) = uncalibrated(&p, dir.path());
+    assert!(sync.per_camera.values().flatten().all(|e| *e <= 1.0), "{sync:?}");
+    for name in &sync.unknown {
+        assert!(json["unsynchronised"][name].as_str().is_some_and(|w| !w.is_empty()), "{name}: {json}");
+    }
 }
 
 /// Cameras at different rates, and offsets beyond the ±2W window that the footage's creation times
@@ -235,4 +247,92 @@ fn a_late_stage_alone_reuses_everything_before_it() {
     assert_eq!(finished.iter().map(|f| f.0).collect::<Vec<_>>(), Stage::ALL.to_vec(), "{events:?}");
     assert!(finished.iter().all(|f| f.1), "every stage up to date: {finished:?}");
     assert_eq!(std::fs::read(out.join("identities.csv")).unwrap(), ids);
+}
+
+/// Sync's answers on scenes it must not guess on, and the offsets a person sets by hand.
+mod sync_honesty {
+    use super::*;
+
+    fn sync_json(out: &std::path::Path) -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(out.join("sync.json")).unwrap()).unwrap()
+    }
+
+    /// An uncalibrated camera whose people are other people (its detections come from another
+    /// scene): no made-up offset for it, and the reason in sync.json; the others still align.
+    #[test]
+    fn an_uncalibrated_camera_that_shares_nobody_is_left_unsynchronised_with_its_reason() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = SynthParams {
+            seed: 12,
+            people: 8,
+            bystanders: 2,
+            cameras: 4,
+            frames: 200,
+            max_offset: 40,
+            ..Default::default()
+        };
+        write_scene(&generate(&p), dir.path()).unwrap();
+        // camera 4's pose files replaced by those of another scene's camera 4
+        let other = tempfile::tempdir().unwrap();
+        write_scene(&generate(&SynthParams { seed: 99, ..p.clone() }), other.path()).unwrap();
+        let (mine, theirs) = (dir.path().join("pose/cam04_json"), other.path().join("pose/cam04_json"));
+        std::fs::remove_dir_all(&mine).unwrap();
+        std::fs::rename(&theirs, &mine).unwrap();
+        std::fs::remove_dir_all(dir.path().join("calibration")).unwrap();
+        let s = troupe::ingest::open_scene(dir.path()).unwrap();
+        let out = dir.path().join("troupe");
+        run_all(&s, &out, &[Stage::Sync]);
+        let json = sync_json(&out);
+        assert!(json["offsets"]["cam04"].is_null(), "a stranger camera got an offset: {}", json["offsets"]);
+        assert!(json["unsynchronised"]["cam04"].as_str().is_some_and(|w| !w.is_empty()), "{json}");
+        assert!(json["messages"].as_array().unwrap().iter().any(|m| m.as_str().unwrap().starts_with("cam04:")));
+        let sync = troupe::eval::evaluate(&s, &out).unwrap().sync.unwrap();
+        // the three real views: every one placed is within a frame
+        assert!(sync.per_camera.values().flatten().all(|e| *e <= 1.0), "{sync:?}");
+    }
+
+    #[test]
+    fn duplicated_footage_is_named_and_not_synchronised() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = SynthParams { seed: 5, people: 5, cameras: 3, frames: 80, max_offset: 10, ..Default::default() };
+        let mut s = scene(dir.path(), &p);
+        s.poses[2] = s.poses[0].clone();
+        let out = dir.path().join("troupe");
+        run_all(&s, &out, &[Stage::Sync]);
+        let json = sync_json(&out);
+        assert!(json["offsets"]["cam03"].is_null());
+        assert!(json["unsynchronised"]["cam03"].as_str().unwrap().contains("cam01"), "{json}");
+        assert!(json["offsets"]["cam02"].is_number());
+    }
+
+    /// An offset set by hand (an edit in the log) wins over sync's on every re-run; "not
+    /// synchronised" by hand is honoured too; undoing it gives sync's answer back.
+    #[test]
+    fn offsets_set_by_hand_are_honoured_by_reruns() {
+        use troupe::cluster::edits::{append_edit, Edit, EDIT_LOG};
+        let dir = tempfile::tempdir().unwrap();
+        let p = SynthParams { seed: 7, people: 6, cameras: 3, frames: 120, max_offset: 20, ..Default::default() };
+        let s = scene(dir.path(), &p);
+        let out = dir.path().join("troupe");
+        run_all(&s, &out, &[Stage::Sync]);
+        let auto = sync_json(&out);
+        let o1 = auto["offsets"]["cam01"].as_f64().unwrap();
+        let log = out.join(EDIT_LOG);
+        let hand = Edit::Offset { camera: "cam02".into(), reference: "cam01".into(), offset: Some(-33.0) };
+        append_edit(&log, &hand).unwrap();
+        run_all(&s, &out, &[Stage::Sync]);
+        let json = sync_json(&out);
+        assert!((json["offsets"]["cam02"].as_f64().unwrap() - (o1 - 33.0)).abs() < 1e-9, "{}", json["offsets"]);
+        assert_eq!(json["confidence"]["cam02"].as_f64(), Some(1.0));
+        assert!(json["messages"].as_array().unwrap().iter().any(|m| m.as_str().unwrap().contains("set by hand")));
+        append_edit(&log, &Edit::Offset { camera: "cam03".into(), reference: "cam01".into(), offset: None }).unwrap();
+        run_all(&s, &out, &[Stage::Sync]);
+        let json = sync_json(&out);
+        assert!(json["offsets"]["cam03"].is_null());
+        assert_eq!(json["unsynchronised"]["cam03"].as_str(), Some("set as not synchronised by hand"));
+        append_edit(&log, &Edit::Undo).unwrap();
+        append_edit(&log, &Edit::Undo).unwrap();
+        run_all(&s, &out, &[Stage::Sync]);
+        assert_eq!(sync_json(&out)["offsets"], auto["offsets"]);
+    }
 }

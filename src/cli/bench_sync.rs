@@ -124,8 +124,7 @@ pub fn sync(
             );
         }
     }
-    let wrong: Vec<&Cam> =
-        all.iter().filter(|c| c.confidence >= 0.9 && c.error.is_some_and(|e| e > 1.0)).collect();
+    let wrong: Vec<&Cam> = all.iter().filter(|c| c.confidence >= 0.9 && c.error.is_some_and(|e| e > 1.0)).collect();
     println!("\nreported with confidence ≥ 0.9 and more than 1 frame off: {}", wrong.len());
     for c in wrong {
         println!(

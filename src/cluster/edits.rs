@@ -13,6 +13,7 @@
 //! {"op":"unlock","person":{"camera":"cam01","tracklet":4}}
 //! {"op":"rename","person":{"camera":"cam01","tracklet":4},"name":"Alice"}
 //! {"op":"pin","person":{"camera":"cam01","tracklet":4},"from":120,"to":240,"camera":"cam03"}
+//! {"op":"offset","camera":"cam04","reference":"cam01","offset":-73.0}   (o_cam04 − o_cam01 in reference frames; null: not synchronised)
 //! {"op":"batch","edits":[{"op":"assign",…},{"op":"assign",…}]}   (several edits, one undo step)
 //! {"op":"undo"}   {"op":"redo"}
 //! ```
@@ -77,6 +78,14 @@ pub enum Edit {
         from: i64,
         to: i64,
         camera: String,
+    },
+    /// `camera`'s time offset set by hand: `offset` reference frames after `reference`
+    /// (o_camera − o_reference, the sign of `sync.json`); `None`: the camera is not synchronised.
+    /// Sync honours it on every re-run.
+    Offset {
+        camera: String,
+        reference: String,
+        offset: Option<f64>,
     },
     /// Several edits made as one (e.g. a lasso selection assigned at once): one undo step.
     Batch {
@@ -197,8 +206,26 @@ fn add_constraints(c: &mut Constraints, e: Edit) {
                 add_constraints(c, e);
             }
         }
-        Edit::Pin { .. } | Edit::Undo | Edit::Redo => {}
+        Edit::Pin { .. } | Edit::Offset { .. } | Edit::Undo | Edit::Redo => {}
     }
+}
+
+/// The offsets set by hand and still in effect: per camera, the latest (reference, offset).
+pub fn hand_offsets(log: &[Edit]) -> std::collections::BTreeMap<String, (String, Option<f64>)> {
+    fn walk(e: &Edit, out: &mut std::collections::BTreeMap<String, (String, Option<f64>)>) {
+        match e {
+            Edit::Offset { camera, reference, offset } => {
+                out.insert(camera.clone(), (reference.clone(), *offset));
+            }
+            Edit::Batch { edits } => edits.iter().for_each(|e| walk(e, out)),
+            _ => {}
+        }
+    }
+    let mut out = Default::default();
+    for e in effective(log) {
+        walk(&e, &mut out);
+    }
+    out
 }
 
 #[cfg(test)]

@@ -123,3 +123,14 @@ pub fn redo(s: &mut Session) {
     let r = s.review.redo();
     report(s, "redone", r);
 }
+
+/// Moves a camera on the timeline by hand (`frames`), or marks it not synchronised (`None`): an
+/// `offset` edit in the log, which sync honours on every re-run.
+pub fn nudge_offset(s: &mut Session, camera: usize, frames: Option<f64>) {
+    let name = s.scene.cameras[camera].name.clone();
+    let (r, what) = match frames {
+        Some(d) => (s.review.nudge_offset(camera, d), format!("{name} moved {d:+} frame(s) by hand")),
+        None => (s.review.set_offset(camera, None), format!("{name} set as not synchronised by hand")),
+    };
+    report(s, &what, r);
+}

@@ -175,13 +175,12 @@ fn camera_view(ui: &mut egui::Ui, s: &mut Session, c: usize, cell: Rect) {
         }
     }
     // the camera's caption
-    let synced = s.review.timeline.offsets[c].is_some();
     let full_res = s.feeds[c].as_ref().is_some_and(|f| !f.reads_proxy());
     let caption = format!(
-        "{}  {}{}{}",
+        "{}  {}  {}{}",
         cam.name,
         frame.map_or("—".to_string(), |f| format!("frame {f}")),
-        if synced { "" } else { "  (not synchronised)" },
+        sync_caption(s, c),
         if full_res { "  (full-res decode)" } else { "" }
     );
     let galley = painter.layout_no_wrap(caption, FontId::monospace(12.0), Color32::WHITE);
@@ -241,6 +240,24 @@ fn camera_view(ui: &mut egui::Ui, s: &mut Session, c: usize, cell: Rect) {
             s.view.maximised = if s.view.maximised == Some(c) { None } else { Some(c) };
             ui.close();
         }
+        ui.separator();
+        ui.label(sync_caption(s, c));
+        if let Some(why) = &s.review.sync_status[c].1 {
+            ui.label(format!("sync: {why}"));
+        }
+        ui.horizontal(|ui| {
+            ui.label("offset:");
+            for (label, d) in [("−10", -10.0), ("−1", -1.0), ("+1", 1.0), ("+10", 10.0)] {
+                if ui.button(label).on_hover_text(format!("move this camera {d:+} frames on the timeline")).clicked() {
+                    super::edit::nudge_offset(s, c, Some(d));
+                }
+            }
+        });
+        if s.review.timeline.offsets[c].is_some() && ui.button("Mark as not synchronised").clicked() {
+            super::edit::nudge_offset(s, c, None);
+            ui.close();
+        }
+        ui.separator();
         if ui.button("Hide this camera").clicked() {
             s.view.hidden[c] = true;
             if s.view.maximised == Some(c) {
@@ -249,6 +266,19 @@ fn camera_view(ui: &mut egui::Ui, s: &mut Session, c: usize, cell: Rect) {
             ui.close();
         }
     });
+}
+
+/// How the camera sits on the timeline: its offset and sync's confidence, set by hand, or not
+/// synchronised.
+fn sync_caption(s: &Session, c: usize) -> String {
+    match (s.review.timeline.offsets[c], s.review.offset_set_by_hand(c), s.review.sync_status[c].0) {
+        (None, true, _) => "not synchronised (set by hand)".into(),
+        (None, false, _) => "not synchronised".into(),
+        (Some(o), true, _) => format!("offset {o:+.1} (set by hand)"),
+        (Some(o), false, Some(conf)) if conf < 0.9 => format!("offset {o:+.1}, unsure (sync confidence {conf:.2})"),
+        (Some(o), false, Some(conf)) => format!("offset {o:+.1} (sync confidence {conf:.2})"),
+        (Some(o), false, None) => format!("offset {o:+.1}"),
+    }
 }
 
 /// Click on a detection: it, its tracklet and its person become the selection (Ctrl adds).

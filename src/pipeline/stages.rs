@@ -50,7 +50,9 @@ pub(super) fn stage_params(stage: Stage, store: &Store, params: &Params) -> Resu
     Ok(match stage {
         Stage::Tracklets => json(&params.tracklets),
         // (the fallback thresholds are part of what sync computes)
-        Stage::Sync => serde_json::json!({ "sync": params.sync, "fallbacks": sync::FALLBACKS, "agreement": 1 }),
+        Stage::Sync => {
+            serde_json::json!({ "sync": sync_params(store, params)?, "fallbacks": sync::FALLBACKS, "agreement": 2 })
+        }
         Stage::Adapt => match &params.adapt.labelled {
             Some(dir) => {
                 let corpus = crate::adapt::labelled::read_corpus(dir).map_err(StageError::Input)?;
@@ -267,15 +269,29 @@ pub fn run_stage(
                     .map_err(|e| StageError::Input(format!("{}: {e}", store.path("sync.json").display())))?
             } else {
                 let tracklets = outputs.tracklets.as_deref().unwrap_or_default();
-                let r = sync::synchronise_robust(scene, tracklets, outputs.descriptors.as_ref(), &params.sync, job)?;
+                let sp = sync_params(store, params)?;
+                let r = sync::synchronise_robust(scene, tracklets, outputs.descriptors.as_ref(), &sp, job)?;
                 let text = serde_json::to_string_pretty(&r).expect("sync result serialises");
                 store.write_file("sync.json", text.as_bytes())?;
                 store.record(stage.name(), ArtifactRecord::new(vec!["sync.json".into()], key.clone(), p))?;
                 r
             };
             let known = result.offsets.values().filter(|o| o.is_some()).count();
-            let summary =
+            let unsure: Vec<String> = result
+                .offsets
+                .iter()
+                .filter(|(name, o)| o.is_some() && result.confidence.get(*name).is_some_and(|c| *c < 0.9))
+                .map(|(name, _)| format!("{name} ({:.2})", result.confidence[name]))
+                .collect();
+            let mut summary =
                 format!("{known}/{} cameras aligned, {} tracklet matches", result.offsets.len(), result.matches.len());
+            if !unsure.is_empty() {
+                summary += &format!("; confidence under 0.9: {}", unsure.join(", "));
+            }
+            // why a camera is left unsynchronised, and what else sync noticed, on the console too
+            for m in &result.messages {
+                summary += &format!("\n           {m}");
+            }
             outputs.sync = Some(result);
             outputs.keys.insert(stage.name(), key);
             Ok((fresh, summary))
@@ -376,6 +392,13 @@ fn cluster_params_for(p: &ClusterParams, sync: Option<&SyncResult>) -> ClusterPa
         }
     }
     q
+}
+
+/// The sync parameters with the offsets set by hand in the edit log.
+fn sync_params(store: &Store, params: &Params) -> Result<sync::SyncParams, StageError> {
+    let log = cluster::edits::read_edit_log(&store.path(cluster::edits::EDIT_LOG))
+        .map_err(|e| StageError::Input(e.to_string()))?;
+    Ok(sync::SyncParams { hand: cluster::edits::hand_offsets(&log), ..params.sync.clone() })
 }
 
 fn with_sync_offsets(scene: &Scene, sync: Option<&SyncResult>) -> Scene {

@@ -28,11 +28,23 @@ pub fn open_review(scene: &Scene, out: &Path) -> Result<(Review, Vec<String>), c
     let sync_path = out.join("sync.json");
     if sync_path.exists() {
         let offsets = read_offsets(&sync_path)?;
-        for (c, name) in names.iter().enumerate() {
-            if let Some(o) = offsets.get(name) {
-                review.timeline.offsets[c] = *o;
-            }
-        }
+        // confidence and reasons: read leniently (older sync.json files lack the reasons)
+        let extra: serde_json::Value = std::fs::read(&sync_path)
+            .ok()
+            .and_then(|b| serde_json::from_slice(&b).ok())
+            .unwrap_or(serde_json::Value::Null);
+        let synced: Vec<Option<f64>> = names
+            .iter()
+            .enumerate()
+            .map(|(c, name)| offsets.get(name).copied().unwrap_or(scene.timeline.offsets[c]))
+            .collect();
+        let status = names
+            .iter()
+            .map(|name| {
+                (extra["confidence"][name].as_f64(), extra["unsynchronised"][name].as_str().map(str::to_string))
+            })
+            .collect();
+        review.set_sync(synced, status);
     }
     let unsynced: Vec<&str> = names
         .iter()

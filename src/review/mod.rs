@@ -42,7 +42,12 @@ pub enum EditError {
 pub struct Review {
     pub cameras: Vec<String>,
     pub tracklets: Vec<Tracklet>,
+    /// The timeline shown: sync's offsets with the ones set by hand over them.
     pub timeline: Timeline,
+    /// Sync's offsets (before the hand-set ones).
+    synced_offsets: Vec<Option<f64>>,
+    /// Per camera: sync's confidence and, for a camera it left unsynchronised, why.
+    pub sync_status: Vec<(Option<f64>, Option<String>)>,
     /// Per camera, per frame: how many detections.
     counts: Vec<Vec<usize>>,
     /// The clustering's person per tracklet (majority of its detections).
@@ -84,6 +89,8 @@ impl Review {
             cameras,
             tracklets,
             timeline: scene.timeline.clone(),
+            synced_offsets: scene.timeline.offsets.clone(),
+            sync_status: vec![(None, None); scene.cameras.len()],
             counts,
             base: Vec::new(),
             base_loose: HashMap::new(),
@@ -126,6 +133,51 @@ impl Review {
             by_ref.get(&(c, r.tracklet)).copied()
         };
         self.state = replay::replay(&self.base, &self.log, &self.cameras, &find);
+        // the offsets set by hand, over sync's (a reference without an offset counts as the origin)
+        self.timeline.offsets = self.synced_offsets.clone();
+        for (camera, (reference, offset)) in crate::cluster::edits::hand_offsets(&self.log) {
+            let (Some(c), Some(r)) = (self.camera_index(&camera), self.camera_index(&reference)) else { continue };
+            self.timeline.offsets[c] = offset.map(|o| self.timeline.offsets[r].unwrap_or(0.0) + o);
+        }
+    }
+
+    fn camera_index(&self, name: &str) -> Option<usize> {
+        self.cameras.iter().position(|n| n == name)
+    }
+
+    /// Sync's result: its offsets (hand-set ones stay over them) and per camera its confidence and
+    /// why it left a camera unsynchronised.
+    pub fn set_sync(&mut self, offsets: Vec<Option<f64>>, status: Vec<(Option<f64>, Option<String>)>) {
+        self.synced_offsets = offsets;
+        self.sync_status = status;
+        self.rebuild();
+    }
+
+    /// Whether `camera`'s offset is one set by hand.
+    pub fn offset_set_by_hand(&self, camera: usize) -> bool {
+        crate::cluster::edits::hand_offsets(&self.log).contains_key(&self.cameras[camera])
+    }
+
+    /// Sets `camera`'s offset by hand (`None`: not synchronised), relative to the first other
+    /// camera that has one (or to the first other camera, taken as the origin, when none has).
+    pub fn set_offset(&mut self, camera: usize, offset: Option<f64>) -> Result<(), EditError> {
+        let reference = (0..self.cameras.len())
+            .filter(|&r| r != camera)
+            .find(|&r| self.timeline.offsets[r].is_some())
+            .or_else(|| (0..self.cameras.len()).find(|&r| r != camera))
+            .ok_or_else(|| refuse("one camera alone has no offset to set".into()))?;
+        let base = self.timeline.offsets[reference].unwrap_or(0.0);
+        self.apply(Edit::Offset {
+            camera: self.cameras[camera].clone(),
+            reference: self.cameras[reference].clone(),
+            offset: offset.map(|o| ((o - base) * 100.0).round() / 100.0),
+        })
+    }
+
+    /// Moves `camera` by `frames` on the timeline (from offset 0 when it has none).
+    pub fn nudge_offset(&mut self, camera: usize, frames: f64) -> Result<(), EditError> {
+        let now = self.timeline.offsets[camera].unwrap_or(0.0);
+        self.set_offset(camera, Some(now + frames))
     }
 
     pub fn association(&self) -> &Association {

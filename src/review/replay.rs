@@ -120,6 +120,7 @@ fn apply(
                 apply(a, e, cameras, find, fresh);
             }
         }
-        Edit::Undo | Edit::Redo => {}
+        // (time offsets: the review's timeline, not the association)
+        Edit::Offset { .. } | Edit::Undo | Edit::Redo => {}
     }
 }

@@ -86,9 +86,8 @@ fn split_at_the_playhead_makes_a_new_person_of_the_later_tracklets() {
     let (dir, scene, tracklets, truth) = fixture();
     let mut r = open(&scene, &tracklets, &truth, dir.path());
     let offsets = crate::io::truth_csv::read_offsets(&dir.path().join("gt/offsets.json")).unwrap();
-    for (c, cam) in scene.cameras.iter().enumerate() {
-        r.timeline.offsets[c] = offsets[&cam.name];
-    }
+    let synced = scene.cameras.iter().map(|cam| offsets[&cam.name]).collect();
+    r.set_sync(synced, vec![(None, None); scene.cameras.len()]);
     let p = r.people()[0].clone();
     let starts: Vec<f64> = p.tracklets.iter().map(|&k| r.tracklet_start(k).unwrap()).collect();
     let at = starts.iter().cloned().fold(f64::MIN, f64::max);
@@ -179,4 +178,32 @@ fn a_selection_assigned_or_split_at_once_is_one_undo_step() {
     assert_eq!(again.people(), r.people());
     let c = crate::cluster::edits::constraints(again.edit_log());
     assert_eq!(c.cannot.len(), 3, "each split tracklet cannot be with its old person");
+}
+
+#[test]
+fn a_camera_nudged_by_hand_moves_on_the_timeline_and_stays_moved_when_reopened() {
+    let (dir, scene, tracklets, truth) = fixture();
+    let mut r = open(&scene, &tracklets, &truth, dir.path());
+    r.set_sync(
+        vec![Some(0.0), Some(12.0), None],
+        vec![(Some(1.0), None), (Some(0.95), None), (None, Some("x".into()))],
+    );
+    r.nudge_offset(1, -1.0).unwrap();
+    r.nudge_offset(1, -1.0).unwrap();
+    assert_eq!(r.timeline.offsets[1], Some(10.0));
+    assert!(r.offset_set_by_hand(1) && !r.offset_set_by_hand(0));
+    // the unsynchronised camera placed by hand, then the offset cleared again
+    r.set_offset(2, Some(-4.0)).unwrap();
+    assert_eq!(r.timeline.offsets[2], Some(-4.0));
+    r.set_offset(0, None).unwrap();
+    assert_eq!(r.timeline.offsets[0], None);
+    // a new sync result moves the cameras nobody touched; the hand-set ones stay, relative to
+    // their reference
+    r.set_sync(vec![Some(0.0), Some(30.0), Some(7.0)], vec![(None, None); 3]);
+    assert_eq!(r.timeline.offsets[1], Some(10.0));
+    let again = open(&scene, &tracklets, &truth, dir.path());
+    let log = crate::cluster::edits::hand_offsets(again.edit_log());
+    assert_eq!(log["cam02"], ("cam01".to_string(), Some(10.0)));
+    r.undo().unwrap();
+    assert_eq!(r.timeline.offsets[0], Some(0.0), "undo gives sync's offset back");
 }

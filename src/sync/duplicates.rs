@@ -28,8 +28,7 @@ pub fn duplicated_cameras(poses: &[PoseTrack]) -> Vec<(usize, usize, i64)> {
         poses.iter().map(|p| p.frames.iter().map(|d| frame_hash(d)).collect()).collect();
     let mut found = Vec::new();
     for b in 0..poses.len() {
-        let frames_b: Vec<(usize, u64)> =
-            hashes[b].iter().enumerate().filter_map(|(f, h)| Some((f, (*h)?))).collect();
+        let frames_b: Vec<(usize, u64)> = hashes[b].iter().enumerate().filter_map(|(f, h)| Some((f, (*h)?))).collect();
         if frames_b.len() < 10 {
             continue;
         }
@@ -37,8 +36,7 @@ pub fn duplicated_cameras(poses: &[PoseTrack]) -> Vec<(usize, usize, i64)> {
             if found.iter().any(|&(d, _, _)| d == a) {
                 continue;
             }
-            let at: HashMap<u64, usize> =
-                hashes[a].iter().enumerate().filter_map(|(f, h)| Some(((*h)?, f))).collect();
+            let at: HashMap<u64, usize> = hashes[a].iter().enumerate().filter_map(|(f, h)| Some(((*h)?, f))).collect();
             let mut shifts: HashMap<i64, usize> = HashMap::new();
             for &(f, h) in &frames_b {
                 if let Some(&fa) = at.get(&h) {

@@ -41,6 +41,10 @@ pub struct SyncParams {
     pub peak_ratio: f64,
     /// Minimum score (consistent frames of matched tracklets) of a usable pair.
     pub min_score: f64,
+    /// Offsets set by hand (the edit log's `offset` edits): camera → (reference, o_camera −
+    /// o_reference, or `None` for "not synchronised"). They override what the footage says.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub hand: std::collections::BTreeMap<String, (String, Option<f64>)>,
 }
 
 impl Default for SyncParams {
@@ -56,6 +60,7 @@ impl Default for SyncParams {
             match_frac: 0.6,
             peak_ratio: 1.5,
             min_score: 12.0,
+            hand: Default::default(),
         }
     }
 }
@@ -344,7 +349,7 @@ pub fn synchronise(
         );
     }
     if let Some(root) = solved.root {
-        if solved.offsets.iter().filter(|o| o.is_some()).count() == 1 {
+        if n > 1 && solved.offsets.iter().filter(|o| o.is_some()).count() == 1 {
             solved.offsets[root] = None;
             solved.confidence[root] = 0.0;
         }
@@ -371,6 +376,7 @@ pub fn synchronise(
             messages.push(format!("{c}: unsynchronised — {why}"));
         }
     }
+    apply_hand_offsets(&p.hand, &names, &mut solved, &mut unsynchronised, &mut messages);
     // the matched tracklets at the final offsets: multi-view positives and must-links
     job.progress(0.92, "matching tracklets at the found offsets");
     let known: Vec<(usize, usize)> =
@@ -441,6 +447,67 @@ pub fn synchronise(
         agreement: Some((p.tau_px, p.joint_frac)),
         unsynchronised,
     })
+}
+
+/// The offsets a person set: each replaces the automatic one (confidence 1), relative to its
+/// reference camera; a reference that has no offset becomes the timeline's origin when no camera
+/// has one yet, and otherwise the edit waits (said in the messages) until the reference is placed.
+fn apply_hand_offsets(
+    hand: &std::collections::BTreeMap<String, (String, Option<f64>)>,
+    names: &[String],
+    solved: &mut solve::Solved,
+    unsynchronised: &mut std::collections::BTreeMap<String, String>,
+    messages: &mut Vec<String>,
+) {
+    let index = |n: &str| names.iter().position(|x| x == n);
+    // references first placed by other hand offsets: a few passes settle chains of them
+    for _ in 0..names.len().max(1) {
+        let mut changed = false;
+        for (camera, (reference, offset)) in hand {
+            let (Some(c), Some(r)) = (index(camera), index(reference)) else { continue };
+            let target = match offset {
+                None => None,
+                Some(o) => {
+                    if solved.offsets[r].is_none() && solved.offsets.iter().all(Option::is_none) {
+                        solved.offsets[r] = Some(0.0);
+                        solved.confidence[r] = 1.0;
+                        unsynchronised.remove(reference);
+                    }
+                    match solved.offsets[r] {
+                        Some(base) => Some(base + o),
+                        None => continue,
+                    }
+                }
+            };
+            if solved.offsets[c] != target {
+                solved.offsets[c] = target;
+                solved.confidence[c] = if target.is_some() { 1.0 } else { 0.0 };
+                changed = true;
+            }
+            if target.is_some() {
+                unsynchronised.remove(camera);
+            } else {
+                unsynchronised.insert(camera.clone(), "set as not synchronised by hand".into());
+            }
+        }
+        if !changed {
+            break;
+        }
+    }
+    for (camera, (reference, offset)) in hand {
+        match (index(camera), index(reference), offset) {
+            (None, _, _) | (_, None, _) => messages.push(format!(
+                "an offset set by hand names a camera this scene does not have ({camera} relative to {reference}): ignored"
+            )),
+            (Some(c), Some(_), Some(o)) if solved.offsets[c].is_some() => {
+                messages.push(format!("{camera}: offset set by hand ({o:+.2} frames after {reference})"))
+            }
+            (Some(_), Some(_), Some(_)) => messages.push(format!(
+                "{camera}: the offset set by hand is relative to {reference}, which is not synchronised: not applied"
+            )),
+            (Some(_), Some(_), None) => messages.push(format!("{camera}: set as not synchronised by hand")),
+        }
+    }
 }
 
 /// Standard error (frames) taken for a calibrated pair's offset: its scan places the peak by a

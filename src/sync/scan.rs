@@ -4,9 +4,7 @@
 //! Uncalibrated pairs estimate F jointly with the offset: for each offset hypothesis, F from the
 //! keypoints of candidate tracklet pairs (8-point in RANSAC), scored by how many other pairs it explains.
 
-use super::evidence::{
-    matches, pair_evidence, pair_residual, span_in_a, CameraView, EvidenceParams, PairLines,
-};
+use super::evidence::{matches, pair_evidence, pair_residual, span_in_a, CameraView, EvidenceParams, PairLines};
 use super::SyncParams;
 use crate::geometry::{ransac_fundamental, sampson_distance};
 use nalgebra::{Matrix3, Vector2};
@@ -172,9 +170,7 @@ fn consensus(f: &Matrix3<f64>, judged: &[Candidate], threshold: f64) -> (f64, Ve
     order.sort_by(|&x, &y| medians[x].total_cmp(&medians[y]));
     let distinct = |k: usize| {
         order.iter().all(|&o| {
-            o == k
-                || (judged[o].a != judged[k].a && judged[o].b != judged[k].b)
-                || medians[o] >= 1.5 * medians[k]
+            o == k || (judged[o].a != judged[k].a && judged[o].b != judged[k].b) || medians[o] >= 1.5 * medians[k]
         })
     };
     let (mut used_a, mut used_b) = (std::collections::HashSet::new(), std::collections::HashSet::new());
@@ -204,8 +200,34 @@ struct KeypointPair<'a, 'v> {
     /// The longest tracklets of each camera: they carry the most motion.
     ca: Vec<usize>,
     cb: Vec<usize>,
+    /// How far (px) each of them moves in its image: tracklet index → travel.
+    travel_a: std::collections::HashMap<usize, f64>,
+    travel_b: std::collections::HashMap<usize, f64>,
     tau: f64,
     allowed: Option<&'a [Vec<bool>]>,
+}
+
+/// The diagonal of the box that each tracklet's centroid sweeps (px). Someone standing still
+/// gives the same keypoints frame after frame: an F fitted to them alone is degenerate.
+fn travel(v: &CameraView, tracklets: &[usize]) -> std::collections::HashMap<usize, f64> {
+    tracklets
+        .iter()
+        .map(|&t| {
+            let (f0, f1) = v.spans[t];
+            let (mut lo, mut hi) = (Vector2::repeat(f64::INFINITY), Vector2::repeat(f64::NEG_INFINITY));
+            for f in f0..=f1.min(v.points.len().saturating_sub(1)) {
+                let Some(i) = v.tracklet_of[f].iter().position(|&k| k == t) else { continue };
+                let pts: Vec<&Vector2<f64>> = v.points[f][i].iter().flatten().collect();
+                if pts.is_empty() {
+                    continue;
+                }
+                let c = pts.iter().fold(Vector2::zeros(), |s, p| s + **p) / pts.len() as f64;
+                lo = lo.inf(&c);
+                hi = hi.sup(&c);
+            }
+            (t, if lo.x.is_finite() { (hi - lo).norm() } else { 0.0 })
+        })
+        .collect()
 }
 
 impl<'a, 'v> KeypointPair<'a, 'v> {
@@ -216,7 +238,9 @@ impl<'a, 'v> KeypointPair<'a, 'v> {
             idx.truncate(n);
             idx
         };
-        KeypointPair { a, b, ca: longest(a, 25), cb: longest(b, 25), tau, allowed }
+        let (ca, cb) = (longest(a, 25), longest(b, 25));
+        let (travel_a, travel_b) = (travel(a, &ca), travel(b, &cb));
+        KeypointPair { a, b, ca, cb, travel_a, travel_b, tau, allowed }
     }
 
     fn overlap(&self, ta: usize, tb: usize, w: i64) -> i64 {
@@ -225,10 +249,9 @@ impl<'a, 'v> KeypointPair<'a, 'v> {
         ((a1 as i64).min(b1.floor() as i64) - (a0 as i64).max(b0.ceil() as i64) + 1).max(0)
     }
 
-    /// The best F at offset `w`: each of the 20 longest-overlapping tracklet pairs proposes one
-    /// (8-point in RANSAC), refined on what it explains, scored by [`consensus`].
-    fn hypothesis_at(&self, w: i64) -> Hypothesis {
-        let (a, b, tau) = (self.a, self.b, self.tau);
+    /// The tracklet pairs that overlap at offset `w` for at least 10 frames, longest overlap first,
+    /// with their keypoints there (every third frame).
+    fn candidates(&self, w: i64) -> Vec<Candidate> {
         let mut pairs: Vec<(usize, usize, i64)> = self
             .ca
             .iter()
@@ -238,17 +261,31 @@ impl<'a, 'v> KeypointPair<'a, 'v> {
             .filter(|x| x.2 >= 10)
             .collect();
         pairs.sort_by_key(|x| std::cmp::Reverse(x.2));
-        // every candidate pair's keypoints at this offset, gathered once for all the hypotheses
-        let judged: Vec<Candidate> = pairs
+        pairs
             .iter()
             .map(|&(qa, qb, o)| {
-                let (xa, xb) = correspondences(a, b, qa, qb, w, 3);
+                let (xa, xb) = correspondences(self.a, self.b, qa, qb, w, 3);
                 Candidate { a: qa, b: qb, overlap: o, xa, xb }
             })
             .filter(|c| c.xa.len() >= 12)
+            .collect()
+    }
+
+    /// The best F at offset `w`: each of the 20 longest-overlapping tracklet pairs proposes one
+    /// (8-point in RANSAC), refined on what it explains, scored by [`consensus`].
+    fn hypothesis_at(&self, w: i64) -> Hypothesis {
+        let (a, b, tau) = (self.a, self.b, self.tau);
+        // every candidate pair's keypoints at this offset, gathered once for all the hypotheses
+        let judged = self.candidates(w);
+        // the proposals: the pairs that overlap longest *and* move — a bystander standing still
+        // overlaps everyone and proposes only degenerate F
+        let mut proposers: Vec<(usize, usize, f64)> = judged
+            .iter()
+            .map(|c| (c.a, c.b, c.overlap as f64 * self.travel_a[&c.a].min(self.travel_b[&c.b])))
             .collect();
+        proposers.sort_by(|x, y| y.2.total_cmp(&x.2));
         let mut best = (0.0, None);
-        for &(ta, tb, _) in pairs.iter().take(20) {
+        for (ta, tb) in proposers.iter().take(20).map(|c| (c.0, c.1)) {
             let (xa, xb) = correspondences(a, b, ta, tb, w, 1);
             let Some((f, mask)) = ransac_fundamental(&xa, &xb, 0.5 * tau, 40, (ta * 7919 + tb) as u64) else {
                 continue;
@@ -302,17 +339,20 @@ impl<'a, 'v> KeypointPair<'a, 'v> {
             xa.iter().zip(&xb).map(|(x, y)| (sampson_distance(g, *x, *y) / sigma).powi(2).ln_1p()).sum::<f64>()
                 / xa.len() as f64
         };
-        let mut g = *f;
-        for _ in 0..4 {
+        // (iterated to convergence: a fit stopped early stays nearer its start, the F of the coarse
+        // peak, and would bias the offset towards it)
+        let (mut g, mut c) = (*f, cost(f));
+        for _ in 0..30 {
             let wts: Vec<f64> =
                 xa.iter().zip(&xb).map(|(x, y)| 1.0 / (1.0 + (sampson_distance(&g, *x, *y) / sigma).powi(2))).collect();
             let Some(h) = crate::geometry::eight_point(&xa, &xb, Some(&wts)) else { break };
-            if cost(&h) >= cost(&g) {
+            let ch = cost(&h);
+            if ch >= c - 1e-6 * c {
                 break;
             }
-            g = h;
+            (g, c) = (h, ch);
         }
-        Some((cost(&g), g))
+        Some((c, g))
     }
 
     /// The offset to a fraction of a frame near a coarse one, with its F. The tracklet pairs F
@@ -321,13 +361,7 @@ impl<'a, 'v> KeypointPair<'a, 'v> {
     /// F fit them all tightly (F fitted at the coarse peak absorbs a few frames of motion and would
     /// hold the offset there). While the cost still falls at an end of the range, the search walks
     /// on downhill, up to `reach` frames from the coarse offset.
-    fn place(
-        &self,
-        w0: i64,
-        f: &Matrix3<f64>,
-        people: &[(usize, usize)],
-        reach: i64,
-    ) -> Option<(f64, Matrix3<f64>)> {
+    fn place(&self, w0: i64, f: &Matrix3<f64>, people: &[(usize, usize)], reach: i64) -> Option<(f64, Matrix3<f64>)> {
         let start = reach.min(6);
         let mut fits: Vec<(i64, f64, Matrix3<f64>)> =
             ((w0 - start)..=(w0 + start)).filter_map(|w| self.fit_at(w, f, people).map(|(r, g)| (w, r, g))).collect();
@@ -360,6 +394,27 @@ impl<'a, 'v> KeypointPair<'a, 'v> {
             }
         }
         Some((offset, fits[k].2))
+    }
+
+    /// One more round of [`KeypointPair::place`]: the people `f` distinctly explains at the placed
+    /// offset, and the offset placed from them (kept when they are enough to place it).
+    fn replace(
+        &self,
+        offset: f64,
+        f: Matrix3<f64>,
+        people: Vec<(usize, usize)>,
+    ) -> (f64, Matrix3<f64>, Vec<(usize, usize)>) {
+        let w = offset.round() as i64;
+        let judged = self.candidates(w);
+        let (_, explained) = consensus(&f, &judged, 0.5 * self.tau);
+        let chosen: Vec<(usize, usize)> = explained.iter().map(|&k| (judged[k].a, judged[k].b)).collect();
+        if chosen.len() < 2 {
+            return (offset, f, people);
+        }
+        match self.place(w, &f, &chosen, 6) {
+            Some((o, g)) => (o, g, chosen),
+            None => (offset, f, people),
+        }
     }
 
     /// Standard error of an offset placed from `people`: placed again from each half of them (every
@@ -396,7 +451,10 @@ pub fn scan_pair_uncalibrated(
     let (w_best, (_, hypothesis)) = &found[best];
     let Some((f, people)) = hypothesis else { return none(curve) };
     let Some((offset, f)) = pair.place(*w_best, f, people, 24) else { return none(curve) };
-    let precision = Some(pair.precision(offset, &f, people));
+    // the people explained at the coarse peak were chosen at an offset a few frames off: choose
+    // them again at the placed offset, under the placed F, and place once more from those
+    let (offset, f, people) = pair.replace(offset, f, people.clone());
+    let precision = Some(pair.precision(offset, &f, &people));
     PairScan { offset: Some(offset), score, runner_up, fundamental: Some(f), curve, precision }
 }
 
@@ -435,9 +493,8 @@ pub fn confirm_uncalibrated(
     }
     let pair = KeypointPair::new(a, b, tau, allowed);
     let w0 = predicted.round() as i64;
-    let (w, (score, hypothesis)) = ((w0 - slack)..=(w0 + slack))
-        .map(|w| (w, pair.hypothesis_at(w)))
-        .max_by(|x, y| x.1 .0.total_cmp(&y.1 .0))?;
+    let (w, (score, hypothesis)) =
+        ((w0 - slack)..=(w0 + slack)).map(|w| (w, pair.hypothesis_at(w))).max_by(|x, y| x.1 .0.total_cmp(&y.1 .0))?;
     let above = curve.iter().filter(|x| x.1 >= score).count() as f64 / curve.len() as f64;
     if above > if slack > 1 { 0.05 } else { 0.1 } {
         return None;

@@ -199,7 +199,8 @@ pub fn solve_offsets(n: usize, pairs: &[PairOffset], tolerance: f64) -> Solved {
     // an edge is on a cycle when its ends stay connected without it
     let on_cycle: Vec<bool> = (0..edges.len())
         .map(|k| {
-            let rest: Vec<(usize, usize)> = edges.iter().enumerate().filter(|(j, _)| *j != k).map(|(_, e)| *e).collect();
+            let rest: Vec<(usize, usize)> =
+                edges.iter().enumerate().filter(|(j, _)| *j != k).map(|(_, e)| *e).collect();
             reach(n, &rest, edges[k].0)[edges[k].1]
         })
         .collect();
