@@ -176,11 +176,12 @@ fn camera_view(ui: &mut egui::Ui, s: &mut Session, c: usize, cell: Rect) {
     }
     // the camera's caption
     let full_res = s.feeds[c].as_ref().is_some_and(|f| !f.reads_proxy());
+    let sync = sync_caption(s, c);
     let caption = format!(
-        "{}  {}  {}{}",
+        "{}  {}{}{}",
         cam.name,
         frame.map_or("—".to_string(), |f| format!("frame {f}")),
-        sync_caption(s, c),
+        if sync.is_empty() { String::new() } else { format!("  {sync}") },
         if full_res { "  (full-res decode)" } else { "" }
     );
     let galley = painter.layout_no_wrap(caption, FontId::monospace(12.0), Color32::WHITE);
@@ -241,7 +242,7 @@ fn camera_view(ui: &mut egui::Ui, s: &mut Session, c: usize, cell: Rect) {
             ui.close();
         }
         ui.separator();
-        ui.label(sync_caption(s, c));
+        ui.label(sync_details(s, c));
         if let Some(why) = &s.review.sync_status[c].1 {
             ui.label(format!("sync: {why}"));
         }
@@ -268,16 +269,24 @@ fn camera_view(ui: &mut egui::Ui, s: &mut Session, c: usize, cell: Rect) {
     });
 }
 
-/// How the camera sits on the timeline: its offset and sync's confidence, set by hand, or not
-/// synchronised.
+/// How the camera sits on the timeline, in a few words for its caption: sync's confidence, set by
+/// hand, or not synchronised (the offset itself is in the camera's menu).
 fn sync_caption(s: &Session, c: usize) -> String {
     match (s.review.timeline.offsets[c], s.review.offset_set_by_hand(c), s.review.sync_status[c].0) {
-        (None, true, _) => "not synchronised (set by hand)".into(),
+        (None, true, _) => "not synchronised (by hand)".into(),
         (None, false, _) => "not synchronised".into(),
-        (Some(o), true, _) => format!("offset {o:+.1} (set by hand)"),
-        (Some(o), false, Some(conf)) if conf < 0.9 => format!("offset {o:+.1}, unsure (sync confidence {conf:.2})"),
-        (Some(o), false, Some(conf)) => format!("offset {o:+.1} (sync confidence {conf:.2})"),
-        (Some(o), false, None) => format!("offset {o:+.1}"),
+        (Some(_), true, _) => "offset by hand".into(),
+        (Some(_), false, Some(conf)) if conf < 0.9 => format!("sync {conf:.2}, unsure"),
+        (Some(_), false, Some(conf)) => format!("sync {conf:.2}"),
+        (Some(_), false, None) => String::new(),
+    }
+}
+
+/// The camera's offset and how it was found, for its menu.
+fn sync_details(s: &Session, c: usize) -> String {
+    match s.review.timeline.offsets[c] {
+        Some(o) => format!("offset {o:+.2} frames · {}", sync_caption(s, c)),
+        None => sync_caption(s, c),
     }
 }
 
