@@ -345,7 +345,9 @@ pub fn synchronise(
         solved.confidence[c] = 0.0;
         unsynchronised.insert(
             names[c].clone(),
-            "uncalibrated, and only one camera pair places it: no cycle of cameras confirms the offset".to_string(),
+            "uncalibrated, and a single camera pair links it to the synchronised cameras: no cycle of cameras \
+             confirms that pair's offset"
+                .to_string(),
         );
     }
     if let Some(root) = solved.root {

@@ -1,9 +1,9 @@
 //! One offset per camera from pairwise ones, robustly: the assignment that the most pairwise
 //! evidence agrees with (RANSAC over spanning trees of the camera graph: each tree fixes every
 //! offset, the pairs within a tolerance of it are its inliers), then weighted least squares over
-//! those inliers. A camera is *verified* when it lies on a cycle of inlier pairs — two independent
-//! routes through the graph give it the same offset within the tolerance; a camera that hangs on
-//! one pair alone has nothing to check it against.
+//! those inliers. A camera is *verified* when cycles of inlier pairs tie it to the root all the way
+//! — two independent routes give it the same offset within the tolerance; a camera behind a single
+//! pair (a bridge of the graph) has nothing to check that pair against.
 
 use nalgebra::{DMatrix, DVector};
 
@@ -140,19 +140,24 @@ pub fn solve_offsets(n: usize, pairs: &[PairOffset], tolerance: f64) -> Solved {
             best = (support, inliers);
         }
     }
-    // the best-supported component of the inlier graph, rooted at its first camera
+    // the root: the first camera of the largest group that cycles tie together (2-edge-connected
+    // in the inlier graph), else of the best-supported component
     let inlier_edges: Vec<(usize, usize)> = best.1.iter().map(|&e| (pairs[e].a, pairs[e].b)).collect();
-    let mut root = None;
+    let tied = non_bridges(n, &inlier_edges);
+    let mut root = (0..n)
+        .filter(|&c| tied.iter().any(|e| e.0 == c || e.1 == c))
+        .max_by_key(|&c| (reach(n, &tied, c).iter().filter(|x| **x).count(), std::cmp::Reverse(c)));
     let mut root_support = 0.0;
     for c in 0..n {
-        let r = reach(n, &inlier_edges, c);
-        if root.is_some_and(|x: usize| r[x]) {
-            continue;
+        if root.is_some() {
+            break;
         }
+        let r = reach(n, &inlier_edges, c);
         let mine: Vec<usize> = best.1.iter().copied().filter(|&e| r[pairs[e].a]).collect();
         let support = mine.len() as f64 + mine.iter().map(|&e| pairs[e].weight).sum::<f64>() / total_weight;
-        if support > root_support {
-            (root, root_support) = (Some(c), support);
+        if support > root_support && !mine.is_empty() {
+            root_support = support;
+            root = Some(c);
         }
     }
     let Some(root) = root else {
@@ -197,15 +202,25 @@ pub fn solve_offsets(n: usize, pairs: &[PairOffset], tolerance: f64) -> Solved {
     let chi2: f64 = used.iter().map(|p| p.weight * residual(&offsets, p).powi(2)).sum();
     let sigma0_sq = if dof >= 1.0 { (chi2 / dof).max(1.0) } else { 1.0 };
     // an edge is on a cycle when its ends stay connected without it
-    let on_cycle: Vec<bool> = (0..edges.len())
-        .map(|k| {
-            let rest: Vec<(usize, usize)> =
-                edges.iter().enumerate().filter(|(j, _)| *j != k).map(|(_, e)| *e).collect();
-            reach(n, &rest, edges[k].0)[edges[k].1]
-        })
-        .collect();
-    let verified: Vec<bool> =
-        (0..n).map(|c| edges.iter().zip(&on_cycle).any(|(e, &cyc)| cyc && (e.0 == c || e.1 == c))).collect();
+    // verified: tied to the root by cycles all the way — a single pair (a bridge) on the way
+    // means that nothing checks the offset across it, however well the cameras beyond it agree
+    // among themselves
+    let tied = non_bridges(n, &edges);
+    let verified = reach(n, &tied, root);
+    // beyond a bridge, the offset is as believable as the weakest bridge on the best way there
+    let mut via = vec![0.0f64; n];
+    for c in 0..n {
+        if verified[c] {
+            via[c] = 1.0;
+        }
+    }
+    for _ in 0..n {
+        for p in &used {
+            let r = if tied.contains(&(p.a, p.b)) { 1.0 } else { p.reliability };
+            via[p.b] = via[p.b].max(via[p.a].min(r));
+            via[p.a] = via[p.a].max(via[p.b].min(r));
+        }
+    }
     let confidence = (0..n)
         .map(|c| {
             if offsets[c].is_none() {
@@ -213,7 +228,7 @@ pub fn solve_offsets(n: usize, pairs: &[PairOffset], tolerance: f64) -> Solved {
             }
             let doubt: f64 = used.iter().filter(|p| p.a == c || p.b == c).map(|p| 1.0 - p.reliability).product();
             // the cycle's agreement is a second, independent measurement of each of its pairs
-            let right = if verified[c] { 1.0 - doubt * doubt } else { 1.0 - doubt };
+            let right = if verified[c] { 1.0 - doubt * doubt } else { via[c].min(1.0 - doubt) };
             // and, if right, the chance that it is within a frame: P(|N(0, σ²)| ≤ 1)
             let sigma = (sigma0_sq * unscaled[c]).sqrt();
             let within = if sigma > 0.0 { erf(1.0 / (sigma * std::f64::consts::SQRT_2)) } else { 1.0 };
@@ -221,6 +236,18 @@ pub fn solve_offsets(n: usize, pairs: &[PairOffset], tolerance: f64) -> Solved {
         })
         .collect();
     Solved { offsets, confidence, verified, inliers: edges, root: Some(root) }
+}
+
+/// The edges that lie on a cycle (their ends stay connected without them): all but the bridges.
+fn non_bridges(n: usize, edges: &[(usize, usize)]) -> Vec<(usize, usize)> {
+    (0..edges.len())
+        .filter(|&k| {
+            let rest: Vec<(usize, usize)> =
+                edges.iter().enumerate().filter(|(j, _)| *j != k).map(|(_, e)| *e).collect();
+            reach(n, &rest, edges[k].0)[edges[k].1]
+        })
+        .map(|k| edges[k])
+        .collect()
 }
 
 /// Weighted least squares over `pairs` with `root` fixed at 0; cameras outside `inside` stay `None`.
@@ -302,6 +329,18 @@ mod tests {
         assert_eq!(s.verified, vec![true, true, true, false]);
         assert!((s.offsets[3].unwrap() - (s.offsets[2].unwrap() - 8.0)).abs() < 1e-9);
         assert!(s.confidence[3] < s.confidence[1] && s.confidence[3] < s.confidence[2], "{:?}", s.confidence);
+    }
+
+    #[test]
+    fn cameras_behind_a_single_pair_are_not_verified_however_well_they_agree_among_themselves() {
+        // {0, 1, 2} and {3, 4, 5} are each a cycle; one pair (2, 3) joins them
+        let mut pairs = vec![pair(0, 1, 1.0), pair(1, 2, 2.0), pair(0, 2, 3.0)];
+        pairs.extend([pair(3, 4, 1.0), pair(4, 5, 1.0), pair(3, 5, 2.0), pair(2, 3, 40.0)]);
+        let s = solve_offsets(6, &pairs, 1.0);
+        assert_eq!(s.verified, vec![true, true, true, false, false, false]);
+        for c in 3..6 {
+            assert!(s.offsets[c].is_some() && s.confidence[c] <= 0.6 + 1e-9, "{:?}", s.confidence);
+        }
     }
 
     #[test]
