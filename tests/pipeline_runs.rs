@@ -12,6 +12,14 @@ fn scene(dir: &std::path::Path, p: &SynthParams) -> troupe::scene::Scene {
     troupe::ingest::open_scene(dir).unwrap()
 }
 
+/// The scene in `dir` opened as a JSON-only folder would be: its calibration removed.
+fn without_calibration(dir: &std::path::Path) -> troupe::scene::Scene {
+    std::fs::remove_dir_all(dir.join("calibration")).unwrap();
+    let s = troupe::ingest::open_scene(dir).unwrap();
+    assert!(s.cameras.iter().all(|c| !c.calibrated));
+    s
+}
+
 fn run_all(s: &troupe::scene::Scene, out: &std::path::Path, stages: &[Stage]) -> Vec<Event> {
     let (tx, rx) = channel();
     run(s, out, stages, &Params::default(), &tx, Arc::new(AtomicBool::new(false))).unwrap();
@@ -154,9 +162,7 @@ fn cameras_sync_cannot_align_are_marked_unknown() {
 fn uncalibrated_cameras_are_synchronised_from_keypoints() {
     let uncalibrated = |p: &SynthParams, dir: &std::path::Path| {
         write_scene(&generate(p), dir).unwrap();
-        std::fs::remove_dir_all(dir.join("calibration")).unwrap();
-        let s = troupe::ingest::open_scene(dir).unwrap();
-        assert!(s.cameras.iter().all(|c| !c.calibrated));
+        let s = without_calibration(dir);
         let out = dir.join("troupe");
         run_all(&s, &out, &[Stage::Sync]);
         let json: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("sync.json")).unwrap()).unwrap();
@@ -278,8 +284,7 @@ mod sync_honesty {
         let (mine, theirs) = (dir.path().join("pose/cam04_json"), other.path().join("pose/cam04_json"));
         std::fs::remove_dir_all(&mine).unwrap();
         std::fs::rename(&theirs, &mine).unwrap();
-        std::fs::remove_dir_all(dir.path().join("calibration")).unwrap();
-        let s = troupe::ingest::open_scene(dir.path()).unwrap();
+        let s = without_calibration(dir.path());
         let out = dir.path().join("troupe");
         run_all(&s, &out, &[Stage::Sync]);
         let json = sync_json(&out);

@@ -57,6 +57,14 @@ pub struct BenchArgs {
     cameras: Option<usize>,
 }
 
+/// The first seed of a random matrix: the one given, else from the clock (a fresh matrix each
+/// run; each scene's seed is printed so that it can be rerun).
+pub fn first_seed(seed: Option<u64>) -> u64 {
+    seed.unwrap_or_else(|| {
+        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(1, |d| d.as_secs() % 1_000_000)
+    })
+}
+
 fn time<T>(what: &str, f: impl FnOnce() -> T) -> (T, f64) {
     let t = Instant::now();
     let r = f();

@@ -29,9 +29,7 @@ pub fn skeletons(
     max_occluders: usize,
     cameras: Option<usize>,
 ) -> anyhow::Result<()> {
-    let first = seed.unwrap_or_else(|| {
-        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(1, |d| d.as_secs() % 1_000_000)
-    });
+    let first = super::bench::first_seed(seed);
     let mut pick = Rng::new(first);
     println!(
         "{:>8} {:>4} {:>6} {:>6} {:>4} {:>9} {:>8} {:>9} {:>9} {:>10} {:>9} {:>7}",

@@ -27,9 +27,7 @@ pub fn sync(
     cameras: Option<usize>,
     calibration: Option<bool>,
 ) -> anyhow::Result<()> {
-    let first = seed.unwrap_or_else(|| {
-        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(1, |d| d.as_secs() % 1_000_000)
-    });
+    let first = super::bench::first_seed(seed);
     let mut pick = Rng::new(first);
     println!(
         "{:>9} {:>5} {:>4} {:>6} {:>6} {:>7} {:>8} {:>9} {:>10} {:>7}",

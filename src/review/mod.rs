@@ -48,6 +48,8 @@ pub struct Review {
     synced_offsets: Vec<Option<f64>>,
     /// Per camera: sync's confidence and, for a camera it left unsynchronised, why.
     pub sync_status: Vec<(Option<f64>, Option<String>)>,
+    /// The offsets set by hand in the log (as of the last rebuild).
+    hand: std::collections::BTreeMap<String, (String, Option<f64>)>,
     /// Per camera, per frame: how many detections.
     counts: Vec<Vec<usize>>,
     /// The clustering's person per tracklet (majority of its detections).
@@ -91,6 +93,7 @@ impl Review {
             timeline: scene.timeline.clone(),
             synced_offsets: scene.timeline.offsets.clone(),
             sync_status: vec![(None, None); scene.cameras.len()],
+            hand: Default::default(),
             counts,
             base: Vec::new(),
             base_loose: HashMap::new(),
@@ -135,8 +138,9 @@ impl Review {
         self.state = replay::replay(&self.base, &self.log, &self.cameras, &find);
         // the offsets set by hand, over sync's (a reference without an offset counts as the origin)
         self.timeline.offsets = self.synced_offsets.clone();
-        for (camera, (reference, offset)) in crate::cluster::edits::hand_offsets(&self.log) {
-            let (Some(c), Some(r)) = (self.camera_index(&camera), self.camera_index(&reference)) else { continue };
+        self.hand = crate::cluster::edits::hand_offsets(&self.log);
+        for (camera, (reference, offset)) in &self.hand {
+            let (Some(c), Some(r)) = (self.camera_index(camera), self.camera_index(reference)) else { continue };
             self.timeline.offsets[c] = offset.map(|o| self.timeline.offsets[r].unwrap_or(0.0) + o);
         }
     }
@@ -155,7 +159,7 @@ impl Review {
 
     /// Whether `camera`'s offset is one set by hand.
     pub fn offset_set_by_hand(&self, camera: usize) -> bool {
-        crate::cluster::edits::hand_offsets(&self.log).contains_key(&self.cameras[camera])
+        self.hand.contains_key(&self.cameras[camera])
     }
 
     /// Sets `camera`'s offset by hand (`None`: not synchronised), relative to the first other

@@ -55,7 +55,6 @@ fn fine(
     w_best: i64,
     ep: &EvidenceParams,
     cache: Option<&PairLines>,
-    f: Option<&Matrix3<f64>>,
     p: &SyncParams,
 ) -> f64 {
     let pairs: Vec<(usize, usize)> =
@@ -64,23 +63,28 @@ fn fine(
             .map(|m| (m.0, m.1))
             .collect();
     let r: Vec<(i64, f64)> = ((w_best - 6)..=(w_best + 6))
-        .filter_map(|w| pair_residual(a, b, w, &pairs, 2.0 * ep.tau, f).map(|r| (w, r)))
+        .filter_map(|w| pair_residual(a, b, w, &pairs, 2.0 * ep.tau, None).map(|r| (w, r)))
         .collect();
-    let Some((k, &(wf, rf))) = r.iter().enumerate().min_by(|x, y| x.1 .1.total_cmp(&y.1 .1)) else {
-        return w_best as f64;
-    };
-    let refine = if k > 0 && k + 1 < r.len() && r[k - 1].0 == wf - 1 && r[k + 1].0 == wf + 1 {
-        let (l, rr) = (r[k - 1].1, r[k + 1].1);
-        let den = l - 2.0 * rf + rr;
-        if den > 0.0 {
-            (0.5 * (l - rr) / den).clamp(-0.5, 0.5)
-        } else {
-            0.0
-        }
+    match (0..r.len()).min_by(|&x, &y| r[x].1.total_cmp(&r[y].1)) {
+        Some(k) => sub_frame(&r, k),
+        None => w_best as f64,
+    }
+}
+
+/// The minimum of a cost sampled at offsets, `k` its lowest sample, to a fraction of a frame: the
+/// vertex of the parabola through it and its neighbours (when both are one frame away).
+fn sub_frame(costs: &[(i64, f64)], k: usize) -> f64 {
+    let w = costs[k].0 as f64;
+    if k == 0 || k + 1 == costs.len() || costs[k - 1].0 != costs[k].0 - 1 || costs[k + 1].0 != costs[k].0 + 1 {
+        return w;
+    }
+    let (l, c, r) = (costs[k - 1].1, costs[k].1, costs[k + 1].1);
+    let den = l - 2.0 * c + r;
+    if den > 0.0 {
+        w + (0.5 * (l - r) / den).clamp(-0.5, 0.5)
     } else {
-        0.0
-    };
-    wf as f64 + refine
+        w
+    }
 }
 
 fn score_at(
@@ -110,7 +114,7 @@ pub fn scan_pair(
         .map(|w| (w, score_at(a, b, w, &coarse, cache.as_ref(), p)))
         .collect();
     let (found, score, runner_up) = peak(&raw, p);
-    let offset = found.ok().map(|best| fine(a, b, raw[best].0, &coarse, cache.as_ref(), None, p));
+    let offset = found.ok().map(|best| fine(a, b, raw[best].0, &coarse, cache.as_ref(), p));
     PairScan { offset, score, runner_up, fundamental: None, curve: raw, precision: None }
 }
 
@@ -168,11 +172,23 @@ fn consensus(f: &Matrix3<f64>, judged: &[Candidate], threshold: f64) -> (f64, Ve
         .collect();
     let mut order: Vec<usize> = (0..judged.len()).filter(|&k| medians[k] < threshold).collect();
     order.sort_by(|&x, &y| medians[x].total_cmp(&medians[y]));
-    let distinct = |k: usize| {
-        order.iter().all(|&o| {
-            o == k || (judged[o].a != judged[k].a && judged[o].b != judged[k].b) || medians[o] >= 1.5 * medians[k]
-        })
+    // per row and per column, the two best-explained pairs: a pair's nearest rival is the best
+    // other one on its row or its column
+    let (mut rows, mut cols): (BestTwo, BestTwo) = Default::default();
+    for &k in &order {
+        for (side, key) in [(&mut rows, judged[k].a), (&mut cols, judged[k].b)] {
+            let e = side.entry(key).or_insert([None, None]);
+            if e[0].is_none() {
+                e[0] = Some(k);
+            } else if e[1].is_none() {
+                e[1] = Some(k);
+            }
+        }
+    }
+    let rival = |side: &BestTwo, key: usize, k: usize| {
+        side[&key].iter().flatten().find(|&&o| o != k).map_or(f64::INFINITY, |&o| medians[o])
     };
+    let distinct = |k: usize| rival(&rows, judged[k].a, k).min(rival(&cols, judged[k].b, k)) >= 1.5 * medians[k];
     let (mut used_a, mut used_b) = (std::collections::HashSet::new(), std::collections::HashSet::new());
     let mut score = 0.0;
     let mut counted = Vec::new();
@@ -189,6 +205,9 @@ fn consensus(f: &Matrix3<f64>, judged: &[Candidate], threshold: f64) -> (f64, Ve
     }
     (score, counted)
 }
+
+/// Per row (or column) of candidate pairs, the indices of its two best-explained ones.
+type BestTwo = std::collections::HashMap<usize, [Option<usize>; 2]>;
 
 /// An F hypothesis at one offset: its score, F, and the tracklet pairs it distinctly explains.
 type Hypothesis = (f64, Option<(Matrix3<f64>, Vec<(usize, usize)>)>);
@@ -385,15 +404,8 @@ impl<'a, 'v> KeypointPair<'a, 'v> {
             }
         }
         let k = (0..fits.len()).min_by(|&x, &y| fits[x].1.total_cmp(&fits[y].1))?;
-        let mut offset = fits[k].0 as f64;
-        if k > 0 && k + 1 < fits.len() && fits[k - 1].0 == fits[k].0 - 1 && fits[k + 1].0 == fits[k].0 + 1 {
-            let (l, c, r) = (fits[k - 1].1, fits[k].1, fits[k + 1].1);
-            let den = l - 2.0 * c + r;
-            if den > 0.0 {
-                offset += (0.5 * (l - r) / den).clamp(-0.5, 0.5);
-            }
-        }
-        Some((offset, fits[k].2))
+        let costs: Vec<(i64, f64)> = fits.iter().map(|x| (x.0, x.1)).collect();
+        Some((sub_frame(&costs, k), fits[k].2))
     }
 
     /// One more round of [`KeypointPair::place`]: the people `f` distinctly explains at the placed
