@@ -12,6 +12,21 @@ pub fn rodrigues_to_matrix(r: Vector3<f64>) -> Matrix3<f64> {
     Matrix3::identity() + kx * theta.sin() + kx * kx * (1.0 - theta.cos())
 }
 
+/// The rotation of a Rodrigues vector read from a file, or why it is not one: the angle (the
+/// vector's norm) must be finite and at most 4π — beyond that `sin`/`cos` of the angle lose all
+/// precision, and a norm that overflows turns the matrix into NaN (found by fuzzing).
+pub fn rodrigues_checked(r: Vector3<f64>) -> Result<Matrix3<f64>, String> {
+    let angle = r.iter().map(|v| v.abs()).fold(0.0, f64::max) * 3f64.sqrt();
+    let exact = if angle.is_finite() && angle <= 1e6 { r.norm() } else { angle };
+    if !(exact.is_finite() && exact <= 4.0 * std::f64::consts::PI) {
+        return Err(format!(
+            "rotation [{}, {}, {}] is not a Rodrigues vector (its norm, the angle in radians, must be at most 4π)",
+            r.x, r.y, r.z
+        ));
+    }
+    Ok(rodrigues_to_matrix(r))
+}
+
 /// A camera's pose looking from `centre` at `target` (world z up: image x to the right, image y
 /// down), rolled by `roll` radians about its viewing axis.
 pub fn look_at(centre: Vector3<f64>, target: Vector3<f64>, roll: f64) -> crate::scene::Pose {
@@ -25,7 +40,12 @@ pub fn look_at(centre: Vector3<f64>, target: Vector3<f64>, roll: f64) -> crate::
 
 /// Rotation matrix → Rodrigues vector, robust near 0 and π.
 pub fn matrix_to_rodrigues(m: &Matrix3<f64>) -> Vector3<f64> {
-    let rot = nalgebra::Rotation3::from_matrix(m);
+    // `from_matrix` iterates until it converges, which a non-finite or far-from-orthonormal input
+    // never does (a fuzzed calibration hung here): bound the iterations
+    if m.iter().any(|v| !v.is_finite()) {
+        return Vector3::from_element(f64::NAN);
+    }
+    let rot = nalgebra::Rotation3::from_matrix_eps(m, 1e-15, 200, nalgebra::Rotation3::identity());
     rot.scaled_axis()
 }
 
@@ -48,6 +68,16 @@ mod tests {
             let back = matrix_to_rodrigues(&m);
             assert!((rodrigues_to_matrix(back) - m).norm() < 1e-9, "{r:?} -> {back:?}");
         }
+    }
+
+    #[test]
+    fn a_matrix_that_is_no_rotation_returns_instead_of_iterating_forever() {
+        // found by fuzzing a calibration: a NaN rotation hung the writer in `Rotation3::from_matrix`
+        assert!(matrix_to_rodrigues(&Matrix3::from_element(f64::NAN)).iter().all(|v| v.is_nan()));
+        let skewed = Matrix3::new(1e200, 3.0, -1.0, 0.0, 1e-300, 2.0, 5.0, 1.0, 0.0);
+        assert!(matrix_to_rodrigues(&skewed).iter().all(|v| v.is_finite()));
+        assert!(rodrigues_checked(Vector3::new(1.6e155, -0.4, 0.4)).unwrap_err().contains("at most 4π"));
+        assert!(rodrigues_checked(Vector3::new(0.1, 3.0, -2.0)).is_ok());
     }
 
     #[test]

@@ -3,7 +3,7 @@
 //! `rotation` (Rodrigues, world→camera), `translation` (metres) and `fisheye`.
 
 use super::error::{line_of, read_text, FormatError, Result};
-use crate::geometry::{matrix_to_rodrigues, rodrigues_to_matrix};
+use crate::geometry::{matrix_to_rodrigues, rodrigues_checked};
 use crate::scene::{Camera, Distortion, Extrinsics, Pose};
 use nalgebra::{Matrix3, Vector3};
 use std::fmt::Write as _;
@@ -28,18 +28,22 @@ pub fn parse_calibration_toml(path: &Path, text: &str) -> Result<Vec<Camera>> {
         let Some(table) = value.as_table() else {
             continue;
         };
-        let record = match text.find(&format!("[{key}]")) {
-            Some(off) => format!("[{key}] (line {})", line_of(text, off)),
-            None => format!("[{key}]"),
+        // the line is looked up only for an error: searching it for every table made reading a
+        // calibration of 10^5 cameras quadratic (minutes)
+        let err = |m: String| {
+            let record = match text.find(&format!("[{key}]")) {
+                Some(off) => format!("[{key}] (line {})", line_of(text, off)),
+                None => format!("[{key}]"),
+            };
+            FormatError::at(path, record, m)
         };
-        let err = |m: String| FormatError::at(path, record.clone(), m);
         let name = match table.get("name") {
             Some(v) => v.as_str().ok_or_else(|| err("`name` must be a string".into()))?.to_string(),
             None => key.clone(),
         };
         let size = numbers(table, "size", &err)?;
-        if size.len() != 2 || size.iter().any(|v| *v <= 0.0) {
-            return Err(err(format!("`size` must be [width, height] in pixels, found {size:?}")));
+        if size.len() != 2 || size.iter().any(|v| !(1.0..=MAX_SIDE).contains(&v.round())) {
+            return Err(err(format!("`size` must be [width, height] in pixels (1 to {MAX_SIDE}), found {size:?}")));
         }
         let m = numbers(table, "matrix", &err)?;
         if m.len() != 9 {
@@ -60,6 +64,8 @@ pub fn parse_calibration_toml(path: &Path, text: &str) -> Result<Vec<Camera>> {
         if r.len() != 3 || t.len() != 3 {
             return Err(err("`rotation` (Rodrigues) and `translation` must have 3 values each".into()));
         }
+        let rotation =
+            rodrigues_checked(Vector3::new(r[0], r[1], r[2])).map_err(|m| err(format!("`rotation`: {m}")))?;
         cams.push(Camera {
             name,
             width: size[0].round() as u32,
@@ -67,10 +73,7 @@ pub fn parse_calibration_toml(path: &Path, text: &str) -> Result<Vec<Camera>> {
             fps: None,
             k: Matrix3::from_row_slice(&m),
             distortion: Distortion { coeffs, fisheye },
-            extrinsics: Extrinsics::Static(Pose {
-                r: rodrigues_to_matrix(Vector3::new(r[0], r[1], r[2])),
-                t: Vector3::new(t[0], t[1], t[2]),
-            }),
+            extrinsics: Extrinsics::Static(Pose { r: rotation, t: Vector3::new(t[0], t[1], t[2]) }),
             calibrated: true,
         });
     }
@@ -79,6 +82,9 @@ pub fn parse_calibration_toml(path: &Path, text: &str) -> Result<Vec<Camera>> {
     }
     Ok(cams)
 }
+
+/// Larger than any camera's image side (pixels).
+const MAX_SIDE: f64 = 100_000.0;
 
 /// A key's numbers, flattening nested arrays; every value must be a finite number.
 fn numbers(table: &toml::Table, key: &str, err: &dyn Fn(String) -> FormatError) -> Result<Vec<f64>> {

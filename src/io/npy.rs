@@ -87,7 +87,9 @@ pub fn parse_npy(path: &Path, bytes: &[u8]) -> Result<Matrix> {
         _ => return Err(err(&format!("shape {dims:?} is not 2-D"))),
     };
     let body = &bytes[start + hlen..];
-    if body.len() != rows * cols * 4 {
+    // a header's shape is checked against the bytes really there before anything is allocated
+    // (and without overflow: a shape of (2^62, 1) once read as 0 bytes)
+    if rows.checked_mul(cols).and_then(|n| n.checked_mul(4)) != Some(body.len()) {
         return Err(err(&format!("{} data bytes for shape ({rows}, {cols})", body.len())));
     }
     let data = body.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();

@@ -3,7 +3,7 @@
 //! (`intr_<Cam>.xml`: camera_matrix, distortion_coefficients; `extr_<Cam>.xml`: rvec, tvec).
 
 use super::error::{read_text, FormatError, Result};
-use crate::geometry::rodrigues_to_matrix;
+use crate::geometry::rodrigues_checked;
 use crate::scene::{Camera, Distortion, Extrinsics, Pose};
 use nalgebra::{Matrix3, Vector3};
 use std::collections::BTreeMap;
@@ -25,8 +25,10 @@ pub fn read_opencv_matrices(path: &Path) -> Result<BTreeMap<String, CvMat>> {
     let mut out = BTreeMap::new();
     for node in doc.descendants().filter(|n| n.attribute("type_id") == Some("opencv-matrix")) {
         let name = node.tag_name().name().to_string();
-        let record = format!("<{name}> (line {})", doc.text_pos_at(node.range().start).row);
-        let err = |m: String| FormatError::at(path, record.clone(), m);
+        let err = |m: String| {
+            let record = format!("<{name}> (line {})", doc.text_pos_at(node.range().start).row);
+            FormatError::at(path, record, m)
+        };
         let field = |tag: &str| {
             node.children()
                 .find(|c| c.has_tag_name(tag))
@@ -40,7 +42,7 @@ pub fn read_opencv_matrices(path: &Path) -> Result<BTreeMap<String, CvMat>> {
             .split_whitespace()
             .map(|t| t.parse::<f64>().map_err(|_| err(format!("`{t}` in <data> is not a number"))))
             .collect::<Result<_>>()?;
-        if data.len() != rows * cols {
+        if rows.checked_mul(cols) != Some(data.len()) {
             return Err(err(format!("{} values for a {rows}×{cols} matrix", data.len())));
         }
         if let Some(v) = data.iter().find(|v| !v.is_finite()) {
@@ -71,6 +73,7 @@ pub fn read_opencv_camera(name: &str, intr: &Path, extr: &Path, size: (u32, u32)
     for (i, c) in d.iter().take(5).enumerate() {
         coeffs[i] = *c;
     }
+    let r = rodrigues_checked(Vector3::new(rvec[0], rvec[1], rvec[2])).map_err(|m| FormatError::at(extr, "rvec", m))?;
     Ok(Camera {
         name: name.to_string(),
         width: size.0,
@@ -78,10 +81,7 @@ pub fn read_opencv_camera(name: &str, intr: &Path, extr: &Path, size: (u32, u32)
         fps: None,
         k: Matrix3::from_row_slice(&k),
         distortion: Distortion { coeffs, fisheye: false },
-        extrinsics: Extrinsics::Static(Pose {
-            r: rodrigues_to_matrix(Vector3::new(rvec[0], rvec[1], rvec[2])),
-            t: Vector3::new(tvec[0], tvec[1], tvec[2]) * world_scale,
-        }),
+        extrinsics: Extrinsics::Static(Pose { r, t: Vector3::new(tvec[0], tvec[1], tvec[2]) * world_scale }),
         calibrated: true,
     })
 }

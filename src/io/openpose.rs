@@ -46,6 +46,13 @@ pub fn list_pose_files(dir: &Path) -> Result<Vec<(usize, PathBuf)>> {
         let frame = frame_of_file_name(&p).ok_or_else(|| {
             FormatError::new(&p, "no frame number in the file name (expected <cam>_<frame:012>_keypoints.json)")
         })?;
+        if frame > MAX_FRAME {
+            // frames are held as a dense list: a number this large would allocate for every frame before it
+            return Err(FormatError::new(
+                &p,
+                format!("frame {frame} in the file name (at most {MAX_FRAME} expected: 92 hours at 30 fps)"),
+            ));
+        }
         files.push((frame, p));
     }
     files.sort();
@@ -58,9 +65,26 @@ pub fn list_pose_files(dir: &Path) -> Result<Vec<(usize, PathBuf)>> {
 /// Reads one frame file; `layout` is the scene's (when known) and every person must fit it.
 /// Returns the detections and the layout found.
 pub fn read_frame(path: &Path, frame: usize, layout: Option<Layout>) -> Result<(Vec<Detection>, Option<Layout>)> {
+    // one frame of 60 people in BODY_25 is ~50 KB: a file hundreds of MB large is not a pose file,
+    // and reading it whole would hold all of it in memory
+    let size = std::fs::metadata(path).map_err(|e| FormatError::io(path, e))?.len();
+    if size > MAX_FRAME_FILE {
+        return Err(FormatError::new(
+            path,
+            format!(
+                "{size} bytes: more than a pose file of one frame can hold (at most {MAX_FRAME_FILE} bytes expected)"
+            ),
+        ));
+    }
     let text = read_text(path)?;
     let file: FrameFile = serde_json::from_str(&text)
         .map_err(|e| FormatError::at(path, format!("line {}", e.line()), format!("not OpenPose JSON: {e}")))?;
+    if file.people.len() > MAX_PEOPLE {
+        return Err(FormatError::new(
+            path,
+            format!("{} people in one frame (at most {MAX_PEOPLE} expected)", file.people.len()),
+        ));
+    }
     let mut layout = layout;
     let mut dets = Vec::with_capacity(file.people.len());
     for (i, p) in file.people.iter().enumerate() {
@@ -101,6 +125,12 @@ pub fn read_frame(path: &Path, frame: usize, layout: Option<Layout>) -> Result<(
     }
     Ok((dets, layout))
 }
+
+/// Bounds of one frame's pose file: far above any real frame (the paper's largest scene has 60
+/// people), far below what would exhaust memory.
+pub const MAX_FRAME_FILE: u64 = 64 << 20;
+pub const MAX_PEOPLE: usize = 10_000;
+pub const MAX_FRAME: usize = 10_000_000;
 
 /// Reads a whole `pose/<cam>_json/` folder.
 pub fn read_pose_folder(dir: &Path, layout: Option<Layout>) -> Result<(PoseTrack, Option<Layout>)> {

@@ -2,7 +2,7 @@
 //! metres), one row per camera frame from 0. `troupe.toml` points at one file per camera.
 
 use super::error::{read_text, FormatError, Result};
-use crate::geometry::{matrix_to_rodrigues, rodrigues_to_matrix};
+use crate::geometry::{matrix_to_rodrigues, rodrigues_checked};
 use crate::scene::Pose;
 use nalgebra::Vector3;
 use std::fmt::Write as _;
@@ -32,7 +32,8 @@ pub fn read_poses_csv(path: &Path) -> Result<Vec<Pose>> {
         if v[0] as usize != poses.len() {
             return Err(err(format!("frame {} out of order (expected {})", v[0], poses.len())));
         }
-        poses.push(Pose { r: rodrigues_to_matrix(Vector3::new(v[1], v[2], v[3])), t: Vector3::new(v[4], v[5], v[6]) });
+        let r = rodrigues_checked(Vector3::new(v[1], v[2], v[3])).map_err(err)?;
+        poses.push(Pose { r, t: Vector3::new(v[4], v[5], v[6]) });
     }
     if poses.is_empty() {
         return Err(FormatError::new(path, format!("no poses (expected rows of {HEADER})")));

@@ -20,10 +20,12 @@ pub fn parse_qualisys(path: &Path, text: &str) -> Result<Vec<Camera>> {
         .map_err(|e| FormatError::at(path, format!("line {}", e.pos().row), format!("not valid XML: {e}")))?;
     let mut cams = Vec::new();
     for (i, node) in doc.descendants().filter(|n| n.has_tag_name("camera")).enumerate() {
-        let line = doc.text_pos_at(node.range().start).row;
         let name = node.attribute("serial").map(str::to_string).unwrap_or_else(|| format!("cam{:02}", i + 1));
-        let record = format!("camera {name} (line {line})");
-        let err = |m: String| FormatError::at(path, record.clone(), m);
+        // (the line is found only for an error: finding it per camera is a scan from the start)
+        let err = |m: String| {
+            let line = doc.text_pos_at(node.range().start).row;
+            FormatError::at(path, format!("camera {name} (line {line})"), m)
+        };
         if node.attribute("active") == Some("0") {
             continue;
         }

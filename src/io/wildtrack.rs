@@ -38,9 +38,17 @@ pub fn read_position_annotations(path: &Path) -> Result<Vec<AnnotatedPerson>> {
     let text = read_text(path)?;
     let raw: Vec<RawPerson> = serde_json::from_str(&text)
         .map_err(|e| FormatError::at(path, format!("line {}", e.line()), format!("not a WILDTRACK annotation: {e}")))?;
-    Ok(raw
-        .into_iter()
-        .map(|p| {
+    raw.into_iter()
+        .enumerate()
+        .map(|(i, p)| {
+            // the data sets have 6–7 views; an index far beyond would allocate a box list that size
+            if let Some(v) = p.views.iter().find(|v| v.view >= MAX_VIEWS) {
+                return Err(FormatError::at(
+                    path,
+                    format!("person {i} (personID {})", p.person),
+                    format!("viewNum {} (expected a camera index below {MAX_VIEWS})", v.view),
+                ));
+            }
             let n = p.views.iter().map(|v| v.view + 1).max().unwrap_or(0);
             let mut boxes = vec![None; n];
             for v in p.views {
@@ -48,10 +56,13 @@ pub fn read_position_annotations(path: &Path) -> Result<Vec<AnnotatedPerson>> {
                     boxes[v.view] = Some(BBox { left: v.xmin, top: v.ymin, right: v.xmax, bottom: v.ymax });
                 }
             }
-            AnnotatedPerson { person: p.person, position: p.position, boxes }
+            Ok(AnnotatedPerson { person: p.person, position: p.position, boxes })
         })
-        .collect())
+        .collect()
 }
+
+/// More cameras than any multi-view data set has.
+const MAX_VIEWS: usize = 1024;
 
 /// Ground position (metres, z = 0) of a MultiviewX grid index: a 1000 × 640 grid of 2.5 cm cells
 /// (MultiviewX `datasetParameters.py`: MAP_WIDTH 25 m, MAP_HEIGHT 16 m, MAP_EXPAND 40), with y
