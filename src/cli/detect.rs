@@ -49,6 +49,7 @@ pub struct DetectArgs {
 pub fn detect(a: DetectArgs) -> anyhow::Result<()> {
     let scene = troupe::ingest::open_scene(&a.scene)?;
     let out = a.out.unwrap_or_else(|| troupe::store::default_out_dir(&a.scene));
+    let _lock = super::lock_output(&out, false)?;
     let card = match model_card(&a.model, &a.scene)? {
         Some(card) => card,
         None => {

@@ -9,6 +9,7 @@ mod bench_sync;
 pub mod cut;
 pub mod demo;
 pub mod detect;
+pub mod fuzz;
 pub mod run;
 pub mod tsne;
 
@@ -28,4 +29,30 @@ pub fn cancel_flag() -> Arc<AtomicBool> {
         c
     })
     .clone()
+}
+
+/// Takes the output folder's lock for this command (detection and the pipeline write there), or
+/// waits for its holder with `wait`; a read-only scene folder gets told to use `--out`.
+pub fn lock_output(out: &std::path::Path, wait: bool) -> anyhow::Result<troupe::store::OutputLock> {
+    use troupe::store::{LockError, OutputLock};
+    let command = troupe::pipeline::command_line();
+    let cancel = cancel_flag();
+    let r = if wait {
+        OutputLock::acquire_waiting(out, &command, None, &|| cancel.load(Ordering::Relaxed), &mut |h| {
+            eprintln!("waiting for {h} to finish with {}", out.display())
+        })
+    } else {
+        OutputLock::acquire(out, &command)
+    };
+    r.map_err(|e| match e {
+        LockError::Io { source, .. } if is_read_only(&source) => anyhow::anyhow!(
+            "{}: cannot write the outputs there ({source}); for a read-only scene folder, give them another place with `--out DIR`",
+            out.display()
+        ),
+        e => e.into(),
+    })
+}
+
+fn is_read_only(e: &std::io::Error) -> bool {
+    matches!(e.kind(), std::io::ErrorKind::PermissionDenied | std::io::ErrorKind::ReadOnlyFilesystem)
 }

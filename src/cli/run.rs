@@ -38,6 +38,9 @@ pub struct RunArgs {
     /// the built-in pose-guided descriptor).
     #[arg(long)]
     reid_model: Option<PathBuf>,
+    /// When another `troupe run` computes in the same output folder: wait for it instead of stopping.
+    #[arg(long)]
+    wait: bool,
     /// Detect 2D poses in the footage first (needed when the scene has no pose files).
     #[command(flatten)]
     model: super::detect::ModelArgs,
@@ -63,6 +66,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
             .collect::<anyhow::Result<_>>()?
     };
     let out = a.out.unwrap_or_else(|| troupe::store::default_out_dir(&a.scene));
+    let _lock = super::lock_output(&out, a.wait)?;
     let scene = match super::detect::model_card(&a.model, &a.scene)? {
         Some(card) if scene.media.iter().any(Option::is_some) => {
             let (scene, summary) = super::detect::detect_into(scene, &card, &super::detect::options(&a.model), &out)?;

@@ -75,6 +75,10 @@ pub struct Message {
     pub error: bool,
 }
 
+fn manifest_time(out: &std::path::Path) -> Option<std::time::SystemTime> {
+    std::fs::metadata(out.join(crate::store::MANIFEST_FILE)).and_then(|m| m.modified()).ok()
+}
+
 pub struct Session {
     pub scene: Arc<Scene>,
     pub root: PathBuf,
@@ -104,6 +108,9 @@ pub struct Session {
     pub tab: Tab,
     pub view3d: super::viewport3d::View3d,
     pub cut: super::cut_panel::CutView,
+    /// The manifest's modification time when the artifacts were last read, and when it was last
+    /// looked at: a `troupe run` in a terminal that replaces them is noticed within a second.
+    outputs_seen: (Option<std::time::SystemTime>, std::time::Instant),
     repaint: egui::Context,
 }
 
@@ -157,6 +164,7 @@ impl Session {
             tab: Tab::Cameras,
             view3d: Default::default(),
             cut: Default::default(),
+            outputs_seen: (manifest_time(&out), std::time::Instant::now()),
             repaint: ctx.clone(),
         };
         s.refresh_status();
@@ -221,7 +229,23 @@ impl Session {
         self.poll_work();
     }
 
+    /// Reloads the artifacts when another process (a `troupe run` in a terminal) replaced them;
+    /// the edit log is read again with them, so edits made here meanwhile are all kept.
+    fn notice_outside_changes(&mut self) {
+        self.repaint.request_repaint_after(std::time::Duration::from_secs(1));
+        if self.pipeline.is_some() || self.outputs_seen.1.elapsed() < std::time::Duration::from_secs(1) {
+            return;
+        }
+        self.outputs_seen.1 = std::time::Instant::now();
+        let now = manifest_time(&self.out);
+        if now != self.outputs_seen.0 {
+            self.reload_artifacts();
+            self.say("the outputs changed on disk (another troupe run): reloaded, your edits kept", false);
+        }
+    }
+
     fn poll_work(&mut self) {
+        self.notice_outside_changes();
         if let Some(p) = &mut self.proxies {
             for c in p.poll() {
                 if let Some(f) = self.feeds[c].as_mut() {
@@ -272,6 +296,7 @@ impl Session {
 
     /// Re-reads tracklets, identities and sync after a run; the edit log replays on top.
     pub fn reload_artifacts(&mut self) {
+        self.outputs_seen = (manifest_time(&self.out), std::time::Instant::now());
         match crate::review::open_review(&self.scene, &self.out) {
             Ok((review, notes)) => {
                 self.review = review;

@@ -89,6 +89,8 @@ pub enum PipelineError {
     Store(#[from] StoreError),
     #[error("{stage}: {message}")]
     Stage { stage: &'static str, message: String },
+    #[error(transparent)]
+    Locked(#[from] crate::store::LockError),
     #[error("cancelled during {0}; finished artifacts are kept")]
     Cancelled(&'static str),
 }
@@ -102,6 +104,8 @@ pub fn run(
     events: &Sender<Event>,
     cancel: Arc<AtomicBool>,
 ) -> Result<StageOutputs, PipelineError> {
+    // one writer per output folder (a second run is refused, naming the holder)
+    let _lock = crate::store::OutputLock::acquire(out, &command_line())?;
     let mut store = Store::open(out)?;
     // every stage wanted and, transitively, every stage it needs (a stage whose inputs were not
     // loaded would recompute from nothing and overwrite good artifacts)
@@ -145,6 +149,11 @@ pub fn run(
         }
     }
     Ok(outputs)
+}
+
+/// This process's command line, for the lock's record of who computes.
+pub fn command_line() -> String {
+    std::env::args().collect::<Vec<_>>().join(" ")
 }
 
 /// Where a stage's artifact stands, for the GUI's pipeline panel.

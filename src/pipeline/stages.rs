@@ -120,7 +120,9 @@ pub fn run_stage(
                 store.write_file("tracklets.csv", tracklets_csv(&names, &t).as_bytes())?;
                 for (c, name) in names.iter().enumerate() {
                     let mine: Vec<&Tracklet> = t.iter().filter(|x| x.camera == c).collect();
-                    let rel = format!("tracks/{name}.txt");
+                    // (not tracks/<cam>.txt: that is the cluster stage's, with person ids — two
+                    // artifacts sharing a file left whichever ran last, and a stale record of it)
+                    let rel = format!("tracks/tracklets/{name}.txt");
                     store.write_file(
                         &rel,
                         track2d::mot_lines(&mine, &scene.poses[c], &|x| x.id as i64 + 1).as_bytes(),

@@ -2,6 +2,24 @@ use std::fs::{File, OpenOptions};
 use std::io::Write;
 use std::path::Path;
 
+/// A full disk, simulated for tests: while set, every write through this module to a path ending
+/// with the suffix writes half its bytes and then fails with ENOSPC, as `write(2)` would.
+static FULL_DISK: std::sync::Mutex<Option<String>> = std::sync::Mutex::new(None);
+
+#[doc(hidden)]
+pub fn simulate_full_disk(path_suffix: Option<&str>) {
+    *FULL_DISK.lock().unwrap_or_else(|e| e.into_inner()) = path_suffix.map(str::to_string);
+}
+
+fn write_all_or_full(f: &mut File, path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let full = FULL_DISK.lock().unwrap_or_else(|e| e.into_inner()).clone();
+    if full.is_some_and(|s| path.to_string_lossy().ends_with(&s)) {
+        f.write_all(&bytes[..bytes.len() / 2])?;
+        return Err(std::io::Error::from_raw_os_error(28));
+    }
+    f.write_all(bytes)
+}
+
 /// Writes a file so that a crash leaves either the old content or the new, never a torn file:
 /// write a temp file beside it, fsync it, rename over the target, fsync the folder.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
@@ -11,7 +29,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
     let result = (|| {
         let mut f = File::create(&tmp)?;
-        f.write_all(bytes)?;
+        write_all_or_full(&mut f, path, bytes)?;
         f.sync_all()?;
         drop(f);
         std::fs::rename(&tmp, path)?;
@@ -33,7 +51,7 @@ pub fn append_line(path: &Path, line: &str) -> std::io::Result<()> {
     drop_torn_tail(&mut f)?;
     let mut buf = line.trim_end_matches('\n').to_string();
     buf.push('\n');
-    f.write_all(buf.as_bytes())?;
+    write_all_or_full(&mut f, path, buf.as_bytes())?;
     f.sync_all()
 }
 

@@ -24,13 +24,17 @@ pub struct ArtifactRecord {
     pub params: serde_json::Value,
     /// Seconds since the Unix epoch.
     pub written_at: u64,
+    /// SHA-256 of each file as it was recorded (absent in manifests from before they were kept):
+    /// a file that no longer matches was replaced after the record, or damaged.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub hashes: BTreeMap<String, String>,
 }
 
 impl ArtifactRecord {
     pub fn new(files: Vec<String>, inputs_hash: String, params: serde_json::Value) -> Self {
         let written_at =
             std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
-        ArtifactRecord { files, schema: SCHEMA_VERSION, inputs_hash, params, written_at }
+        ArtifactRecord { files, schema: SCHEMA_VERSION, inputs_hash, params, written_at, hashes: BTreeMap::new() }
     }
 }
 

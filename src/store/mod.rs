@@ -2,9 +2,11 @@
 //! artifact's schema, inputs hash and parameters, atomic writes, and append-only logs.
 
 mod atomic;
+mod lock;
 mod manifest;
 
-pub use atomic::{append_line, write_atomic};
+pub use atomic::{append_line, simulate_full_disk, write_atomic};
+pub use lock::{Holder, LockError, OutputLock, LOCK_FILE};
 pub use manifest::{ArtifactRecord, Manifest, MANIFEST_FILE, SCHEMA_VERSION};
 
 use sha2::{Digest, Sha256};
@@ -38,6 +40,7 @@ impl Store {
     /// Opens (creating if needed) an output folder and reads its manifest.
     pub fn open(dir: &Path) -> Result<Store, StoreError> {
         std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+        remove_stale_temps(dir);
         let manifest = Manifest::read(&dir.join(MANIFEST_FILE))?;
         Ok(Store { dir: dir.to_path_buf(), manifest })
     }
@@ -78,11 +81,64 @@ impl Store {
     }
 
     /// Records an artifact in the manifest (written atomically after the artifact's own files).
-    pub fn record(&mut self, name: &str, record: ArtifactRecord) -> Result<(), StoreError> {
+    pub fn record(&mut self, name: &str, mut record: ArtifactRecord) -> Result<(), StoreError> {
+        for f in &record.files {
+            let p = self.dir.join(f);
+            let bytes = std::fs::read(&p).map_err(io_err(&p))?;
+            record.hashes.insert(f.clone(), hash_parts([bytes.as_slice()]));
+        }
         self.manifest.artifacts.insert(name.to_string(), record);
         let p = self.dir.join(MANIFEST_FILE);
         let text = serde_json::to_vec_pretty(&self.manifest).expect("manifest serialises");
         write_atomic(&p, &text).map_err(io_err(&p))
+    }
+}
+
+impl Store {
+    /// Every recorded file that is missing or no longer has its recorded hash, as "artifact: file (why)".
+    pub fn verify(&self) -> Vec<String> {
+        let mut problems = Vec::new();
+        for (name, r) in &self.manifest.artifacts {
+            for (f, h) in &r.hashes {
+                match std::fs::read(self.dir.join(f)) {
+                    Ok(b) if hash_parts([b.as_slice()]) == *h => {}
+                    Ok(_) => problems.push(format!("{name}: {f} (changed since recorded)")),
+                    Err(e) => problems.push(format!("{name}: {f} ({e})")),
+                }
+            }
+        }
+        problems
+    }
+}
+
+/// Temp files of atomic writes whose process died before the rename (`.<name>.tmp-<pid>`), in the
+/// folder and its subfolders: a kill leaves them; they are never part of an artifact.
+fn remove_stale_temps(dir: &Path) {
+    let mut stack = vec![(dir.to_path_buf(), 0)];
+    while let Some((d, depth)) = stack.pop() {
+        let Ok(rd) = std::fs::read_dir(&d) else { continue };
+        for e in rd.flatten() {
+            let p = e.path();
+            let name = e.file_name().to_string_lossy().to_string();
+            if e.file_type().is_ok_and(|t| t.is_dir()) {
+                if depth < 2 {
+                    stack.push((p, depth + 1));
+                }
+                continue;
+            }
+            let pid = name.strip_prefix('.').and_then(|n| n.rsplit_once(".tmp-")).and_then(|(_, pid)| {
+                // video temps end in .mp4 after the pid
+                pid.split('.').next()?.parse::<u32>().ok()
+            });
+            if let Some(pid) = pid {
+                if pid != std::process::id()
+                    && !Path::new(&format!("/proc/{pid}")).exists()
+                    && Path::new("/proc/self").exists()
+                {
+                    let _ = std::fs::remove_file(&p);
+                }
+            }
+        }
     }
 }
 
