@@ -14,6 +14,7 @@ pub mod cut;
 pub mod descriptor;
 pub mod detect;
 pub mod eval;
+pub mod fuzzing;
 pub mod geometry;
 pub mod gui;
 pub mod info;

@@ -63,6 +63,9 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Fuzz the readers of every input and artifact with seeded mutations (stable toolchain; the
+    /// same targets run under libFuzzer from `fuzz/`); `--write-corpus DIR` writes the seeds.
+    Fuzz(cli::fuzz::FuzzArgs),
     /// Write a synthetic scene with ground truth (Pose2Sim layout + gt/), deterministic for a seed.
     Synth(SynthArgs),
     /// Run the demo: make a synthetic scene with ground truth, run the pipeline on it, evaluate,
@@ -96,6 +99,7 @@ fn main() -> ExitCode {
         Some(Command::Run(a)) => cli::run::run(a),
         Some(Command::Detect(a)) => cli::detect::detect(a),
         Some(Command::Bench(a)) => cli::bench::bench(a),
+        Some(Command::Fuzz(a)) => cli::fuzz::fuzz(a),
         Some(Command::Cut(a)) => cli::cut::cut(a),
         Some(Command::Tsne(a)) => cli::tsne::tsne(a),
         Some(Command::Cluster { descriptors, out, k, graph }) => cmd_cluster(&descriptors, &out, k, graph.as_deref()),

@@ -1,0 +1,3 @@
+#![no_main]
+// poses_csv: see troupe::fuzzing::TARGETS
+libfuzzer_sys::fuzz_target!(|data: &[u8]| troupe::fuzzing::fuzz_one("poses_csv", data));
