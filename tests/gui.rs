@@ -569,3 +569,41 @@ fn run_all_on_footage_without_poses_detects_with_the_bundled_model_first() {
     assert!(dir.path().join("troupe/pose/cam01_json").is_dir());
     assert!(s.review.people().len() >= 2, "{} people", s.review.people().len());
 }
+
+#[test]
+fn outputs_a_terminal_run_replaces_are_reloaded_and_edits_made_during_a_recluster_are_kept() {
+    let dir = rendered(3, 9);
+    let troupe_run = |extra: &[&str]| {
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_troupe"))
+            .arg("run")
+            .arg(dir.path())
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    troupe_run(&[]);
+    let mut h = harness(dir.path());
+    h.run_steps(2);
+    let id = session(&h).review.people()[0].id;
+    session_mut(&mut h).review.rename(id, "Ada").unwrap();
+    // a terminal run that re-clusters another way while the window is open
+    troupe_run(&["--cluster", "rcc"]);
+    let t0 = Instant::now();
+    while !session(&h).message.as_ref().is_some_and(|m| m.text.contains("reloaded")) {
+        h.step();
+        assert!(t0.elapsed() < Duration::from_secs(20), "the window did not notice the new outputs");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let names: Vec<String> = session(&h).review.people().iter().map(|p| p.name.clone()).collect();
+    assert!(names.iter().any(|n| n == "Ada"), "the edit made before the outside run is kept: {names:?}");
+    // an edit made while the window's own re-cluster runs is kept after it
+    h.get_by_label("Re-cluster with my edits").click();
+    h.run_steps(1);
+    assert!(session(&h).pipeline.is_some());
+    let other = session(&h).review.people().iter().find(|p| p.name != "Ada").map(|p| p.id).unwrap();
+    session_mut(&mut h).review.rename(other, "Grace").unwrap();
+    wait_for_pipeline(&mut h, Duration::from_secs(120));
+    let names: Vec<String> = session(&h).review.people().iter().map(|p| p.name.clone()).collect();
+    assert!(names.iter().any(|n| n == "Grace") && names.iter().any(|n| n == "Ada"), "{names:?}");
+}

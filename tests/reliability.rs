@@ -204,6 +204,12 @@ fn kill_9_at_random_moments_tears_nothing_and_resumed_runs_are_identical() {
         }
         let store = troupe::store::Store::open(&out).expect("the manifest stays readable after a kill");
         assert_eq!(store.verify(), Vec::<String>::new(), "recorded files match their hashes (seed {s})");
+        // now and then, resume to the end right away: the answer is the uninterrupted run's
+        if rng.chance(0.2) {
+            run_to_end(&scene, &out);
+            assert_eq!(artifacts(&out), want, "a run resumed after a kill in {killed_in} differs (seed {s})");
+            resumed += 1;
+        }
     }
     run_to_end(&scene, &out);
     assert_eq!(artifacts(&out), want, "the run resumed after the last kill differs (seed {s})");
