@@ -476,6 +476,33 @@ fn hostile_sizes_are_refused_or_bounded() {
             "[cam_{i}]\nname = \"cam{i}\"\nsize = [1920.0, 1080.0]\nmatrix = [[1000.0, 0.0, 960.0], [0.0, 1000.0, 540.0], [0.0, 0.0, 1.0]]\ndistortions = [0.0, 0.0, 0.0, 0.0]\nrotation = [0.1, 0.2, 0.3]\ntranslation = [1.0, 2.0, 3.0]\nfisheye = false\n\n"
         )
     };
+    // a video whose header claims 10^9 frames (the MP4 sample table and durations patched): the
+    // scene opens with a warning and the whole pipeline runs on the frames really there
+    let clip = d.path().join("claims");
+    let st = troupe()
+        .arg("synth")
+        .arg(&clip)
+        .args(["--people", "2", "--bystanders", "0", "--cams", "2", "--frames", "20", "--size", "160x96", "--render"])
+        .stdout(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let mp4 = clip.join("videos/cam01.mp4");
+    let mut b = std::fs::read(&mp4).unwrap();
+    let at = |b: &[u8], tag: &[u8]| b.windows(4).position(|w| w == tag).unwrap();
+    let stts = at(&b, b"stts");
+    b[stts + 12..stts + 16].copy_from_slice(&1_000_000_000u32.to_be_bytes());
+    for tag in [b"mvhd", b"mdhd"] {
+        let j = at(&b, tag);
+        if b[j + 4] == 0 {
+            b[j + 20..j + 24].copy_from_slice(&u32::MAX.to_be_bytes());
+        }
+    }
+    std::fs::write(&mp4, b).unwrap();
+    let info = troupe::io::video::probe(&mp4).unwrap();
+    assert!(info.frames >= 1_000_000_000, "the header's claim is what the file says: {}", info.frames);
+    run_to_end(&clip, &clip.join("troupe"));
+    assert!(clip.join("troupe/identities.csv").exists());
     let text: String = (0..100_000).map(cam).collect();
     let p = d.path().join("Calib.toml");
     std::fs::write(&p, text).unwrap();
