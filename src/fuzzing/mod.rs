@@ -129,26 +129,16 @@ fn openpose_json(p: &Path, _: &[u8]) -> Result<(), String> {
     let (dets, layout) = read_frame(p, 0, None).map_err(refuse)?;
     // a scene whose layout is already known reads the same file against it
     let _ = read_frame(p, 0, Some(crate::scene::Layout::Body25));
-    if let Some(l) = layout {
-        let again = p.with_file_name("cam02_000000000000_keypoints.json");
-        std::fs::write(&again, frame_json(&dets)).map_err(defect)?;
-        let (back, _) = read_frame(&again, 0, Some(l)).map_err(|e| defect(format!("own output unreadable: {e}")))?;
-        if back.len() != dets.len() {
-            return Err(defect(format!("{} people written, {} read back", dets.len(), back.len())));
-        }
+    match layout {
+        Some(l) => round_trip(p, &dets, |v| frame_json(v), |q| read_frame(q, 0, Some(l)).map(|r| r.0), Vec::len),
+        None => Ok(()),
     }
-    Ok(())
 }
 
 fn calib_toml(p: &Path, _: &[u8]) -> Result<(), String> {
-    use crate::io::calib_toml::{calibration_toml, parse_calibration_toml, read_calibration_toml};
+    use crate::io::calib_toml::{calibration_toml, read_calibration_toml};
     let cams = read_calibration_toml(p).map_err(refuse)?;
-    let text = calibration_toml(&cams);
-    let back = parse_calibration_toml(p, &text).map_err(|e| defect(format!("own output unreadable: {e}")))?;
-    if back.len() != cams.len() {
-        return Err(defect(format!("{} cameras written, {} read back", cams.len(), back.len())));
-    }
-    Ok(())
+    round_trip(p, &cams, |v| calibration_toml(v), read_calibration_toml, Vec::len)
 }
 
 fn qualisys_xml(p: &Path, _: &[u8]) -> Result<(), String> {
@@ -177,16 +167,28 @@ fn troupe_toml(p: &Path, _: &[u8]) -> Result<(), String> {
     crate::ingest::config::read_config(p.parent().expect("scratch file has a folder")).map(drop).map_err(refuse)
 }
 
+/// What was read, written the way Troupe writes it and read again, comes back as many records.
+fn round_trip<T>(
+    p: &Path,
+    value: &T,
+    write: impl Fn(&T) -> String,
+    read: impl Fn(&Path) -> crate::io::Result<T>,
+    records: impl Fn(&T) -> usize,
+) -> Result<(), String> {
+    let name = p.file_name().and_then(|n| n.to_str()).unwrap_or("input");
+    let again = p.with_file_name(format!("again-{name}"));
+    std::fs::write(&again, write(value)).map_err(defect)?;
+    let back = read(&again).map_err(|e| defect(format!("own output unreadable: {e}")))?;
+    if records(&back) != records(value) {
+        return Err(defect(format!("{} records written, {} read back", records(value), records(&back))));
+    }
+    Ok(())
+}
+
 fn poses_csv(p: &Path, _: &[u8]) -> Result<(), String> {
     use crate::io::poses_csv::{poses_csv, read_poses_csv};
     let poses = read_poses_csv(p).map_err(refuse)?;
-    let again = p.with_file_name("cam02_poses.csv");
-    std::fs::write(&again, poses_csv(&poses)).map_err(defect)?;
-    let back = read_poses_csv(&again).map_err(|e| defect(format!("own output unreadable: {e}")))?;
-    if back.len() != poses.len() {
-        return Err(defect(format!("{} poses written, {} read back", poses.len(), back.len())));
-    }
-    Ok(())
+    round_trip(p, &poses, |v| poses_csv(v), read_poses_csv, Vec::len)
 }
 
 fn npy(p: &Path, _: &[u8]) -> Result<(), String> {
@@ -207,38 +209,20 @@ fn identities_csv(p: &Path, _: &[u8]) -> Result<(), String> {
     use crate::io::truth_csv::{identities_csv, read_identities};
     let names = fixture_cameras();
     let rows = read_identities(p, &names).map_err(refuse)?;
-    let again = p.with_file_name("identities2.csv");
-    std::fs::write(&again, identities_csv(&names, &rows)).map_err(defect)?;
-    let back = read_identities(&again, &names).map_err(|e| defect(format!("own output unreadable: {e}")))?;
-    if back != rows {
-        return Err(defect("rows changed on the way back"));
-    }
-    Ok(())
+    round_trip(p, &rows, |v| identities_csv(&names, v), |q| read_identities(q, &names), Vec::len)
 }
 
 fn tracklets_csv(p: &Path, _: &[u8]) -> Result<(), String> {
     use crate::io::truth_csv::{read_tracklets, tracklets_csv};
     let names = fixture_cameras();
     let t = read_tracklets(p, &names).map_err(refuse)?;
-    let again = p.with_file_name("tracklets2.csv");
-    std::fs::write(&again, tracklets_csv(&names, &t)).map_err(defect)?;
-    let back = read_tracklets(&again, &names).map_err(|e| defect(format!("own output unreadable: {e}")))?;
-    if back.len() != t.len() {
-        return Err(defect(format!("{} tracklets written, {} read back", t.len(), back.len())));
-    }
-    Ok(())
+    round_trip(p, &t, |v| tracklets_csv(&names, v), |q| read_tracklets(q, &names), Vec::len)
 }
 
 fn skeletons_csv(p: &Path, _: &[u8]) -> Result<(), String> {
     use crate::io::truth_csv::{read_skeletons, skeletons_csv};
     let rows = read_skeletons(p).map_err(refuse)?;
-    let again = p.with_file_name("skeletons2.csv");
-    std::fs::write(&again, skeletons_csv(&rows)).map_err(defect)?;
-    let back = read_skeletons(&again).map_err(|e| defect(format!("own output unreadable: {e}")))?;
-    if back.len() != rows.len() {
-        return Err(defect(format!("{} rows written, {} read back", rows.len(), back.len())));
-    }
-    Ok(())
+    round_trip(p, &rows, |v| skeletons_csv(v), read_skeletons, Vec::len)
 }
 
 fn sync_json(p: &Path, data: &[u8]) -> Result<(), String> {

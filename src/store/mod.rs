@@ -84,6 +84,9 @@ impl Store {
     pub fn record(&mut self, name: &str, mut record: ArtifactRecord) -> Result<(), StoreError> {
         for f in &record.files {
             let p = self.dir.join(f);
+            if p.is_dir() {
+                continue; // (a folder of per-frame files, as detection's pose folders: not hashed)
+            }
             let bytes = std::fs::read(&p).map_err(io_err(&p))?;
             record.hashes.insert(f.clone(), hash_parts([bytes.as_slice()]));
         }
