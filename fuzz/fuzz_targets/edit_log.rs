@@ -1,3 +1,9 @@
 #![no_main]
-// edit_log: see troupe::fuzzing::TARGETS
-libfuzzer_sys::fuzz_target!(|data: &[u8]| troupe::fuzzing::fuzz_one("edit_log", data));
+// edit_log: see troupe::fuzzing::TARGETS. The review it replays into is a small synth scene run
+// through the pipeline: made before fuzzing starts, or the first input would count as a hang.
+libfuzzer_sys::fuzz_target!(
+    init: {
+        troupe::fuzzing::seeds::review_fixture().expect("the review fixture");
+    },
+    |data: &[u8]| troupe::fuzzing::fuzz_one("edit_log", data)
+);
