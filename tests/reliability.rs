@@ -218,8 +218,9 @@ fn kill_9_at_random_moments_tears_nothing_and_resumed_runs_are_identical() {
 }
 
 /// The child side of the edit-kill test: edits at random through the review API, printing each
-/// edit once `apply` has returned (it is fsynced then: acknowledged). Does nothing unless driven.
+/// edit once `apply` has returned (it is fsynced then: acknowledged). Run only by that test.
 #[test]
+#[ignore = "the child process of kill_9_during_edits_loses_no_acknowledged_edit"]
 fn edit_driver_child() {
     let (Ok(scene), Ok(out), Ok(seed)) =
         (std::env::var("TROUPE_EDIT_SCENE"), std::env::var("TROUPE_EDIT_OUT"), std::env::var("TROUPE_EDIT_SEED"))
@@ -272,7 +273,7 @@ fn kill_9_during_edits_loses_no_acknowledged_edit() {
     let (mut acked_total, mut kept) = (0, 0usize);
     for k in 0..kills {
         let mut child = Command::new(std::env::current_exe().unwrap())
-            .args(["--exact", "edit_driver_child", "--nocapture", "--test-threads=1"])
+            .args(["--exact", "edit_driver_child", "--ignored", "--nocapture", "--test-threads=1"])
             .env("TROUPE_EDIT_SCENE", &scene)
             .env("TROUPE_EDIT_OUT", &out)
             .env("TROUPE_EDIT_SEED", (s * 1000 + k as u64).to_string())
