@@ -30,10 +30,15 @@ fn seed(test: &str) -> u64 {
 }
 
 fn synth(dir: &Path, seed: u64) {
+    synth_with(dir, seed, &[]);
+}
+
+fn synth_with(dir: &Path, seed: u64, extra: &[&str]) {
     let st = troupe()
         .arg("synth")
         .arg(dir)
         .args(["--people", "4", "--bystanders", "1", "--cams", "3", "--frames", "150", "--seed", &seed.to_string()])
+        .args(extra)
         .stdout(Stdio::null())
         .status()
         .unwrap();
@@ -137,7 +142,9 @@ fn kill_9_at_random_moments_tears_nothing_and_resumed_runs_are_identical() {
     let s = seed("kill -9 during runs");
     let d = tempfile::tempdir().unwrap();
     let scene = d.path().join("scene");
-    synth(&scene, s);
+    // TROUPE_KILL_FOOTAGE=1: a rendered scene, so that describe and adapt do real work when killed
+    let footage = std::env::var_os("TROUPE_KILL_FOOTAGE").is_some();
+    synth_with(&scene, s, if footage { &["--render", "--size", "320x180"] } else { &[] });
     let reference = d.path().join("reference");
     let ends = timed_run(&scene, &reference);
     // how long each stage took (the first includes opening the scene)
