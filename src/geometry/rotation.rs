@@ -16,9 +16,10 @@ pub fn rodrigues_to_matrix(r: Vector3<f64>) -> Matrix3<f64> {
 /// vector's norm) must be finite and at most 4π — beyond that `sin`/`cos` of the angle lose all
 /// precision, and a norm that overflows turns the matrix into NaN (found by fuzzing).
 pub fn rodrigues_checked(r: Vector3<f64>) -> Result<Matrix3<f64>, String> {
-    let angle = r.iter().map(|v| v.abs()).fold(0.0, f64::max) * 3f64.sqrt();
-    let exact = if angle.is_finite() && angle <= 1e6 { r.norm() } else { angle };
-    if !(exact.is_finite() && exact <= 4.0 * std::f64::consts::PI) {
+    // the norm scaled by the largest component cannot overflow
+    let largest = r.amax();
+    let angle = if largest > 0.0 { largest * (r / largest).norm() } else { 0.0 };
+    if !(angle.is_finite() && angle <= 4.0 * std::f64::consts::PI) {
         return Err(format!(
             "rotation [{}, {}, {}] is not a Rodrigues vector (its norm, the angle in radians, must be at most 4π)",
             r.x, r.y, r.z

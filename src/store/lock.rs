@@ -70,14 +70,20 @@ impl Holder {
         if self.host != hostname() {
             return true;
         }
-        if !Path::new("/proc/self/stat").exists() {
-            return true; // no procfs: cannot tell, so do not steal
-        }
         match process_start(self.pid) {
-            None => false,
+            None => !process_table_readable(), // no procfs: cannot tell, so do not steal
             Some(now) => self.start.is_none_or(|s| s == now),
         }
     }
+}
+
+/// Whether a process with this pid runs (true where it cannot be told: no procfs).
+pub(super) fn process_running(pid: u32) -> bool {
+    process_start(pid).is_some() || !process_table_readable()
+}
+
+fn process_table_readable() -> bool {
+    Path::new("/proc/self/stat").exists()
 }
 
 impl std::fmt::Display for Holder {
@@ -152,12 +158,11 @@ impl OutputLock {
         let mut told = false;
         loop {
             match Self::acquire(dir, command) {
-                Err(LockError::Held { path, holder }) if !cancel() && timeout.is_none_or(|t| start.elapsed() < t) => {
+                Err(LockError::Held { holder, .. }) if !cancel() && timeout.is_none_or(|t| start.elapsed() < t) => {
                     if !told {
                         on_wait(&holder);
                         told = true;
                     }
-                    let _ = path;
                     std::thread::sleep(Duration::from_millis(200));
                 }
                 other => return other,

@@ -134,10 +134,7 @@ fn remove_stale_temps(dir: &Path) {
                 pid.split('.').next()?.parse::<u32>().ok()
             });
             if let Some(pid) = pid {
-                if pid != std::process::id()
-                    && !Path::new(&format!("/proc/{pid}")).exists()
-                    && Path::new("/proc/self").exists()
-                {
+                if pid != std::process::id() && !lock::process_running(pid) {
                     let _ = std::fs::remove_file(&p);
                 }
             }
