@@ -1,10 +1,10 @@
 //! Tuning helper for the appearance clustering: `cargo run --release --example tune_rcc <scene> <out>`
 //! (after `troupe run <scene> --out <out>`): clusters the stored adapted descriptors with RCC over
-//! the tracklet graph under a few parameter sets and prints ARI / accuracy / clusters against
+//! the tracklet graph under a few parameter sets (before the pipeline's size filter) and prints ARI / accuracy / clusters against
 //! gt/identities.csv.
 mod common;
 use std::collections::HashMap;
-use troupe::cluster::appearance::{cluster_tracklets, AppearanceParams, DeltaRule};
+use troupe::cluster::appearance::{cluster_tracklets, AppearanceParams, Known};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -42,15 +42,15 @@ fn main() {
     let base = AppearanceParams::default();
     let variants: Vec<(&str, AppearanceParams, bool)> = vec![
         ("default", base.clone(), true),
-        ("reference δ", AppearanceParams { delta_rule: DeltaRule::Reference, ..base.clone() }, true),
-        ("no sync links", base.clone(), false),
-        ("min_k 0", AppearanceParams { min_k: 0, ..base.clone() }, true),
-        ("across_k 3", AppearanceParams { across_k: 3, ..base.clone() }, true),
+        ("no RCC (tracklet means)", AppearanceParams { rcc_refine: false, ..base.clone() }, true),
+        ("no sync matches", base.clone(), false),
+        ("no trim", AppearanceParams { trim: 0.0, ..base.clone() }, true),
+        ("10 neighbours", AppearanceParams { neighbours: 10, ..base.clone() }, true),
     ];
     for (name, p, use_links) in variants {
         let t0 = std::time::Instant::now();
         let l = if use_links { links.clone() } else { Vec::new() };
-        let labels = cluster_tracklets(&scene, &tracklets, &d, &l, &[], &Default::default(), &p);
+        let labels = cluster_tracklets(&scene, &tracklets, &d, Known { matches: &l, ..Default::default() }, &p).labels;
         let mut pred = Vec::new();
         let mut gt = Vec::new();
         for (t, lab) in tracklets.iter().zip(&labels) {

@@ -1,11 +1,11 @@
-//! The paper's appearance clustering (RCC over sampled detections on the tracklet graph, §5.1) on
+//! The paper's appearance clustering (RCC over tracklet appearance, a measured link model, §5.1) on
 //! a synthetic scene whose descriptors are made from the truth: each person a direction in
 //! descriptor space, each detection that direction plus noise. What it must find is then known.
 
 use std::sync::atomic::AtomicBool;
 use std::sync::mpsc::channel;
 use std::sync::Arc;
-use troupe::cluster::appearance::{cluster_tracklets, AppearanceParams};
+use troupe::cluster::appearance::{cluster_tracklets, AppearanceParams, Known};
 use troupe::descriptor::Descriptors;
 use troupe::pipeline::{run, Params, Stage};
 use troupe::synth::{generate, write_scene, Rng, SynthParams};
@@ -76,20 +76,35 @@ fn rcc_on_the_tracklet_graph_finds_the_people_without_their_number() {
         (troupe::eval::adjusted_rand_index(&pred, &gt), clusters.len())
     };
     let params = AppearanceParams::default();
-    // distinct people: found, nearly all detections right, without being told how many (0.960 with
-    // 18 clusters for 8; with the reference's δ rule 0.204: consecutive samples' near-duplicate
-    // edges set δ so small that nothing ends up joined)
+    // distinct people: found, nearly all detections right, without being told how many (0.978
+    // here; the sampled-detection RCC of earlier sessions 0.960)
     let clean = truth_descriptors(&synth.truth, 32, 0.3, 1);
-    let labels = cluster_tracklets(&scene, &tracklets, &clean, &links, &[], &Default::default(), &params);
+    let known = Known { matches: &links, ..Default::default() };
+    let labels = cluster_tracklets(&scene, &tracklets, &clean, known, &params).labels;
     let (ari, clusters) = score(&labels);
     eprintln!("ARI {ari:.3}, {clusters} clusters");
     assert!(ari > 0.95, "ARI {ari} with {clusters} clusters");
-    // mutual exclusion holds: no cluster has two overlapping tracklets of one camera
+    // mutual exclusion holds: no cluster has two tracklets of one camera with detections in one
+    // frame at two places (one body detected twice — boxes that coincide — is allowed)
+    let one_body = |c: usize, f: usize, x: usize, y: usize| {
+        let dets = scene.poses[c].at(f);
+        let (p, q) = (dets[x].bbox().unwrap(), dets[y].bbox().unwrap());
+        let w = (p.right.min(q.right) - p.left.max(q.left)).max(0.0);
+        let h = (p.bottom.min(q.bottom) - p.top.max(q.top)).max(0.0);
+        let area = |b: &troupe::scene::BBox| ((b.right - b.left) * (b.bottom - b.top)).max(1.0);
+        w * h >= 0.5 * area(&p).min(area(&q))
+    };
     for (a, ta) in tracklets.iter().enumerate() {
         for (b, tb) in tracklets.iter().enumerate().skip(a + 1) {
-            if labels[a].is_some() && labels[a] == labels[b] {
-                let (sa, sb) = (troupe::cluster::Span::of(ta), troupe::cluster::Span::of(tb));
-                assert!(!sa.overlaps(&sb), "tracklets {a} and {b} overlap in one person");
+            if labels[a].is_some() && labels[a] == labels[b] && ta.camera == tb.camera {
+                for &(f, x) in &ta.members {
+                    if let Some(&(_, y)) = tb.members.iter().find(|m| m.0 == f) {
+                        assert!(
+                            one_body(ta.camera, f, x, y),
+                            "tracklets {a} and {b} are two bodies in one person at frame {f}"
+                        );
+                    }
+                }
             }
         }
     }
@@ -108,7 +123,8 @@ fn rcc_on_the_tracklet_graph_finds_the_people_without_their_number() {
         labels[a],
         labels[b]
     );
-    let apart = cluster_tracklets(&scene, &tracklets, &clean, &links, &[(a, b)], &Default::default(), &params);
+    let cannot = [(a, b)];
+    let apart = cluster_tracklets(&scene, &tracklets, &clean, Known { cannot: &cannot, ..known }, &params).labels;
     assert!(apart[a].is_some() && apart[b].is_some() && apart[a] != apart[b], "{:?} {:?}", apart[a], apart[b]);
     assert!(score(&apart).0 > 0.9);
 }

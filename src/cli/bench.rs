@@ -34,6 +34,11 @@ pub struct BenchArgs {
     /// reliability table (share within 1 frame per confidence bin).
     #[arg(long, value_name = "N")]
     sync: Option<usize>,
+    /// Only the appearance path over N fresh random scenes with descriptors made from the truth
+    /// and degraded in steps: the oracle curve (cluster quality against cross-view 1-NN), beside
+    /// k-means told the number of people and geometry.
+    #[arg(long, value_name = "N")]
+    appearance: Option<usize>,
     /// Which scenes of the --sync matrix keep their calibration: both (alternating), yes or no.
     #[arg(long, default_value = "both")]
     calibration: String,
@@ -87,6 +92,9 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
     };
     if let Some(n) = a.skeletons {
         return super::bench_skeletons::skeletons(n, a.seed, noise()?, a.occluders, a.cameras);
+    }
+    if let Some(n) = a.appearance {
+        return super::bench_appearance::appearance(n, a.seed, noise()?, a.occluders.min(2));
     }
     if let Some(n) = a.sync {
         let calibration = match a.calibration.as_str() {

@@ -2,6 +2,7 @@
 //! calling the library's stages; nothing here computes what a stage should.
 
 pub mod bench;
+mod bench_appearance;
 mod bench_gui;
 mod bench_recon3d;
 mod bench_skeletons;

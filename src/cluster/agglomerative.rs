@@ -117,6 +117,193 @@ pub fn merge(
     label
 }
 
+/// The same greedy correlation clustering, but a join that mutual exclusion blocks is not simply
+/// refused: the shorter tracklet of each conflicting pair is taken out (becomes a cluster of its
+/// own again) when that still improves the objective — the summed weight inside clusters: the
+/// join gains the weights between what stays of the two, and loses the weights that tied the
+/// evicted tracklets to their clusters. A duplicate or a fragment that joined the wrong half of a
+/// person early then no longer keeps the two halves apart. `size`: detections per node (the
+/// shorter is evicted); `together(x, y)`: whether two nodes whose spans overlap really have
+/// detections at the same time (a tracker that bridges a gap makes spans overlap that do not);
+/// nodes in `must`/`cannot` are never evicted.
+pub fn merge_evicting(
+    spans: &[Span],
+    size: &[usize],
+    together: &dyn Fn(usize, usize) -> bool,
+    edges: &HashMap<(usize, usize), f64>,
+    must: &[(usize, usize)],
+    cannot: &[(usize, usize)],
+) -> Vec<usize> {
+    use std::collections::HashSet;
+    let n = spans.len();
+    let mut node_adj: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n];
+    for (&(a, b), &w) in edges {
+        if a != b {
+            node_adj[a].push((b, w));
+            node_adj[b].push((a, w));
+        }
+    }
+    let apart: HashSet<(usize, usize)> = cannot.iter().map(|&(a, b)| (a.min(b), a.max(b))).collect();
+    let protected: HashSet<usize> = must.iter().chain(cannot).flat_map(|&(a, b)| [a, b]).collect();
+    let mut label: Vec<usize> = (0..n).collect();
+    let mut members: Vec<Vec<usize>> = (0..n).map(|i| vec![i]).collect();
+    // cluster adjacency: summed node weights, rebuilt for the clusters an eviction touches
+    let adjacency = |c: usize, members: &[Vec<usize>], label: &[usize]| -> HashMap<usize, f64> {
+        let mut row: HashMap<usize, f64> = HashMap::new();
+        for &m in &members[c] {
+            for &(o, w) in &node_adj[m] {
+                if label[o] != c {
+                    *row.entry(label[o]).or_default() += w;
+                }
+            }
+        }
+        row
+    };
+    let mut adj: Vec<HashMap<usize, f64>> = (0..n).map(|c| adjacency(c, &members, &label)).collect();
+    let blocked_by_human =
+        |a: &[usize], b: &[usize]| a.iter().any(|&x| b.iter().any(|&y| apart.contains(&(x.min(y), x.max(y)))));
+    let conflicts = |a: &[usize], b: &[usize]| -> Vec<(usize, usize)> {
+        let mut out = Vec::new();
+        for &x in a {
+            for &y in b {
+                if spans[x].overlaps(&spans[y]) && together(x, y) {
+                    out.push((x, y));
+                }
+            }
+        }
+        out
+    };
+    let weight_to = |x: usize, group: &HashSet<usize>| -> f64 {
+        node_adj[x].iter().filter(|(o, _)| group.contains(o)).map(|(_, w)| w).sum()
+    };
+    let mut forbidden: HashSet<(usize, usize)> = HashSet::new();
+    let join = |a: usize,
+                b: usize,
+                members: &mut Vec<Vec<usize>>,
+                label: &mut Vec<usize>,
+                adj: &mut Vec<HashMap<usize, f64>>| {
+        let mb = std::mem::take(&mut members[b]);
+        for &m in &mb {
+            label[m] = a;
+        }
+        members[a].extend(mb);
+        let nb = std::mem::take(&mut adj[b]);
+        for (k, w) in nb {
+            adj[k].remove(&b);
+            if k != a {
+                *adj[a].entry(k).or_default() += w;
+                *adj[k].entry(a).or_default() += w;
+            }
+        }
+        adj[a].remove(&b);
+    };
+    for &(a, b) in must {
+        let (ra, rb) = (label[a], label[b]);
+        if ra != rb && conflicts(&members[ra], &members[rb]).is_empty() && !blocked_by_human(&members[ra], &members[rb])
+        {
+            join(ra.min(rb), ra.max(rb), &mut members, &mut label, &mut adj);
+        }
+    }
+    loop {
+        let mut best: Option<(f64, usize, usize)> = None;
+        for (a, row) in adj.iter().enumerate() {
+            for (&b, &w) in row {
+                let better = |x: &(f64, usize, usize)| w > x.0 || (w == x.0 && (a, b) < (x.1, x.2));
+                if a < b && w > 0.0 && best.as_ref().is_none_or(better) && !forbidden.contains(&(a, b)) {
+                    best = Some((w, a, b));
+                }
+            }
+        }
+        let Some((w, a, b)) = best else { break };
+        if blocked_by_human(&members[a], &members[b]) {
+            forbidden.insert((a, b));
+            continue;
+        }
+        let clash = conflicts(&members[a], &members[b]);
+        if clash.is_empty() {
+            join(a, b, &mut members, &mut label, &mut adj);
+            continue;
+        }
+        // the shorter of each conflicting pair goes (never a node a human constrained)
+        let mut evict: HashSet<usize> = HashSet::new();
+        let mut possible = true;
+        for &(x, y) in &clash {
+            if evict.contains(&x) || evict.contains(&y) {
+                continue;
+            }
+            let (px, py) = (protected.contains(&x), protected.contains(&y));
+            let shorter = if size[x] < size[y] || (size[x] == size[y] && x > y) { x } else { y };
+            let out = match (px, py) {
+                (true, true) => {
+                    possible = false;
+                    break;
+                }
+                (true, false) => y,
+                (false, true) => x,
+                _ => shorter,
+            };
+            evict.insert(out);
+        }
+        let keep = |c: usize| -> HashSet<usize> { members[c].iter().copied().filter(|m| !evict.contains(m)).collect() };
+        let (ka, kb) = (keep(a), keep(b));
+        let still = possible && {
+            let kept_a: Vec<usize> = ka.iter().copied().collect();
+            let kept_b: Vec<usize> = kb.iter().copied().collect();
+            conflicts(&kept_a, &kept_b).is_empty()
+        };
+        let gain: f64 = ka.iter().map(|&x| weight_to(x, &kb)).sum();
+        // what the evicted lose: their ties to what stays of their cluster, and to each other
+        let ev: Vec<usize> = evict.iter().copied().collect();
+        let lost: f64 = ev
+            .iter()
+            .map(|&e| {
+                let own = if label[e] == a { &ka } else { &kb };
+                weight_to(e, own)
+                    + 0.5
+                        * ev.iter()
+                            .filter(|&&o| o != e && label[o] == label[e])
+                            .map(|&o| weight_to(e, &HashSet::from([o])))
+                            .sum::<f64>()
+            })
+            .sum();
+        if !still || gain - lost <= 0.0 || gain <= 0.0 || w <= 0.0 {
+            forbidden.insert((a, b));
+            continue;
+        }
+        for &e in &ev {
+            let c = label[e];
+            members[c].retain(|&m| m != e);
+            label[e] = members.len();
+            members.push(vec![e]);
+            adj.push(HashMap::new());
+        }
+        // rebuild the rows of every cluster the eviction touched, and their neighbours' entries
+        let touched: Vec<usize> = [a, b].into_iter().chain(ev.iter().map(|&e| label[e])).collect();
+        for &c in &touched {
+            for (k, _) in std::mem::take(&mut adj[c]) {
+                adj[k].remove(&c);
+            }
+        }
+        for &c in &touched {
+            let row = adjacency(c, &members, &label);
+            for (&k, &w) in &row {
+                adj[k].insert(c, w);
+            }
+            adj[c] = row;
+        }
+        join(a, b, &mut members, &mut label, &mut adj);
+    }
+    // labels as the smallest member of each cluster, so that they read like `merge`'s
+    let mut out = vec![0; n];
+    for m in members.iter().filter(|m| !m.is_empty()) {
+        let first = *m.iter().min().expect("not empty");
+        for &x in m {
+            out[x] = first;
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -140,6 +327,45 @@ mod tests {
         assert_eq!(l[0], l[2]);
         assert_eq!(l[2], l[3]);
         assert_ne!(l[0], l[1]);
+    }
+
+    #[test]
+    fn a_blocked_join_evicts_the_short_tracklet_that_blocks_it() {
+        // one person in three cameras over two halves of the take: 0/1 (camera 0), 2/3 (camera 1),
+        // 5/6 (camera 2); 4 is a short duplicate of 0 (camera 0, same time) that attached to the
+        // second half early
+        let spans = [
+            Span { camera: 0, first: 0, last: 100 },
+            Span { camera: 0, first: 101, last: 200 },
+            Span { camera: 1, first: 0, last: 100 },
+            Span { camera: 1, first: 101, last: 200 },
+            Span { camera: 0, first: 40, last: 45 },
+            Span { camera: 2, first: 0, last: 100 },
+            Span { camera: 2, first: 101, last: 200 },
+        ];
+        let size = [100, 100, 100, 100, 6, 100, 100];
+        let mut e = HashMap::new();
+        for (a, b, w) in [(0, 2, 5.0), (1, 3, 5.0), (1, 4, 2.0), (3, 4, 2.0), (2, 5, 3.5), (3, 6, 3.5)] {
+            e.insert((a, b), w);
+        }
+        for pair in [(0, 3), (1, 2), (3, 5), (5, 6), (2, 6)] {
+            e.insert(pair, 1.5);
+        }
+        let nested: Vec<Vec<Span>> = spans.iter().map(|s| vec![*s]).collect();
+        let blocked = merge(&nested, &e, &[], &[]);
+        assert_ne!(blocked[0], blocked[1], "plain merge: the duplicate keeps the halves apart");
+        let l = merge_evicting(&spans, &size, &|_, _| true, &e, &[], &[]);
+        assert!([1, 2, 3, 5, 6].iter().all(|&k| l[k] == l[0]), "{l:?}");
+        assert_ne!(l[4], l[0], "the duplicate is out");
+        // not when the evicted tracklet was worth more than the join
+        let mut strong = e.clone();
+        strong.insert((1, 4), 20.0);
+        strong.insert((3, 4), 20.0);
+        let l = merge_evicting(&spans, &size, &|_, _| true, &strong, &[], &[]);
+        assert_ne!(l[0], l[1], "{l:?}");
+        // nor when a human said the duplicate belongs (it is protected) and nothing else can go
+        let l = merge_evicting(&spans, &size, &|_, _| true, &e, &[(1, 4)], &[(0, 4)]);
+        assert!(l[0] != l[1] && l[1] == l[4], "{l:?}");
     }
 
     #[test]

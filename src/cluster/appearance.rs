@@ -1,347 +1,522 @@
-//! The paper's clustering (§5.1): Robust Continuous Clustering of the appearance descriptors of
-//! sampled detections over a graph built from tracklets.
+//! The paper's appearance path (§5.1) over tracklets, as one probabilistic cost whose parameters
+//! are measured on the scene itself:
 //!
-//! - Sampling: detections with ≥ 9 keypoints; of those every one close to another person, and of
-//!   the rest only the ones a straight line between their kept tracklet neighbours does not explain
-//!   (at least one every `max_gap` frames).
-//! - Tracklet similarity: the median cosine distance between their samples; a tracklet's
-//!   neighbours are the tracklets nearer than `self_ratio` × the median self-distance of a
-//!   tracklet (at most `max_k`), mutual, and never one it cannot be (the same camera at the same
-//!   time, a human's cannot-link).
-//! - The graph: inside a tracklet each sample links to its nearest samples of that tracklet and to
-//!   the next one in time (a plain chain would be too weakly connected for RCC to pull a long
-//!   tracklet together: a path's Laplacian has a tiny spectral gap); across two neighbouring
-//!   tracklets — and across the multi-view matches that sync found, and a human's must-links,
-//!   whatever the descriptors say — each sample links to its nearest sample on the other side.
-//! - RCC's labels go back to whole tracklets (the majority of their samples), and a person still
-//!   holding two overlapping tracklets of one camera keeps the longer.
+//! 1. **Tracklet appearance** — the unit mean of a tracklet's detections' descriptors (those with
+//!    ≥ 9 keypoints, the paper's rule), after trimming the share farthest from a first mean (a
+//!    neighbour's limbs, a half skeleton, a box mostly covering someone else).
+//! 2. **RCC** (Shah & Koltun) over the tracklet means, on the graph of each tracklet's nearest
+//!    tracklets that it may be (never one of its own camera at the same time) plus sync's
+//!    multi-view matches: the representatives of one person are pulled together while the robust
+//!    penalty lets links across people go.
+//! 3. **The link model** — how far apart the representatives of two tracklets of one person are,
+//!    and of two people, measured on this scene's certain pairs: sync's multi-view matches and a
+//!    human's must-links (one person; halves of long tracklets where there are too few), tracklets
+//!    of one camera at the same time and a human's cannot-links (two people). A distance becomes
+//!    the log-likelihood ratio of the two (smoothed histograms, made monotone).
+//! 4. **Constrained correlation clustering** of the tracklet graph with those log-likelihood
+//!    ratios as signed weights (the merge geometry uses): clusters join while the summed evidence
+//!    says one person, never two tracklets of a camera at the same time.
+//!
+//! Earlier sessions ran RCC over thousands of sampled detections and cut its representatives'
+//! graph at δ; consecutive samples of a tracklet are near-duplicates, so δ came out either too
+//! small (nothing joined: 20 clusters for 10 people) or too large, and mutual exclusion was left
+//! to evict tracklets afterwards (86 % assigned). Deciding at the tracklet level with a measured
+//! cost removes both (BENCHMARKS.md, the oracle curve).
 
 use super::rcc::{rcc_on_graph, RccParams};
 use super::Span;
 use crate::descriptor::Descriptors;
 use crate::io::npy::Matrix;
 use crate::io::truth_csv::Tracklet;
-use crate::scene::{BBox, Scene};
+use crate::scene::Scene;
 use rayon::prelude::*;
-use std::collections::{BTreeSet, HashMap, HashSet};
+use std::collections::{HashMap, HashSet};
 
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct AppearanceParams {
-    /// A detection needs this many keypoints to be sampled (the paper's 9).
+    /// A detection needs this many keypoints to count towards its tracklet's appearance (the
+    /// paper's 9).
     pub min_keypoints: usize,
-    /// Close to another person: boxes grown by this share of their height on each side overlap.
-    pub near: f32,
-    /// Linearly interpolable: box centre and height within this share of the box height of the
-    /// line between the kept neighbours.
-    pub interpolable: f32,
-    /// Never more than this many frames between two samples of a tracklet.
-    pub max_gap: usize,
-    /// Tracklet neighbours are nearer than this many times the median self-distance…
-    pub self_ratio: f64,
-    /// …and at most this many; but at least the nearest `min_k` (consecutive frames of a tracklet
-    /// can be so alike that no other tracklet is within twice its self-distance, not even the same
-    /// person seen by another camera; RCC's robust penalty cuts the wrong ones).
-    pub max_k: usize,
-    pub min_k: usize,
-    /// Samples per tracklet used for the similarities (evenly spaced).
-    pub similarity_samples: usize,
-    /// Each sample's links to the nearest samples of its own tracklet.
-    pub within_k: usize,
-    /// Each sample's links to the nearest samples of each neighbouring tracklet.
-    pub across_k: usize,
-    pub delta_rule: DeltaRule,
+    /// The share of a tracklet's detections farthest from its first mean left out of the second.
+    pub trim: f64,
+    /// Each tracklet is scored against this many of its nearest tracklets (the signed graph).
+    pub neighbours: usize,
+    /// RCC over the tracklet means before the link model (false: the means themselves).
+    pub rcc_refine: bool,
+    /// RCC's graph: each tracklet's nearest tracklets it may be.
+    pub rcc_neighbours: usize,
     pub rcc: RccParams,
-}
-
-/// Where RCC's δ comes from.
-#[derive(Debug, Clone, Copy, serde::Serialize)]
-pub enum DeltaRule {
-    /// The reference's: the mean of the shortest 1 % of all squared edges.
-    Reference,
-    /// The mean of this share of the shortest squared edges between different tracklets.
-    AcrossShortest(f64),
+    /// The log-likelihood ratio a multi-view match of sync adds to its pair's appearance (sync
+    /// can be wrong in a crowd, so it is evidence, not a constraint).
+    pub match_weight: f64,
+    /// Fewer certain pairs of one person than this: halves of long tracklets join them.
+    pub min_known_pairs: usize,
 }
 
 impl Default for AppearanceParams {
     fn default() -> Self {
         AppearanceParams {
             min_keypoints: 9,
-            near: 0.0,
-            interpolable: 0.15,
-            max_gap: 15,
-            self_ratio: 2.0,
-            max_k: 10,
-            min_k: 3,
-            similarity_samples: 12,
-            within_k: 4,
-            across_k: 1,
-            delta_rule: DeltaRule::AcrossShortest(0.8),
+            trim: 0.2,
+            neighbours: 30,
+            rcc_refine: true,
+            rcc_neighbours: 10,
             rcc: RccParams::default(),
+            match_weight: 4.0,
+            min_known_pairs: 20,
         }
     }
 }
 
-fn centre(b: &BBox) -> (f32, f32) {
-    (0.5 * (b.left + b.right), 0.5 * (b.top + b.bottom))
+/// Each tracklet's appearance: its unit mean descriptor (None: nothing usable) and how many
+/// detections made it.
+pub struct TrackletAppearance {
+    pub mean: Vec<Option<Vec<f32>>>,
+    pub count: Vec<usize>,
 }
 
-fn near(a: &BBox, b: &BBox, share: f32) -> bool {
-    let (ga, gb) = (share * a.height(), share * b.height());
-    a.left - ga <= b.right + gb
-        && b.left - gb <= a.right + ga
-        && a.top - ga <= b.bottom + gb
-        && b.top - gb <= a.bottom + ga
+fn unit(v: &[f32]) -> Option<Vec<f32>> {
+    let norm = v.iter().map(|x| x * x).sum::<f32>().sqrt();
+    (norm.is_finite() && norm > 1e-12).then(|| v.iter().map(|x| x / norm).collect())
 }
 
-/// The sampled descriptor rows of each tracklet, in frame order (paper §5.1's adaptive sampling).
-fn sample(
+fn dot(a: &[f32], b: &[f32]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| *x as f64 * *y as f64).sum()
+}
+
+/// The trimmed unit mean of the given unit rows (None when there are none).
+fn trimmed_mean(rows: &[&[f32]], dims: usize, trim: f64) -> Option<Vec<f32>> {
+    let mean = |rows: &mut dyn Iterator<Item = &&[f32]>| {
+        let mut sum = vec![0.0f32; dims];
+        for r in rows {
+            sum.iter_mut().zip(r.iter()).for_each(|(s, v)| *s += v);
+        }
+        unit(&sum)
+    };
+    let first = mean(&mut rows.iter())?;
+    let drop = (rows.len() as f64 * trim) as usize;
+    if rows.len() < 5 || drop == 0 {
+        return Some(first);
+    }
+    let mut by_fit: Vec<(f64, usize)> = rows.iter().enumerate().map(|(i, r)| (dot(r, &first), i)).collect();
+    by_fit.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+    mean(&mut by_fit[..rows.len() - drop].iter().map(|&(_, i)| &rows[i])).or(Some(first))
+}
+
+/// Step 1: each tracklet's trimmed unit mean over its detections with enough keypoints and a
+/// finite descriptor (spurious tracklets: none).
+pub fn tracklet_appearance(
     scene: &Scene,
     tracklets: &[Tracklet],
-    lookup: &HashMap<(usize, usize, usize), usize>,
+    descriptors: &Descriptors,
+    spurious: &HashSet<usize>,
     p: &AppearanceParams,
-) -> Vec<Vec<usize>> {
-    tracklets
+) -> TrackletAppearance {
+    let lookup = descriptors.lookup();
+    let (mean, count): (Vec<Option<Vec<f32>>>, Vec<usize>) = tracklets
         .par_iter()
-        .map(|t| {
-            // (frame, descriptor row, box, close to someone) of the detections that qualify
-            let cands: Vec<(usize, usize, BBox, bool)> = t
+        .enumerate()
+        .map(|(k, t)| {
+            if spurious.contains(&k) {
+                return (None, 0);
+            }
+            let rows: Vec<Vec<f32>> = t
                 .members
                 .iter()
-                .filter_map(|&(f, d)| {
-                    let dets = scene.poses[t.camera].at(f);
-                    let det = dets.get(d)?;
-                    let row = *lookup.get(&(t.camera, f, d))?;
-                    if det.visible_count() < p.min_keypoints {
-                        return None;
-                    }
-                    let b = det.bbox()?;
-                    let crowded = dets
-                        .iter()
-                        .enumerate()
-                        .any(|(o, other)| o != d && other.bbox().is_some_and(|ob| near(&b, &ob, p.near)));
-                    Some((f, row, b, crowded))
+                .filter(|&&(f, d)| {
+                    scene.poses[t.camera].at(f).get(d).is_some_and(|det| det.visible_count() >= p.min_keypoints)
                 })
+                .filter_map(|&(f, d)| lookup.get(&(t.camera, f, d)).and_then(|&i| unit(descriptors.row(i))))
                 .collect();
-            let explained = |a: usize, z: usize, k: usize| {
-                let (fa, fz, fk) = (cands[a].0 as f32, cands[z].0 as f32, cands[k].0 as f32);
-                let s = (fk - fa) / (fz - fa).max(1.0);
-                let ((ax, ay), (zx, zy), (kx, ky)) = (centre(&cands[a].2), centre(&cands[z].2), centre(&cands[k].2));
-                let (ah, zh, kh) = (cands[a].2.height(), cands[z].2.height(), cands[k].2.height());
-                let tol = p.interpolable * kh;
-                (ax + s * (zx - ax) - kx).abs() < tol
-                    && (ay + s * (zy - ay) - ky).abs() < tol
-                    && (ah + s * (zh - ah) - kh).abs() < tol
-            };
-            let mut kept: Vec<usize> = Vec::new();
-            let mut last = 0;
-            for k in 0..cands.len() {
-                let keep = k == 0 || k + 1 == cands.len() || cands[k].3 || cands[k + 1].0 - cands[last].0 > p.max_gap
-                    // the next one could not be reached from the last kept by a line through this
-                    || !(last + 1..=k).all(|m| explained(last, k + 1, m));
-                if keep {
-                    kept.push(cands[k].1);
-                    last = k;
+            let refs: Vec<&[f32]> = rows.iter().map(|r| r.as_slice()).collect();
+            (trimmed_mean(&refs, descriptors.dims, p.trim), rows.len())
+        })
+        .unzip();
+    TrackletAppearance { mean, count }
+}
+
+/// Step 3's model: the log-likelihood ratio "one person" : "two people" of a cosine distance.
+#[derive(Debug, Clone)]
+pub struct LinkModel {
+    /// The ratio at distances 0, STEP, 2·STEP, … 2 (non-increasing).
+    llr: Vec<f64>,
+    /// How many pairs of each kind it was measured on.
+    pub same_pairs: usize,
+    pub different_pairs: usize,
+}
+
+const STEP: f64 = 0.005;
+/// No distance is proof either way: the ratio stays within ±LIMIT.
+const LIMIT: f64 = 8.0;
+
+impl LinkModel {
+    /// Fitted from distances of pairs known to be one person and known to be two (Gaussian kernel
+    /// densities, Silverman's bandwidth); None when either side is empty.
+    pub fn fit(same: &[f64], different: &[f64]) -> Option<LinkModel> {
+        let grid: Vec<f64> = (0..=(2.0 / STEP) as usize).map(|i| i as f64 * STEP).collect();
+        let density = |v: &[f64]| -> Option<Vec<f64>> {
+            let v: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+            if v.is_empty() {
+                return None;
+            }
+            let n = v.len() as f64;
+            let m = v.iter().sum::<f64>() / n;
+            let sd = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / n).sqrt();
+            let h = (1.06 * sd * n.powf(-0.2)).max(2.0 * STEP);
+            let f: Vec<f64> = grid
+                .par_iter()
+                .map(|g| v.iter().map(|x| (-0.5 * ((g - x) / h).powi(2)).exp()).sum::<f64>() / (n * h))
+                .collect();
+            // a floor well under the peak: far tails say "unlikely", not "impossible"
+            let floor = 1e-3 * f.iter().copied().fold(0.0, f64::max);
+            Some(f.into_iter().map(|y| y + floor).collect())
+        };
+        let (fs, fd) = (density(same)?, density(different)?);
+        let raw: Vec<f64> = fs.iter().zip(&fd).map(|(s, d)| (s.ln() - d.ln()).clamp(-LIMIT, LIMIT)).collect();
+        // farther is never more likely one person: the closest non-increasing fit, each grid
+        // point weighted by how many pairs of either kind lie there
+        let weight: Vec<f64> = fs.iter().zip(&fd).map(|(s, d)| s + d).collect();
+        let llr = non_increasing_fit(&raw, &weight);
+        Some(LinkModel { llr, same_pairs: same.len(), different_pairs: different.len() })
+    }
+
+    /// The log-likelihood ratio of a cosine distance (linear between grid points).
+    pub fn llr(&self, distance: f64) -> f64 {
+        let x = (distance.clamp(0.0, 2.0) / STEP).min((self.llr.len() - 1) as f64);
+        let i = (x.floor() as usize).min(self.llr.len() - 2);
+        let s = x - i as f64;
+        self.llr[i] * (1.0 - s) + self.llr[i + 1] * s
+    }
+
+    /// The distance where the ratio crosses zero (one person and two equally likely).
+    pub fn crossing(&self) -> f64 {
+        self.llr.iter().position(|v| *v < 0.0).map_or(2.0, |i| i as f64 * STEP)
+    }
+}
+
+/// Whether two tracklets of one camera are two bodies at once: a frame where both have a
+/// detection and the boxes are not one body — less than half of the smaller box inside the other.
+/// Boxes that coincide in every shared frame are one person detected twice (a duplicate, a
+/// partial skeleton over the whole one), which mutual exclusion must not keep apart.
+fn two_bodies_at_once(scene: &Scene, a: &Tracklet, b: &Tracklet) -> bool {
+    if a.camera != b.camera {
+        return false;
+    }
+    let frames = &scene.poses[a.camera];
+    let one_body = |f: usize, x: usize, y: usize| -> bool {
+        let dets = frames.at(f);
+        let (Some(p), Some(q)) = (dets.get(x).and_then(|d| d.bbox()), dets.get(y).and_then(|d| d.bbox())) else {
+            return false;
+        };
+        let w = (p.right.min(q.right) - p.left.max(q.left)).max(0.0);
+        let h = (p.bottom.min(q.bottom) - p.top.max(q.top)).max(0.0);
+        let area = |b: &crate::scene::BBox| ((b.right - b.left) * (b.bottom - b.top)).max(1.0);
+        w * h >= 0.5 * area(&p).min(area(&q))
+    };
+    let (mut i, mut j) = (0, 0);
+    while i < a.members.len() && j < b.members.len() {
+        let ((fa, da), (fb, db)) = (a.members[i], b.members[j]);
+        match fa.cmp(&fb) {
+            std::cmp::Ordering::Less => i += 1,
+            std::cmp::Ordering::Greater => j += 1,
+            std::cmp::Ordering::Equal => {
+                if !one_body(fa, da, db) {
+                    return true;
+                }
+                i += 1;
+                j += 1;
+            }
+        }
+    }
+    false
+}
+
+/// The weighted least-squares non-increasing fit of `y` (pool adjacent violators).
+fn non_increasing_fit(y: &[f64], w: &[f64]) -> Vec<f64> {
+    // blocks of (mean, weight, length), merged while a block is above the one before it
+    let mut blocks: Vec<(f64, f64, usize)> = Vec::with_capacity(y.len());
+    for (&v, &wt) in y.iter().zip(w) {
+        blocks.push((v, wt.max(1e-12), 1));
+        while blocks.len() > 1 && blocks[blocks.len() - 1].0 > blocks[blocks.len() - 2].0 {
+            let (b, a) = (blocks.pop().expect("two"), blocks.pop().expect("two"));
+            let wt = a.1 + b.1;
+            blocks.push(((a.0 * a.1 + b.0 * b.1) / wt, wt, a.2 + b.2));
+        }
+    }
+    blocks.into_iter().flat_map(|(v, _, len)| std::iter::repeat_n(v, len)).collect()
+}
+
+/// Pairs known to be two people: tracklets of one camera at the same time (a sweep per camera in
+/// order of first frame), and the given cannot-links.
+fn known_different(
+    spans: &[Span],
+    has: &[bool],
+    together: &dyn Fn(usize, usize) -> bool,
+    cannot: &[(usize, usize)],
+) -> Vec<(usize, usize)> {
+    let mut out: Vec<(usize, usize)> = cannot.iter().filter(|&&(a, b)| has[a] && has[b]).copied().collect();
+    let mut by_camera: HashMap<usize, Vec<usize>> = HashMap::new();
+    for (k, s) in spans.iter().enumerate() {
+        if has[k] {
+            by_camera.entry(s.camera).or_default().push(k);
+        }
+    }
+    for list in by_camera.values_mut() {
+        list.sort_by_key(|&k| (spans[k].first, k));
+        for (i, &a) in list.iter().enumerate() {
+            for &b in &list[i + 1..] {
+                if spans[b].first > spans[a].last {
+                    break;
+                }
+                if together(a, b) {
+                    out.push((a, b));
                 }
             }
-            kept
+        }
+    }
+    out
+}
+
+/// The cosine distances a model is measured on, for the representatives `rep` of each tracklet.
+fn distances(rep: &[Option<Vec<f32>>], pairs: &[(usize, usize)]) -> Vec<f64> {
+    pairs.iter().filter_map(|&(a, b)| Some(1.0 - dot(rep[a].as_ref()?, rep[b].as_ref()?))).collect()
+}
+
+/// Same-person distances from halves of long tracklets (one view: closer than across views, so
+/// only used where sync gave too few matches).
+fn half_distances(scene: &Scene, tracklets: &[Tracklet], descriptors: &Descriptors, p: &AppearanceParams) -> Vec<f64> {
+    let lookup = descriptors.lookup();
+    tracklets
+        .par_iter()
+        .filter_map(|t| {
+            let rows: Vec<Vec<f32>> = t
+                .members
+                .iter()
+                .filter(|&&(f, d)| {
+                    scene.poses[t.camera].at(f).get(d).is_some_and(|det| det.visible_count() >= p.min_keypoints)
+                })
+                .filter_map(|&(f, d)| lookup.get(&(t.camera, f, d)).and_then(|&i| unit(descriptors.row(i))))
+                .collect();
+            if rows.len() < 20 {
+                return None;
+            }
+            let refs: Vec<&[f32]> = rows.iter().map(|r| r.as_slice()).collect();
+            let (a, b) = refs.split_at(refs.len() / 2);
+            Some(1.0 - dot(&trimmed_mean(a, descriptors.dims, p.trim)?, &trimmed_mean(b, descriptors.dims, p.trim)?))
         })
         .collect()
 }
 
-fn cosine_distance(a: &[f32], b: &[f32]) -> f64 {
-    1.0 - a.iter().zip(b).map(|(x, y)| (*x as f64) * (*y as f64)).sum::<f64>()
+/// Step 2: RCC over the tracklet means; the representatives, unit length, per tracklet.
+fn refine_with_rcc(
+    mean: &[Option<Vec<f32>>],
+    dims: usize,
+    allowed: &(dyn Fn(usize, usize) -> bool + Sync),
+    links: &[(usize, usize)],
+    p: &AppearanceParams,
+) -> Vec<Option<Vec<f32>>> {
+    let nodes: Vec<usize> = (0..mean.len()).filter(|&k| mean[k].is_some()).collect();
+    if nodes.len() < 3 {
+        return mean.to_vec();
+    }
+    let at: HashMap<usize, usize> = nodes.iter().enumerate().map(|(i, &k)| (k, i)).collect();
+    let row = |i: usize| mean[nodes[i]].as_deref().expect("a node has a mean");
+    let nearest: Vec<Vec<usize>> = (0..nodes.len())
+        .into_par_iter()
+        .map(|i| {
+            let mut d: Vec<(f64, usize)> = (0..nodes.len())
+                .filter(|&j| j != i && allowed(nodes[i], nodes[j]))
+                .map(|j| (1.0 - dot(row(i), row(j)), j))
+                .collect();
+            d.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            d.into_iter().take(p.rcc_neighbours).map(|e| e.1).collect()
+        })
+        .collect();
+    let mut edges: HashSet<(usize, usize)> = HashSet::new();
+    for (i, near) in nearest.iter().enumerate() {
+        edges.extend(near.iter().map(|&j| (i.min(j), i.max(j))));
+    }
+    edges.extend(links.iter().filter_map(|&(a, b)| {
+        let (i, j) = (*at.get(&a)?, *at.get(&b)?);
+        (i != j && allowed(a, b)).then_some((i.min(j), i.max(j)))
+    }));
+    let x = Matrix { rows: nodes.len(), cols: dims, data: (0..nodes.len()).flat_map(|i| row(i).to_vec()).collect() };
+    let mut graph: Vec<(usize, usize, f64)> =
+        edges.into_iter().map(|(i, j)| (i, j, 2.0 * (1.0 - dot(row(i), row(j))).max(0.0))).collect();
+    graph.sort_by_key(|e| (e.0, e.1));
+    let result = rcc_on_graph(&x, &graph, &p.rcc);
+    let mut out = vec![None; mean.len()];
+    for (i, &k) in nodes.iter().enumerate() {
+        let u: Vec<f32> = result.representatives[i * dims..(i + 1) * dims].iter().map(|v| *v as f32).collect();
+        out[k] = unit(&u).or_else(|| mean[k].clone());
+    }
+    out
 }
 
-fn median(mut v: Vec<f64>) -> Option<f64> {
-    v.sort_by(f64::total_cmp);
-    (!v.is_empty()).then(|| v[v.len() / 2])
+/// What the appearance clustering found, for reports and the review queue.
+pub struct AppearanceClusters {
+    /// The cluster of each tracklet (None: no usable appearance, or spurious).
+    pub labels: Vec<Option<usize>>,
+    /// The link model measured on the scene (None: too few certain pairs of either kind).
+    pub model: Option<LinkModel>,
 }
 
-/// RCC's cluster of each tracklet (None: nothing sampled, spurious, or evicted by mutual
-/// exclusion). `links`: tracklet pairs seen to be one person (sync's multi-view matches, a
-/// human's must-links); `cannot`: pairs known not to be.
+/// What else is known about the tracklets (indices into the tracklet list).
+#[derive(Default, Clone, Copy)]
+pub struct Known<'a> {
+    /// Pairs sync saw to be one person (evidence, weighed).
+    pub matches: &'a [(usize, usize)],
+    /// A human's must-links and cannot-links (hard).
+    pub must: &'a [(usize, usize)],
+    pub cannot: &'a [(usize, usize)],
+    /// Tracklets a human marked spurious: left out.
+    pub spurious: Option<&'a HashSet<usize>>,
+}
+
+/// The appearance clustering of the tracklets.
 pub fn cluster_tracklets(
     scene: &Scene,
     tracklets: &[Tracklet],
     descriptors: &Descriptors,
-    links: &[(usize, usize)],
-    cannot: &[(usize, usize)],
-    spurious: &HashSet<usize>,
+    known: Known,
     p: &AppearanceParams,
-) -> Vec<Option<usize>> {
+) -> AppearanceClusters {
+    let (links, must, cannot) = (known.matches, known.must, known.cannot);
+    let none = HashSet::new();
+    let spurious = known.spurious.unwrap_or(&none);
     let n = tracklets.len();
-    let lookup = descriptors.lookup();
-    let mut samples = sample(scene, tracklets, &lookup, p);
-    for &k in spurious {
-        samples[k].clear();
-    }
-    // unit descriptors: cosines are dot products
-    let unit: Vec<Vec<f32>> = (0..descriptors.index.len())
-        .into_par_iter()
-        .map(|i| {
-            let r = descriptors.row(i);
-            let norm = r.iter().map(|v| v * v).sum::<f32>().sqrt().max(1e-12);
-            r.iter().map(|v| v / norm).collect()
-        })
-        .collect();
-    let dist = |a: usize, b: usize| cosine_distance(&unit[a], &unit[b]);
-    let few: Vec<Vec<usize>> = samples
-        .iter()
-        .map(|s| {
-            let m = p.similarity_samples.max(2);
-            if s.len() <= m {
-                s.clone()
-            } else {
-                (0..m).map(|i| s[i * (s.len() - 1) / (m - 1)]).collect()
-            }
-        })
-        .collect();
-    let self_distance: Vec<f64> = few
-        .iter()
-        .filter_map(|s| {
-            median(s.iter().enumerate().flat_map(|(i, &a)| s[i + 1..].iter().map(move |&b| dist(a, b))).collect())
-        })
-        .collect();
-    let reach = p.self_ratio * median(self_distance).unwrap_or(0.1);
+    let looks = tracklet_appearance(scene, tracklets, descriptors, spurious, p);
+    let has: Vec<bool> = looks.mean.iter().map(Option::is_some).collect();
     let spans: Vec<Span> = tracklets.iter().map(Span::of).collect();
+    let together =
+        |a: usize, b: usize| spans[a].overlaps(&spans[b]) && two_bodies_at_once(scene, &tracklets[a], &tracklets[b]);
     let apart: HashSet<(usize, usize)> = cannot.iter().map(|&(a, b)| (a.min(b), a.max(b))).collect();
-    let allowed = |a: usize, b: usize| !spans[a].overlaps(&spans[b]) && !apart.contains(&(a.min(b), a.max(b)));
-    // each tracklet's neighbours: nearer than `reach`, the nearest max_k, mutual
-    let neighbours: Vec<Vec<usize>> = (0..n)
-        .into_par_iter()
-        .map(|a| {
-            if few[a].is_empty() {
-                return Vec::new();
-            }
-            let mut close: Vec<(f64, usize)> = (0..n)
-                .filter(|&b| b != a && !few[b].is_empty() && allowed(a, b))
-                .filter_map(|b| {
-                    let d = median(few[a].iter().flat_map(|&x| few[b].iter().map(move |&y| dist(x, y))).collect())?;
-                    Some((d, b))
-                })
+    let allowed = |a: usize, b: usize| !together(a, b) && !apart.contains(&(a.min(b), a.max(b)));
+    let links: Vec<(usize, usize)> =
+        links.iter().filter(|&&(a, b)| a != b && has[a] && has[b] && allowed(a, b)).copied().collect();
+    let rep = if p.rcc_refine {
+        refine_with_rcc(&looks.mean, descriptors.dims, &allowed, &links, p)
+    } else {
+        looks.mean.clone()
+    };
+    // step 3: the link model from this scene's certain pairs
+    let same_pairs: Vec<(usize, usize)> = links.iter().chain(must).copied().collect();
+    let mut same = distances(&rep, &same_pairs);
+    if same.len() < p.min_known_pairs {
+        same.extend(half_distances(scene, tracklets, descriptors, p));
+    }
+    let different = distances(&rep, &known_different(&spans, &has, &together, cannot));
+    let model = LinkModel::fit(&same, &different);
+    if std::env::var_os("TROUPE_DEBUG").is_some() {
+        let q = |v: &[f64]| {
+            let mut v = v.to_vec();
+            v.sort_by(f64::total_cmp);
+            [0.05, 0.25, 0.5, 0.75, 0.95].map(|f| v.get((f * v.len() as f64) as usize).copied().unwrap_or(f64::NAN))
+        };
+        eprintln!("same {:?}\ndifferent {:?}", q(&same), q(&different));
+        if let Some(m) = &model {
+            eprintln!(
+                "llr {:?}",
+                [0.0, 0.05, 0.1, 0.2, 0.3, 0.4, 0.6, 0.8, 1.0].map(|d| (d, (m.llr(d) * 10.0).round() / 10.0))
+            );
+        }
+    }
+    let mut labels: Vec<Option<usize>> = (0..n).map(|k| has[k].then_some(k)).collect();
+    let Some(m) = &model else {
+        // nothing to measure a cost on (one person, one camera, no overlap): each tracklet alone,
+        // a human's must-links joined
+        return AppearanceClusters { labels: join_must(labels, must), model };
+    };
+    // step 4: the signed graph over each tracklet's nearest allowed tracklets
+    let rows: Vec<usize> = (0..n).filter(|&k| has[k]).collect();
+    let scored: Vec<Vec<(usize, f64)>> = rows
+        .par_iter()
+        .map(|&a| {
+            let ra = rep[a].as_deref().expect("has");
+            let mut d: Vec<(f64, usize)> = rows
+                .iter()
+                .filter(|&&b| b != a && allowed(a, b))
+                .map(|&b| (1.0 - dot(ra, rep[b].as_deref().expect("has")), b))
                 .collect();
-            close.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
-            let within = close.iter().take_while(|c| c.0 <= reach).count();
-            close.truncate(within.clamp(p.min_k, p.max_k));
-            close.into_iter().map(|(_, b)| b).collect()
+            d.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+            d.into_iter().take(p.neighbours).map(|(dist, b)| (b, m.llr(dist))).collect()
         })
         .collect();
-    let mut linked: BTreeSet<(usize, usize)> = BTreeSet::new();
-    for (a, nb) in neighbours.iter().enumerate() {
-        linked.extend(nb.iter().filter(|&&b| neighbours[b].contains(&a)).map(|&b| (a.min(b), a.max(b))));
-    }
-    linked.extend(
-        links
-            .iter()
-            .filter(|&&(a, b)| a != b && !samples[a].is_empty() && !samples[b].is_empty() && allowed(a, b))
-            .map(|&(a, b)| (a.min(b), a.max(b))),
-    );
-    // the graph over the samples: node = position in `rows`
-    let rows: Vec<usize> = samples.iter().flatten().copied().collect();
-    if rows.len() < 2 {
-        return vec![None; n];
-    }
-    let mut first_node = Vec::with_capacity(n + 1);
-    first_node.push(0);
-    for s in &samples {
-        first_node.push(first_node.last().unwrap() + s.len());
-    }
-    let nodes = |t: usize| first_node[t]..first_node[t + 1];
-    let mut edges: HashSet<(usize, usize)> = HashSet::new();
-    let add = |edges: &mut HashSet<(usize, usize)>, u: usize, v: usize| {
-        if u != v {
-            edges.insert((u.min(v), u.max(v)));
-        }
-    };
-    let nearest = |from: usize, to: usize, count: usize| -> Vec<usize> {
-        let mut d: Vec<(f64, usize)> =
-            nodes(to).filter(|&v| v != from).map(|v| (dist(rows[from], rows[v]), v)).collect();
-        d.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-        d.into_iter().take(count).map(|e| e.1).collect()
-    };
-    for t in 0..n {
-        for u in nodes(t) {
-            if u + 1 < first_node[t + 1] {
-                add(&mut edges, u, u + 1);
-            }
-            for v in nearest(u, t, p.within_k) {
-                add(&mut edges, u, v);
-            }
+    let mut edges: HashMap<(usize, usize), f64> = HashMap::new();
+    for (&a, near) in rows.iter().zip(&scored) {
+        for &(b, w) in near {
+            edges.insert((a.min(b), a.max(b)), w);
         }
     }
-    let within: HashSet<(usize, usize)> = edges.clone();
-    for &(a, b) in &linked {
-        for (from, to) in [(a, b), (b, a)] {
-            for u in nodes(from) {
-                for v in nearest(u, to, p.across_k) {
-                    add(&mut edges, u, v);
-                }
-            }
+    for &(a, b) in &links {
+        let d = 1.0 - dot(rep[a].as_deref().expect("has"), rep[b].as_deref().expect("has"));
+        *edges.entry((a.min(b), a.max(b))).or_insert(m.llr(d)) += p.match_weight;
+    }
+    let must: Vec<(usize, usize)> = must.iter().filter(|&&(a, b)| has[a] && has[b]).copied().collect();
+    let merged = super::merge_evicting(&spans, &looks.count, &together, &edges, &must, cannot);
+    for (k, l) in labels.iter_mut().enumerate() {
+        if l.is_some() {
+            *l = Some(merged[k]);
         }
     }
-    let x = Matrix {
-        rows: rows.len(),
-        cols: descriptors.dims,
-        data: rows.iter().flat_map(|&r| unit[r].iter().copied()).collect(),
-    };
-    let mut graph: Vec<(usize, usize, f64)> = edges
-        .into_iter()
-        .map(|(u, v)| (u, v, x.row(u).iter().zip(x.row(v)).map(|(a, b)| (*a as f64 - *b as f64).powi(2)).sum()))
-        .collect();
-    graph.sort_by_key(|e| (e.0, e.1));
-    // δ from the edges between tracklets: inside one, consecutive samples are near-duplicates
-    // whose lengths would make δ (and the final μ) so small that nothing ends up joined
-    let mut across: Vec<f64> = graph.iter().filter(|e| !within.contains(&(e.0, e.1))).map(|e| e.2).collect();
-    across.sort_by(f64::total_cmp);
-    let delta = match p.delta_rule {
-        DeltaRule::Reference => None,
-        DeltaRule::AcrossShortest(share) => {
-            let m = ((across.len() as f64 * share) as usize).clamp(1, across.len().max(1));
-            (!across.is_empty()).then(|| across[..m].iter().sum::<f64>() / m as f64)
-        }
-    };
-    let result = rcc_on_graph(&x, &graph, &RccParams { delta, ..p.rcc.clone() });
     if std::env::var_os("TROUPE_DEBUG").is_some() {
+        let clusters: HashSet<usize> = labels.iter().flatten().copied().collect();
         eprintln!(
-            "appearance RCC: {} samples of {} detections, {} edges, {} linked tracklet pairs, reach {reach:.3}, {} clusters, {} iterations",
-            x.rows,
-            tracklets.iter().map(|t| t.members.len()).sum::<usize>(),
-            graph.len(),
-            linked.len(),
-            result.clusters,
-            result.iterations
+            "appearance: {} tracklets with appearance of {n}, model from {} same / {} different pairs (crossing {:.3}), {} edges, {} clusters",
+            rows.len(),
+            m.same_pairs,
+            m.different_pairs,
+            m.crossing(),
+            edges.len(),
+            clusters.len()
         );
     }
-    // back to tracklets: the majority label of their samples
-    let mut labels: Vec<Option<usize>> = (0..n)
-        .map(|t| {
-            let mut count: HashMap<usize, usize> = HashMap::new();
-            for v in nodes(t) {
-                *count.entry(result.labels[v]).or_default() += 1;
-            }
-            count.into_iter().max_by(|a, b| a.1.cmp(&b.1).then(b.0.cmp(&a.0))).map(|(l, _)| l)
-        })
-        .collect();
-    // a cannot-link RCC's clusters still break: the shorter tracklet becomes a cluster of its own
-    let mut fresh = result.clusters;
-    for &(a, b) in cannot {
-        if labels[a].is_some() && labels[a] == labels[b] {
-            let shorter = if tracklets[a].members.len() < tracklets[b].members.len() { a } else { b };
-            labels[shorter] = Some(fresh);
-            fresh += 1;
-        }
-    }
-    // mutual exclusion: within a person, the longer of two overlapping tracklets of a camera stays
-    let mut order: Vec<usize> = (0..n).filter(|&k| labels[k].is_some()).collect();
-    order.sort_by(|&a, &b| tracklets[b].members.len().cmp(&tracklets[a].members.len()).then(a.cmp(&b)));
-    let mut kept: HashMap<usize, Vec<usize>> = HashMap::new();
-    for k in order {
-        let mine = kept.entry(labels[k].expect("labelled")).or_default();
-        if mine.iter().any(|&o| spans[o].overlaps(&spans[k])) {
-            labels[k] = None;
-        } else {
-            mine.push(k);
+    AppearanceClusters { labels, model }
+}
+
+/// A human's must-linked tracklets in one cluster (the first's).
+fn join_must(mut labels: Vec<Option<usize>>, must: &[(usize, usize)]) -> Vec<Option<usize>> {
+    for &(a, b) in must {
+        if let (Some(la), Some(lb)) = (labels[a], labels[b]) {
+            labels.iter_mut().filter(|l| **l == Some(lb)).for_each(|l| *l = Some(la));
         }
     }
     labels
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_link_model_is_monotone_and_crosses_between_the_two_kinds() {
+        let same: Vec<f64> = (0..200).map(|i| 0.05 + 0.001 * (i % 50) as f64).collect();
+        let different: Vec<f64> = (0..500).map(|i| 0.5 + 0.002 * (i % 100) as f64).collect();
+        let m = LinkModel::fit(&same, &different).unwrap();
+        // a few different pairs at distance 0 do not turn the whole model negative
+        let mut odd = different.clone();
+        odd.extend([0.0; 5]);
+        assert!(LinkModel::fit(&same, &odd).unwrap().llr(0.06) > 2.0);
+        assert!(m.llr(0.06) > 3.0 && m.llr(0.6) < -3.0);
+        let c = m.crossing();
+        assert!(c > 0.1 && c < 0.5, "crossing {c}");
+        let mut last = f64::INFINITY;
+        for i in 0..=400 {
+            let v = m.llr(i as f64 * 0.005);
+            assert!(v <= last + 1e-12 && v.abs() <= LIMIT);
+            last = v;
+        }
+        assert!(LinkModel::fit(&[], &different).is_none());
+    }
+
+    #[test]
+    fn a_trimmed_mean_ignores_the_odd_rows() {
+        let a = [1.0f32, 0.0];
+        let b = [0.0f32, 1.0];
+        let rows: Vec<&[f32]> = vec![&a, &a, &a, &a, &a, &a, &a, &a, &b, &b];
+        let m = trimmed_mean(&rows, 2, 0.2).unwrap();
+        assert!(m[0] > 0.999, "{m:?}");
+        let nan = [f32::NAN, 1.0];
+        assert!(unit(&nan).is_none());
+    }
 }

@@ -12,7 +12,7 @@ mod resolve;
 mod trajectory;
 mod wide;
 
-pub use agglomerative::{merge, Span};
+pub use agglomerative::{merge, merge_evicting, Span};
 pub use graph::{multiview_edges, GraphParams, SignedEdges};
 pub use resolve::ResolveParams;
 pub use trajectory::{join_by_trajectory, TrajectoryParams};
@@ -190,9 +190,9 @@ pub fn identities_from_geometry(
     Ok(rows)
 }
 
-/// The paper's method (§5.1, `appearance`): RCC over sampled detections' descriptors, sync's
-/// multi-view matches (`links`, tracklet index pairs) and a human's must-links as links,
-/// cannot-links and mutual exclusion pruning the graph; a locked person keeps its tracklets.
+/// The paper's method (§5.1, `appearance`): tracklet appearance refined by RCC, sync's multi-view
+/// matches (`links`, tracklet index pairs) as evidence, a measured link model, and constrained
+/// merging; a human's links hold and a locked person keeps its tracklets.
 pub fn identities_from_appearance(
     scene: &Scene,
     tracklets: &[Tracklet],
@@ -204,23 +204,10 @@ pub fn identities_from_appearance(
 ) -> Result<Vec<IdentityRow>, Cancelled> {
     let human = Human::resolve(scene, tracklets, human);
     job.progress(0.0, "clustering appearance (RCC)");
-    let all_links: Vec<(usize, usize)> = links.iter().chain(&human.must).copied().collect();
-    let mut labels = appearance::cluster_tracklets(
-        scene,
-        tracklets,
-        descriptors,
-        &all_links,
-        &human.cannot,
-        &human.spurious,
-        &p.appearance,
-    );
+    let known =
+        appearance::Known { matches: links, must: &human.must, cannot: &human.cannot, spurious: Some(&human.spurious) };
+    let labels = appearance::cluster_tracklets(scene, tracklets, descriptors, known, &p.appearance).labels;
     job.check()?;
-    // a human's must-links hold whatever RCC found: the linked tracklets share the first's cluster
-    for &(a, b) in &human.must {
-        if let (Some(la), Some(lb)) = (labels[a], labels[b]) {
-            labels.iter_mut().filter(|l| **l == Some(lb)).for_each(|l| *l = Some(la));
-        }
-    }
     let rows = identities_from_labels(scene, tracklets, labels, &human, p);
     job.progress(1.0, "done");
     Ok(rows)

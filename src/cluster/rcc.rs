@@ -45,6 +45,8 @@ pub struct RccResult {
     /// Wall time (s) of the kNN graph (0 when the graph was given) and of the iterations.
     pub graph_s: f64,
     pub iterations_s: f64,
+    /// The representatives U, row-major n × d in the input's row order.
+    pub representatives: Vec<f64>,
 }
 
 fn find(parent: &mut [usize], mut i: usize) -> usize {
@@ -573,8 +575,21 @@ pub fn rcc_on_graph(x: &Matrix, graph: &[(usize, usize, f64)], p: &RccParams) ->
             *ids.entry(r).or_insert(k)
         })
         .collect();
+    let ordered = u.to_rows(n, d);
+    let mut representatives = vec![0.0; n * d];
+    for (i, &at) in position.iter().enumerate() {
+        representatives[i * d..(i + 1) * d].copy_from_slice(&ordered[at * d..(at + 1) * d]);
+    }
     let iterations_s = started.elapsed().as_secs_f64();
-    RccResult { clusters: ids.len(), labels, iterations, edges: graph.len(), graph_s: 0.0, iterations_s }
+    RccResult {
+        clusters: ids.len(),
+        labels,
+        iterations,
+        edges: graph.len(),
+        graph_s: 0.0,
+        iterations_s,
+        representatives,
+    }
 }
 
 #[cfg(test)]

@@ -244,7 +244,9 @@ fn cut_section(
     Ok(Ok(v))
 }
 
-fn association(
+/// The association line of `troupe eval`: ARI, accuracy, clusters and the assigned share of the
+/// predicted rows against the truth (unassigned and spurious detections count as singletons).
+pub fn association(
     truth: &[crate::io::truth_csv::IdentityRow],
     pred: &[crate::io::truth_csv::IdentityRow],
 ) -> AssociationMetrics {

@@ -415,17 +415,8 @@ fn with_sync_offsets(scene: &Scene, sync: Option<&SyncResult>) -> Scene {
     s
 }
 
-/// Sync's multi-view tracklet matches as pairs of indices into `tracklets`.
 fn sync_links(names: &[String], tracklets: &[Tracklet], sync: Option<&SyncResult>) -> Vec<(usize, usize)> {
-    let index: HashMap<(usize, usize), usize> =
-        tracklets.iter().enumerate().map(|(k, t)| ((t.camera, t.id), k)).collect();
-    let find = |camera: &str, id: usize| index.get(&(names.iter().position(|n| n == camera)?, id)).copied();
-    sync.map_or(Vec::new(), |s| {
-        s.matches
-            .iter()
-            .filter_map(|m| Some((find(&m.camera_a, m.tracklet_a)?, find(&m.camera_b, m.tracklet_b)?)))
-            .collect()
-    })
+    sync.map_or(Vec::new(), |s| s.tracklet_links(names, tracklets))
 }
 
 fn load_descriptors(store: &Store, names: &[String], set: &str) -> Result<crate::descriptor::Descriptors, StageError> {

@@ -111,6 +111,20 @@ pub struct SyncResult {
     pub unsynchronised: std::collections::BTreeMap<String, String>,
 }
 
+impl SyncResult {
+    /// The multi-view tracklet matches as pairs of indices into `tracklets` (`names`: the scene's
+    /// camera names; matches naming a camera or tracklet not there are left out).
+    pub fn tracklet_links(&self, names: &[String], tracklets: &[Tracklet]) -> Vec<(usize, usize)> {
+        let index: std::collections::HashMap<(usize, usize), usize> =
+            tracklets.iter().enumerate().map(|(k, t)| ((t.camera, t.id), k)).collect();
+        let find = |camera: &str, id: usize| index.get(&(names.iter().position(|n| n == camera)?, id)).copied();
+        self.matches
+            .iter()
+            .filter_map(|m| Some((find(&m.camera_a, m.tracklet_a)?, find(&m.camera_b, m.tracklet_b)?)))
+            .collect()
+    }
+}
+
 /// Per camera: `[frame][detection]` → index of its tracklet in `tracklets` of that camera.
 fn tracklet_index(scene: &Scene, cam: usize, tracklets: &[&Tracklet]) -> Vec<Vec<usize>> {
     let mut idx: Vec<Vec<usize>> = scene.poses[cam].frames.iter().map(|d| vec![usize::MAX; d.len()]).collect();
