@@ -147,3 +147,71 @@ fn asking_for_rcc_without_footage_is_a_clear_error() {
     run(&scene, &out, &Stage::ALL, &params, &tx, Arc::new(AtomicBool::new(false))).unwrap();
     assert!(out.join("identities.csv").exists());
 }
+
+#[test]
+fn bad_descriptors_and_one_person_give_an_answer_not_a_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = SynthParams { seed: 9, people: 4, bystanders: 0, cameras: 3, frames: 120, ..Default::default() };
+    let synth = generate(&p);
+    write_scene(&synth, dir.path()).unwrap();
+    let scene = troupe::ingest::open_scene(dir.path()).unwrap();
+    let (tx, _rx) = channel();
+    let o = run(
+        &scene,
+        &dir.path().join("troupe"),
+        &[Stage::Tracklets],
+        &Params::default(),
+        &tx,
+        Arc::new(AtomicBool::new(false)),
+    )
+    .unwrap();
+    let tracklets = o.tracklets.unwrap();
+    let params = AppearanceParams::default();
+    // a third of the rows NaN, some rows zero, and rows for detections the scene does not have
+    let mut d = truth_descriptors(&synth.truth, 16, 0.3, 2);
+    for i in (0..d.index.len()).step_by(3) {
+        d.data[i * 16..(i + 1) * 16].fill(f32::NAN);
+    }
+    for i in (1..d.index.len()).step_by(7) {
+        d.data[i * 16..(i + 1) * 16].fill(0.0);
+    }
+    d.index.push((0, 100_000, 0));
+    d.data.extend([1.0; 16]);
+    let labels = cluster_tracklets(&scene, &tracklets, &d, Known::default(), &params).labels;
+    let (mut pred, mut gt) = (Vec::new(), Vec::new());
+    for (t, l) in tracklets.iter().zip(&labels) {
+        for &(f, det) in &t.members {
+            pred.push(l.map_or(-1, |l| l as i64));
+            gt.push(synth.truth[t.camera][f][det]);
+        }
+    }
+    let ari = troupe::eval::adjusted_rand_index(&pred, &gt);
+    assert!(ari > 0.8, "ARI {ari} with a third of the descriptors NaN");
+    // every descriptor NaN: nothing to cluster by, nobody assigned, no panic
+    d.data.fill(f32::NAN);
+    let none = cluster_tracklets(&scene, &tracklets, &d, Known::default(), &params).labels;
+    assert!(none.iter().all(Option::is_none));
+    // one person: no pair is known to be two people, so no model — sync-like matches still join
+    let one = SynthParams { seed: 4, people: 1, bystanders: 0, cameras: 3, frames: 90, ..Default::default() };
+    let synth = generate(&one);
+    let dir = tempfile::tempdir().unwrap();
+    write_scene(&synth, dir.path()).unwrap();
+    let scene = troupe::ingest::open_scene(dir.path()).unwrap();
+    let o = run(
+        &scene,
+        &dir.path().join("troupe"),
+        &[Stage::Tracklets],
+        &Params::default(),
+        &tx,
+        Arc::new(AtomicBool::new(false)),
+    )
+    .unwrap();
+    let tracklets = o.tracklets.unwrap();
+    let d = truth_descriptors(&synth.truth, 16, 0.3, 3);
+    let longest = |c: usize| {
+        (0..tracklets.len()).filter(|&k| tracklets[k].camera == c).max_by_key(|&k| tracklets[k].members.len()).unwrap()
+    };
+    let matches = [(longest(0), longest(1))];
+    let r = cluster_tracklets(&scene, &tracklets, &d, Known { matches: &matches, ..Default::default() }, &params);
+    assert!(r.labels[matches[0].0].is_some() && r.labels[matches[0].0] == r.labels[matches[0].1]);
+}

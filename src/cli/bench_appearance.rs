@@ -108,6 +108,8 @@ struct Point {
     nn: f64,
     ari: f64,
     means_ari: f64,
+    auto: f64,
+    geometry: f64,
     clusters_over: i64,
     assigned: f64,
     kmeans: f64,
@@ -117,7 +119,7 @@ pub fn appearance(n: usize, seed: Option<u64>, noise: NoiseModel, max_occluders:
     let first = super::bench::first_seed(seed);
     let mut pick = Rng::new(first);
     println!(
-        "{:>9} {:>4} {:>6} {:>4} {:>4} {:>5} {:>9} {:>6} {:>8} {:>9} {:>7} {:>8} {:>8} {:>6}",
+        "{:>9} {:>4} {:>6} {:>4} {:>4} {:>5} {:>9} {:>6} {:>8} {:>9} {:>7} {:>8} {:>8} {:>6} {:>6}",
         "seed",
         "cams",
         "people",
@@ -131,6 +133,7 @@ pub fn appearance(n: usize, seed: Option<u64>, noise: NoiseModel, max_occluders:
         "no RCC",
         "k-means",
         "geometry",
+        "auto",
         "s"
     );
     let mut points = Vec::new();
@@ -243,9 +246,19 @@ pub fn appearance(n: usize, seed: Option<u64>, noise: NoiseModel, max_occluders:
                 &job,
             )?)
             .ari;
+            let joined = troupe::cluster::ClusterParams { appearance_joins: true, ..cp.clone() };
+            let auto = score(&troupe::cluster::identities_from_geometry(
+                &synced,
+                &tracklets,
+                Some(&d),
+                &joined,
+                &Default::default(),
+                &job,
+            )?)
+            .ari;
             let km = score(&troupe::cluster::identities_from_kmeans(&synced, &d, present)).ari;
             println!(
-                "{seed:>9} {cams:>4} {people:>4}+{bystanders} {uniforms:>4} {occluders:>4} {step:>5.1} {nn:>9.1} {:>6.3} {:>4} / {:<3} {:>8.1}% {means_ari:>7.3} {km:>8.3} {geometry:>8.3} {secs:>6.2}",
+                "{seed:>9} {cams:>4} {people:>4}+{bystanders} {uniforms:>4} {occluders:>4} {step:>5.1} {nn:>9.1} {:>6.3} {:>4} / {:<3} {:>8.1}% {means_ari:>7.3} {km:>8.3} {geometry:>8.3} {auto:>6.3} {secs:>6.2}",
                 a.ari, a.clusters, a.people, a.assigned_pct
             );
             points.push(Point {
@@ -253,6 +266,8 @@ pub fn appearance(n: usize, seed: Option<u64>, noise: NoiseModel, max_occluders:
                 nn,
                 ari: a.ari,
                 means_ari,
+                auto,
+                geometry,
                 clusters_over: a.clusters as i64 - a.people as i64,
                 assigned: a.assigned_pct,
                 kmeans: km,
@@ -261,8 +276,8 @@ pub fn appearance(n: usize, seed: Option<u64>, noise: NoiseModel, max_occluders:
     }
     println!("\noracle curve over {n} scenes (first seed {first}): median / worst per step");
     println!(
-        "{:>5} {:>16} {:>16} {:>18} {:>16} {:>16} {:>16}",
-        "step", "1-NN %", "ARI", "clusters − people", "assigned %", "no RCC ARI", "k-means ARI"
+        "{:>5} {:>16} {:>16} {:>18} {:>16} {:>16} {:>16} {:>16} {:>16}",
+        "step", "1-NN %", "ARI", "clusters − people", "assigned %", "no RCC ARI", "k-means ARI", "geometry", "auto"
     );
     let stat = |v: Vec<f64>, higher: bool| {
         let mut v = v;
@@ -280,11 +295,15 @@ pub fn appearance(n: usize, seed: Option<u64>, noise: NoiseModel, max_occluders:
         let asg = stat(at.iter().map(|p| p.assigned).collect(), true);
         let km = stat(at.iter().map(|p| p.kmeans).collect(), true);
         let plain = stat(at.iter().map(|p| p.means_ari).collect(), true);
+        let geo = stat(at.iter().map(|p| p.geometry).collect(), true);
+        let auto = stat(at.iter().map(|p| p.auto).collect(), true);
         println!(
-            "{step:>5.1} {:>7.1} / {:<6.1} {:>7.3} / {:<6.3} {:>8} / {:<7} {:>7.1} / {:<6.1} {:>7.3} / {:<6.3} {:>7.3} / {:<6.3}",
-            nn.0, nn.1, ari.0, ari.1, over.0, over.1, asg.0, asg.1, plain.0, plain.1, km.0, km.1
+            "{step:>5.1} {:>7.1} / {:<6.1} {:>7.3} / {:<6.3} {:>8} / {:<7} {:>7.1} / {:<6.1} {:>7.3} / {:<6.3} {:>7.3} / {:<6.3} {:>7.3} / {:<6.3} {:>7.3} / {:<6.3}",
+            nn.0, nn.1, ari.0, ari.1, over.0, over.1, asg.0, asg.1, plain.0, plain.1, km.0, km.1, geo.0, geo.1, auto.0, auto.1
         );
     }
+    let below = points.iter().filter(|p| p.auto + 1e-9 < p.geometry.max(p.ari)).count();
+    println!("auto below max(geometry, appearance) on {below} of {} points", points.len());
     let good: Vec<&Point> = points.iter().filter(|p| p.nn >= 95.0).collect();
     if !good.is_empty() {
         let ari = stat(good.iter().map(|p| p.ari).collect(), true);

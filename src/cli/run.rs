@@ -22,8 +22,9 @@ pub struct RunArgs {
     #[arg(long)]
     people: Option<usize>,
     /// How detections become people: `geometry` (multi-view consistency, then trajectories),
-    /// `rcc` (the paper's RCC on the appearance descriptors over the tracklet graph), or `auto`:
-    /// geometry where two calibrated cameras are synced, else RCC.
+    /// `rcc` (the paper's appearance path: tracklet appearance refined by RCC, a link model
+    /// measured on the scene, constrained merging), or `auto`: geometry where two calibrated
+    /// cameras are synced, then appearance joining what geometry could not; else `rcc`.
     #[arg(long, value_enum, default_value_t = troupe::cluster::Method::Auto)]
     cluster: troupe::cluster::Method,
     /// Reconstruct with the paper's per-frame baseline (triangulation refined per frame with

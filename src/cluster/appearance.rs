@@ -198,7 +198,7 @@ impl LinkModel {
 /// detection and the boxes are not one body — less than half of the smaller box inside the other.
 /// Boxes that coincide in every shared frame are one person detected twice (a duplicate, a
 /// partial skeleton over the whole one), which mutual exclusion must not keep apart.
-fn two_bodies_at_once(scene: &Scene, a: &Tracklet, b: &Tracklet) -> bool {
+pub(super) fn two_bodies_at_once(scene: &Scene, a: &Tracklet, b: &Tracklet) -> bool {
     if a.camera != b.camera {
         return false;
     }
@@ -373,14 +373,23 @@ pub struct Known<'a> {
     pub spurious: Option<&'a HashSet<usize>>,
 }
 
-/// The appearance clustering of the tracklets.
-pub fn cluster_tracklets(
+/// The signed appearance graph of the tracklets and what it was measured with (steps 1–3 and the
+/// graph of step 4).
+struct Measured {
+    looks: TrackletAppearance,
+    spans: Vec<Span>,
+    model: Option<LinkModel>,
+    /// Tracklet pairs with their log-likelihood ratios (sync's matches' weight added).
+    edges: HashMap<(usize, usize), f64>,
+}
+
+fn measure(
     scene: &Scene,
     tracklets: &[Tracklet],
     descriptors: &Descriptors,
     known: Known,
     p: &AppearanceParams,
-) -> AppearanceClusters {
+) -> Measured {
     let (links, must, cannot) = (known.matches, known.must, known.cannot);
     let none = HashSet::new();
     let spurious = known.spurious.unwrap_or(&none);
@@ -407,27 +416,11 @@ pub fn cluster_tracklets(
     }
     let different = distances(&rep, &known_different(&spans, &has, &together, cannot));
     let model = LinkModel::fit(&same, &different);
-    if std::env::var_os("TROUPE_DEBUG").is_some() {
-        let q = |v: &[f64]| {
-            let mut v = v.to_vec();
-            v.sort_by(f64::total_cmp);
-            [0.05, 0.25, 0.5, 0.75, 0.95].map(|f| v.get((f * v.len() as f64) as usize).copied().unwrap_or(f64::NAN))
-        };
-        eprintln!("same {:?}\ndifferent {:?}", q(&same), q(&different));
-        if let Some(m) = &model {
-            eprintln!(
-                "llr {:?}",
-                [0.0, 0.05, 0.1, 0.2, 0.3, 0.4, 0.6, 0.8, 1.0].map(|d| (d, (m.llr(d) * 10.0).round() / 10.0))
-            );
-        }
-    }
-    let mut labels: Vec<Option<usize>> = (0..n).map(|k| has[k].then_some(k)).collect();
+    let mut edges: HashMap<(usize, usize), f64> = HashMap::new();
     let Some(m) = &model else {
-        // nothing to measure a cost on (one person, one camera, no overlap): each tracklet alone,
-        // a human's must-links joined
-        return AppearanceClusters { labels: join_must(labels, must), model };
+        return Measured { looks, spans, model, edges };
     };
-    // step 4: the signed graph over each tracklet's nearest allowed tracklets
+    // step 4's graph: each tracklet's nearest allowed tracklets
     let rows: Vec<usize> = (0..n).filter(|&k| has[k]).collect();
     let scored: Vec<Vec<(usize, f64)>> = rows
         .par_iter()
@@ -442,7 +435,6 @@ pub fn cluster_tracklets(
             d.into_iter().take(p.neighbours).map(|(dist, b)| (b, m.llr(dist))).collect()
         })
         .collect();
-    let mut edges: HashMap<(usize, usize), f64> = HashMap::new();
     for (&a, near) in rows.iter().zip(&scored) {
         for &(b, w) in near {
             edges.insert((a.min(b), a.max(b)), w);
@@ -452,36 +444,106 @@ pub fn cluster_tracklets(
         let d = 1.0 - dot(rep[a].as_deref().expect("has"), rep[b].as_deref().expect("has"));
         *edges.entry((a.min(b), a.max(b))).or_insert(m.llr(d)) += p.match_weight;
     }
-    let must: Vec<(usize, usize)> = must.iter().filter(|&&(a, b)| has[a] && has[b]).copied().collect();
-    let merged = super::merge_evicting(&spans, &looks.count, &together, &edges, &must, cannot);
-    for (k, l) in labels.iter_mut().enumerate() {
-        if l.is_some() {
-            *l = Some(merged[k]);
-        }
-    }
     if std::env::var_os("TROUPE_DEBUG").is_some() {
-        let clusters: HashSet<usize> = labels.iter().flatten().copied().collect();
         eprintln!(
-            "appearance: {} tracklets with appearance of {n}, model from {} same / {} different pairs (crossing {:.3}), {} edges, {} clusters",
+            "appearance: {} tracklets with appearance of {n}, model from {} same / {} different pairs (crossing {:.3}), {} edges",
             rows.len(),
             m.same_pairs,
             m.different_pairs,
             m.crossing(),
             edges.len(),
-            clusters.len()
         );
+    }
+    Measured { looks, spans, model, edges }
+}
+
+/// The appearance clustering of the tracklets.
+pub fn cluster_tracklets(
+    scene: &Scene,
+    tracklets: &[Tracklet],
+    descriptors: &Descriptors,
+    known: Known,
+    p: &AppearanceParams,
+) -> AppearanceClusters {
+    let Measured { looks, spans, model, edges } = measure(scene, tracklets, descriptors, known, p);
+    let has: Vec<bool> = looks.mean.iter().map(Option::is_some).collect();
+    let mut labels: Vec<Option<usize>> = (0..tracklets.len()).map(|k| has[k].then_some(k)).collect();
+    let together =
+        |a: usize, b: usize| spans[a].overlaps(&spans[b]) && two_bodies_at_once(scene, &tracklets[a], &tracklets[b]);
+    let must: Vec<(usize, usize)> = known.must.iter().filter(|&&(a, b)| has[a] && has[b]).copied().collect();
+    let edges = if model.is_some() {
+        edges
+    } else {
+        // nothing to measure a cost on (one person; no camera ever sees two at once): only what
+        // is certain joins — sync's matches and a human's must-links — the rest stays apart
+        known
+            .matches
+            .iter()
+            .filter(|&&(a, b)| has[a] && has[b] && a != b)
+            .map(|&(a, b)| ((a.min(b), a.max(b)), 1.0))
+            .collect()
+    };
+    let merged = super::merge_evicting(&spans, &looks.count, &together, &edges, &must, known.cannot);
+    for (k, l) in labels.iter_mut().enumerate() {
+        if l.is_some() {
+            *l = Some(merged[k]);
+        }
     }
     AppearanceClusters { labels, model }
 }
 
-/// A human's must-linked tracklets in one cluster (the first's).
-fn join_must(mut labels: Vec<Option<usize>>, must: &[(usize, usize)]) -> Vec<Option<usize>> {
-    for &(a, b) in must {
-        if let (Some(la), Some(lb)) = (labels[a], labels[b]) {
-            labels.iter_mut().filter(|l| **l == Some(lb)).for_each(|l| *l = Some(la));
+/// Where geometry has clustered (`labels`, per tracklet), appearance joins what geometry could
+/// not: clusters that never share a camera at a time (a gap, a camera sync could not place, an
+/// exit and re-entry) whose summed appearance evidence says one person. `vetoed`: cluster-label
+/// pairs with evidence against them (geometry's disagreement, a human's cannot-link), never
+/// joined. Returns how many joins were made.
+pub fn join_clusters(
+    scene: &Scene,
+    tracklets: &[Tracklet],
+    descriptors: &Descriptors,
+    labels: &mut [Option<usize>],
+    known: Known,
+    vetoed: &HashSet<(usize, usize)>,
+    p: &AppearanceParams,
+) -> usize {
+    let Measured { model, edges, .. } = measure(scene, tracklets, descriptors, known, p);
+    if model.is_none() {
+        return 0;
+    }
+    let mut ids: Vec<usize> = labels.iter().flatten().copied().collect();
+    ids.sort_unstable();
+    ids.dedup();
+    let pos = |l: usize| ids.binary_search(&l).expect("a label");
+    let mut spans: Vec<Vec<Span>> = vec![Vec::new(); ids.len()];
+    for (k, l) in labels.iter().enumerate() {
+        if let Some(l) = l {
+            spans[pos(*l)].push(Span::of(&tracklets[k]));
         }
     }
-    labels
+    let mut summed: HashMap<(usize, usize), f64> = HashMap::new();
+    for (&(a, b), &w) in &edges {
+        if let (Some(la), Some(lb)) = (labels[a], labels[b]) {
+            let (x, y) = (pos(la), pos(lb));
+            if x != y {
+                *summed.entry((x.min(y), x.max(y))).or_default() += w;
+            }
+        }
+    }
+    let cannot: Vec<(usize, usize)> = vetoed
+        .iter()
+        .filter(|(a, b)| ids.binary_search(a).is_ok() && ids.binary_search(b).is_ok())
+        .map(|&(a, b)| (pos(a), pos(b)))
+        .collect();
+    let joined = super::merge(&spans, &summed, &[], &cannot);
+    let mut made = HashSet::new();
+    for l in labels.iter_mut().flatten() {
+        let to = joined[pos(*l)];
+        if to != pos(*l) {
+            made.insert(pos(*l));
+        }
+        *l = ids[to];
+    }
+    made.len()
 }
 
 #[cfg(test)]

@@ -25,8 +25,9 @@ use crate::scene::Scene;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum Method {
-    /// The strongest the scene allows: geometry where two calibrated cameras are synced (it
-    /// measured stronger than appearance on every scene tried), else RCC on the descriptors.
+    /// The strongest the scene allows: geometry where two calibrated cameras are synced, then
+    /// appearance joining the clusters geometry could not (gaps, unplaced cameras); else the
+    /// appearance clustering.
     #[default]
     Auto,
     /// Multi-view consistency of the tracklets, then trajectories (descriptors only break ties).
@@ -61,6 +62,8 @@ pub struct ClusterParams {
     /// Any cluster needs this many (a second of footage): shorter leftovers no other stage could
     /// place stay unassigned, for a human to see, rather than becoming people of their own.
     pub min_detections: usize,
+    /// After geometry, appearance joins the clusters geometry could not (`auto` with descriptors).
+    pub appearance_joins: bool,
 }
 
 impl Default for ClusterParams {
@@ -73,6 +76,7 @@ impl Default for ClusterParams {
             resolve: ResolveParams::default(),
             min_single_view_detections: 60,
             min_detections: 30,
+            appearance_joins: false,
         }
     }
 }
@@ -142,7 +146,13 @@ pub fn identities_from_geometry(
     job.check()?;
     job.progress(0.6, "merging tracklets");
     let spans: Vec<Vec<Span>> = tracklets.iter().map(|t| vec![Span::of(t)]).collect();
-    let first = merge(&spans, &edges, must, cannot);
+    let flat: Vec<Span> = spans.iter().map(|s| s[0]).collect();
+    let size: Vec<usize> = tracklets.iter().map(|t| t.members.len()).collect();
+    // one body detected twice (a duplicate, a partial skeleton over the whole) is not two people
+    let together = |a: usize, b: usize| {
+        flat[a].overlaps(&flat[b]) && appearance::two_bodies_at_once(scene, &tracklets[a], &tracklets[b])
+    };
+    let first = merge_evicting(&flat, &size, &together, &edges, must, cannot);
     job.check()?;
     // second pass: whole clusters joined by where they are over time
     job.progress(0.8, "joining clusters by trajectory");
@@ -185,6 +195,30 @@ pub fn identities_from_geometry(
     resolve::join_blocked(scene, &mut labels, &flat_spans, &tracklet_members, &protected, cannot, &p.resolve);
     resolve::absorb_fragments(scene, &mut labels, &flat_spans, &tracklet_members, &protected, cannot, &p.resolve);
     job.check()?;
+    if let Some(d) = descriptors.filter(|d| p.appearance_joins && !d.index.is_empty()) {
+        job.progress(0.9, "joining clusters by appearance");
+        // geometry's own joins are the certain pairs of one person the link model is measured on;
+        // its evidence against a pair of clusters vetoes their join
+        let matches: Vec<(usize, usize)> = edges
+            .iter()
+            .filter(|(&(a, b), &w)| w > 0.0 && labels[a].is_some() && labels[a] == labels[b])
+            .map(|(&k, _)| k)
+            .collect();
+        let mut between: std::collections::HashMap<(usize, usize), f64> = Default::default();
+        for (&(a, b), &w) in &edges {
+            if let (Some(x), Some(y)) = (labels[a], labels[b]) {
+                if x != y {
+                    *between.entry((x.min(y), x.max(y))).or_default() += w;
+                }
+            }
+        }
+        let mut vetoed: HashSet<(usize, usize)> =
+            between.into_iter().filter(|(_, w)| *w < 0.0).map(|(k, _)| k).collect();
+        vetoed.extend(cannot.iter().filter_map(|&(a, b)| Some((labels[a]?, labels[b]?))));
+        let known = appearance::Known { matches: &matches, must: &[], cannot, spurious: Some(spurious) };
+        appearance::join_clusters(scene, tracklets, d, &mut labels, known, &vetoed, &p.appearance);
+        job.check()?;
+    }
     let rows = identities_from_labels(scene, tracklets, labels, &human, p);
     job.progress(1.0, "done");
     Ok(rows)

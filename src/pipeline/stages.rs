@@ -336,7 +336,10 @@ pub fn run_stage(
                         &synced,
                         tracklets,
                         outputs.descriptors.as_ref(),
-                        &cluster_params_for(&params.cluster, outputs.sync.as_ref()),
+                        &cluster::ClusterParams {
+                            appearance_joins: params.cluster.method == cluster::Method::Auto,
+                            ..cluster_params_for(&params.cluster, outputs.sync.as_ref())
+                        },
                         &human,
                         job,
                     )?,
