@@ -148,6 +148,13 @@ fn asking_for_rcc_without_footage_is_a_clear_error() {
     assert!(out.join("identities.csv").exists());
 }
 
+/// The tracklet stage's tracklets of a scene, computed in `dir/troupe`.
+fn tracklets_of(scene: &troupe::scene::Scene, dir: &std::path::Path) -> Vec<troupe::io::truth_csv::Tracklet> {
+    let (tx, _rx) = channel();
+    let cancel = Arc::new(AtomicBool::new(false));
+    run(scene, &dir.join("troupe"), &[Stage::Tracklets], &Params::default(), &tx, cancel).unwrap().tracklets.unwrap()
+}
+
 #[test]
 fn bad_descriptors_and_one_person_give_an_answer_not_a_panic() {
     let dir = tempfile::tempdir().unwrap();
@@ -155,17 +162,7 @@ fn bad_descriptors_and_one_person_give_an_answer_not_a_panic() {
     let synth = generate(&p);
     write_scene(&synth, dir.path()).unwrap();
     let scene = troupe::ingest::open_scene(dir.path()).unwrap();
-    let (tx, _rx) = channel();
-    let o = run(
-        &scene,
-        &dir.path().join("troupe"),
-        &[Stage::Tracklets],
-        &Params::default(),
-        &tx,
-        Arc::new(AtomicBool::new(false)),
-    )
-    .unwrap();
-    let tracklets = o.tracklets.unwrap();
+    let tracklets = tracklets_of(&scene, dir.path());
     let params = AppearanceParams::default();
     // a third of the rows NaN, some rows zero, and rows for detections the scene does not have
     let mut d = truth_descriptors(&synth.truth, 16, 0.3, 2);
@@ -197,16 +194,7 @@ fn bad_descriptors_and_one_person_give_an_answer_not_a_panic() {
     let dir = tempfile::tempdir().unwrap();
     write_scene(&synth, dir.path()).unwrap();
     let scene = troupe::ingest::open_scene(dir.path()).unwrap();
-    let o = run(
-        &scene,
-        &dir.path().join("troupe"),
-        &[Stage::Tracklets],
-        &Params::default(),
-        &tx,
-        Arc::new(AtomicBool::new(false)),
-    )
-    .unwrap();
-    let tracklets = o.tracklets.unwrap();
+    let tracklets = tracklets_of(&scene, dir.path());
     let d = truth_descriptors(&synth.truth, 16, 0.3, 3);
     let longest = |c: usize| {
         (0..tracklets.len()).filter(|&k| tracklets[k].camera == c).max_by_key(|&k| tracklets[k].members.len()).unwrap()

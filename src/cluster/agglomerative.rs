@@ -30,6 +30,24 @@ impl Span {
     }
 }
 
+/// The pair of clusters with the largest positive summed weight not yet refused (ties broken by
+/// the pair, so that the result does not depend on hash order).
+fn best_join(
+    adj: &[HashMap<usize, f64>],
+    forbidden: &std::collections::HashSet<(usize, usize)>,
+) -> Option<(f64, usize, usize)> {
+    let mut best: Option<(f64, usize, usize)> = None;
+    for (a, row) in adj.iter().enumerate() {
+        for (&b, &w) in row {
+            let better = |x: &(f64, usize, usize)| w > x.0 || (w == x.0 && (a, b) < (x.1, x.2));
+            if a < b && w > 0.0 && best.as_ref().is_none_or(better) && !forbidden.contains(&(a, b)) {
+                best = Some((w, a, b));
+            }
+        }
+    }
+    best
+}
+
 fn conflict(a: &[Span], b: &[Span]) -> bool {
     a.iter().any(|x| b.iter().any(|y| x.camera == y.camera && x.first <= y.last && y.first <= x.last))
 }
@@ -96,18 +114,7 @@ pub fn merge(
             join(x, y, &mut members, &mut span, &mut adj, &mut label, &mut forbidden);
         }
     }
-    loop {
-        let mut best: Option<(f64, usize, usize)> = None;
-        for (a, row) in adj.iter().enumerate() {
-            for (&b, &w) in row {
-                // ties broken by the pair, so that the result does not depend on hash order
-                let better = |x: &(f64, usize, usize)| w > x.0 || (w == x.0 && (a, b) < (x.1, x.2));
-                if a < b && w > 0.0 && best.as_ref().is_none_or(better) && !forbidden.contains(&(a, b)) {
-                    best = Some((w, a, b));
-                }
-            }
-        }
-        let Some((_, a, b)) = best else { break };
+    while let Some((_, a, b)) = best_join(&adj, &forbidden) {
         if conflict(&span[a], &span[b]) {
             forbidden.insert((a, b));
             continue;
@@ -204,17 +211,7 @@ pub fn merge_evicting(
             join(ra.min(rb), ra.max(rb), &mut members, &mut label, &mut adj);
         }
     }
-    loop {
-        let mut best: Option<(f64, usize, usize)> = None;
-        for (a, row) in adj.iter().enumerate() {
-            for (&b, &w) in row {
-                let better = |x: &(f64, usize, usize)| w > x.0 || (w == x.0 && (a, b) < (x.1, x.2));
-                if a < b && w > 0.0 && best.as_ref().is_none_or(better) && !forbidden.contains(&(a, b)) {
-                    best = Some((w, a, b));
-                }
-            }
-        }
-        let Some((w, a, b)) = best else { break };
+    while let Some((w, a, b)) = best_join(&adj, &forbidden) {
         if blocked_by_human(&members[a], &members[b]) {
             forbidden.insert((a, b));
             continue;

@@ -103,6 +103,21 @@ fn trimmed_mean(rows: &[&[f32]], dims: usize, trim: f64) -> Option<Vec<f32>> {
     mean(&mut by_fit[..rows.len() - drop].iter().map(|&(_, i)| &rows[i])).or(Some(first))
 }
 
+/// The unit descriptors of a tracklet's detections with at least `min_keypoints` keypoints.
+fn described(
+    scene: &Scene,
+    t: &Tracklet,
+    lookup: &HashMap<(usize, usize, usize), usize>,
+    descriptors: &Descriptors,
+    min_keypoints: usize,
+) -> Vec<Vec<f32>> {
+    t.members
+        .iter()
+        .filter(|&&(f, d)| scene.poses[t.camera].at(f).get(d).is_some_and(|det| det.visible_count() >= min_keypoints))
+        .filter_map(|&(f, d)| lookup.get(&(t.camera, f, d)).and_then(|&i| unit(descriptors.row(i))))
+        .collect()
+}
+
 /// Step 1: each tracklet's trimmed unit mean over its detections with enough keypoints and a
 /// finite descriptor (spurious tracklets: none).
 pub fn tracklet_appearance(
@@ -120,14 +135,7 @@ pub fn tracklet_appearance(
             if spurious.contains(&k) {
                 return (None, 0);
             }
-            let rows: Vec<Vec<f32>> = t
-                .members
-                .iter()
-                .filter(|&&(f, d)| {
-                    scene.poses[t.camera].at(f).get(d).is_some_and(|det| det.visible_count() >= p.min_keypoints)
-                })
-                .filter_map(|&(f, d)| lookup.get(&(t.camera, f, d)).and_then(|&i| unit(descriptors.row(i))))
-                .collect();
+            let rows = described(scene, t, &lookup, descriptors, p.min_keypoints);
             let refs: Vec<&[f32]> = rows.iter().map(|r| r.as_slice()).collect();
             (trimmed_mean(&refs, descriptors.dims, p.trim), rows.len())
         })
@@ -289,14 +297,7 @@ fn half_distances(scene: &Scene, tracklets: &[Tracklet], descriptors: &Descripto
     tracklets
         .par_iter()
         .filter_map(|t| {
-            let rows: Vec<Vec<f32>> = t
-                .members
-                .iter()
-                .filter(|&&(f, d)| {
-                    scene.poses[t.camera].at(f).get(d).is_some_and(|det| det.visible_count() >= p.min_keypoints)
-                })
-                .filter_map(|&(f, d)| lookup.get(&(t.camera, f, d)).and_then(|&i| unit(descriptors.row(i))))
-                .collect();
+            let rows = described(scene, t, &lookup, descriptors, p.min_keypoints);
             if rows.len() < 20 {
                 return None;
             }
