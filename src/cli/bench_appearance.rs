@@ -41,7 +41,7 @@ pub fn oracle_descriptors(synth: &SynthScene, s: f64, seed: u64) -> Descriptors 
         .looks
         .iter()
         .map(|l| l.uniform)
-        .collect::<HashSet<_>>()
+        .collect::<std::collections::BTreeSet<_>>()
         .into_iter()
         .map(|u| (u, random_unit(&mut rng)))
         .collect();
