@@ -78,9 +78,7 @@ pub fn oracle_descriptors(synth: &SynthScene, s: f64, seed: u64) -> Descriptors 
                         if o == d || q < 0 {
                             continue;
                         }
-                        let w = (own.right.min(ob.right) - own.left.max(ob.left)).max(0.0);
-                        let h = (own.bottom.min(ob.bottom) - own.top.max(ob.top)).max(0.0);
-                        let share = (w * h / area) as f64;
+                        let share = (own.intersection(ob) / area) as f64;
                         if share > 0.0 {
                             v.iter_mut().zip(&looks[q as usize]).for_each(|(x, l)| *x += 0.5 * share * l);
                         }

@@ -250,17 +250,15 @@ pub fn merge_evicting(
         };
         let gain: f64 = ka.iter().map(|&x| weight_to(x, &kb)).sum();
         // what the evicted lose: their ties to what stays of their cluster, and to each other
+        // (each pair of evicted tracklets of one cluster counted once)
         let ev: Vec<usize> = evict.iter().copied().collect();
+        let evicted_from = |c: usize| -> HashSet<usize> { ev.iter().copied().filter(|&e| label[e] == c).collect() };
+        let (ea, eb) = (evicted_from(a), evicted_from(b));
         let lost: f64 = ev
             .iter()
             .map(|&e| {
-                let own = if label[e] == a { &ka } else { &kb };
-                weight_to(e, own)
-                    + 0.5
-                        * ev.iter()
-                            .filter(|&&o| o != e && label[o] == label[e])
-                            .map(|&o| weight_to(e, &HashSet::from([o])))
-                            .sum::<f64>()
+                let (kept, out) = if label[e] == a { (&ka, &ea) } else { (&kb, &eb) };
+                weight_to(e, kept) + 0.5 * weight_to(e, out)
             })
             .sum();
         if !still || gain - lost <= 0.0 || gain <= 0.0 || w <= 0.0 {

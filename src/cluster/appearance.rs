@@ -216,10 +216,8 @@ pub(super) fn two_bodies_at_once(scene: &Scene, a: &Tracklet, b: &Tracklet) -> b
         let (Some(p), Some(q)) = (dets.get(x).and_then(|d| d.bbox()), dets.get(y).and_then(|d| d.bbox())) else {
             return false;
         };
-        let w = (p.right.min(q.right) - p.left.max(q.left)).max(0.0);
-        let h = (p.bottom.min(q.bottom) - p.top.max(q.top)).max(0.0);
-        let area = |b: &crate::scene::BBox| ((b.right - b.left) * (b.bottom - b.top)).max(1.0);
-        w * h >= 0.5 * area(&p).min(area(&q))
+        let area = |b: &crate::scene::BBox| (b.width() * b.height()).max(1.0);
+        p.intersection(&q) >= 0.5 * area(&p).min(area(&q))
     };
     let (mut i, mut j) = (0, 0);
     while i < a.members.len() && j < b.members.len() {

@@ -31,6 +31,12 @@ impl BBox {
     pub fn contains(&self, x: f32, y: f32) -> bool {
         x >= self.left && x <= self.right && y >= self.top && y <= self.bottom
     }
+    /// The area the two boxes share (0 when apart).
+    pub fn intersection(&self, o: &BBox) -> f32 {
+        let w = (self.right.min(o.right) - self.left.max(o.left)).max(0.0);
+        let h = (self.bottom.min(o.bottom) - self.top.max(o.top)).max(0.0);
+        w * h
+    }
 }
 
 /// One person detected in one frame of one camera (OpenPose gives no identity).
