@@ -176,6 +176,13 @@ struct SynthArgs {
     /// Large static occluders (shelves, pillars) hiding body parts from some cameras (also rendered).
     #[arg(long, default_value_t = 0)]
     occluders: usize,
+    /// Every actor leaves all views this many times (walks out past the area's edge, away for
+    /// --away-seconds) and comes back in elsewhere; `gt/people.json` lists the absences.
+    #[arg(long, default_value_t = 0)]
+    away: usize,
+    /// How long each absence lasts, MIN..MAX seconds.
+    #[arg(long, default_value = "3..10", value_name = "MIN..MAX")]
+    away_seconds: String,
     /// Also write a labelled person corpus (`<person>/<camera>_<frame>.png` crops, for `troupe run
     /// --labelled`) from the rendered footage, every 5th frame.
     #[arg(long, value_name = "DIR", requires = "render")]
@@ -196,6 +203,12 @@ fn cmd_synth(a: SynthArgs) -> anyhow::Result<()> {
     anyhow::ensure!(a.cams >= 1 && a.frames >= 2, "need at least one camera and two frames");
     anyhow::ensure!(a.fps.iter().all(|f| f.is_finite() && *f > 0.0), "--fps must be positive");
     anyhow::ensure!(a.fps.len() == 1 || a.fps.len() == a.cams, "--fps takes one value or one per camera ({})", a.cams);
+    let away_seconds = a
+        .away_seconds
+        .split_once("..")
+        .and_then(|(lo, hi)| Some((lo.trim().parse::<f64>().ok()?, hi.trim().parse::<f64>().ok()?)))
+        .filter(|(lo, hi)| lo.is_finite() && *lo > 0.0 && hi >= lo && hi.is_finite())
+        .with_context(|| format!("--away-seconds {}: expected MIN..MAX in seconds, e.g. 3..10", a.away_seconds))?;
     if a.dir.exists() && std::fs::read_dir(&a.dir)?.next().is_some() && !a.force {
         anyhow::bail!("{} is not empty (use --force to write into it)", a.dir.display());
     }
@@ -214,6 +227,7 @@ fn cmd_synth(a: SynthArgs) -> anyhow::Result<()> {
         render: a.render,
         uniforms: a.uniforms,
         occluders: a.occluders,
+        absences: troupe::synth::Absences { per_actor: a.away, seconds: away_seconds },
         noise: match a.detector.as_str() {
             "clean" => troupe::synth::NoiseModel::default(),
             "openpose" => troupe::synth::NoiseModel::openpose_studio(),

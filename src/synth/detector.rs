@@ -260,22 +260,32 @@ pub fn detect_frame(
     let scale = cam.width as f64 / 960.0;
     let states: Vec<super::body::PoseState> = people.iter().map(|p| p.at(t)).collect();
     let joints: Vec<Joints> = people.iter().zip(&states).map(|(p, s)| pose_joints(&p.body, s)).collect();
-    let capsules: Vec<Vec<Capsule2d>> = joints.iter().map(|j| project_capsules(cam, pose, j)).collect();
+    let present: Vec<bool> = people.iter().map(|p| p.present(t)).collect();
+    // people away from the area neither show nor hide anyone
+    let capsules: Vec<Vec<Capsule2d>> = joints
+        .iter()
+        .zip(&present)
+        .map(|(j, &here)| if here { project_capsules(cam, pose, j) } else { Vec::new() })
+        .collect();
     let spec = layout.spec();
     let centre = pose.centre();
     state.step(rng, layout, noise, noise.dropout_run_s * cam.fps.unwrap_or(30.0));
     // each person's true pixels (for the limbs a detection takes from a neighbour)
     let pixels: Vec<Vec<Option<Vector2<f64>>>> = joints
         .iter()
-        .map(|j| {
+        .zip(&present)
+        .map(|(j, &here)| {
             j.for_layout(layout)
                 .iter()
-                .map(|x| project_pose(cam, pose, *x).filter(|_| (pose.r * x + pose.t).z > 0.3))
+                .map(|x| project_pose(cam, pose, *x).filter(|_| here && (pose.r * x + pose.t).z > 0.3))
                 .collect()
         })
         .collect();
     let mut out: Vec<(Detection, i64)> = Vec::new();
     for (pi, j) in joints.iter().enumerate() {
+        if !present[pi] {
+            continue;
+        }
         let pts = j.for_layout(layout);
         // the person's height in the image, for errors measured in heights
         let ys: Vec<f64> = pixels[pi].iter().flatten().map(|p| p.y).collect();

@@ -13,7 +13,7 @@ mod rng;
 pub use body::{pose_joints, Body, PoseState};
 pub use corpus::write_labelled_corpus;
 pub use detector::{project_capsules, Capsule2d, NoiseModel, Occluder, CAPSULES};
-pub use motion::{Person, Role};
+pub use motion::{Absences, Person, Role};
 pub use render::{background, render_frame, Look};
 pub use rng::Rng;
 
@@ -51,6 +51,8 @@ pub struct SynthParams {
     /// Large static occluders (shelves, pillars) in the area, hiding body parts from some cameras
     /// (in the detections and in the rendered footage; people still walk through them).
     pub occluders: usize,
+    /// Actors leave every view this many times and come back elsewhere (`troupe synth --away`).
+    pub absences: Absences,
 }
 
 impl Default for SynthParams {
@@ -71,6 +73,7 @@ impl Default for SynthParams {
             render: false,
             uniforms: 0,
             occluders: 0,
+            absences: Absences::NONE,
         }
     }
 }
@@ -161,7 +164,15 @@ pub fn generate(params: &SynthParams) -> SynthScene {
             (r * a.cos(), r * a.sin())
         })
         .collect();
-    let people = motion::simulate(&mut root.fork(3), params.people, &spots, area_radius, duration);
+    let people = motion::simulate(
+        &mut root.fork(3),
+        params.people,
+        &spots,
+        area_radius,
+        duration,
+        &params.absences,
+        &mut root.fork(6),
+    );
     let occluders = make_occluders(&mut root.fork(5), params.occluders, area_radius);
     let per_cam: Vec<detector::CameraDetections> = (0..n_cams)
         .into_par_iter()
@@ -297,6 +308,9 @@ fn write_truth(scene: &SynthScene, gt: &Path) -> std::io::Result<()> {
     let mut sk = Vec::new();
     for (pi, person) in scene.people.iter().enumerate() {
         for t in lo..=hi {
+            if !person.present(scene.reference_time(t)) {
+                continue;
+            }
             let j = pose_joints(&person.body, &person.at(scene.reference_time(t))).for_layout(layout);
             for (name, x) in joint_names.iter().zip(j) {
                 sk.push(SkeletonRow {
@@ -314,7 +328,15 @@ fn write_truth(scene: &SynthScene, gt: &Path) -> std::io::Result<()> {
         .people
         .iter()
         .enumerate()
-        .map(|(i, p)| serde_json::json!({"person": i, "role": if p.role == Role::Actor { "actor" } else { "bystander" }, "height": p.body.height}))
+        .map(|(i, p)| {
+            // absences on the reference timeline (frames), where there are any
+            let away: Vec<[f64; 2]> = p
+                .away
+                .iter()
+                .map(|&(a, b)| [(a - scene.starts[0]) * scene.fps(0), (b - scene.starts[0]) * scene.fps(0)])
+                .collect();
+            serde_json::json!({"person": i, "role": if p.role == Role::Actor { "actor" } else { "bystander" }, "height": p.body.height, "away_frames": away})
+        })
         .collect();
     std::fs::write(gt.join("people.json"), serde_json::to_string_pretty(&roles)? + "\n")?;
     let occluders: Vec<serde_json::Value> = scene

@@ -219,6 +219,7 @@ pub fn render_frame(
         .people
         .iter()
         .enumerate()
+        .filter(|(_, p)| p.present(t))
         .map(|(i, p)| {
             let j = pose_joints(&p.body, &p.at(t));
             let mut caps = project_capsules(c, pose, &j);
