@@ -146,31 +146,47 @@ pub fn tracklet_appearance(
 /// Step 3's model: the log-likelihood ratio "one person" : "two people" of a cosine distance.
 #[derive(Debug, Clone)]
 pub struct LinkModel {
-    /// The ratio at distances 0, STEP, 2·STEP, … 2 (non-increasing).
+    /// The ratio at distances 0, step, 2·step, … `max` (non-increasing).
     llr: Vec<f64>,
+    step: f64,
     /// How many pairs of each kind it was measured on.
     pub same_pairs: usize,
     pub different_pairs: usize,
 }
 
-const STEP: f64 = 0.005;
+/// Grid points of a fitted model.
+const GRID: usize = 400;
 /// No distance is proof either way: the ratio stays within ±LIMIT.
-const LIMIT: f64 = 8.0;
+pub const LIMIT: f64 = 8.0;
 
 impl LinkModel {
-    /// Fitted from distances of pairs known to be one person and known to be two (Gaussian kernel
-    /// densities, Silverman's bandwidth); None when either side is empty.
+    /// Fitted from cosine distances (0–2) of pairs known to be one person and known to be two.
     pub fn fit(same: &[f64], different: &[f64]) -> Option<LinkModel> {
-        let grid: Vec<f64> = (0..=(2.0 / STEP) as usize).map(|i| i as f64 * STEP).collect();
+        LinkModel::fit_over(same, different, 2.0)
+    }
+
+    /// Fitted from distances in `0..=max` of pairs known to be one person and known to be two
+    /// (Gaussian kernel densities, Silverman's robust bandwidth, larger distances clamped to `max`); None
+    /// when either side is empty.
+    pub fn fit_over(same: &[f64], different: &[f64], max: f64) -> Option<LinkModel> {
+        let step = max / GRID as f64;
+        let grid: Vec<f64> = (0..=GRID).map(|i| i as f64 * step).collect();
         let density = |v: &[f64]| -> Option<Vec<f64>> {
-            let v: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+            let v: Vec<f64> = v.iter().filter(|x| x.is_finite()).map(|x| x.clamp(0.0, max)).collect();
             if v.is_empty() {
                 return None;
             }
             let n = v.len() as f64;
             let m = v.iter().sum::<f64>() / n;
             let sd = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / n).sqrt();
-            let h = (1.06 * sd * n.powf(-0.2)).max(2.0 * STEP);
+            // Silverman's rule of thumb, robust form (0.9 · min(σ, IQR/1.34) · n^−1/5): a few
+            // far values (a mixed-up cluster among one person's pairs) do not blur the peak
+            let mut sorted = v.clone();
+            sorted.sort_by(f64::total_cmp);
+            let q = |f: f64| sorted[((sorted.len() - 1) as f64 * f).round() as usize];
+            let iqr = (q(0.75) - q(0.25)) / 1.34;
+            let spread = if iqr > 0.0 { sd.min(iqr) } else { sd };
+            let h = (0.9 * spread * n.powf(-0.2)).max(2.0 * step);
             let f: Vec<f64> = grid
                 .par_iter()
                 .map(|g| v.iter().map(|x| (-0.5 * ((g - x) / h).powi(2)).exp()).sum::<f64>() / (n * h))
@@ -185,12 +201,12 @@ impl LinkModel {
         // point weighted by how many pairs of either kind lie there
         let weight: Vec<f64> = fs.iter().zip(&fd).map(|(s, d)| s + d).collect();
         let llr = non_increasing_fit(&raw, &weight);
-        Some(LinkModel { llr, same_pairs: same.len(), different_pairs: different.len() })
+        Some(LinkModel { llr, step, same_pairs: same.len(), different_pairs: different.len() })
     }
 
-    /// The log-likelihood ratio of a cosine distance (linear between grid points).
+    /// The log-likelihood ratio of a distance (linear between grid points).
     pub fn llr(&self, distance: f64) -> f64 {
-        let x = (distance.clamp(0.0, 2.0) / STEP).min((self.llr.len() - 1) as f64);
+        let x = (distance.max(0.0) / self.step).min((self.llr.len() - 1) as f64);
         let i = (x.floor() as usize).min(self.llr.len() - 2);
         let s = x - i as f64;
         self.llr[i] * (1.0 - s) + self.llr[i + 1] * s
@@ -198,7 +214,7 @@ impl LinkModel {
 
     /// The distance where the ratio crosses zero (one person and two equally likely).
     pub fn crossing(&self) -> f64 {
-        self.llr.iter().position(|v| *v < 0.0).map_or(2.0, |i| i as f64 * STEP)
+        self.llr.iter().position(|v| *v < 0.0).map_or(GRID as f64 * self.step, |i| i as f64 * self.step)
     }
 }
 
