@@ -39,6 +39,11 @@ pub struct BenchArgs {
     /// k-means told the number of people and geometry.
     #[arg(long, value_name = "N")]
     appearance: Option<usize>,
+    /// Only re-identification across gaps over N fresh random scenes where every actor leaves
+    /// all views and comes back (6–10 cameras, up to --frames frames, default 3 600): ARI with and
+    /// without it, clusters against people, the joins made and the pairs left for a human.
+    #[arg(long, value_name = "N")]
+    away: Option<usize>,
     /// Which scenes of the --sync matrix keep their calibration: both (alternating), yes or no.
     #[arg(long, default_value = "both")]
     calibration: String,
@@ -95,6 +100,9 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
     }
     if let Some(n) = a.appearance {
         return super::bench_appearance::appearance(n, a.seed, noise()?, a.occluders.min(2));
+    }
+    if let Some(n) = a.away {
+        return super::bench_away::away(n, a.seed, noise()?, a.frames.unwrap_or(3600));
     }
     if let Some(n) = a.sync {
         let calibration = match a.calibration.as_str() {
@@ -164,7 +172,8 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
                 &Job::default(),
             )
         })
-        .0?;
+        .0?
+        .rows;
         let rp = troupe::recon3d::ReconParams::default();
         let (init, _) = time("  reconstruct: per-frame RANSAC triangulation", || {
             troupe::recon3d::triangulate_people(&synced, &ids, &rp)

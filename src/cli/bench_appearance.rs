@@ -177,7 +177,7 @@ pub fn appearance(n: usize, seed: Option<u64>, noise: NoiseModel, max_occluders:
         let cp = troupe::cluster::ClusterParams::default();
         let geometry =
             troupe::cluster::identities_from_geometry(&synced, &tracklets, None, &cp, &Default::default(), &job)?;
-        let geometry = score(&geometry).ari;
+        let geometry = score(&geometry.rows).ari;
         // the ceiling of any tracklet-level method: each tracklet its majority true person
         let ceiling = {
             let mut rows: Vec<IdentityRow> = truth_rows.iter().map(|r| IdentityRow { person: -1, ..*r }).collect();
@@ -245,14 +245,17 @@ pub fn appearance(n: usize, seed: Option<u64>, noise: NoiseModel, max_occluders:
             )?)
             .ari;
             let joined = troupe::cluster::ClusterParams { appearance_joins: true, ..cp.clone() };
-            let auto = score(&troupe::cluster::identities_from_geometry(
-                &synced,
-                &tracklets,
-                Some(&d),
-                &joined,
-                &Default::default(),
-                &job,
-            )?)
+            let auto = score(
+                &troupe::cluster::identities_from_geometry(
+                    &synced,
+                    &tracklets,
+                    Some(&d),
+                    &joined,
+                    &Default::default(),
+                    &job,
+                )?
+                .rows,
+            )
             .ari;
             let km = score(&troupe::cluster::identities_from_kmeans(&synced, &d, present)).ari;
             println!(

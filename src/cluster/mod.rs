@@ -8,6 +8,7 @@ mod graph;
 pub mod kmeans;
 pub mod knn;
 pub mod rcc;
+pub mod reentry;
 mod resolve;
 mod trajectory;
 mod wide;
@@ -64,6 +65,8 @@ pub struct ClusterParams {
     pub min_detections: usize,
     /// After geometry, appearance joins the clusters geometry could not (`auto` with descriptors).
     pub appearance_joins: bool,
+    /// Clusters never present at once joined across their gap (people who left and came back).
+    pub reentry: reentry::ReentryParams,
 }
 
 impl Default for ClusterParams {
@@ -77,6 +80,7 @@ impl Default for ClusterParams {
             min_single_view_detections: 60,
             min_detections: 30,
             appearance_joins: false,
+            reentry: reentry::ReentryParams::default(),
         }
     }
 }
@@ -125,6 +129,13 @@ impl Human {
     }
 }
 
+/// What clustering by geometry decided: who each detection is, and the joins across gaps (made, and
+/// left for a human).
+pub struct Clustering {
+    pub rows: Vec<IdentityRow>,
+    pub reentries: reentry::Report,
+}
+
 /// Who each detection is: one row per detection of the scene, person −1 when unassigned. The
 /// human edits' constraints are hard: must-links join, cannot-links never do, spurious is −1,
 /// a locked person keeps exactly its tracklets and its id.
@@ -135,7 +146,7 @@ pub fn identities_from_geometry(
     p: &ClusterParams,
     human: &edits::Constraints,
     job: &Job,
-) -> Result<Vec<IdentityRow>, Cancelled> {
+) -> Result<Clustering, Cancelled> {
     use std::collections::HashSet;
     let human = Human::resolve(scene, tracklets, human);
     let (must, cannot, spurious) = (&human.must, &human.cannot, &human.spurious);
@@ -182,7 +193,11 @@ pub fn identities_from_geometry(
             })
             .collect()
     });
-    let joined = join_by_trajectory(scene, &members, &cspans, &ccannot, appearance.as_deref(), &p.trajectory);
+    // bodies that say two people keep a leaver and an arrival nearby apart
+    let names: Vec<usize> = (0..members.len()).collect();
+    let judge = reentry::Judge::new(scene, &members, &names, None);
+    let unlike = |a: usize, b: usize| judge.shape_llr(a, b).is_some_and(|l| l < 0.0);
+    let joined = join_by_trajectory(scene, &members, &cspans, &ccannot, appearance.as_deref(), &unlike, &p.trajectory);
     let mut labels: Vec<Option<usize>> =
         first.iter().enumerate().map(|(k, &l)| (!spurious.contains(&k)).then(|| joined[pos(l)])).collect();
     job.check()?;
@@ -204,24 +219,41 @@ pub fn identities_from_geometry(
             .filter(|(&(a, b), &w)| w > 0.0 && labels[a].is_some() && labels[a] == labels[b])
             .map(|(&k, _)| k)
             .collect();
-        let mut between: std::collections::HashMap<(usize, usize), f64> = Default::default();
-        for (&(a, b), &w) in &edges {
-            if let (Some(x), Some(y)) = (labels[a], labels[b]) {
-                if x != y {
-                    *between.entry((x.min(y), x.max(y))).or_default() += w;
-                }
-            }
-        }
-        let mut vetoed: HashSet<(usize, usize)> =
-            between.into_iter().filter(|(_, w)| *w < 0.0).map(|(k, _)| k).collect();
-        vetoed.extend(cannot.iter().filter_map(|&(a, b)| Some((labels[a]?, labels[b]?))));
+        let vetoed = cluster_vetoes(&edges, &labels, cannot);
         let known = appearance::Known { matches: &matches, must: &[], cannot, spurious: Some(spurious) };
         appearance::join_clusters(scene, tracklets, d, &mut labels, known, &vetoed, &p.appearance);
         job.check()?;
     }
+    job.progress(0.95, "joining people across gaps");
+    let vetoed = cluster_vetoes(&edges, &labels, cannot);
+    let described = descriptors.filter(|d| !d.index.is_empty());
+    let reentries = reentry::join_reentries(scene, tracklets, described, &mut labels, &vetoed, &p.reentry);
+    job.check()?;
     let rows = identities_from_labels(scene, tracklets, labels, &human, p);
     job.progress(1.0, "done");
-    Ok(rows)
+    Ok(Clustering { rows, reentries })
+}
+
+/// Cluster-label pairs that must not be joined: geometry's summed evidence between them is
+/// against it, or a human kept two of their tracklets apart.
+fn cluster_vetoes(
+    edges: &SignedEdges,
+    labels: &[Option<usize>],
+    cannot: &[(usize, usize)],
+) -> std::collections::HashSet<(usize, usize)> {
+    let mut between: std::collections::HashMap<(usize, usize), f64> = Default::default();
+    for (&(a, b), &w) in edges {
+        if let (Some(x), Some(y)) = (labels[a], labels[b]) {
+            if x != y {
+                *between.entry((x.min(y), x.max(y))).or_default() += w;
+            }
+        }
+    }
+    let mut vetoed: std::collections::HashSet<(usize, usize)> =
+        between.into_iter().filter(|(_, w)| *w < 0.0).map(|(k, _)| k).collect();
+    vetoed
+        .extend(cannot.iter().filter_map(|&(a, b)| Some((labels[a]?, labels[b]?))).map(|(x, y)| (x.min(y), x.max(y))));
+    vetoed
 }
 
 /// The paper's method (§5.1, `appearance`): tracklet appearance refined by RCC, sync's multi-view

@@ -189,13 +189,15 @@ pub(super) fn trajectories(scene: &Scene, clusters: &[Vec<Member>]) -> Vec<BTree
 }
 
 /// Merges clusters by their trajectories; returns a new label per cluster.
-/// `cannot`: cluster pairs a human kept apart.
+/// `cannot`: cluster pairs a human kept apart; `unlike(a, b)`: the two clusters' bodies say two
+/// people (a handover between them — one leaves as another arrives nearby — is not made).
 pub fn join_by_trajectory(
     scene: &Scene,
     clusters: &[Vec<Member>],
     spans: &[Vec<Span>],
     cannot: &[(usize, usize)],
     appearance: Option<&[Option<Vec<f32>>]>,
+    unlike: &(dyn Fn(usize, usize) -> bool + Sync),
     p: &TrajectoryParams,
 ) -> Vec<usize> {
     let traj = trajectories(scene, clusters);
@@ -205,7 +207,7 @@ pub fn join_by_trajectory(
     for a in 0..n {
         for b in (a + 1)..n {
             let similar = appearance.and_then(|ap| Some(cosine(ap[a].as_ref()?, ap[b].as_ref()?)));
-            let Some(w) = pair_weight(&traj[a], &traj[b], similar, p, fps) else { continue };
+            let Some(w) = pair_weight(&traj[a], &traj[b], similar, &|| unlike(a, b), p, fps) else { continue };
             if w != 0.0 {
                 edges.insert((a, b), w);
             }
@@ -219,7 +221,14 @@ type Trajectory = BTreeMap<i64, Vector2<f64>>;
 /// The evidence that two clusters are one person, from their trajectories: together at the same
 /// time (+), apart at the same time (−), or one handing over to the other — it ends where the
 /// other begins, as its motion predicts (+). None: nothing to say.
-fn pair_weight(a: &Trajectory, b: &Trajectory, similar: Option<f64>, p: &TrajectoryParams, fps: f64) -> Option<f64> {
+fn pair_weight(
+    a: &Trajectory,
+    b: &Trajectory,
+    similar: Option<f64>,
+    unlike: &dyn Fn() -> bool,
+    p: &TrajectoryParams,
+    fps: f64,
+) -> Option<f64> {
     let (&a0, &a1) = (a.first_key_value()?.0, a.last_key_value()?.0);
     let (&b0, &b1) = (b.first_key_value()?.0, b.last_key_value()?.0);
     let shared: Vec<f64> = a.iter().filter_map(|(t, x)| b.get(t).map(|y| (x - y).norm())).collect();
@@ -227,7 +236,7 @@ fn pair_weight(a: &Trajectory, b: &Trajectory, similar: Option<f64>, p: &Traject
     let (first, later, end, start, later_end) =
         if (a0, a1) <= (b0, b1) { (a, b, a1, b0, b1) } else { (b, a, b1, a0, a1) };
     let overlap = end - start + 1; // ≤ 0: a gap of 1 − overlap frames
-    let handover = end < later_end && overlap as f64 <= p.max_overlap_s * fps;
+    let handover = end < later_end && overlap as f64 <= p.max_overlap_s * fps && !unlike();
     if shared.len() >= 3 {
         let mut s = shared.clone();
         s.sort_by(f64::total_cmp);
@@ -361,14 +370,14 @@ mod tests {
         let first = walk(0, 111, Vector2::new(4.5, 2.3), Vector2::new(-0.08, 0.0), 0.05);
         let end = Vector2::new(4.5 - 0.08 * 111.0, 2.3);
         let later = walk(115, 200, end + Vector2::new(-0.1, -0.3), Vector2::new(0.0, -0.08), 0.05);
-        let w = pair_weight(&first, &later, None, &p, 30.0).expect("a bridge");
+        let w = pair_weight(&first, &later, None, &|| false, &p, 30.0).expect("a bridge");
         assert!(w > 1.0, "{w}");
         // the same reappearance 1.5 m further on is someone else
         let elsewhere = walk(115, 200, end + Vector2::new(-0.1, -1.8), Vector2::new(0.0, -0.08), 0.05);
-        assert_eq!(pair_weight(&first, &elsewhere, None, &p, 30.0), None);
+        assert_eq!(pair_weight(&first, &elsewhere, None, &|| false, &p, 30.0), None);
         // and beyond the longest gap, nothing is bridged without appearance
         let late = walk(160, 200, end + Vector2::new(-0.1, -0.3), Vector2::new(0.0, -0.08), 0.05);
-        assert_eq!(pair_weight(&first, &late, None, &p, 30.0), None);
+        assert_eq!(pair_weight(&first, &late, None, &|| false, &p, 30.0), None);
     }
 
     #[test]
@@ -378,10 +387,10 @@ mod tests {
         let here = Vector2::new(4.4, -2.35);
         let first = walk(0, 152, here, Vector2::zeros(), 0.1);
         let later = walk(148, 299, here + Vector2::new(0.3, 0.0), Vector2::zeros(), 0.1);
-        assert!(pair_weight(&first, &later, None, &p, 30.0).is_some_and(|w| w > 1.0));
+        assert!(pair_weight(&first, &later, None, &|| false, &p, 30.0).is_some_and(|w| w > 1.0));
         // two single detections are no trajectory to hand over from
         let stray: Trajectory = [(158, here), (160, here)].into_iter().collect();
-        assert_eq!(pair_weight(&first, &stray, None, &p, 30.0), None);
+        assert_eq!(pair_weight(&first, &stray, None, &|| false, &p, 30.0), None);
     }
 
     #[test]
@@ -393,12 +402,12 @@ mod tests {
         let there = here + Vector2::new(-0.5, -0.62);
         let noisy = walk(0, 60, here, Vector2::zeros(), 0.6);
         let after = walk(64, 120, there, Vector2::zeros(), 0.1);
-        assert!(pair_weight(&noisy, &after, None, &p, 30.0).is_some(), "noisy ends bridged");
+        assert!(pair_weight(&noisy, &after, None, &|| false, &p, 30.0).is_some(), "noisy ends bridged");
         let strict = TrajectoryParams { bridge_noise: 0.0, ..p.clone() };
-        assert_eq!(pair_weight(&noisy, &after, None, &strict, 30.0), None, "only through the scatter");
+        assert_eq!(pair_weight(&noisy, &after, None, &|| false, &strict, 30.0), None, "only through the scatter");
         // the same miss between two clean ends is someone else
         let clean = walk(0, 60, here, Vector2::zeros(), 0.05);
         let after_clean = walk(64, 120, there, Vector2::zeros(), 0.05);
-        assert_eq!(pair_weight(&clean, &after_clean, None, &p, 30.0), None);
+        assert_eq!(pair_weight(&clean, &after_clean, None, &|| false, &p, 30.0), None);
     }
 }

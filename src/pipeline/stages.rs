@@ -306,6 +306,7 @@ pub fn run_stage(
             let p = stage_params(stage, store, params)?;
             let key = stage_key(stage, fingerprint, &p, outputs);
             let fresh = store.is_fresh(stage.name(), &key);
+            let mut reentries: Option<cluster::reentry::Report> = None;
             let rows = if fresh {
                 read_identities(&store.path("identities.csv"), &names).map_err(|e| StageError::Input(e.to_string()))?
             } else {
@@ -332,19 +333,29 @@ pub fn run_stage(
                         &human,
                         job,
                     )?,
-                    _ => cluster::identities_from_geometry(
-                        &synced,
-                        tracklets,
-                        outputs.descriptors.as_ref(),
-                        &cluster::ClusterParams {
-                            appearance_joins: params.cluster.method == cluster::Method::Auto,
-                            ..cluster_params_for(&params.cluster, outputs.sync.as_ref())
-                        },
-                        &human,
-                        job,
-                    )?,
+                    _ => {
+                        let c = cluster::identities_from_geometry(
+                            &synced,
+                            tracklets,
+                            outputs.descriptors.as_ref(),
+                            &cluster::ClusterParams {
+                                appearance_joins: params.cluster.method == cluster::Method::Auto,
+                                ..cluster_params_for(&params.cluster, outputs.sync.as_ref())
+                            },
+                            &human,
+                            job,
+                        )?;
+                        reentries = Some(c.reentries);
+                        c.rows
+                    }
                 };
                 let mut files = vec!["identities.csv".to_string(), "tracks/all.txt".to_string()];
+                if let Some(r) = &reentries {
+                    // the joins across gaps, and the pairs left apart for a human to decide
+                    let text = serde_json::to_string_pretty(r).map_err(|e| StageError::Input(e.to_string()))? + "\n";
+                    store.write_file("reentries.json", text.as_bytes())?;
+                    files.push("reentries.json".to_string());
+                }
                 store.write_file("identities.csv", identities_csv(&names, &rows).as_bytes())?;
                 let person: HashMap<(usize, usize, usize), i64> =
                     rows.iter().map(|r| ((r.camera, r.frame, r.detection), r.person)).collect();

@@ -1,0 +1,744 @@
+//! Re-identification across gaps: a person who leaves every view and comes back is, after the
+//! clustering by geometry, two clusters that are never present at the same time. Every such pair
+//! is scored by cues that say one person or two, each a log-likelihood ratio measured on the scene
+//! itself (no hand-set similarity threshold):
+//! - **body shape** (calibrated cameras): bone lengths triangulated frame by frame, stable per
+//!   person to millimetres over many frames — a soft biometric that JSON-only scenes have too;
+//! - **appearance** (descriptors): the cluster's mean descriptor;
+//! - **plausibility**: a gap a person could not have walked (faster than anyone in the scene was
+//!   seen to move) vetoes the pair.
+//!
+//! One person's pairs are measured on the two halves of each long cluster, two people's on
+//! clusters present at the same time. The pairs are then joined by constrained agglomeration —
+//! best first, never two clusters present at once, each join re-scored on the merged cluster —
+//! and only while the join is clear: its ratio against "apart" and against the best competing
+//! join (a cluster that could take its place) gives an estimated chance of being wrong; above
+//! `max_doubt` the pair is left apart and reported for a human to decide.
+
+use super::appearance::{LinkModel, LIMIT};
+use super::trajectory::{trajectories, Member};
+use crate::descriptor::Descriptors;
+use crate::geometry::{project_pose, triangulate_dlt, View};
+use crate::io::truth_csv::Tracklet;
+use crate::scene::{Layout, Scene};
+use nalgebra::{Vector2, Vector3};
+use rayon::prelude::*;
+use std::collections::{BTreeMap, HashMap, HashSet};
+
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ReentryParams {
+    /// A join is made only when its estimated chance of being wrong is below this.
+    pub max_doubt: f64,
+}
+
+impl Default for ReentryParams {
+    fn default() -> Self {
+        ReentryParams { max_doubt: 0.1 }
+    }
+}
+
+/// One pair of clusters considered for a join across a gap.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Decision {
+    /// The clusters' labels (before the join).
+    pub a: usize,
+    pub b: usize,
+    /// Detections of each.
+    pub a_detections: usize,
+    pub b_detections: usize,
+    /// Reference frames: the end of the earlier one's presence and the start of the later one's.
+    pub gap: (i64, i64),
+    /// Summed log-likelihood ratio one person : two, and each cue's share (None: no evidence).
+    pub llr: f64,
+    pub shape: Option<f64>,
+    pub appearance: Option<f64>,
+    pub plausible: bool,
+    /// The best competing join's ratio (0: only "apart" competes).
+    pub runner_up: f64,
+    /// Estimated chance that joining them is wrong: 1 / (1 + e^(llr − runner-up)).
+    pub doubt: f64,
+    pub joined: bool,
+}
+
+/// What re-identification did: the joins made and the pairs left for a human.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct Report {
+    /// How many one-person / two-people pairs each cue's model was measured on.
+    pub shape_pairs: (usize, usize),
+    pub appearance_pairs: (usize, usize),
+    /// The fastest anyone was seen to move (m/s, over 2 s), bounding what a gap allows.
+    pub walk_bound: Option<f64>,
+    pub decisions: Vec<Decision>,
+}
+
+impl Report {
+    pub fn joins(&self) -> usize {
+        self.decisions.iter().filter(|d| d.joined).count()
+    }
+    pub fn undecided(&self) -> usize {
+        self.decisions.iter().filter(|d| !d.joined).count()
+    }
+}
+
+/// Bones whose lengths make up a body's shape; left and right pooled (swaps do not matter). Only
+/// rigid ones: neck to hips shortens as the hips drop in a run or the back bends.
+const BONES: [&[(&str, &str)]; 6] = [
+    &[("LShoulder", "RShoulder")],
+    &[("LHip", "RHip")],
+    &[("LShoulder", "LElbow"), ("RShoulder", "RElbow")],
+    &[("LElbow", "LWrist"), ("RElbow", "RWrist")],
+    &[("LHip", "LKnee"), ("RHip", "RKnee")],
+    &[("LKnee", "LAnkle"), ("RKnee", "RAnkle")],
+];
+
+/// A joint of the layout, or the middle of the hips where the layout has no MidHip.
+#[derive(Clone, Copy)]
+enum Point {
+    Joint(usize),
+    Middle(usize, usize),
+}
+
+fn point(layout: Layout, name: &str) -> Option<Point> {
+    match (layout.joint_index(name), name) {
+        (Some(j), _) => Some(Point::Joint(j)),
+        (None, "MidHip") => Some(Point::Middle(layout.joint_index("LHip")?, layout.joint_index("RHip")?)),
+        _ => None,
+    }
+}
+
+/// A cluster's body: when it is present, its bone lengths frame by frame, its look, its path.
+#[derive(Clone)]
+struct Body {
+    labels: Vec<usize>,
+    detections: usize,
+    /// Reference frames present, as sorted disjoint runs.
+    runs: Vec<(i64, i64)>,
+    /// Per bone: (reference frame, length in m), sorted by frame.
+    lengths: Vec<Vec<(i64, f64)>>,
+    /// Sum of unit descriptors and their count (with their frames for the halves).
+    look: Vec<(i64, Vec<f32>)>,
+    path: BTreeMap<i64, Vector2<f64>>,
+    /// The shape and the mean look over all of it (kept up to date by `finish`).
+    whole_shape: Vec<Option<Estimate>>,
+    mean_look: Option<Vec<f32>>,
+}
+
+impl Body {
+    fn finish(mut self) -> Body {
+        self.whole_shape = shape(&self, i64::MIN, i64::MAX);
+        self.mean_look = unit_mean(self.look.iter().map(|x| &x.1));
+        self
+    }
+}
+
+/// One estimate per bone.
+type Shape = Vec<Option<Estimate>>;
+
+/// A robust location and its standard error.
+#[derive(Clone, Copy)]
+struct Estimate {
+    value: f64,
+    se: f64,
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// Median and its standard error (1.2533 σ/√n, σ from the median absolute deviation) of at least
+/// five samples.
+fn estimate(samples: &[f64]) -> Option<Estimate> {
+    if samples.len() < 5 {
+        return None;
+    }
+    let mut v = samples.to_vec();
+    let m = median(&mut v);
+    let mut dev: Vec<f64> = v.iter().map(|x| (x - m).abs()).collect();
+    let sigma = 1.4826 * median(&mut dev);
+    Some(Estimate { value: m, se: 1.2533 * sigma.max(1e-4) / (samples.len() as f64).sqrt() })
+}
+
+/// A body's shape: one estimate per bone (from the samples in frames `lo..=hi`).
+fn shape(b: &Body, lo: i64, hi: i64) -> Vec<Option<Estimate>> {
+    b.lengths
+        .iter()
+        .map(|s| {
+            let v: Vec<f64> = s.iter().filter(|(t, _)| (lo..=hi).contains(t)).map(|x| x.1).collect();
+            estimate(&v)
+        })
+        .collect()
+}
+
+/// How far apart two shapes are in standard errors (`floor²` added per bone: the systematic part
+/// the samples do not show): the root mean square over the bones both have, at least three.
+fn shape_distance(a: &[Option<Estimate>], b: &[Option<Estimate>], floor: &[f64]) -> Option<f64> {
+    let z2: Vec<f64> = a
+        .iter()
+        .zip(b)
+        .zip(floor)
+        .filter_map(|((x, y), f)| {
+            let (x, y) = (x.as_ref()?, y.as_ref()?);
+            Some((x.value - y.value).powi(2) / (x.se.powi(2) + y.se.powi(2) + f * f))
+        })
+        .collect();
+    (z2.len() >= 3).then(|| (z2.iter().sum::<f64>() / z2.len() as f64).sqrt())
+}
+
+fn unit_mean<'a>(rows: impl Iterator<Item = &'a Vec<f32>>) -> Option<Vec<f32>> {
+    let mut sum: Vec<f64> = Vec::new();
+    let mut n = 0;
+    for r in rows {
+        if sum.is_empty() {
+            sum = vec![0.0; r.len()];
+        }
+        sum.iter_mut().zip(r).for_each(|(s, v)| *s += *v as f64);
+        n += 1;
+    }
+    let norm = sum.iter().map(|v| v * v).sum::<f64>().sqrt();
+    (n >= 5 && norm > 0.0).then(|| sum.iter().map(|v| (v / norm) as f32).collect())
+}
+
+fn cosine_distance(a: &[f32], b: &[f32]) -> f64 {
+    1.0 - a.iter().zip(b).map(|(x, y)| *x as f64 * *y as f64).sum::<f64>()
+}
+
+fn runs_of(frames: &mut Vec<i64>) -> Vec<(i64, i64)> {
+    frames.sort_unstable();
+    frames.dedup();
+    let mut runs: Vec<(i64, i64)> = Vec::new();
+    for &t in frames.iter() {
+        match runs.last_mut() {
+            Some(r) if r.1 + 1 == t => r.1 = t,
+            _ => runs.push((t, t)),
+        }
+    }
+    runs
+}
+
+fn shared_frames(a: &[(i64, i64)], b: &[(i64, i64)]) -> i64 {
+    let mut n = 0;
+    for x in a {
+        for y in b {
+            n += (x.1.min(y.1) - x.0.max(y.0) + 1).max(0);
+        }
+    }
+    n
+}
+
+/// Triangulated bone lengths of one cluster, frame by frame (a joint needs two cameras whose rays
+/// it reprojects onto within 25 px at 960 wide; a wrongly paired detection does not).
+fn bone_lengths(scene: &Scene, members: &[Member]) -> Vec<Vec<(i64, f64)>> {
+    let Some(layout) = scene.layout else { return vec![Vec::new(); BONES.len()] };
+    let mut by_frame: BTreeMap<i64, Vec<Member>> = BTreeMap::new();
+    for &(c, f, d) in members {
+        if let Some(t) = scene.timeline.reference_frame(c, f as f64) {
+            by_frame.entry(t.round() as i64).or_default().push((c, f, d));
+        }
+    }
+    let bones: Vec<Vec<(Point, Point)>> = BONES
+        .iter()
+        .map(|sides| sides.iter().filter_map(|(a, b)| Some((point(layout, a)?, point(layout, b)?))).collect())
+        .collect();
+    let mut out = vec![Vec::new(); BONES.len()];
+    for (&t, ms) in &by_frame {
+        let mut cams: Vec<usize> = ms.iter().map(|m| m.0).collect();
+        cams.sort_unstable();
+        cams.dedup();
+        if cams.len() < 2 {
+            continue;
+        }
+        let mut cache: HashMap<usize, Option<Vector3<f64>>> = HashMap::new();
+        let mut joint = |j: usize| -> Option<Vector3<f64>> {
+            *cache.entry(j).or_insert_with(|| {
+                // one view per camera: its most confident detection of the joint
+                let mut best: HashMap<usize, View> = HashMap::new();
+                for &(c, f, d) in ms {
+                    let Some(k) = scene.poses[c].at(f).get(d).and_then(|det| det.keypoints.get(j)) else {
+                        continue;
+                    };
+                    if !(k.visible() && k.c > 0.3) {
+                        continue;
+                    }
+                    let v = View {
+                        camera: &scene.cameras[c],
+                        pose: scene.cameras[c].pose(f),
+                        pixel: Vector2::new(k.x as f64, k.y as f64),
+                        weight: k.c as f64,
+                    };
+                    if best.get(&c).is_none_or(|b| b.weight < v.weight) {
+                        best.insert(c, v);
+                    }
+                }
+                let views: Vec<View> = best.into_values().collect();
+                let x = triangulate_dlt(&views)?;
+                let ok = views.iter().all(|v| {
+                    let tol = 25.0 * v.camera.width as f64 / 960.0;
+                    project_pose(v.camera, v.pose, x).is_some_and(|p| (p - v.pixel).norm() < tol)
+                });
+                ok.then_some(x)
+            })
+        };
+        let mut at = |p: Point| match p {
+            Point::Joint(j) => joint(j),
+            Point::Middle(a, b) => Some(0.5 * (joint(a)? + joint(b)?)),
+        };
+        for (k, sides) in bones.iter().enumerate() {
+            let ls: Vec<f64> = sides.iter().filter_map(|&(a, b)| Some((at(a)? - at(b)?).norm())).collect();
+            if !ls.is_empty() {
+                out[k].push((t, ls.iter().sum::<f64>() / ls.len() as f64));
+            }
+        }
+    }
+    out
+}
+
+/// The scene's measured models: how one person's and two people's pairs differ.
+struct Models {
+    shape: Option<LinkModel>,
+    floor: Vec<f64>,
+    appearance: Option<LinkModel>,
+    walk_bound: Option<f64>,
+}
+
+/// First frame, the frame that splits a body's presence in two equal halves, last frame.
+fn halves(b: &Body) -> (i64, i64, i64) {
+    let total: i64 = b.runs.iter().map(|r| r.1 - r.0 + 1).sum();
+    let mut left = total / 2;
+    let mut mid = b.runs[0].0;
+    for &(x, y) in &b.runs {
+        if left <= y - x {
+            mid = x + left;
+            break;
+        }
+        left -= y - x + 1;
+    }
+    (b.runs[0].0, mid, b.runs[b.runs.len() - 1].1)
+}
+
+fn measure(bodies: &[Body], fps: f64) -> Models {
+    let n = bodies.len();
+    let apart: Vec<(usize, usize)> = (0..n)
+        .flat_map(|a| ((a + 1)..n).map(move |b| (a, b)))
+        .filter(|&(a, b)| shared_frames(&bodies[a].runs, &bodies[b].runs) as f64 >= fps)
+        .collect();
+    // shape: the systematic floor per bone from the halves' disagreement beyond their errors
+    let split: Vec<(Shape, Shape)> = bodies
+        .iter()
+        .map(|b| {
+            let (lo, mid, hi) = halves(b);
+            (shape(b, lo, mid - 1), shape(b, mid, hi))
+        })
+        .collect();
+    let floor: Vec<f64> = (0..BONES.len())
+        .map(|k| {
+            let mut excess: Vec<f64> = split
+                .iter()
+                .filter_map(|(x, y)| {
+                    let (x, y) = (x[k]?, y[k]?);
+                    Some((x.value - y.value).powi(2) - x.se.powi(2) - y.se.powi(2))
+                })
+                .collect();
+            if excess.is_empty() {
+                0.0
+            } else {
+                median(&mut excess).max(0.0).sqrt()
+            }
+        })
+        .collect();
+    let whole: Vec<&Vec<Option<Estimate>>> = bodies.iter().map(|b| &b.whole_shape).collect();
+    let same: Vec<f64> = split.iter().filter_map(|(x, y)| shape_distance(x, y, &floor)).collect();
+    let different: Vec<f64> = apart.iter().filter_map(|&(a, b)| shape_distance(whole[a], whole[b], &floor)).collect();
+    let max_shape = different.iter().chain(&same).copied().fold(1.0, f64::max).min(50.0);
+    let shape = (same.len() >= 3).then(|| LinkModel::fit_over(&same, &different, max_shape)).flatten();
+    if std::env::var_os("TROUPE_DEBUG").is_some() {
+        let q = |v: &[f64]| {
+            let mut v = v.to_vec();
+            v.sort_by(f64::total_cmp);
+            let at = |f: f64| v.get(((v.len() as f64 - 1.0) * f) as usize).copied().unwrap_or(f64::NAN);
+            format!("{:.2} {:.2} {:.2} {:.2} {:.2}", at(0.0), at(0.25), at(0.5), at(0.75), at(1.0))
+        };
+        eprintln!("reentry: floor {:?}", floor.iter().map(|f| (f * 1000.0).round()).collect::<Vec<_>>());
+        eprintln!("reentry: same shape {}  different {}", q(&same), q(&different));
+        for (b, w) in bodies.iter().zip(&whole) {
+            let v: Vec<String> = w
+                .iter()
+                .map(|e| e.map_or("-".into(), |e| format!("{:.0}±{:.1}", e.value * 1000.0, e.se * 1000.0)))
+                .collect();
+            eprintln!("reentry: body {:?} {} dets: {}", b.labels, b.detections, v.join(" "));
+        }
+    }
+    // appearance: the halves' mean looks against simultaneous clusters'
+    let look_of =
+        |b: &Body, lo: i64, hi: i64| unit_mean(b.look.iter().filter(|(t, _)| (lo..=hi).contains(t)).map(|x| &x.1));
+    let same_look: Vec<f64> = bodies
+        .iter()
+        .filter_map(|b| {
+            let (lo, mid, hi) = halves(b);
+            Some(cosine_distance(&look_of(b, lo, mid - 1)?, &look_of(b, mid, hi)?))
+        })
+        .collect();
+    let looks: Vec<&Option<Vec<f32>>> = bodies.iter().map(|b| &b.mean_look).collect();
+    let different_look: Vec<f64> =
+        apart.iter().filter_map(|&(a, b)| Some(cosine_distance(looks[a].as_ref()?, looks[b].as_ref()?))).collect();
+    let appearance = (same_look.len() >= 3).then(|| LinkModel::fit(&same_look, &different_look)).flatten();
+    // the fastest anyone moved over 2 s (99th percentile: a few bad ground points do not count)
+    let w = (2.0 * fps).round() as i64;
+    let mut speeds: Vec<f64> = Vec::new();
+    for b in bodies {
+        for (&t, p) in b.path.iter().step_by((fps / 2.0).max(1.0) as usize) {
+            if let Some(q) = b.path.get(&(t + w)) {
+                speeds.push((q - p).norm() / 2.0);
+            }
+        }
+    }
+    speeds.sort_by(f64::total_cmp);
+    let walk_bound = (speeds.len() >= 20).then(|| speeds[(speeds.len() * 99 / 100).min(speeds.len() - 1)]);
+    Models { shape, floor, appearance, walk_bound }
+}
+
+/// The evidence that two bodies never present at once are one person.
+struct Evidence {
+    llr: f64,
+    shape: Option<f64>,
+    appearance: Option<f64>,
+    plausible: bool,
+    gap: (i64, i64),
+}
+
+/// Where a path is at its start or end: the median of its first / last second.
+fn end_point(path: &BTreeMap<i64, Vector2<f64>>, first: bool, fps: f64) -> Option<(i64, Vector2<f64>)> {
+    let take = fps.max(1.0) as usize;
+    let pts: Vec<(i64, Vector2<f64>)> = if first {
+        path.iter().take(take).map(|(t, p)| (*t, *p)).collect()
+    } else {
+        path.iter().rev().take(take).map(|(t, p)| (*t, *p)).collect()
+    };
+    if pts.len() < 3 {
+        return None;
+    }
+    let mut xs: Vec<f64> = pts.iter().map(|p| p.1.x).collect();
+    let mut ys: Vec<f64> = pts.iter().map(|p| p.1.y).collect();
+    Some((pts[0].0, Vector2::new(median(&mut xs), median(&mut ys))))
+}
+
+fn evidence(a: &Body, b: &Body, m: &Models, fps: f64) -> Evidence {
+    let (first, later) = if a.runs[0].0 <= b.runs[0].0 { (a, b) } else { (b, a) };
+    let gap = (first.runs[first.runs.len() - 1].1, later.runs[0].0);
+    let shape = m.shape.as_ref().and_then(|model| {
+        let d = shape_distance(&a.whole_shape, &b.whole_shape, &m.floor)?;
+        Some(model.llr(d))
+    });
+    let appearance = m
+        .appearance
+        .as_ref()
+        .and_then(|model| Some(model.llr(cosine_distance(a.mean_look.as_ref()?, b.mean_look.as_ref()?))));
+    // one after the other (not interleaved): could the first have walked to where the later began?
+    let plausible = if gap.0 < gap.1 {
+        match (m.walk_bound, end_point(&first.path, false, fps), end_point(&later.path, true, fps)) {
+            (Some(v), Some((t0, p0)), Some((t1, p1))) => {
+                // a metre for the ends' own uncertainty
+                (p1 - p0).norm() <= v * (t1 - t0).max(1) as f64 / fps + 1.0
+            }
+            _ => true,
+        }
+    } else {
+        true
+    };
+    let llr = if plausible { shape.unwrap_or(0.0) + appearance.unwrap_or(0.0) } else { -LIMIT };
+    Evidence { llr, shape, appearance, plausible, gap }
+}
+
+/// The best set of links (each body followed by at most one, preceded by at most one) by total
+/// ratio: a maximum-weight assignment of ends to starts where no link is a zero.
+fn links(w: &[Vec<f64>]) -> Vec<(usize, usize)> {
+    if w.is_empty() {
+        return Vec::new();
+    }
+    crate::eval::max_weight_assignment(w)
+        .into_iter()
+        .enumerate()
+        .filter_map(|(i, j)| j.filter(|&j| w[i][j] > 0.0).map(|j| (i, j)))
+        .collect()
+}
+
+fn merged(a: &Body, b: &Body) -> Body {
+    let mut frames: Vec<i64> = a.runs.iter().chain(&b.runs).flat_map(|&(x, y)| x..=y).collect();
+    let mut lengths = a.lengths.clone();
+    for (l, o) in lengths.iter_mut().zip(&b.lengths) {
+        l.extend(o.iter().copied());
+        l.sort_by_key(|x| x.0);
+    }
+    let mut look = a.look.clone();
+    look.extend(b.look.iter().cloned());
+    look.sort_by_key(|x| x.0);
+    let mut path = a.path.clone();
+    path.extend(b.path.iter().map(|(t, p)| (*t, *p)));
+    Body {
+        labels: a.labels.iter().chain(&b.labels).copied().collect(),
+        detections: a.detections + b.detections,
+        runs: runs_of(&mut frames),
+        lengths,
+        look,
+        path,
+        whole_shape: Vec::new(),
+        mean_look: None,
+    }
+    .finish()
+}
+
+/// Clusters' bodies and the scene's measured models of what one person's pairs look like.
+pub struct Judge {
+    bodies: Vec<Option<Body>>,
+    models: Models,
+    fps: f64,
+}
+
+impl Judge {
+    /// Bodies of the given clusters (`members[i]`, named `names[i]`) and the models measured on them.
+    pub fn new(scene: &Scene, members: &[Vec<Member>], names: &[usize], descriptors: Option<&Descriptors>) -> Judge {
+        let fps = scene.timeline.reference_fps;
+        let paths = trajectories(scene, members);
+        let lookup = descriptors.map(|d| d.lookup());
+        let reference = |c: usize, f: usize| scene.timeline.reference_frame(c, f as f64).map(|t| t.round() as i64);
+        let bodies: Vec<Option<Body>> = members
+            .par_iter()
+            .zip(paths)
+            .enumerate()
+            .map(|(i, (ms, path))| {
+                let mut frames: Vec<i64> = ms.iter().filter_map(|&(c, f, _)| reference(c, f)).collect();
+                if frames.is_empty() {
+                    return None; // on no camera sync could place: nothing to compare in time
+                }
+                let look = match (descriptors, &lookup) {
+                    (Some(d), Some(lk)) => ms
+                        .iter()
+                        .filter_map(|&(c, f, det)| {
+                            let row = d.row(*lk.get(&(c, f, det))?);
+                            let n = row.iter().map(|v| v * v).sum::<f32>().sqrt();
+                            let t = reference(c, f)?;
+                            (n.is_finite() && n > 0.0).then(|| (t, row.iter().map(|v| v / n).collect()))
+                        })
+                        .collect(),
+                    _ => Vec::new(),
+                };
+                let body = Body {
+                    labels: vec![names[i]],
+                    detections: ms.len(),
+                    runs: runs_of(&mut frames),
+                    lengths: bone_lengths(scene, ms),
+                    look,
+                    path,
+                    whole_shape: Vec::new(),
+                    mean_look: None,
+                };
+                Some(body.finish())
+            })
+            .collect();
+        let present: Vec<Body> = bodies.iter().flatten().cloned().collect();
+        let models = measure(&present, fps);
+        Judge { bodies, models, fps }
+    }
+
+    /// The body-shape log-likelihood ratio one person : two of clusters `a` and `b` (None: no
+    /// model, or too little of either body seen by two cameras).
+    pub fn shape_llr(&self, a: usize, b: usize) -> Option<f64> {
+        let (x, y) = (self.bodies[a].as_ref()?, self.bodies[b].as_ref()?);
+        let d = shape_distance(&x.whole_shape, &y.whole_shape, &self.models.floor)?;
+        Some(self.models.shape.as_ref()?.llr(d))
+    }
+}
+
+/// Joins clusters (`labels`, per tracklet) that are one person seen before and after a gap.
+/// `vetoed`: label pairs never joined (geometry's evidence against them, a human's cannot-link).
+pub fn join_reentries(
+    scene: &Scene,
+    tracklets: &[Tracklet],
+    descriptors: Option<&Descriptors>,
+    labels: &mut [Option<usize>],
+    vetoed: &HashSet<(usize, usize)>,
+    p: &ReentryParams,
+) -> Report {
+    let mut ids: Vec<usize> = labels.iter().flatten().copied().collect();
+    ids.sort_unstable();
+    ids.dedup();
+    let pos = |l: usize| ids.binary_search(&l).expect("a label");
+    let mut members: Vec<Vec<Member>> = vec![Vec::new(); ids.len()];
+    for (k, l) in labels.iter().enumerate() {
+        if let Some(l) = l {
+            let t = &tracklets[k];
+            members[pos(*l)].extend(t.members.iter().map(|&(f, d)| (t.camera, f, d)));
+        }
+    }
+    let Judge { mut bodies, models, fps } = Judge::new(scene, &members, &ids, descriptors);
+    let mut report = Report {
+        shape_pairs: models.shape.as_ref().map_or((0, 0), |m| (m.same_pairs, m.different_pairs)),
+        appearance_pairs: models.appearance.as_ref().map_or((0, 0), |m| (m.same_pairs, m.different_pairs)),
+        walk_bound: models.walk_bound,
+        decisions: Vec::new(),
+    };
+    if models.shape.is_none() && models.appearance.is_none() {
+        return report;
+    }
+    let vetoed_pair =
+        |a: &Body, b: &Body| a.labels.iter().any(|&x| b.labels.iter().any(|&y| vetoed.contains(&(x.min(y), x.max(y)))));
+    // rounds: the best set of links, the clear ones made, bodies merged and re-scored, until
+    // no clear link is left
+    loop {
+        // bodies with something to compare (a shape or a look); the rest cannot be linked
+        let live: Vec<usize> = (0..bodies.len())
+            .filter(|&i| {
+                bodies[i].as_ref().is_some_and(|b| b.whole_shape.iter().flatten().count() >= 3 || b.mean_look.is_some())
+            })
+            .collect();
+        let body = |i: usize| bodies[live[i]].as_ref().expect("live");
+        let m = live.len();
+        // a link i → j: i's presence ends before j's begins
+        let mut w = vec![vec![0.0f64; m]; m];
+        let mut scored: HashMap<(usize, usize), Evidence> = HashMap::new();
+        let ends: Vec<(i64, i64)> =
+            (0..m).map(|i| (body(i).runs[0].0, body(i).runs[body(i).runs.len() - 1].1)).collect();
+        let pairs: Vec<(usize, usize)> =
+            (0..m).flat_map(|i| (0..m).map(move |j| (i, j))).filter(|&(i, j)| ends[i].1 < ends[j].0).collect();
+        let evidence_of: Vec<Option<Evidence>> = pairs
+            .par_iter()
+            .map(|&(i, j)| (!vetoed_pair(body(i), body(j))).then(|| evidence(body(i), body(j), &models, fps)))
+            .collect();
+        for (&(i, j), e) in pairs.iter().zip(evidence_of) {
+            if let Some(e) = e.filter(|e| e.llr > 0.0) {
+                w[i][j] = e.llr;
+                scored.insert((i, j), e);
+            }
+        }
+        let best = links(&w);
+        let total: f64 = best.iter().map(|&(i, j)| w[i][j]).sum();
+        let mut clear: Vec<(usize, usize)> = Vec::new();
+        let mut unsure: Vec<Decision> = Vec::new();
+        for &(i, j) in &best {
+            // the runner-up: the best set of links without this one
+            let mut without = w.clone();
+            without[i][j] = 0.0;
+            let second: f64 = links(&without).iter().map(|&(x, y)| without[x][y]).sum();
+            let margin = total - second;
+            let doubt = 1.0 / (1.0 + margin.exp());
+            let e = &scored[&(i, j)];
+            let (x, y) = (body(i), body(j));
+            let d = Decision {
+                a: x.labels[0],
+                b: y.labels[0],
+                a_detections: x.detections,
+                b_detections: y.detections,
+                gap: e.gap,
+                llr: e.llr,
+                shape: e.shape,
+                appearance: e.appearance,
+                plausible: e.plausible,
+                runner_up: e.llr - margin,
+                doubt,
+                joined: doubt <= p.max_doubt,
+            };
+            if d.joined {
+                clear.push((i, j));
+                report.decisions.push(d);
+            } else {
+                unsure.push(d);
+            }
+        }
+        if clear.is_empty() {
+            report.decisions.extend(unsure);
+            break;
+        }
+        // chains of clear links become one body each
+        let mut next: HashMap<usize, usize> = clear.iter().copied().collect();
+        let heads: Vec<usize> =
+            (0..m).filter(|i| !clear.iter().any(|&(_, j)| j == *i) && next.contains_key(i)).collect();
+        let mut joined: Vec<(Vec<usize>, Body)> = Vec::new();
+        for h in heads {
+            let mut chain = vec![h];
+            while let Some(j) = next.remove(chain.last().expect("a head")) {
+                chain.push(j);
+            }
+            let mut merged_body = body(chain[0]).clone();
+            for &k in &chain[1..] {
+                merged_body = merged(&merged_body, body(k));
+            }
+            joined.push((chain.iter().map(|&k| live[k]).collect(), merged_body));
+        }
+        for (slots, merged_body) in joined {
+            bodies[slots[0]] = Some(merged_body);
+            for &s in &slots[1..] {
+                bodies[s] = None;
+            }
+        }
+    }
+    // every label of a joined body becomes its first
+    let mut to: HashMap<usize, usize> = HashMap::new();
+    for b in bodies.iter().flatten() {
+        for &l in &b.labels {
+            to.insert(l, b.labels[0]);
+        }
+    }
+    for l in labels.iter_mut().flatten() {
+        if let Some(&t) = to.get(l) {
+            *l = t;
+        }
+    }
+    report
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn runs_and_shared_frames() {
+        let a = runs_of(&mut vec![5, 1, 2, 3, 7, 8]);
+        assert_eq!(a, vec![(1, 3), (5, 5), (7, 8)]);
+        assert_eq!(shared_frames(&a, &[(2, 7)]), 4);
+    }
+
+    #[test]
+    fn a_shape_distance_is_in_standard_errors_and_needs_three_bones() {
+        let e = |v: f64| Some(Estimate { value: v, se: 0.003 });
+        let a = vec![e(0.40), e(0.45), e(0.30), None];
+        let b = vec![e(0.40), e(0.45), e(0.30 + 0.003 * 2f64.sqrt() * 3.0), e(0.1)];
+        let d = shape_distance(&a, &b, &[0.0; 4]).unwrap();
+        assert!((d - 3f64.sqrt()).abs() < 1e-9, "{d}");
+        // a systematic floor shrinks it
+        assert!(shape_distance(&a, &b, &[0.01; 4]).unwrap() < 0.7);
+        assert!(shape_distance(&a[..2], &b[..2], &[0.0; 2]).is_none());
+    }
+
+    #[test]
+    fn links_are_chosen_together_not_best_first() {
+        // two leavers (rows) and two arrivals (columns): best-first takes 4.42 and is left with
+        // 0.82; together, 1.82 + 4.19 is the better pair of links
+        let w = vec![vec![0.0, 0.0, 4.42, 1.82], vec![0.0, 0.0, 4.19, 0.82], vec![0.0; 4], vec![0.0; 4]];
+        let mut l = links(&w);
+        l.sort();
+        assert_eq!(l, vec![(0, 3), (1, 2)]);
+        // no link where nothing says one person
+        assert!(links(&[vec![0.0, 0.0], vec![0.0, 0.0]]).is_empty());
+        assert!(links(&[]).is_empty());
+    }
+
+    #[test]
+    fn the_halves_split_a_presence_with_gaps_in_two() {
+        let b = Body {
+            labels: vec![0],
+            detections: 0,
+            runs: vec![(0, 9), (20, 29)],
+            lengths: vec![Vec::new(); BONES.len()],
+            look: Vec::new(),
+            path: BTreeMap::new(),
+            whole_shape: Vec::new(),
+            mean_look: None,
+        };
+        assert_eq!(halves(&b), (0, 20, 29));
+    }
+}
