@@ -16,7 +16,7 @@
 //! `max_doubt` the pair is left apart and reported for a human to decide.
 
 use super::appearance::{LinkModel, LIMIT};
-use super::trajectory::{trajectories, Member};
+use super::trajectory::{median, trajectories, Member};
 use crate::descriptor::Descriptors;
 use crate::geometry::{project_pose, triangulate_dlt, View};
 use crate::io::truth_csv::Tracklet;
@@ -141,26 +141,14 @@ struct Estimate {
     se: f64,
 }
 
-fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
-}
-
 /// Median and its standard error (1.2533 σ/√n, σ from the median absolute deviation) of at least
 /// five samples.
 fn estimate(samples: &[f64]) -> Option<Estimate> {
     if samples.len() < 5 {
         return None;
     }
-    let mut v = samples.to_vec();
-    let m = median(&mut v);
-    let mut dev: Vec<f64> = v.iter().map(|x| (x - m).abs()).collect();
-    let sigma = 1.4826 * median(&mut dev);
+    let m = median(samples.to_vec());
+    let sigma = 1.4826 * median(samples.iter().map(|x| (x - m).abs()).collect());
     Some(Estimate { value: m, se: 1.2533 * sigma.max(1e-4) / (samples.len() as f64).sqrt() })
 }
 
@@ -337,7 +325,7 @@ fn measure(bodies: &[Body], fps: f64) -> Models {
         .collect();
     let floor: Vec<f64> = (0..BONES.len())
         .map(|k| {
-            let mut excess: Vec<f64> = split
+            let excess: Vec<f64> = split
                 .iter()
                 .filter_map(|(x, y)| {
                     let (x, y) = (x[k]?, y[k]?);
@@ -347,7 +335,7 @@ fn measure(bodies: &[Body], fps: f64) -> Models {
             if excess.is_empty() {
                 0.0
             } else {
-                median(&mut excess).max(0.0).sqrt()
+                median(excess).max(0.0).sqrt()
             }
         })
         .collect();
@@ -422,9 +410,9 @@ fn end_point(path: &BTreeMap<i64, Vector2<f64>>, first: bool, fps: f64) -> Optio
     if pts.len() < 3 {
         return None;
     }
-    let mut xs: Vec<f64> = pts.iter().map(|p| p.1.x).collect();
-    let mut ys: Vec<f64> = pts.iter().map(|p| p.1.y).collect();
-    Some((pts[0].0, Vector2::new(median(&mut xs), median(&mut ys))))
+    let xs: Vec<f64> = pts.iter().map(|p| p.1.x).collect();
+    let ys: Vec<f64> = pts.iter().map(|p| p.1.y).collect();
+    Some((pts[0].0, Vector2::new(median(xs), median(ys))))
 }
 
 fn evidence(a: &Body, b: &Body, m: &Models, fps: f64) -> Evidence {

@@ -299,6 +299,17 @@ fn handover_weight(
     }
 }
 
+/// The median (of an even count, the mean of the middle two).
+pub(super) fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
 /// Where the trajectory is at time `at`, how fast it moves (m per frame, at most `max_speed`) and
 /// how far its points scatter about that (robust σ, m), from its points in frames `lo..=hi`: the
 /// Theil–Sen line (median of the pairwise slopes, then the
@@ -309,15 +320,6 @@ fn motion(traj: &Trajectory, lo: i64, hi: i64, at: f64, max_speed: f64) -> Optio
     let pts: Vec<(f64, Vector2<f64>)> = traj.range(lo..=hi).map(|(t, x)| (*t as f64, *x)).collect();
     if pts.len() < 3 {
         return None;
-    }
-    fn median(mut v: Vec<f64>) -> f64 {
-        v.sort_by(f64::total_cmp);
-        let n = v.len();
-        if n % 2 == 1 {
-            v[n / 2]
-        } else {
-            0.5 * (v[n / 2 - 1] + v[n / 2])
-        }
     }
     let mut slopes: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
     for (i, (ti, xi)) in pts.iter().enumerate() {
