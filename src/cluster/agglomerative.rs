@@ -30,22 +30,76 @@ impl Span {
     }
 }
 
-/// The pair of clusters with the largest positive summed weight not yet refused (ties broken by
-/// the pair, so that the result does not depend on hash order).
-fn best_join(
-    adj: &[HashMap<usize, f64>],
-    forbidden: &std::collections::HashSet<(usize, usize)>,
-) -> Option<(f64, usize, usize)> {
-    let mut best: Option<(f64, usize, usize)> = None;
-    for (a, row) in adj.iter().enumerate() {
-        for (&b, &w) in row {
-            let better = |x: &(f64, usize, usize)| w > x.0 || (w == x.0 && (a, b) < (x.1, x.2));
-            if a < b && w > 0.0 && best.as_ref().is_none_or(better) && !forbidden.contains(&(a, b)) {
-                best = Some((w, a, b));
+/// The joins still to consider, best first: every positive cluster-pair weight as it was when set.
+/// An entry is stale once the pair's weight has changed (a newer entry holds it) or a cluster is
+/// gone; `pop` skips those. Ties go to the smaller pair, so that the result does not depend on
+/// hash order. (A scan of every pair per join was quadratic on long takes.)
+struct Candidates {
+    heap: std::collections::BinaryHeap<Candidate>,
+}
+
+#[derive(PartialEq)]
+struct Candidate {
+    w: f64,
+    a: usize,
+    b: usize,
+}
+
+impl Eq for Candidate {}
+
+impl PartialOrd for Candidate {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl Ord for Candidate {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        self.w.total_cmp(&other.w).then(other.a.cmp(&self.a)).then(other.b.cmp(&self.b))
+    }
+}
+
+impl Candidates {
+    fn new(adj: &[HashMap<usize, f64>]) -> Candidates {
+        let mut c = Candidates { heap: std::collections::BinaryHeap::new() };
+        for (a, row) in adj.iter().enumerate() {
+            for (&b, &w) in row {
+                if a < b {
+                    c.set(a, b, w);
+                }
             }
         }
+        c
     }
-    best
+
+    /// The pair's weight is now `w`.
+    fn set(&mut self, a: usize, b: usize, w: f64) {
+        if w > 0.0 && a != b {
+            self.heap.push(Candidate { w, a: a.min(b), b: a.max(b) });
+        }
+    }
+
+    /// Every weight of cluster `a`'s row, as it is now.
+    fn set_row(&mut self, a: usize, row: &HashMap<usize, f64>) {
+        for (&b, &w) in row {
+            self.set(a, b, w);
+        }
+    }
+
+    /// The pair of clusters with the largest positive summed weight not yet refused.
+    fn best(
+        &mut self,
+        adj: &[HashMap<usize, f64>],
+        forbidden: &std::collections::HashSet<(usize, usize)>,
+    ) -> Option<(f64, usize, usize)> {
+        while let Some(c) = self.heap.pop() {
+            let current = adj[c.a].get(&c.b).copied();
+            if current == Some(c.w) && !forbidden.contains(&(c.a, c.b)) {
+                return Some((c.w, c.a, c.b));
+            }
+        }
+        None
+    }
 }
 
 fn conflict(a: &[Span], b: &[Span]) -> bool {
@@ -75,13 +129,15 @@ pub fn merge(
     for &(a, b) in cannot {
         forbidden.insert((a.min(b), a.max(b)));
     }
+    let mut queue = Candidates::new(&adj);
     let join = |a: usize,
                 b: usize,
                 members: &mut Vec<Vec<usize>>,
                 span: &mut Vec<Vec<Span>>,
                 adj: &mut Vec<HashMap<usize, f64>>,
                 label: &mut Vec<usize>,
-                forbidden: &mut std::collections::HashSet<(usize, usize)>| {
+                forbidden: &mut std::collections::HashSet<(usize, usize)>,
+                queue: &mut Candidates| {
         let mb = std::mem::take(&mut members[b]);
         for &m in &mb {
             label[m] = a;
@@ -95,6 +151,7 @@ pub fn merge(
             if k != a {
                 *adj[a].entry(k).or_default() += w;
                 *adj[k].entry(a).or_default() += w;
+                queue.set(a, k, adj[a][&k]);
             }
         }
         adj[a].remove(&b);
@@ -111,15 +168,15 @@ pub fn merge(
         let (ra, rb) = (label[a], label[b]);
         if ra != rb && !forbidden.contains(&(ra.min(rb), ra.max(rb))) && !conflict(&span[ra], &span[rb]) {
             let (x, y) = (ra.min(rb), ra.max(rb));
-            join(x, y, &mut members, &mut span, &mut adj, &mut label, &mut forbidden);
+            join(x, y, &mut members, &mut span, &mut adj, &mut label, &mut forbidden, &mut queue);
         }
     }
-    while let Some((_, a, b)) = best_join(&adj, &forbidden) {
+    while let Some((_, a, b)) = queue.best(&adj, &forbidden) {
         if conflict(&span[a], &span[b]) {
             forbidden.insert((a, b));
             continue;
         }
-        join(a, b, &mut members, &mut span, &mut adj, &mut label, &mut forbidden);
+        join(a, b, &mut members, &mut span, &mut adj, &mut label, &mut forbidden, &mut queue);
     }
     label
 }
@@ -167,28 +224,58 @@ pub fn merge_evicting(
         row
     };
     let mut adj: Vec<HashMap<usize, f64>> = (0..n).map(|c| adjacency(c, &members, &label)).collect();
-    let blocked_by_human =
-        |a: &[usize], b: &[usize]| a.iter().any(|&x| b.iter().any(|&y| apart.contains(&(x.min(y), x.max(y)))));
+    // a human's cannot-links by node (checking every pair of two clusters was quadratic)
+    let mut apart_of: HashMap<usize, Vec<usize>> = HashMap::new();
+    for &(x, y) in &apart {
+        apart_of.entry(x).or_default().push(y);
+        apart_of.entry(y).or_default().push(x);
+    }
+    let blocked_by_human = |a: &[usize], b: usize, label: &[usize]| {
+        a.iter().any(|x| apart_of.get(x).is_some_and(|os| os.iter().any(|&o| label[o] == b)))
+    };
+    // the pairs of a × b at once in one camera, in a's then b's order: a sweep over the spans
+    // by camera and start (every pair would be quadratic in the clusters' sizes)
     let conflicts = |a: &[usize], b: &[usize]| -> Vec<(usize, usize)> {
-        let mut out = Vec::new();
-        for &x in a {
-            for &y in b {
-                if spans[x].overlaps(&spans[y]) && together(x, y) {
-                    out.push((x, y));
+        let mut events: Vec<(usize, usize, bool, usize)> = a
+            .iter()
+            .enumerate()
+            .map(|(i, &x)| (spans[x].camera, spans[x].first, false, i))
+            .chain(b.iter().enumerate().map(|(j, &y)| (spans[y].camera, spans[y].first, true, j)))
+            .collect();
+        events.sort_unstable();
+        let mut out: Vec<(usize, usize)> = Vec::new();
+        let mut open: [Vec<usize>; 2] = [Vec::new(), Vec::new()];
+        let mut camera = usize::MAX;
+        for &(c, first, from_b, k) in &events {
+            if c != camera {
+                camera = c;
+                open = [Vec::new(), Vec::new()];
+            }
+            let theirs = if from_b { a } else { b };
+            let side = from_b as usize;
+            open[1 - side].retain(|&o| spans[theirs[o]].last >= first);
+            for &o in &open[1 - side] {
+                let (i, j) = if from_b { (o, k) } else { (k, o) };
+                if together(a[i], b[j]) {
+                    out.push((i, j));
                 }
             }
+            open[side].push(k);
         }
-        out
+        out.sort_unstable();
+        out.into_iter().map(|(i, j)| (a[i], b[j])).collect()
     };
     let weight_to = |x: usize, group: &HashSet<usize>| -> f64 {
         node_adj[x].iter().filter(|(o, _)| group.contains(o)).map(|(_, w)| w).sum()
     };
     let mut forbidden: HashSet<(usize, usize)> = HashSet::new();
+    let mut queue = Candidates::new(&adj);
     let join = |a: usize,
                 b: usize,
                 members: &mut Vec<Vec<usize>>,
                 label: &mut Vec<usize>,
-                adj: &mut Vec<HashMap<usize, f64>>| {
+                adj: &mut Vec<HashMap<usize, f64>>,
+                queue: &mut Candidates| {
         let mb = std::mem::take(&mut members[b]);
         for &m in &mb {
             label[m] = a;
@@ -200,25 +287,25 @@ pub fn merge_evicting(
             if k != a {
                 *adj[a].entry(k).or_default() += w;
                 *adj[k].entry(a).or_default() += w;
+                queue.set(a, k, adj[a][&k]);
             }
         }
         adj[a].remove(&b);
     };
     for &(a, b) in must {
         let (ra, rb) = (label[a], label[b]);
-        if ra != rb && conflicts(&members[ra], &members[rb]).is_empty() && !blocked_by_human(&members[ra], &members[rb])
-        {
-            join(ra.min(rb), ra.max(rb), &mut members, &mut label, &mut adj);
+        if ra != rb && conflicts(&members[ra], &members[rb]).is_empty() && !blocked_by_human(&members[ra], rb, &label) {
+            join(ra.min(rb), ra.max(rb), &mut members, &mut label, &mut adj, &mut queue);
         }
     }
-    while let Some((w, a, b)) = best_join(&adj, &forbidden) {
-        if blocked_by_human(&members[a], &members[b]) {
+    while let Some((w, a, b)) = queue.best(&adj, &forbidden) {
+        if blocked_by_human(&members[a], b, &label) {
             forbidden.insert((a, b));
             continue;
         }
         let clash = conflicts(&members[a], &members[b]);
         if clash.is_empty() {
-            join(a, b, &mut members, &mut label, &mut adj);
+            join(a, b, &mut members, &mut label, &mut adj, &mut queue);
             continue;
         }
         // the shorter of each conflicting pair goes (never a node a human constrained)
@@ -284,9 +371,10 @@ pub fn merge_evicting(
             for (&k, &w) in &row {
                 adj[k].insert(c, w);
             }
+            queue.set_row(c, &row);
             adj[c] = row;
         }
-        join(a, b, &mut members, &mut label, &mut adj);
+        join(a, b, &mut members, &mut label, &mut adj, &mut queue);
     }
     // labels as the smallest member of each cluster, so that they read like `merge`'s
     let mut out = vec![0; n];
