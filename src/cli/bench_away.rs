@@ -3,7 +3,8 @@
 //! every actor away 1–3 times for 3–10 s (`troupe synth --away`), detections that err as OpenPose
 //! does, up to two occluders, offsets up to 30 frames. Sync runs for real. Per scene: ARI,
 //! clusters against people and the assigned share with the re-identification across gaps and
-//! without it (the same clustering, no joins across gaps), the joins made and the pairs left for
+//! without it (the same clustering, no joins across gaps) and with every link of the best
+//! assignment made however unsure (doubt < 0.5: what answering the unsure pairs can add), the joins made and the pairs left for
 //! a human, and the cluster stage's time. The seeds come from the clock unless `--seed` fixes the
 //! first. A scene is remade with `troupe synth S --seed SEED --people P --bystanders B --cams C
 //! --frames F --max-offset 30 --occluders O --away K`.
@@ -18,6 +19,7 @@ use troupe::synth::{generate, write_scene, Absences, NoiseModel, Rng, SynthParam
 struct Row {
     ari: f64,
     without: f64,
+    map: f64,
     over: i64,
 }
 
@@ -25,7 +27,7 @@ pub fn away(n: usize, seed: Option<u64>, noise: NoiseModel, max_frames: usize) -
     let first = super::bench::first_seed(seed);
     let mut pick = Rng::new(first);
     println!(
-        "{:>9} {:>4} {:>6} {:>7} {:>4} {:>5} {:>7} {:>8} {:>10} {:>9} {:>8} {:>6} {:>9} {:>7}",
+        "{:>9} {:>4} {:>6} {:>7} {:>4} {:>5} {:>7} {:>8} {:>8} {:>10} {:>9} {:>8} {:>6} {:>9} {:>7}",
         "seed",
         "cams",
         "frames",
@@ -34,6 +36,7 @@ pub fn away(n: usize, seed: Option<u64>, noise: NoiseModel, max_frames: usize) -
         "away",
         "ARI",
         "no re-id",
+        "all MAP",
         "clusters",
         "assigned",
         "joins",
@@ -94,12 +97,21 @@ pub fn away(n: usize, seed: Option<u64>, noise: NoiseModel, max_frames: usize) -
         };
         let without =
             troupe::cluster::identities_from_geometry(&synced, &tracklets, None, &off, &Default::default(), &job)?;
+        // every link of the best assignment made, however unsure: what a human's answers can add
+        let bold = troupe::cluster::ClusterParams {
+            reentry: troupe::cluster::reentry::ReentryParams { max_doubt: 0.5 },
+            ..cp.clone()
+        };
+        let map =
+            troupe::cluster::identities_from_geometry(&synced, &tracklets, None, &bold, &Default::default(), &job)?;
         let a = troupe::eval::association(&truth, &with.rows);
         let b = troupe::eval::association(&truth, &without.rows);
+        let m = troupe::eval::association(&truth, &map.rows);
         println!(
-            "{seed:>9} {cams:>4} {frames:>6} {people:>5}+{bystanders} {occluders:>4} {per_actor:>5} {:>7.4} {:>8.4} {:>5} / {:<3} {:>8.1}% {:>8} {:>6} {:>9.2} {secs:>7.2}",
+            "{seed:>9} {cams:>4} {frames:>6} {people:>5}+{bystanders} {occluders:>4} {per_actor:>5} {:>7.4} {:>8.4} {:>8.4} {:>5} / {:<3} {:>8.1}% {:>8} {:>6} {:>9.2} {secs:>7.2}",
             a.ari,
             b.ari,
+            m.ari,
             a.clusters,
             people_present,
             a.assigned_pct,
@@ -107,7 +119,7 @@ pub fn away(n: usize, seed: Option<u64>, noise: NoiseModel, max_frames: usize) -
             with.reentries.undecided(),
             sync_err,
         );
-        rows.push(Row { ari: a.ari, without: b.ari, over: a.clusters as i64 - people_present as i64 });
+        rows.push(Row { ari: a.ari, without: b.ari, map: m.ari, over: a.clusters as i64 - people_present as i64 });
     }
     let stats = |v: Vec<f64>| {
         let mut v = v;
@@ -116,6 +128,7 @@ pub fn away(n: usize, seed: Option<u64>, noise: NoiseModel, max_frames: usize) -
     };
     let (med, worst) = stats(rows.iter().map(|r| r.ari).collect());
     let (med0, worst0) = stats(rows.iter().map(|r| r.without).collect());
+    let (med_map, worst_map) = stats(rows.iter().map(|r| r.map).collect());
     let over_max = rows.iter().map(|r| r.over).max().unwrap_or(0);
     let over_med = {
         let mut v: Vec<i64> = rows.iter().map(|r| r.over).collect();
@@ -123,7 +136,8 @@ pub fn away(n: usize, seed: Option<u64>, noise: NoiseModel, max_frames: usize) -
         v[v.len() / 2]
     };
     println!(
-        "\n{n} scenes: ARI median {med:.4} / worst {worst:.4} (without re-identification {med0:.4} / {worst0:.4}); \
+        "\n{n} scenes: ARI median {med:.4} / worst {worst:.4} (without re-identification {med0:.4} / {worst0:.4}; every link of the best assignment, however unsure, \
+         {med_map:.4} / {worst_map:.4}); \
          clusters − people median {over_med:+} / most {over_max:+}"
     );
     Ok(())
