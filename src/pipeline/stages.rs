@@ -389,7 +389,12 @@ pub fn run_stage(
                 (Some(_), Some(_)) => " (k-means on descriptors: the paper's baseline)",
                 _ => "",
             };
-            let summary = format!("{} people, {assigned}/{} detections assigned{method}", people.len(), rows.len());
+            let mut summary = format!("{} people, {assigned}/{} detections assigned{method}", people.len(), rows.len());
+            // the joins across gaps, and the pairs left for a human (fresh runs only)
+            if let Some(r) = reentries.as_ref().filter(|r| !r.decisions.is_empty()) {
+                summary +=
+                    &format!("; across gaps {} joined, {} left unsure (reentries.json)", r.joins(), r.undecided());
+            }
             outputs.identities = Some(rows);
             Ok((fresh, summary))
         }
