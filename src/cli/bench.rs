@@ -75,6 +75,38 @@ pub fn first_seed(seed: Option<u64>) -> u64 {
     })
 }
 
+/// A generated scene written to a temporary folder and run through sync as `troupe run` would:
+/// the folder (kept alive), the scene with sync's offsets, the tracklets and sync's result.
+pub struct Synced {
+    pub dir: tempfile::TempDir,
+    pub scene: troupe::scene::Scene,
+    pub tracklets: Vec<troupe::io::truth_csv::Tracklet>,
+    pub sync: troupe::sync::SyncResult,
+}
+
+pub fn synced(synth: &troupe::synth::SynthScene) -> anyhow::Result<Synced> {
+    use std::sync::{atomic::AtomicBool, mpsc::channel, Arc};
+    let dir = tempfile::tempdir()?;
+    write_scene(synth, dir.path())?;
+    let mut scene = troupe::ingest::open_scene(dir.path())?;
+    let (tx, _rx) = channel();
+    let out = dir.path().join("troupe");
+    let params = troupe::pipeline::Params::default();
+    let o = troupe::pipeline::run(
+        &scene,
+        &out,
+        &[troupe::pipeline::Stage::Sync],
+        &params,
+        &tx,
+        Arc::new(AtomicBool::new(false)),
+    )?;
+    let (tracklets, sync) = (o.tracklets.unwrap_or_default(), o.sync.expect("sync ran"));
+    for c in 0..scene.cameras.len() {
+        scene.timeline.offsets[c] = sync.offsets.get(&scene.cameras[c].name).copied().flatten();
+    }
+    Ok(Synced { dir, scene, tracklets, sync })
+}
+
 fn time<T>(what: &str, f: impl FnOnce() -> T) -> (T, f64) {
     let t = Instant::now();
     let r = f();

@@ -15,13 +15,9 @@
 //! is the step. Real descriptors are also measured where footage exists (`--render`).
 
 use std::collections::{HashMap, HashSet};
-use std::sync::atomic::AtomicBool;
-use std::sync::mpsc::channel;
-use std::sync::Arc;
 use troupe::descriptor::Descriptors;
 use troupe::io::truth_csv::IdentityRow;
-use troupe::pipeline::{run, Params, Stage};
-use troupe::synth::{generate, write_scene, NoiseModel, Rng, SynthParams, SynthScene};
+use troupe::synth::{generate, NoiseModel, Rng, SynthParams, SynthScene};
 
 /// The degradation steps s.
 const STEPS: [f64; 7] = [0.3, 0.5, 0.7, 0.9, 1.1, 1.4, 1.8];
@@ -154,20 +150,11 @@ pub fn appearance(n: usize, seed: Option<u64>, noise: NoiseModel, max_occluders:
             noise: noise.clone(),
             ..Default::default()
         };
-        let dir = tempfile::tempdir()?;
         let synth = generate(&p);
-        write_scene(&synth, dir.path())?;
-        let scene = troupe::ingest::open_scene(dir.path())?;
-        let (tx, _rx) = channel();
-        let out = dir.path().join("troupe");
-        let o = run(&scene, &out, &[Stage::Sync], &Params::default(), &tx, Arc::new(AtomicBool::new(false)))?;
-        let (tracklets, sync) = (o.tracklets.unwrap_or_default(), o.sync.expect("sync ran"));
+        let super::bench::Synced { dir: _dir, scene, tracklets, sync } = super::bench::synced(&synth)?;
         let names: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();
         let links = sync.tracklet_links(&names, &tracklets);
-        let mut synced = scene.clone();
-        for (c, name) in names.iter().enumerate() {
-            synced.timeline.offsets[c] = sync.offsets.get(name).copied().flatten();
-        }
+        let synced = scene;
         let truth_rows = synth.truth_identities();
         let truth: HashMap<(usize, usize, usize), i64> =
             truth_rows.iter().map(|r| ((r.camera, r.frame, r.detection), r.person)).collect();

@@ -9,12 +9,8 @@
 //! first. A scene is remade with `troupe synth S --seed SEED --people P --bystanders B --cams C
 //! --frames F --max-offset 30 --occluders O --away K`.
 
-use std::sync::atomic::AtomicBool;
-use std::sync::mpsc::channel;
-use std::sync::Arc;
 use std::time::Instant;
-use troupe::pipeline::{run, Params, Stage};
-use troupe::synth::{generate, write_scene, Absences, NoiseModel, Rng, SynthParams};
+use troupe::synth::{generate, Absences, NoiseModel, Rng, SynthParams};
 
 struct Row {
     ari: f64,
@@ -65,23 +61,11 @@ pub fn away(n: usize, seed: Option<u64>, noise: NoiseModel, max_frames: usize) -
             absences: Absences { per_actor, seconds: (3.0, 10.0) },
             ..Default::default()
         };
-        let dir = tempfile::tempdir()?;
         let synth = generate(&p);
-        write_scene(&synth, dir.path())?;
-        let scene = troupe::ingest::open_scene(dir.path())?;
-        let (tx, _rx) = channel();
-        let out = dir.path().join("troupe");
-        let o = run(&scene, &out, &[Stage::Sync], &Params::default(), &tx, Arc::new(AtomicBool::new(false)))?;
-        let (tracklets, sync) = (o.tracklets.unwrap_or_default(), o.sync.expect("sync ran"));
-        let names: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();
-        let mut synced = scene.clone();
-        let mut sync_err: f64 = 0.0;
-        for (c, name) in names.iter().enumerate() {
-            synced.timeline.offsets[c] = sync.offsets.get(name).copied().flatten();
-            if let Some(o) = synced.timeline.offsets[c] {
-                sync_err = sync_err.max((o - synth.offsets[c] as f64).abs());
-            }
-        }
+        let super::bench::Synced { dir: _dir, scene: synced, tracklets, .. } = super::bench::synced(&synth)?;
+        let sync_err = (0..synced.cameras.len())
+            .filter_map(|c| Some((synced.timeline.offsets[c]? - synth.offsets[c] as f64).abs()))
+            .fold(0.0f64, f64::max);
         let truth = synth.truth_identities();
         let people_present =
             truth.iter().filter(|r| r.person >= 0).map(|r| r.person).collect::<std::collections::HashSet<_>>().len();
