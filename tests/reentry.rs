@@ -16,6 +16,8 @@ struct Outcome {
     clusters: usize,
     people: usize,
     report: troupe::cluster::reentry::Report,
+    /// Every joined pair's named tracklets are one person in the output, every unsure pair's two.
+    named_right: bool,
 }
 
 fn cluster_with_and_without(p: &SynthParams) -> Outcome {
@@ -40,7 +42,28 @@ fn cluster_with_and_without(p: &SynthParams) -> Outcome {
     let a = troupe::eval::association(&truth, &with.rows);
     let b = troupe::eval::association(&truth, &without.rows);
     let people = truth.iter().filter(|r| r.person >= 0).map(|r| r.person).collect::<std::collections::HashSet<_>>();
-    Outcome { ari: a.ari, without: b.ari, clusters: a.clusters, people: people.len(), report: with.reentries }
+    let person: std::collections::HashMap<(usize, usize, usize), i64> =
+        with.rows.iter().map(|r| ((r.camera, r.frame, r.detection), r.person)).collect();
+    let person_of = |t: &Option<troupe::cluster::edits::TrackletRef>| {
+        let t = t.as_ref()?;
+        let c = scene.cameras.iter().position(|cam| cam.name == t.camera)?;
+        let k = tracklets.iter().find(|k| k.camera == c && k.id == t.tracklet)?;
+        let &(f, d) = k.members.first()?;
+        person.get(&(c, f, d)).copied()
+    };
+    let named_right = with.reentries.decisions.iter().all(|d| {
+        let (a, b) = (person_of(&d.a_tracklet).filter(|p| *p >= 0), person_of(&d.b_tracklet).filter(|p| *p >= 0));
+        let one = a.is_some() && a == b;
+        one == d.joined
+    });
+    Outcome {
+        ari: a.ari,
+        without: b.ari,
+        clusters: a.clusters,
+        people: people.len(),
+        report: with.reentries,
+        named_right,
+    }
 }
 
 #[test]
@@ -65,6 +88,7 @@ fn people_who_leave_every_view_and_come_back_keep_their_identity_by_body_shape()
     let made: Vec<_> = o.report.decisions.iter().filter(|d| d.joined).collect();
     assert!(made.len() >= 5, "{} joins", made.len());
     assert!(made.iter().all(|d| d.doubt <= 0.1 && d.llr > 0.0 && d.shape.is_some() && d.gap.0 < d.gap.1));
+    assert!(o.named_right, "the report names the tracklets the joins were made between");
     let (same, different) = o.report.shape_pairs;
     assert!(same >= 3 && different > same, "measured on {same} / {different} pairs");
 }

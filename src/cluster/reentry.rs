@@ -46,6 +46,9 @@ pub struct Decision {
     /// Detections of each.
     pub a_detections: usize,
     pub b_detections: usize,
+    /// The longest tracklet of each side: what a human's must-link or cannot-link would name.
+    pub a_tracklet: Option<super::edits::TrackletRef>,
+    pub b_tracklet: Option<super::edits::TrackletRef>,
     /// Reference frames: the end of the earlier one's presence and the start of the later one's.
     pub gap: (i64, i64),
     /// Summed log-likelihood ratio one person : two, and each cue's share (None: no evidence).
@@ -563,6 +566,22 @@ pub fn join_reentries(
             members[pos(*l)].extend(t.members.iter().map(|&(f, d)| (t.camera, f, d)));
         }
     }
+    // each label's longest tracklet, to name the pair in the report
+    let mut anchor: HashMap<usize, usize> = HashMap::new();
+    for (k, l) in labels.iter().enumerate() {
+        if let Some(l) = l {
+            let longer = anchor.get(l).is_none_or(|&a| tracklets[a].members.len() < tracklets[k].members.len());
+            if longer {
+                anchor.insert(*l, k);
+            }
+        }
+    }
+    let name = |label: usize| {
+        anchor.get(&label).map(|&k| super::edits::TrackletRef {
+            camera: scene.cameras[tracklets[k].camera].name.clone(),
+            tracklet: tracklets[k].id,
+        })
+    };
     let Judge { mut bodies, models, fps } = Judge::new(scene, &members, &ids, descriptors);
     let mut report = Report {
         shape_pairs: models.shape.as_ref().map_or((0, 0), |m| (m.same_pairs, m.different_pairs)),
@@ -621,6 +640,8 @@ pub fn join_reentries(
                 b: y.labels[0],
                 a_detections: x.detections,
                 b_detections: y.detections,
+                a_tracklet: name(x.labels[0]),
+                b_tracklet: name(y.labels[0]),
                 gap: e.gap,
                 llr: e.llr,
                 shape: e.shape,
