@@ -102,6 +102,33 @@ impl Candidates {
     }
 }
 
+/// Cluster `b` into `a`: its members relabelled, its weights added to `a`'s (and the changed
+/// pairs offered to the queue again).
+fn absorb(
+    a: usize,
+    b: usize,
+    members: &mut [Vec<usize>],
+    label: &mut [usize],
+    adj: &mut [HashMap<usize, f64>],
+    queue: &mut Candidates,
+) {
+    let mb = std::mem::take(&mut members[b]);
+    for &m in &mb {
+        label[m] = a;
+    }
+    members[a].extend(mb);
+    let nb = std::mem::take(&mut adj[b]);
+    for (k, w) in nb {
+        adj[k].remove(&b);
+        if k != a {
+            *adj[a].entry(k).or_default() += w;
+            *adj[k].entry(a).or_default() += w;
+            queue.set(a, k, adj[a][&k]);
+        }
+    }
+    adj[a].remove(&b);
+}
+
 fn conflict(a: &[Span], b: &[Span]) -> bool {
     a.iter().any(|x| b.iter().any(|y| x.camera == y.camera && x.first <= y.last && y.first <= x.last))
 }
@@ -138,23 +165,9 @@ pub fn merge(
                 label: &mut Vec<usize>,
                 forbidden: &mut std::collections::HashSet<(usize, usize)>,
                 queue: &mut Candidates| {
-        let mb = std::mem::take(&mut members[b]);
-        for &m in &mb {
-            label[m] = a;
-        }
-        members[a].extend(mb);
+        absorb(a, b, members, label, adj, queue);
         let sb = std::mem::take(&mut span[b]);
         span[a].extend(sb);
-        let nb = std::mem::take(&mut adj[b]);
-        for (k, w) in nb {
-            adj[k].remove(&b);
-            if k != a {
-                *adj[a].entry(k).or_default() += w;
-                *adj[k].entry(a).or_default() += w;
-                queue.set(a, k, adj[a][&k]);
-            }
-        }
-        adj[a].remove(&b);
         let moved: Vec<(usize, usize)> = forbidden.iter().filter(|(x, y)| *x == b || *y == b).copied().collect();
         for (x, y) in moved {
             forbidden.remove(&(x, y));
@@ -276,21 +289,7 @@ pub fn merge_evicting(
                 label: &mut Vec<usize>,
                 adj: &mut Vec<HashMap<usize, f64>>,
                 queue: &mut Candidates| {
-        let mb = std::mem::take(&mut members[b]);
-        for &m in &mb {
-            label[m] = a;
-        }
-        members[a].extend(mb);
-        let nb = std::mem::take(&mut adj[b]);
-        for (k, w) in nb {
-            adj[k].remove(&b);
-            if k != a {
-                *adj[a].entry(k).or_default() += w;
-                *adj[k].entry(a).or_default() += w;
-                queue.set(a, k, adj[a][&k]);
-            }
-        }
-        adj[a].remove(&b);
+        absorb(a, b, members, label, adj, queue);
     };
     for &(a, b) in must {
         let (ra, rb) = (label[a], label[b]);
