@@ -531,6 +531,29 @@ fn pinning_a_range_of_the_cut_resolves_around_it_and_undo_restores_the_cut() {
     wait(&mut h);
     let shots = |f: &[troupe::cut::CutFrame]| f.windows(2).filter(|w| w[0].camera != w[1].camera).count();
     assert!(shots(&session(&h).cut.frames) <= shots(&before));
+    // "Lock this shot" pins the shot under the playhead, camera and range, as one more edit
+    let mid = {
+        let f = &session(&h).cut.frames;
+        f[f.len() / 2].frame
+    };
+    session_mut(&mut h).play.t = mid as f64;
+    h.run_steps(2);
+    let (a, b, c) = troupe::gui::shot_at_playhead(session(&h)).expect("a shot at the playhead");
+    let lines = log_lines(dir.path());
+    h.get_by_label_contains("Lock this shot").click();
+    wait(&mut h);
+    assert_eq!(log_lines(dir.path()), lines + 1, "the lock is an edit in the log");
+    let cam = session(&h).scene.cameras[c].name.clone();
+    assert!(
+        session(&h).review.association().pins.iter().any(|p| *p == (1, a, b, cam.clone())),
+        "pinned {a}–{b} to {cam}"
+    );
+    assert!(session(&h).cut.frames.iter().filter(|f| (a..=b).contains(&f.frame)).all(|f| f.camera == c));
+    // the shortest shot is in seconds: a longer one makes no more shots
+    let before_shots = shots(&session(&h).cut.frames);
+    session_mut(&mut h).cut.min_shot_s = 4.0;
+    wait(&mut h);
+    assert!(shots(&session(&h).cut.frames) <= before_shots);
     // render it in the background
     let mp4 = dir.path().join("person_1.mp4");
     let ctx = h.ctx.clone();

@@ -44,6 +44,11 @@ pub struct BenchArgs {
     /// without it, clusters against people, the joins made and the pairs left for a human.
     #[arg(long, value_name = "N")]
     away: Option<usize>,
+    /// Only the multi-angle cut over N fresh random scenes (6–10 cameras, 8–14 people, occluders;
+    /// three people followed in each): how often the chosen camera truly sees and faces the
+    /// person, shot lengths, beside the paper's trellis; then the cut on a 10-camera × 10-minute take.
+    #[arg(long, value_name = "N")]
+    cuts: Option<usize>,
     /// Which scenes of the --sync matrix keep their calibration: both (alternating), yes or no.
     #[arg(long, default_value = "both")]
     calibration: String,
@@ -132,6 +137,9 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
     }
     if let Some(n) = a.appearance {
         return super::bench_appearance::appearance(n, a.seed, noise()?, a.occluders.min(2));
+    }
+    if let Some(n) = a.cuts {
+        return super::bench_cut::cuts(n, a.seed, noise()?, a.occluders, a.quick);
     }
     if let Some(n) = a.away {
         return super::bench_away::away(n, a.seed, noise()?, a.frames.unwrap_or(3600));
@@ -320,8 +328,8 @@ fn cut_dp(quick: bool) {
         })
         .collect();
     let p = troupe::cut::CutParams::default();
-    let (cut, s) = time(&format!("cut DP (Viterbi + short shots), {cams} cameras × {frames} frames"), || {
-        troupe::cut::solve(&nodes, &track, &[], &p)
+    let (cut, s) = time(&format!("cut DP (shots ≥ {} s), {cams} cameras × {frames} frames", p.min_shot_s), || {
+        troupe::cut::solve(&nodes, &track, &[], &p, 30.0)
     });
     let switches = cut.windows(2).filter(|w| w[0].camera != w[1].camera).count();
     println!("{:<58} {:>8.2} ms, {switches} switches", "", s * 1000.0);

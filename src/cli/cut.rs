@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 use troupe::cluster::edits::{effective, read_edit_log, Edit, EDIT_LOG};
-use troupe::cut::{cut_csv, cut_person, CutParams, Pin};
+use troupe::cut::{cut_csv, lost_ranges, CutParams, Pin, Sightings};
 
 #[derive(clap::Args)]
 pub struct CutArgs {
@@ -16,9 +16,9 @@ pub struct CutArgs {
     /// Switch penalty γ (the authors' code: 0.7); higher means fewer cuts.
     #[arg(long, default_value_t = 0.7)]
     switch: f64,
-    /// Shortest shot in frames.
-    #[arg(long, default_value_t = 15)]
-    min_shot: usize,
+    /// Shortest shot in seconds (shorter only where the camera loses the person or a pin ends).
+    #[arg(long, default_value_t = 2.0)]
+    min_shot: f64,
     /// Also render the cut to this MP4 (H.264 where the system FFmpeg has libx264, else MPEG-4).
     #[arg(long)]
     render: Option<PathBuf>,
@@ -56,7 +56,7 @@ pub fn cut_main_person(scene: &std::path::Path, out: &std::path::Path) -> anyhow
         person,
         out: Some(out.to_path_buf()),
         switch: 0.7,
-        min_shot: 15,
+        min_shot: CutParams::default().min_shot_s,
         render: None,
         overlay: false,
         size: None,
@@ -103,29 +103,97 @@ pub fn cut(a: CutArgs) -> anyhow::Result<()> {
             }
         }
     }
-    let p = CutParams { switch: a.switch, min_shot: a.min_shot, ..Default::default() };
-    let c = cut_person(&scene, a.person, &people, &pins, &p);
+    anyhow::ensure!(a.min_shot >= 0.0 && a.min_shot.is_finite(), "--min-shot {}: expected seconds ≥ 0", a.min_shot);
+    let p = CutParams { switch: a.switch, min_shot_s: a.min_shot, ..Default::default() };
+    // the person's own detections: a camera that never detected them there does not see them
+    let ids_path = out.join("identities.csv");
+    let sightings = if ids_path.exists() {
+        let ids = troupe::io::truth_csv::read_identities(&ids_path, &names)?;
+        Some(Sightings::of_person(&scene, &ids, a.person))
+    } else {
+        None
+    };
+    let nodes = troupe::cut::node_costs(&scene, a.person, &people, sightings.as_ref(), &p);
+    anyhow::ensure!(
+        nodes.iter().any(|(_, costs)| costs.iter().any(|c| c.1)),
+        "person {} is never visible: over their {} frames no camera sees them (outside every frame, behind \
+         nearer people, or never detected){}; there is no cut to make",
+        a.person,
+        nodes.len(),
+        if sightings.is_none() { "" } else { " — check identities.csv, or follow someone else" }
+    );
+    for pin in &pins {
+        let blind: Vec<i64> = nodes
+            .iter()
+            .filter(|(t, costs)| (pin.from..=pin.to).contains(t) && !costs[pin.camera].1)
+            .map(|(t, _)| *t)
+            .collect();
+        if !blind.is_empty() {
+            println!(
+                "warning: the pin of frames {}–{} on {} keeps a camera that does not see person {} on {} of its frames \
+                 (the cut obeys the pin)",
+                pin.from,
+                pin.to,
+                names[pin.camera],
+                a.person,
+                blind.len()
+            );
+        }
+    }
+    let c = troupe::cut::solve(&nodes, &people[&a.person], &pins, &p, scene.timeline.reference_fps);
     let rel = format!("cut/person_{}.csv", a.person);
     troupe::store::write_atomic(&out.join(&rel), cut_csv(&scene, &c).as_bytes())?;
     let shots = troupe::cut::shots(&scene, &c);
     let title = format!("person_{}", a.person);
-    troupe::store::write_atomic(
-        &out.join(format!("cut/{title}.edl")),
-        troupe::cut::edl(&scene, &title, &shots).as_bytes(),
-    )?;
-    troupe::store::write_atomic(
-        &out.join(format!("cut/{title}.otio")),
-        troupe::cut::otio(&scene, &title, &shots).as_bytes(),
-    )?;
+    let exports = [
+        ("edl", troupe::cut::edl(&scene, &title, &shots)),
+        ("otio", troupe::cut::otio(&scene, &title, &shots)),
+        ("fcpxml", troupe::cut::fcpxml(&scene, &title, &shots)),
+        ("xml", troupe::cut::xmeml(&scene, &title, &shots)),
+    ];
+    for (ext, text) in &exports {
+        troupe::store::write_atomic(&out.join(format!("cut/{title}.{ext}")), text.as_bytes())?;
+    }
     let switches = c.windows(2).filter(|w| w[0].camera != w[1].camera).count();
     let visible = c.iter().filter(|f| f.visible).count();
+    let fps = scene.timeline.reference_fps;
+    let mut lengths: Vec<f64> = shots.iter().map(|s| (s.end - s.start + 1) as f64 / fps).collect();
+    lengths.sort_by(f64::total_cmp);
+    let median = lengths.get(lengths.len() / 2).copied().unwrap_or(0.0);
     println!(
-        "person {}: {} frames, {switches} switches, visible on the chosen camera {:.1} % → {}",
+        "person {}: {} frames, {} shots (median {median:.1} s), {switches} switches, visible on the chosen camera \
+         {:.1} % → {} (+ .edl .otio .fcpxml .xml)",
         a.person,
         c.len(),
+        shots.len(),
         100.0 * visible as f64 / c.len().max(1) as f64,
         out.join(rel).display()
     );
+    let lost = lost_ranges(&c);
+    if !lost.is_empty() {
+        let list: Vec<String> =
+            lost.iter().take(8).map(|(x, y)| if x == y { format!("{x}") } else { format!("{x}–{y}") }).collect();
+        println!(
+            "could not follow person {} on {} frames (no camera sees them there; the cut holds its camera): frames {}{}",
+            a.person,
+            c.len() - visible,
+            list.join(", "),
+            if lost.len() > 8 { format!(" and {} more ranges", lost.len() - 8) } else { String::new() }
+        );
+    }
+    let mc = troupe::cut::multicam(&scene);
+    if !mc.unplaced.is_empty() {
+        println!("multicam: {} left out (not synchronised: no offset to place them at)", mc.unplaced.join(", "));
+    }
+    let no_footage: Vec<&str> =
+        (0..names.len()).filter(|c| scene.media[*c].is_none()).map(|c| names[c].as_str()).collect();
+    if !no_footage.is_empty() {
+        println!(
+            "no footage in the scene folder for {}: the exports name <camera>.mp4 for the editor to relink{}",
+            no_footage.join(", "),
+            if a.render.is_some() { "; the render shows those shots black" } else { "" }
+        );
+    }
     if let Some(path) = &a.render {
         let ids = troupe::io::truth_csv::read_identities(&out.join("identities.csv"), &names)?;
         let who: std::collections::HashMap<(usize, usize, usize), i64> =

@@ -4,6 +4,7 @@
 pub mod bench;
 mod bench_appearance;
 mod bench_away;
+mod bench_cut;
 mod bench_gui;
 mod bench_recon3d;
 mod bench_skeletons;

@@ -1,6 +1,19 @@
-//! Edit lists of a cut, so editors can open it in Resolve / Premiere / any OTIO tool and re-edit it:
-//! CMX 3600 EDL and OpenTimelineIO JSON. Each shot is a clip of its camera's footage whose source
-//! timecode is that camera's own time (its frame = reference frame − its sync offset).
+//! What an editor opens: the cut as a **multicam** — every synchronised camera an angle, the cut as
+//! angle selections — so it can be re-cut by hand, and as flat edit lists.
+//! - FCPXML 1.9 (Final Cut Pro; DaVinci Resolve reads it): a `multicam` media of `mc-angle`s, one
+//!   per camera placed at its sync offset, and a project whose spine is `mc-clip`s selecting the
+//!   angle of each shot; a second project holds the same cut as plain `asset-clip`s (readers
+//!   without multicam support, e.g. OpenTimelineIO's adapter, see that one).
+//! - FCP 7 XML (xmeml 5; Premiere, Resolve): a sequence of the stacked, synchronised angles (one
+//!   track per camera: Premiere's "Multi-Camera → Enable" on it nested makes it a multicam source)
+//!   and the cut's sequence.
+//! - OpenTimelineIO: one track per angle (at its offset) and the cut track on top, each cut clip's
+//!   angle in its metadata.
+//! - CMX 3600 EDL: the flattened list.
+//!
+//! Times: the multicam's timeline is the reference timeline from the earliest camera start; a
+//! camera's frame at reference frame t is t − its offset (rounded to a whole frame: editors place
+//! clips on frame boundaries), scaled by the frame-rate ratio.
 
 use super::CutFrame;
 use crate::scene::{MediaSource, Scene};
@@ -15,15 +28,28 @@ pub struct Shot {
     pub source_start: f64,
 }
 
+/// A camera's sync offset as the exports place it: a whole reference frame.
+fn placed(scene: &Scene, cam: usize) -> Option<i64> {
+    scene.timeline.offsets[cam].map(|o| o.round() as i64)
+}
+
+/// Camera frame of reference frame `t` with the whole-frame offset.
+fn source_frame(scene: &Scene, cam: usize, t: i64) -> f64 {
+    let off = placed(scene, cam).unwrap_or(0);
+    (t - off) as f64 * scene.timeline.fps[cam] / scene.timeline.reference_fps
+}
+
 pub fn shots(scene: &Scene, cut: &[CutFrame]) -> Vec<Shot> {
     let mut out: Vec<Shot> = Vec::new();
     for f in cut {
         match out.last_mut() {
             Some(s) if s.camera == f.camera && s.end + 1 == f.frame => s.end = f.frame,
-            _ => {
-                let src = scene.timeline.camera_frame(f.camera, f.frame as f64).unwrap_or(0.0);
-                out.push(Shot { camera: f.camera, start: f.frame, end: f.frame, source_start: src });
-            }
+            _ => out.push(Shot {
+                camera: f.camera,
+                start: f.frame,
+                end: f.frame,
+                source_start: source_frame(scene, f.camera, f.frame),
+            }),
         }
     }
     out
@@ -44,6 +70,80 @@ fn media_path(scene: &Scene, cam: usize) -> String {
         }
         None => format!("{}.mp4", scene.cameras[cam].name),
     }
+}
+
+fn media_url(scene: &Scene, cam: usize) -> String {
+    let path = media_path(scene, cam);
+    let path = std::path::Path::new(&path);
+    let abs = if path.is_absolute() {
+        path.to_path_buf()
+    } else {
+        std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf())
+    };
+    let s = abs.display().to_string();
+    if !abs.is_absolute() {
+        return s; // unknown footage: a relative name the editor relinks
+    }
+    // percent-encode what a file URL cannot carry as is
+    let mut url = String::from("file://");
+    for b in s.bytes() {
+        match b {
+            b'A'..=b'Z' | b'a'..=b'z' | b'0'..=b'9' | b'/' | b'-' | b'_' | b'.' | b'~' => url.push(b as char),
+            _ => {
+                let _ = write!(url, "%{b:02X}");
+            }
+        }
+    }
+    url
+}
+
+fn xml_escape(s: &str) -> String {
+    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;").replace('\'', "&apos;")
+}
+
+/// One camera as an angle of the multicam.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Angle {
+    pub camera: usize,
+    pub name: String,
+    /// Where the camera's frame 0 lies on the multicam's timeline (reference frames from `origin`).
+    pub place: i64,
+    /// The camera's frames, and their length in reference frames.
+    pub frames: usize,
+    pub length: i64,
+}
+
+/// The synchronised cameras as angles; cameras that sync could not place are left out (named in
+/// `unplaced`: an editor cannot line them up either).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Multicam {
+    /// The reference frame at the multicam's time 0 (the earliest camera start).
+    pub origin: i64,
+    pub angles: Vec<Angle>,
+    pub unplaced: Vec<String>,
+    /// The multicam's length in reference frames.
+    pub length: i64,
+}
+
+pub fn multicam(scene: &Scene) -> Multicam {
+    let tl = &scene.timeline;
+    let placed_cams: Vec<(usize, i64)> =
+        (0..scene.cameras.len()).filter_map(|c| placed(scene, c).map(|o| (c, o))).collect();
+    let origin = placed_cams.iter().map(|x| x.1).min().unwrap_or(0);
+    let angles: Vec<Angle> = placed_cams
+        .iter()
+        .map(|&(c, o)| Angle {
+            camera: c,
+            name: scene.cameras[c].name.clone(),
+            place: o - origin,
+            frames: scene.frames[c],
+            length: (scene.frames[c] as f64 * tl.reference_fps / tl.fps[c]).round() as i64,
+        })
+        .collect();
+    let unplaced =
+        (0..scene.cameras.len()).filter(|c| tl.offsets[*c].is_none()).map(|c| scene.cameras[c].name.clone()).collect();
+    let length = angles.iter().map(|a| a.place + a.length).max().unwrap_or(0);
+    Multicam { origin, angles, unplaced, length }
 }
 
 /// CMX 3600: one video event per shot; record timecode on the reference timeline.
@@ -74,32 +174,79 @@ pub fn edl(scene: &Scene, title: &str, shots: &[Shot]) -> String {
     s
 }
 
-/// OpenTimelineIO (Timeline.1 → Stack.1 → Track.1 of Clip.1 with ExternalReference.1 media).
+fn rt(v: f64, rate: f64) -> serde_json::Value {
+    serde_json::json!({"OTIO_SCHEMA": "RationalTime.1", "rate": rate, "value": v})
+}
+
+fn range(start: f64, duration: f64, rate: f64) -> serde_json::Value {
+    serde_json::json!({"OTIO_SCHEMA": "TimeRange.1", "start_time": rt(start, rate), "duration": rt(duration, rate)})
+}
+
+fn otio_clip(scene: &Scene, cam: usize, name: &str, src: (f64, f64), metadata: serde_json::Value) -> serde_json::Value {
+    let rate = scene.timeline.fps[cam];
+    let available = range(0.0, scene.frames[cam] as f64, rate);
+    serde_json::json!({
+        "OTIO_SCHEMA": "Clip.1",
+        "name": name,
+        "metadata": metadata,
+        "source_range": range(src.0, src.1, rate),
+        "media_reference": {"OTIO_SCHEMA": "ExternalReference.1", "name": scene.cameras[cam].name,
+            "target_url": media_url(scene, cam), "available_range": available, "metadata": {}},
+        "effects": [],
+        "markers": [],
+        "enabled": true
+    })
+}
+
+fn otio_gap(frames: i64, rate: f64) -> serde_json::Value {
+    serde_json::json!({"OTIO_SCHEMA": "Gap.1", "name": "", "metadata": {}, "source_range": range(0.0, frames as f64, rate),
+        "effects": [], "markers": [], "enabled": true})
+}
+
+fn otio_track(name: &str, children: Vec<serde_json::Value>, metadata: serde_json::Value) -> serde_json::Value {
+    serde_json::json!({"OTIO_SCHEMA": "Track.1", "name": name, "kind": "Video", "metadata": metadata,
+        "source_range": null, "effects": [], "markers": [], "enabled": true, "children": children})
+}
+
+/// OpenTimelineIO: the angles, one track each (a gap, then the camera's whole footage, so that
+/// the tracks line up in sync), and on top the cut track ("cut"), each clip naming its angle in
+/// `metadata.troupe.angle`. The cut track starts at the multicam's time of the first shot.
 pub fn otio(scene: &Scene, title: &str, shots: &[Shot]) -> String {
-    let rt = |v: f64, rate: f64| serde_json::json!({"OTIO_SCHEMA": "RationalTime.1", "rate": rate, "value": v});
-    let clips: Vec<serde_json::Value> = shots
+    let fps = scene.timeline.reference_fps;
+    let mc = multicam(scene);
+    let mut tracks: Vec<serde_json::Value> = mc
+        .angles
         .iter()
-        .map(|sh| {
-            let cam_fps = scene.timeline.fps[sh.camera];
-            let len = (sh.end - sh.start + 1) as f64 * cam_fps / scene.timeline.reference_fps;
-            let path = media_path(scene, sh.camera);
-            let url = if path.starts_with('/') { format!("file://{path}") } else { path };
-            serde_json::json!({
-                "OTIO_SCHEMA": "Clip.1",
-                "name": scene.cameras[sh.camera].name,
-                "metadata": {"troupe": {"reference_start": sh.start, "reference_end": sh.end}},
-                "source_range": {"OTIO_SCHEMA": "TimeRange.1", "start_time": rt(sh.source_start.round(), cam_fps), "duration": rt(len.round(), cam_fps)},
-                "media_reference": {"OTIO_SCHEMA": "ExternalReference.1", "name": "", "target_url": url, "available_range": null, "metadata": {}},
-                "effects": [],
-                "markers": [],
-                "enabled": true
-            })
+        .map(|a| {
+            let mut children = Vec::new();
+            if a.place > 0 {
+                children.push(otio_gap(a.place, fps));
+            }
+            let clip = otio_clip(scene, a.camera, &a.name, (0.0, a.frames as f64), serde_json::json!({}));
+            children.push(clip);
+            otio_track(&a.name, children, serde_json::json!({"troupe": {"angle": a.name}}))
         })
         .collect();
+    let mut cut = Vec::new();
+    let mut at = mc.origin;
+    for sh in shots {
+        if sh.start > at {
+            cut.push(otio_gap(sh.start - at, fps));
+        }
+        let cam_fps = scene.timeline.fps[sh.camera];
+        let len = ((sh.end - sh.start + 1) as f64 * cam_fps / fps).round();
+        let name = &scene.cameras[sh.camera].name;
+        let meta = serde_json::json!({"troupe": {"angle": name, "reference_start": sh.start, "reference_end": sh.end}});
+        cut.push(otio_clip(scene, sh.camera, name, (sh.source_start.round(), len), meta));
+        at = sh.end + 1;
+    }
+    tracks.push(otio_track("cut", cut, serde_json::json!({"troupe": {"cut": true}})));
+    let angles: Vec<&str> = mc.angles.iter().map(|a| a.name.as_str()).collect();
     let timeline = serde_json::json!({
         "OTIO_SCHEMA": "Timeline.1",
         "name": title,
-        "metadata": {},
+        "metadata": {"troupe": {"multicam": {"angles": angles, "origin_reference_frame": mc.origin,
+            "unsynchronised": mc.unplaced}, "cut_track": "cut"}},
         "global_start_time": null,
         "tracks": {
             "OTIO_SCHEMA": "Stack.1",
@@ -109,20 +256,246 @@ pub fn otio(scene: &Scene, title: &str, shots: &[Shot]) -> String {
             "effects": [],
             "markers": [],
             "enabled": true,
-            "children": [{
-                "OTIO_SCHEMA": "Track.1",
-                "name": "V1",
-                "kind": "Video",
-                "metadata": {},
-                "source_range": null,
-                "effects": [],
-                "markers": [],
-                "enabled": true,
-                "children": clips
-            }]
+            "children": tracks
         }
     });
     serde_json::to_string_pretty(&timeline).expect("json") + "\n"
+}
+
+/// A frame rate as FCPXML's frame duration (numerator, denominator in seconds): 30 → 1/30,
+/// 29.97 → 1001/30000.
+fn frame_duration(fps: f64) -> (i64, i64) {
+    let n = fps.round();
+    if (fps - n).abs() < 1e-3 {
+        (1, n as i64)
+    } else {
+        let ntsc = (fps * 1.001).round();
+        if (fps - ntsc / 1.001).abs() < 1e-3 {
+            (1001, ntsc as i64 * 1000)
+        } else {
+            (1000, (fps * 1000.0).round() as i64)
+        }
+    }
+}
+
+/// `k` frames at `fps` as an FCPXML rational time.
+fn fcp_time(k: i64, fps: f64) -> String {
+    if k == 0 {
+        return "0s".into();
+    }
+    let (num, den) = frame_duration(fps);
+    format!("{}/{}s", k * num, den)
+}
+
+/// FCPXML 1.9 (see the module comment). Times are whole frames of the reference rate.
+pub fn fcpxml(scene: &Scene, title: &str, shots: &[Shot]) -> String {
+    let fps = scene.timeline.reference_fps;
+    let mc = multicam(scene);
+    let mut s =
+        String::from("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<!DOCTYPE fcpxml>\n<fcpxml version=\"1.9\">\n");
+    s.push_str("  <resources>\n");
+    // one format per camera (its size and rate) and the multicam's (the reference camera's)
+    let fmt = |c: usize| format!("f{c}");
+    for (c, cam) in scene.cameras.iter().enumerate() {
+        let (n, d) = frame_duration(scene.timeline.fps[c]);
+        let _ = writeln!(
+            s,
+            "    <format id=\"{}\" frameDuration=\"{n}/{d}s\" width=\"{}\" height=\"{}\"/>",
+            fmt(c),
+            cam.width,
+            cam.height
+        );
+    }
+    let ref_cam = mc.angles.first().map_or(0, |a| a.camera);
+    for (c, cam) in scene.cameras.iter().enumerate() {
+        let _ = writeln!(
+            s,
+            "    <asset id=\"a{c}\" name=\"{}\" start=\"0s\" duration=\"{}\" hasVideo=\"1\" format=\"{}\" videoSources=\"1\">\n      <media-rep kind=\"original-media\" src=\"{}\"/>\n    </asset>",
+            xml_escape(&cam.name),
+            fcp_time(scene.frames[c] as i64, scene.timeline.fps[c]),
+            fmt(c),
+            xml_escape(&media_url(scene, c))
+        );
+    }
+    let mc_name = format!("{title} multicam");
+    let _ = writeln!(
+        s,
+        "    <media id=\"mc\" name=\"{}\">\n      <multicam format=\"{}\" tcStart=\"0s\" tcFormat=\"NDF\">",
+        xml_escape(&mc_name),
+        fmt(ref_cam)
+    );
+    for a in &mc.angles {
+        let _ = writeln!(s, "        <mc-angle name=\"{0}\" angleID=\"{0}\">", xml_escape(&a.name));
+        if a.place > 0 {
+            let _ = writeln!(
+                s,
+                "          <gap name=\"Gap\" offset=\"0s\" start=\"0s\" duration=\"{}\"/>",
+                fcp_time(a.place, fps)
+            );
+        }
+        let _ = writeln!(
+            s,
+            "          <asset-clip ref=\"a{}\" name=\"{}\" offset=\"{}\" start=\"0s\" duration=\"{}\" format=\"{}\" tcFormat=\"NDF\"/>",
+            a.camera,
+            xml_escape(&a.name),
+            fcp_time(a.place, fps),
+            fcp_time(a.frames as i64, scene.timeline.fps[a.camera]),
+            fmt(a.camera)
+        );
+        s.push_str("        </mc-angle>\n");
+    }
+    s.push_str("      </multicam>\n    </media>\n  </resources>\n");
+    let first = shots.first().map_or(0, |sh| sh.start);
+    let duration = shots.last().map_or(0, |sh| sh.end + 1 - first);
+    let _ = writeln!(s, "  <library>\n    <event name=\"{}\">", xml_escape(title));
+    let sequence_open = |s: &mut String, name: &str| {
+        let _ = writeln!(
+            s,
+            "      <project name=\"{}\">\n        <sequence format=\"{}\" duration=\"{}\" tcStart=\"0s\" tcFormat=\"NDF\">\n          <spine>",
+            xml_escape(name),
+            fmt(ref_cam),
+            fcp_time(duration, fps)
+        );
+    };
+    let gap = |s: &mut String, at: i64, len: i64| {
+        let _ = writeln!(
+            s,
+            "            <gap name=\"Gap\" offset=\"{}\" start=\"0s\" duration=\"{}\"/>",
+            fcp_time(at, fps),
+            fcp_time(len, fps)
+        );
+    };
+    // the multicam project: each shot an mc-clip showing its camera's angle
+    sequence_open(&mut s, title);
+    let mut at = first;
+    for sh in shots {
+        if sh.start > at {
+            gap(&mut s, at - first, sh.start - at);
+        }
+        let name = xml_escape(&scene.cameras[sh.camera].name);
+        let _ = writeln!(
+            s,
+            "            <mc-clip ref=\"mc\" name=\"{}\" offset=\"{}\" start=\"{}\" duration=\"{}\">\n              <mc-source angleID=\"{name}\" srcEnable=\"all\"/>\n            </mc-clip>",
+            xml_escape(&mc_name),
+            fcp_time(sh.start - first, fps),
+            fcp_time(sh.start - mc.origin, fps),
+            fcp_time(sh.end + 1 - sh.start, fps),
+        );
+        at = sh.end + 1;
+    }
+    s.push_str("          </spine>\n        </sequence>\n      </project>\n");
+    // the same cut flattened: each shot an asset-clip of its camera's footage
+    sequence_open(&mut s, &format!("{title} (flattened)"));
+    let mut at = first;
+    for sh in shots {
+        if sh.start > at {
+            gap(&mut s, at - first, sh.start - at);
+        }
+        let cam_fps = scene.timeline.fps[sh.camera];
+        let len = ((sh.end - sh.start + 1) as f64 * cam_fps / fps).round() as i64;
+        let _ = writeln!(
+            s,
+            "            <asset-clip ref=\"a{}\" name=\"{}\" offset=\"{}\" start=\"{}\" duration=\"{}\" format=\"{}\" tcFormat=\"NDF\"/>",
+            sh.camera,
+            xml_escape(&scene.cameras[sh.camera].name),
+            fcp_time(sh.start - first, fps),
+            fcp_time(sh.source_start.round() as i64, cam_fps),
+            fcp_time(len, cam_fps),
+            fmt(sh.camera)
+        );
+        at = sh.end + 1;
+    }
+    s.push_str("          </spine>\n        </sequence>\n      </project>\n    </event>\n  </library>\n</fcpxml>\n");
+    s
+}
+
+/// `<rate>` of FCP 7 XML: an integer timebase and whether it is NTSC (×1000/1001).
+fn xmeml_rate(fps: f64) -> String {
+    let (num, den) = frame_duration(fps);
+    let (base, ntsc) = if num == 1001 { (den / 1000, "TRUE") } else { ((fps.round()) as i64, "FALSE") };
+    format!("<rate><timebase>{base}</timebase><ntsc>{ntsc}</ntsc></rate>")
+}
+
+/// FCP 7 XML (xmeml version 5), see the module comment. The angles' sequence comes first; the
+/// cut's clips refer to the same `file` elements.
+pub fn xmeml(scene: &Scene, title: &str, shots: &[Shot]) -> String {
+    let fps = scene.timeline.reference_fps;
+    let mc = multicam(scene);
+    let rate = xmeml_rate(fps);
+    let mut s = String::from("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<!DOCTYPE xmeml>\n<xmeml version=\"5\">\n");
+    let _ = writeln!(s, "  <project>\n    <name>{}</name>\n    <children>", xml_escape(title));
+    let mut defined = vec![false; scene.cameras.len()];
+    let mut file = |s: &mut String, c: usize, indent: &str| {
+        if std::mem::replace(&mut defined[c], true) {
+            let _ = writeln!(s, "{indent}<file id=\"file-{c}\"/>");
+            return;
+        }
+        let cam = &scene.cameras[c];
+        let path = media_path(scene, c);
+        let base = std::path::Path::new(&path).file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or(path);
+        let _ = writeln!(
+            s,
+            "{indent}<file id=\"file-{c}\">\n{indent}  <name>{}</name>\n{indent}  <pathurl>{}</pathurl>\n{indent}  {}\n{indent}  <duration>{}</duration>\n{indent}  <media><video><samplecharacteristics><width>{}</width><height>{}</height></samplecharacteristics></video></media>\n{indent}</file>",
+            xml_escape(&base),
+            xml_escape(&media_url(scene, c)),
+            xmeml_rate(scene.timeline.fps[c]),
+            scene.frames[c],
+            cam.width,
+            cam.height
+        );
+    };
+    let clipitem = |s: &mut String, id: &str, c: usize, tl: (i64, i64), src: (i64, i64)| {
+        let _ = writeln!(
+            s,
+            "            <clipitem id=\"{id}\">\n              <name>{}</name>\n              <duration>{}</duration>\n              {}\n              <start>{}</start>\n              <end>{}</end>\n              <in>{}</in>\n              <out>{}</out>",
+            xml_escape(&scene.cameras[c].name),
+            scene.frames[c],
+            xmeml_rate(scene.timeline.fps[c]),
+            tl.0,
+            tl.1,
+            src.0,
+            src.1
+        );
+    };
+    let (w, h) =
+        mc.angles.first().map_or((1920, 1080), |a| (scene.cameras[a.camera].width, scene.cameras[a.camera].height));
+    let seq_open = |s: &mut String, id: &str, name: &str, duration: i64| {
+        let _ = writeln!(
+            s,
+            "      <sequence id=\"{id}\">\n        <name>{}</name>\n        <duration>{duration}</duration>\n        {rate}\n        <media>\n          <video>\n            <format><samplecharacteristics><width>{w}</width><height>{h}</height></samplecharacteristics></format>",
+            xml_escape(name)
+        );
+    };
+    // the angles, stacked and in sync
+    seq_open(&mut s, "angles", &format!("{title} angles"), mc.length);
+    for a in &mc.angles {
+        s.push_str("          <track>\n");
+        clipitem(&mut s, &format!("angle-{}", a.camera), a.camera, (a.place, a.place + a.length), (0, a.frames as i64));
+        file(&mut s, a.camera, "              ");
+        s.push_str("            </clipitem>\n          </track>\n");
+    }
+    s.push_str("          </video>\n        </media>\n      </sequence>\n");
+    // the cut, from the first shot
+    let first = shots.first().map_or(0, |sh| sh.start);
+    let duration = shots.last().map_or(0, |sh| sh.end + 1 - first);
+    seq_open(&mut s, "cut", title, duration);
+    s.push_str("          <track>\n");
+    for (i, sh) in shots.iter().enumerate() {
+        let cam_fps = scene.timeline.fps[sh.camera];
+        let len = ((sh.end - sh.start + 1) as f64 * cam_fps / fps).round() as i64;
+        let src = sh.source_start.round() as i64;
+        clipitem(
+            &mut s,
+            &format!("shot-{}", i + 1),
+            sh.camera,
+            (sh.start - first, sh.end + 1 - first),
+            (src, src + len),
+        );
+        file(&mut s, sh.camera, "              ");
+        s.push_str("            </clipitem>\n");
+    }
+    s.push_str("          </track>\n          </video>\n        </media>\n      </sequence>\n    </children>\n  </project>\n</xmeml>\n");
+    s
 }
 
 #[cfg(test)]
@@ -132,5 +505,16 @@ mod tests {
         assert_eq!(super::timecode(0, 30.0), "00:00:00:00");
         assert_eq!(super::timecode(30 * 3661 + 7, 30.0), "01:01:01:07");
         assert_eq!(super::timecode(59, 60.0), "00:00:00:59");
+    }
+
+    #[test]
+    fn fcpxml_times_are_exact_frames() {
+        assert_eq!(super::frame_duration(30.0), (1, 30));
+        assert_eq!(super::frame_duration(30000.0 / 1001.0), (1001, 30000));
+        assert_eq!(super::frame_duration(25.0), (1, 25));
+        assert_eq!(super::fcp_time(123, 30.0), "123/30s");
+        assert_eq!(super::fcp_time(10, 30000.0 / 1001.0), "10010/30000s");
+        assert_eq!(super::fcp_time(0, 30.0), "0s");
+        assert!(super::xmeml_rate(30000.0 / 1001.0).contains("<timebase>30</timebase><ntsc>TRUE</ntsc>"));
     }
 }

@@ -1,28 +1,35 @@
 //! The semantic multi-angle cut (paper §5.3): a trellis of cameras × reference frames, solved for the
-//! cheapest path by dynamic programming (Viterbi — the same optimum as the paper's shortest path).
+//! cheapest path by dynamic programming (the same optimum as the paper's shortest path).
 //! Node cost: front-facing (the torso normal against the direction to the camera) and off-centre
 //! (past 80 % of the half-frame), or a large constant where the person is not visible (out of frame,
-//! or covered by a nearer person); edge cost: cut-on-action (skeleton speed²) and a switch penalty γ.
-//! Then shots shorter than a minimum are removed. Pinned ranges are hard constraints.
+//! covered by a nearer person, or — from their own detections — not seen by the camera at all).
+//! Edge cost: a switch penalty γ and cut-on-action. The paper's λ3 term charges switches *during*
+//! motion; editors cut *on* motion, where the movement hides the cut (the issue asks for that), so
+//! here a switch while the person stands still is the dearer one. Shots last at least a minimum
+//! length in seconds unless the camera loses the person — a constraint of the programme, not a
+//! smoothing afterwards (the paper's average filter). Pinned ranges are hard constraints.
 
 mod export;
 mod label;
 mod render;
 
-pub use export::{edl, otio, shots, Shot};
+pub use export::{edl, fcpxml, multicam, otio, shots, xmeml, Angle, Multicam, Shot};
 pub use render::{render_cut, RenderOptions, RenderStats};
 
 use crate::geometry::project;
+use crate::io::truth_csv::IdentityRow;
 use crate::recon3d::Track3d;
 use crate::scene::{Layout, Scene};
 use nalgebra::Vector3;
 use serde::Serialize;
 use std::collections::BTreeMap;
 
-/// Weights with the defaults of the authors' code.
+/// Weights: the paper's terms (the defaults of the authors' code, but λ1 = 2: with shots of 2 s,
+/// facing the camera needs the weight; chosen on tuning scenes, see BENCHMARKS.md) and an editor's
+/// shot length.
 #[derive(Debug, Clone, Serialize)]
 pub struct CutParams {
-    /// λ1: front-facing term weight.
+    /// λ1: front-facing term weight (the authors' code: 1).
     pub front: f64,
     /// λ2: off-centre term weight (0.25 in the authors' code).
     pub centre: f64,
@@ -30,28 +37,49 @@ pub struct CutParams {
     pub centre_free: f64,
     /// Cost of a camera where the person is not visible (12).
     pub invisible: f64,
-    /// λ3: cut-on-action weight (per (m/frame)²).
+    /// λ3: cut-on-action weight — the extra cost of a switch while the person stands still
+    /// (a switch costs `switch + action · e^(−v / action_speed)`, v the skeleton's RMS joint speed).
     pub action: f64,
+    /// The speed (m/s) at which a switch counts as "on action" (its stillness cost falls to 1/e).
+    pub action_speed: f64,
     /// λ4·γ: the switch penalty (γ = 0.7).
     pub switch: f64,
-    /// Shots shorter than this (frames) are merged into their neighbours.
-    pub min_shot: usize,
+    /// The shortest shot (seconds): a shot ends sooner only where its camera loses the person or a
+    /// pin demands it. Editors cut every 2–4 s when following a person.
+    pub min_shot_s: f64,
     /// Share of the person's box another, nearer person may cover before the view counts as occluded.
     pub occlusion: f64,
+    /// The cost of a shot that ends at once where its camera loses the person, falling linearly to
+    /// 0 at the shortest shot: how many frames of an invisible person (`invisible` each) a
+    /// too-short shot is worth.
+    pub short_shot: f64,
+    /// With the person's detections: the share of their joints a camera's detection must have
+    /// (within 0.2 s) for the camera to count as seeing them.
+    pub detected_share: f64,
 }
 
 impl Default for CutParams {
     fn default() -> Self {
         CutParams {
-            front: 1.0,
+            front: 2.0,
             centre: 0.25,
             centre_free: 0.8,
             invisible: 12.0,
             action: 1.0,
+            action_speed: 0.3,
             switch: 0.7,
-            min_shot: 15,
+            min_shot_s: 2.0,
             occlusion: 0.5,
+            short_shot: 36.0,
+            detected_share: 0.5,
         }
+    }
+}
+
+impl CutParams {
+    /// The shortest shot in frames at `fps`.
+    pub fn min_shot_frames(&self, fps: f64) -> usize {
+        (self.min_shot_s * fps).round().max(1.0) as usize
     }
 }
 
@@ -90,8 +118,69 @@ fn projected_box(scene: &Scene, cam: usize, frame: usize, v: &[Option<Vector3<f6
     Some([b[0], b[1], e[0], e[1]])
 }
 
-/// Node costs `[frame][camera]` and visibility for one person, the others occluding.
-pub fn node_costs(scene: &Scene, person: i64, people: &BTreeMap<i64, Track3d>, p: &CutParams) -> NodeCosts {
+/// Where the followed person's own detections are: per camera, the camera frames where a detection
+/// is theirs (identities.csv, edits applied). The 3D skeleton's projection says where they would
+/// be; the detections say whether the camera saw them there — a shelf or a pillar, a truncation, a
+/// pose the detector missed are only in the detections.
+#[derive(Debug, Clone, Default)]
+pub struct Sightings {
+    /// Per camera: camera frame → the share of the layout's joints its detection of the person has.
+    pub frames: Vec<BTreeMap<usize, f64>>,
+}
+
+impl Sightings {
+    /// From the person's detections `(camera, frame, detection)` of `scene`. A joint counts as
+    /// detected when its confidence is at least half the median of the person's keypoints: guesses
+    /// at hidden joints come with low confidence, and "low" is measured on the detector at hand
+    /// (OpenPose's typical joint is at 0.8, MoveNet's lower).
+    pub fn from_detections(scene: &Scene, mine: impl IntoIterator<Item = (usize, usize, usize)>) -> Sightings {
+        let joints = scene.layout.map_or(1, |l| l.joint_count()).max(1) as f64;
+        let dets: Vec<(usize, usize, &crate::scene::Detection)> =
+            mine.into_iter().filter_map(|(c, f, d)| Some((c, f, scene.poses.get(c)?.frames.get(f)?.get(d)?))).collect();
+        let mut conf: Vec<f32> =
+            dets.iter().flat_map(|(_, _, d)| d.keypoints.iter().filter(|k| k.visible()).map(|k| k.c)).collect();
+        conf.sort_by(f32::total_cmp);
+        let min_c = conf.get(conf.len() / 2).copied().unwrap_or(0.0) / 2.0;
+        let mut frames = vec![BTreeMap::new(); scene.cameras.len()];
+        for (c, f, det) in dets {
+            let share = det.keypoints.iter().filter(|k| k.visible() && k.c >= min_c).count() as f64 / joints;
+            let e: &mut f64 = frames[c].entry(f).or_insert(0.0);
+            *e = e.max(share);
+        }
+        Sightings { frames }
+    }
+
+    /// The person's rows of identities.csv.
+    pub fn of_person(scene: &Scene, rows: &[IdentityRow], person: i64) -> Sightings {
+        Self::from_detections(
+            scene,
+            rows.iter().filter(|r| r.person == person).map(|r| (r.camera, r.frame, r.detection)),
+        )
+    }
+
+    /// The share of joints detected in `cam` at the detection nearest `frame` within `slack` frames
+    /// (a detector's short misses do not make a camera blind); 0 without one.
+    pub fn near(&self, cam: usize, frame: usize, slack: usize) -> f64 {
+        self.frames.get(cam).map_or(0.0, |f| {
+            f.range(frame.saturating_sub(slack)..=frame + slack)
+                .min_by_key(|x| x.0.abs_diff(frame))
+                .map_or(0.0, |x| *x.1)
+        })
+    }
+}
+
+/// How long a detector may miss a person (seconds) before the camera counts as not seeing them.
+const SIGHTING_SLACK_S: f64 = 0.2;
+
+/// Node costs `[frame][camera]` and visibility for one person, the others occluding; with
+/// `sightings`, a camera also needs a detection of the person near the frame to count as seeing them.
+pub fn node_costs(
+    scene: &Scene,
+    person: i64,
+    people: &BTreeMap<i64, Track3d>,
+    sightings: Option<&Sightings>,
+    p: &CutParams,
+) -> NodeCosts {
     let layout = scene.layout.expect("a scene with poses");
     let Some(track) = people.get(&person) else { return Vec::new() };
     let n = scene.cameras.len();
@@ -148,7 +237,9 @@ pub fn node_costs(scene: &Scene, person: i64, people: &BTreeMap<i64, Track3d>, p
                 let ih = (bx[3].min(ob[3]) - bx[1].max(ob[1])).max(0.0);
                 iw * ih / area > p.occlusion
             });
-            if !inside || occluded || my_depth <= 0.0 {
+            let slack = (SIGHTING_SLACK_S * scene.timeline.fps[c]).round() as usize;
+            let unseen = sightings.is_some_and(|s| s.near(c, cf, slack) < p.detected_share);
+            if !inside || occluded || unseen || my_depth <= 0.0 {
                 costs.push((p.invisible, false));
                 continue;
             }
@@ -166,103 +257,133 @@ pub fn node_costs(scene: &Scene, person: i64, people: &BTreeMap<i64, Track3d>, p
     out
 }
 
-/// The cheapest camera path (Viterbi), then short shots removed; `pins` are obeyed exactly.
+/// The cheapest camera path with shots of at least `p.min_shot_s`; `pins` are obeyed exactly.
 pub fn cut_person(
     scene: &Scene,
     person: i64,
     people: &BTreeMap<i64, Track3d>,
+    sightings: Option<&Sightings>,
     pins: &[Pin],
     p: &CutParams,
 ) -> Vec<CutFrame> {
-    let nodes = node_costs(scene, person, people, p);
-    solve(&nodes, &people[&person], pins, p)
+    let nodes = node_costs(scene, person, people, sightings, p);
+    solve(&nodes, &people[&person], pins, p, scene.timeline.reference_fps)
 }
 
 /// Node costs per frame and camera: (cost, visible).
 pub type NodeCosts = Vec<(i64, Vec<(f64, bool)>)>;
 
-/// The Viterbi path over given node costs (the edge costs from `track`'s motion and the switch
-/// penalty), then short shots removed; `pins` are obeyed exactly.
-pub fn solve(nodes: &NodeCosts, track: &Track3d, pins: &[Pin], p: &CutParams) -> Vec<CutFrame> {
+/// The cheapest path over given node costs (reference frames at `fps`), by dynamic programming
+/// over (camera, length of the current shot so far, counted up to the shortest shot L): a shot may
+/// end before L frames only where its camera does not see the person at the next frame (the
+/// person would be lost) or a pin begins or ends. A switch costs γ plus the cut-on-action term,
+/// which makes switches while the person is still dearer than switches on motion. `pins` are
+/// obeyed exactly. O(frames × cameras × L) time, O(frames × cameras) memory.
+pub fn solve(nodes: &NodeCosts, track: &Track3d, pins: &[Pin], p: &CutParams, fps: f64) -> Vec<CutFrame> {
     let n = nodes.first().map_or(0, |x| x.1.len());
     if nodes.is_empty() || n == 0 {
         return Vec::new();
     }
+    let l = p.min_shot_frames(fps);
     let pinned = |t: i64| pins.iter().rev().find(|q| q.from <= t && t <= q.to).map(|q| q.camera);
+    let pin_at: Vec<Option<usize>> = nodes.iter().map(|x| pinned(x.0)).collect();
     let node = |i: usize, c: usize| -> f64 {
-        match pinned(nodes[i].0) {
+        match pin_at[i] {
             Some(pc) if pc != c => f64::INFINITY,
             _ => nodes[i].1[c].0,
         }
     };
-    let speed2 = |i: usize| -> f64 {
-        // skeleton motion between consecutive frames (m/frame)², over the joints both have
-        let (Some(a), Some(b)) = (track.get(&nodes[i - 1].0), track.get(&nodes[i].0)) else { return 0.0 };
+    let switch_cost = |i: usize| -> f64 {
+        // the skeleton's RMS joint speed (m/s) between consecutive frames, over the joints both have
+        let (Some(a), Some(b)) = (track.get(&nodes[i - 1].0), track.get(&nodes[i].0)) else { return p.switch };
         let d: Vec<f64> =
             a.iter().zip(b).filter_map(|(x, y)| Some((x.as_ref()? - y.as_ref()?).norm_squared())).collect();
-        d.iter().sum::<f64>() / d.len().max(1) as f64
-    };
-    let mut cost: Vec<f64> = (0..n).map(|c| node(0, c)).collect();
-    let mut back: Vec<Vec<usize>> = vec![vec![0; n]];
-    for i in 1..nodes.len() {
-        let switch = p.switch + p.action * speed2(i) / (nodes[i].0 - nodes[i - 1].0).max(1) as f64;
-        let best_prev = (0..n).min_by(|&a, &b| cost[a].total_cmp(&cost[b])).expect("cameras");
-        let mut next = vec![0.0; n];
-        let mut from = vec![0usize; n];
-        for c in 0..n {
-            let (stay, change) = (cost[c], cost[best_prev] + switch);
-            (next[c], from[c]) = if stay <= change { (stay, c) } else { (change, best_prev) };
-            next[c] += node(i, c);
+        if d.is_empty() {
+            return p.switch;
         }
-        cost = next;
-        back.push(from);
+        let dt = (nodes[i].0 - nodes[i - 1].0).max(1) as f64 / fps;
+        let speed = (d.iter().sum::<f64>() / d.len() as f64).sqrt() / dt;
+        p.switch + p.action * (-speed / p.action_speed.max(1e-6)).exp()
+    };
+    // cost[c * l + (d − 1)]: the cheapest path ending on camera c with a current shot of d frames
+    // (d = l: l or more)
+    let at = |c: usize, d: usize| c * l + d - 1;
+    let mut cost = vec![f64::INFINITY; n * l];
+    for c in 0..n {
+        cost[at(c, 1)] = node(0, c);
     }
-    let mut c = (0..n).min_by(|&a, &b| cost[a].total_cmp(&cost[b])).expect("cameras");
+    // per frame and camera: where a switch onto it came from (camera, shot length), and, for the
+    // state "l or more", whether it was reached by staying from l − 1 (0), from l (1) or, when
+    // l = 1, by a switch (2)
+    let mut switch_from: Vec<Vec<(u32, u32)>> = vec![vec![(0, 0); n]];
+    let mut full_from: Vec<Vec<u8>> = vec![vec![0; n]];
+    let mut next = vec![f64::INFINITY; n * l];
+    for i in 1..nodes.len() {
+        let sc = switch_cost(i);
+        let boundary = pin_at[i] != pin_at[i - 1];
+        // the cheapest state of each camera that may end its shot here
+        let leave: Vec<(f64, usize)> = (0..n)
+            .map(|c| {
+                let early = boundary || !nodes[i].1[c].1;
+                if early {
+                    // a shot cut short where the camera loses the person costs its missing share
+                    let short = |d: usize| if boundary { 0.0 } else { p.short_shot * (l - d) as f64 / l as f64 };
+                    (1..=l).map(|d| (cost[at(c, d)] + short(d), d)).min_by(|a, b| a.0.total_cmp(&b.0)).expect("l ≥ 1")
+                } else {
+                    (cost[at(c, l)], l)
+                }
+            })
+            .collect();
+        // the best and second-best cameras to switch from (a switch onto c cannot come from c)
+        let mut order: Vec<usize> = (0..n).collect();
+        order.sort_by(|&a, &b| leave[a].0.total_cmp(&leave[b].0));
+        let mut sf = vec![(0u32, 0u32); n];
+        let mut ff = vec![0u8; n];
+        for c in 0..n {
+            let src = if order[0] != c { order[0] } else { order.get(1).copied().unwrap_or(c) };
+            let switched = if src != c { leave[src].0 + sc } else { f64::INFINITY };
+            sf[c] = (src as u32, leave[src].1 as u32);
+            let nc = node(i, c);
+            if l == 1 {
+                let stay = cost[at(c, 1)];
+                (next[at(c, 1)], ff[c]) = if stay <= switched { (stay, 1) } else { (switched, 2) };
+                next[at(c, 1)] += nc;
+                continue;
+            }
+            next[at(c, 1)] = switched + nc;
+            for d in 2..l {
+                next[at(c, d)] = cost[at(c, d - 1)] + nc;
+            }
+            let (from_short, from_full) = (cost[at(c, l - 1)], cost[at(c, l)]);
+            (next[at(c, l)], ff[c]) = if from_full <= from_short { (from_full, 1) } else { (from_short, 0) };
+            next[at(c, l)] += nc;
+        }
+        std::mem::swap(&mut cost, &mut next);
+        switch_from.push(sf);
+        full_from.push(ff);
+    }
+    let best = (0..n * l).min_by(|&a, &b| cost[a].total_cmp(&cost[b])).expect("states");
+    let (mut c, mut d) = (best / l, best % l + 1);
     let mut path = vec![0usize; nodes.len()];
     for i in (0..nodes.len()).rev() {
         path[i] = c;
-        c = back[i][c];
+        if i == 0 {
+            break;
+        }
+        let by_switch = if l == 1 { full_from[i][c] == 2 } else { d == 1 };
+        if by_switch {
+            let (sc, sd) = switch_from[i][c];
+            (c, d) = (sc as usize, sd as usize);
+        } else if d == l && (l == 1 || full_from[i][c] == 1) {
+            // stayed in "l or more"
+        } else {
+            d -= 1;
+        }
     }
-    remove_short_shots(&mut path, p.min_shot, &|i| pinned(nodes[i].0).is_some(), &|i, c| nodes[i].1[c].1);
     path.iter()
         .enumerate()
         .map(|(i, &c)| CutFrame { frame: nodes[i].0, camera: c, cost: nodes[i].1[c].0, visible: nodes[i].1[c].1 })
         .collect()
-}
-
-/// Shots shorter than `min` frames take the camera of a neighbouring shot that sees the person
-/// there (pinned frames never change).
-fn remove_short_shots(
-    path: &mut [usize],
-    min: usize,
-    pinned: &dyn Fn(usize) -> bool,
-    visible: &dyn Fn(usize, usize) -> bool,
-) {
-    loop {
-        let mut shots: Vec<(usize, usize)> = Vec::new(); // [start, end)
-        let mut s = 0;
-        for i in 1..=path.len() {
-            if i == path.len() || path[i] != path[s] {
-                shots.push((s, i));
-                s = i;
-            }
-        }
-        let mut changed = false;
-        for (k, &(a, b)) in shots.iter().enumerate() {
-            if b - a >= min || shots.len() == 1 || (a..b).any(pinned) {
-                continue;
-            }
-            let cands = [k.checked_sub(1).map(|j| path[shots[j].0]), shots.get(k + 1).map(|s| path[s.0])];
-            if let Some(c) = cands.into_iter().flatten().find(|&c| (a..b).all(|i| visible(i, c))) {
-                path[a..b].iter_mut().for_each(|x| *x = c);
-                changed = true;
-                break;
-            }
-        }
-        if !changed {
-            return;
-        }
-    }
 }
 
 /// `cut/person_<P>.csv`: `frame,camera,cost,visible`.
@@ -272,4 +393,17 @@ pub fn cut_csv(scene: &Scene, cut: &[CutFrame]) -> String {
         s.push_str(&format!("{},{},{:.4},{}\n", f.frame, scene.cameras[f.camera].name, f.cost, f.visible as u8));
     }
     s
+}
+
+/// The reference-frame ranges `[from, to]` where the cut's camera does not see the person (where it
+/// could not follow them).
+pub fn lost_ranges(cut: &[CutFrame]) -> Vec<(i64, i64)> {
+    let mut out: Vec<(i64, i64)> = Vec::new();
+    for f in cut.iter().filter(|f| !f.visible) {
+        match out.last_mut() {
+            Some(r) if r.1 + 1 == f.frame => r.1 = f.frame,
+            _ => out.push((f.frame, f.frame)),
+        }
+    }
+    out
 }

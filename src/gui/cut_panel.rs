@@ -19,7 +19,7 @@ use std::sync::Arc;
 struct Key {
     person: i64,
     switch: f64,
-    min_shot: usize,
+    min_shot_s: f64,
     pins: Vec<(i64, i64, usize)>,
     offsets: Vec<Option<f64>>,
 }
@@ -27,7 +27,8 @@ struct Key {
 pub struct CutView {
     pub person: Option<i64>,
     pub switch: f64,
-    pub min_shot: usize,
+    /// The shortest shot, seconds.
+    pub min_shot_s: f64,
     /// The cut on screen.
     pub frames: Vec<CutFrame>,
     solved: Option<Key>,
@@ -52,7 +53,7 @@ impl Default for CutView {
         CutView {
             person: None,
             switch: p.switch,
-            min_shot: p.min_shot,
+            min_shot_s: p.min_shot_s,
             frames: Vec::new(),
             solved: None,
             running: None,
@@ -112,7 +113,7 @@ fn keep_solved(s: &mut Session, repaint: &egui::Context) {
     let key = Key {
         person,
         switch: s.cut.switch,
-        min_shot: s.cut.min_shot,
+        min_shot_s: s.cut.min_shot_s,
         pins,
         offsets: s.review.timeline.offsets.clone(),
     };
@@ -128,6 +129,14 @@ fn keep_solved(s: &mut Session, repaint: &egui::Context) {
         s.cut.solved = Some(key);
         return;
     }
+    // the person's own detections as the window shows them (edits included)
+    let mut mine = Vec::new();
+    for (c, track) in s.scene.poses.iter().enumerate() {
+        for (f, dets) in track.frames.iter().enumerate() {
+            mine.extend((0..dets.len()).filter(|&d| s.review.person_of(c, f, d) == person).map(|d| (c, f, d)));
+        }
+    }
+    let sightings = crate::cut::Sightings::from_detections(&s.scene, mine);
     let (tx, rx) = channel();
     let (scene, timeline, repaint, k) = (s.scene.clone(), s.review.timeline.clone(), repaint.clone(), key.clone());
     std::thread::Builder::new()
@@ -136,8 +145,8 @@ fn keep_solved(s: &mut Session, repaint: &egui::Context) {
             let mut synced = (*scene).clone();
             synced.timeline = timeline;
             let pins: Vec<Pin> = k.pins.iter().map(|&(from, to, camera)| Pin { from, to, camera }).collect();
-            let p = CutParams { switch: k.switch, min_shot: k.min_shot, ..Default::default() };
-            let _ = tx.send(crate::cut::cut_person(&synced, k.person, &tracks, &pins, &p));
+            let p = CutParams { switch: k.switch, min_shot_s: k.min_shot_s, ..Default::default() };
+            let _ = tx.send(crate::cut::cut_person(&synced, k.person, &tracks, Some(&sightings), &pins, &p));
             repaint.request_repaint();
         })
         .expect("a cut thread");
@@ -168,7 +177,8 @@ pub fn cut_panel(ui: &mut egui::Ui, s: &mut Session) {
                 }
             });
         ui.add(egui::Slider::new(&mut s.cut.switch, 0.0..=5.0).text("switching penalty"));
-        ui.add(egui::Slider::new(&mut s.cut.min_shot, 1..=120).text("shortest shot (frames)"));
+        ui.add(egui::Slider::new(&mut s.cut.min_shot_s, 0.0..=8.0).step_by(0.1).suffix(" s").text("shortest shot"))
+            .on_hover_text("Shots end sooner only where the camera loses the person or a pin ends");
         if s.cut.running.is_some() {
             ui.add(egui::Spinner::new());
         }
@@ -323,6 +333,7 @@ fn pin_row(ui: &mut egui::Ui, s: &mut Session) {
                 );
             }
             ui.label(egui::RichText::new("· drag over the strip to pick a range, then a camera to pin it").weak());
+            lock_shot_button(ui, s);
             return;
         };
         ui.label(format!("frames {a}–{b}: pin"));
@@ -349,20 +360,63 @@ fn pin_row(ui: &mut egui::Ui, s: &mut Session) {
     });
 }
 
+/// The shot under the playhead: its first and last reference frames and camera.
+pub fn shot_at_playhead(s: &Session) -> Option<(i64, i64, usize)> {
+    let t = s.play.t.round() as i64;
+    let i = s.cut.frames.iter().position(|f| f.frame == t)?;
+    let c = s.cut.frames[i].camera;
+    let same = |f: &CutFrame| f.camera == c;
+    let mut a = i;
+    while a > 0 && same(&s.cut.frames[a - 1]) && s.cut.frames[a - 1].frame + 1 == s.cut.frames[a].frame {
+        a -= 1;
+    }
+    let mut b = i;
+    while b + 1 < s.cut.frames.len()
+        && same(&s.cut.frames[b + 1])
+        && s.cut.frames[b].frame + 1 == s.cut.frames[b + 1].frame
+    {
+        b += 1;
+    }
+    Some((s.cut.frames[a].frame, s.cut.frames[b].frame, c))
+}
+
+/// "Lock this shot": pins the shot under the playhead (its range, its camera), so re-solving with
+/// other settings or pins keeps it.
+fn lock_shot_button(ui: &mut egui::Ui, s: &mut Session) {
+    let (Some(person), Some((a, b, c))) = (s.cut.person, shot_at_playhead(s).filter(|_| s.cut.is_current())) else {
+        return;
+    };
+    let cam = s.scene.cameras[c].name.clone();
+    if ui.button(format!("Lock this shot ({cam}, frames {a}–{b})")).clicked() {
+        match s.review.pin(person, a, b, c) {
+            Ok(()) => s.say(format!("shot {a}–{b} of person {person}'s cut locked to {cam}"), false),
+            Err(e) => s.say(e.to_string(), true),
+        }
+    }
+}
+
 fn export_buttons(ui: &mut egui::Ui, s: &mut Session) {
     render_button(ui, s);
     let Some(person) = s.cut.person.filter(|_| !s.cut.frames.is_empty()) else { return };
     let title = format!("person_{person}");
-    for (label, ext) in [("Export EDL…", "edl"), ("Export OTIO…", "otio")] {
-        if ui.button(label).clicked() {
+    let formats = [
+        ("FCPXML…", "fcpxml", "Final Cut Pro / Resolve: multicam clip, the cut as angle selections"),
+        ("FCP 7 XML…", "xml", "Premiere / Resolve: the synced angles stacked, and the cut"),
+        ("OTIO…", "otio", "OpenTimelineIO: a track per angle and the cut track"),
+        ("EDL…", "edl", "CMX 3600: the flattened cut"),
+    ];
+    ui.label("export");
+    for (label, ext, hover) in formats {
+        if ui.button(label).on_hover_text(hover).clicked() {
             let mut synced = (*s.scene).clone();
             synced.timeline = s.review.timeline.clone();
             if let Some(path) = rfd::FileDialog::new().set_file_name(format!("{title}.{ext}")).save_file() {
                 let shots = crate::cut::shots(&synced, &s.cut.frames);
-                let text = if ext == "edl" {
-                    crate::cut::edl(&synced, &title, &shots)
-                } else {
-                    crate::cut::otio(&synced, &title, &shots)
+                let text = match ext {
+                    "edl" => crate::cut::edl(&synced, &title, &shots),
+                    "otio" => crate::cut::otio(&synced, &title, &shots),
+                    "fcpxml" => crate::cut::fcpxml(&synced, &title, &shots),
+                    _ => crate::cut::xmeml(&synced, &title, &shots),
                 };
                 match crate::store::write_atomic(&path, text.as_bytes()) {
                     Ok(()) => s.say(format!("exported {}", path.display()), false),

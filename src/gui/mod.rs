@@ -20,7 +20,7 @@ mod views;
 mod work;
 
 pub use app::{act_on, AppOptions, ReviewApp};
-pub use cut_panel::{camera_at, start_render, CutView};
+pub use cut_panel::{camera_at, shot_at_playhead, start_render, CutView};
 pub use palette::person_colour;
 pub use session::{load, Session, Tab};
 pub use shortcuts::{Action, SHORTCUTS};

@@ -237,6 +237,58 @@ pub fn project_capsules(cam: &Camera, pose: &Pose, joints: &Joints) -> Vec<Capsu
         .collect()
 }
 
+/// Whether a joint of person `pi` (world `x`, at `depth` from the camera centred at `centre`, seen
+/// at pixel `px`) is hidden by a nearer body or a static occluder.
+fn joint_hidden(
+    capsules: &[Vec<Capsule2d>],
+    occluders: &[Occluder],
+    centre: Vector3<f64>,
+    pi: usize,
+    depth: f64,
+    px: Vector2<f64>,
+    x: Vector3<f64>,
+) -> bool {
+    capsules
+        .iter()
+        .enumerate()
+        .any(|(qi, caps)| qi != pi && caps.iter().any(|c| c.depth < depth - 0.15 && c.distance(px) < c.radius))
+        || occluders.iter().any(|o| o.blocks(centre, x))
+}
+
+/// The truth of "this camera sees person `pi`" at world time `t`: the share of their joints that
+/// are in front of the camera, inside the frame and hidden by no nearer body and no occluder (the
+/// detector's own test, without its errors). 0 while they are away.
+#[allow(clippy::too_many_arguments)]
+pub fn visible_share(
+    cam: &Camera,
+    pose: &Pose,
+    people: &[Person],
+    occluders: &[Occluder],
+    t: f64,
+    pi: usize,
+    layout: Layout,
+) -> f64 {
+    if !people[pi].present(t) {
+        return 0.0;
+    }
+    let capsules: Vec<Vec<Capsule2d>> = people
+        .iter()
+        .map(|p| if p.present(t) { project_capsules(cam, pose, &pose_joints(&p.body, &p.at(t))) } else { Vec::new() })
+        .collect();
+    let pts = pose_joints(&people[pi].body, &people[pi].at(t)).for_layout(layout);
+    let centre = pose.centre();
+    let seen = pts
+        .iter()
+        .filter(|x| {
+            let depth = (pose.r * *x + pose.t).z;
+            let Some(px) = project_pose(cam, pose, **x).filter(|_| depth > 0.3) else { return false };
+            let inside = px.x >= 0.0 && px.y >= 0.0 && px.x < cam.width as f64 && px.y < cam.height as f64;
+            inside && !joint_hidden(&capsules, occluders, centre, pi, depth, px, **x)
+        })
+        .count();
+    seen as f64 / pts.len().max(1) as f64
+}
+
 /// One frame's detections and who each one really is (−1 for spurious).
 pub struct FrameDetections {
     pub detections: Vec<Detection>,
@@ -299,10 +351,7 @@ pub fn detect_frame(
                 continue;
             };
             let inside = px.x >= 0.0 && px.y >= 0.0 && px.x < cam.width as f64 && px.y < cam.height as f64;
-            let hidden =
-                capsules.iter().enumerate().any(|(qi, caps)| {
-                    qi != pi && caps.iter().any(|c| c.depth < depth - 0.15 && c.distance(px) < c.radius)
-                }) || occluders.iter().any(|o| o.blocks(centre, *x));
+            let hidden = joint_hidden(&capsules, occluders, centre, pi, depth, px, *x);
             let sigma = (noise.sigma_px + noise.sigma_per_m * depth) * scale;
             if !inside {
                 kps.push(Keypoint::default());

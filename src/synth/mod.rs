@@ -12,7 +12,7 @@ mod rng;
 
 pub use body::{pose_joints, Body, PoseState};
 pub use corpus::write_labelled_corpus;
-pub use detector::{project_capsules, Capsule2d, NoiseModel, Occluder, CAPSULES};
+pub use detector::{project_capsules, visible_share, Capsule2d, NoiseModel, Occluder, CAPSULES};
 pub use motion::{Absences, Person, Role};
 pub use render::{background, render_frame, Look};
 pub use rng::Rng;
@@ -125,6 +125,30 @@ impl SynthScene {
             .max()
             .unwrap_or(0);
         (lo, hi)
+    }
+
+    /// The truth of how well camera `cam` sees person `p` at its frame `f`: the share of their
+    /// joints in the frame and hidden by nobody and nothing (0 while they are away).
+    pub fn seen_share(&self, cam: usize, f: usize, p: usize) -> f64 {
+        let t = self.starts[cam] + f as f64 / self.fps(cam);
+        let c = &self.cameras[cam];
+        visible_share(c, c.pose(f), &self.people, &self.occluders, t, p, self.params.layout)
+    }
+
+    /// Whether person `p` turns their front (the torso's normal) towards camera `cam` at its frame `f`.
+    pub fn faces(&self, cam: usize, f: usize, p: usize) -> bool {
+        let t = self.starts[cam] + f as f64 / self.fps(cam);
+        let layout = self.params.layout;
+        let j = pose_joints(&self.people[p].body, &self.people[p].at(t)).for_layout(layout);
+        let at = |n: &str| layout.joint_index(n).map(|i| j[i]);
+        let (Some(ls), Some(rs), Some(lh), Some(rh)) = (at("LShoulder"), at("RShoulder"), at("LHip"), at("RHip"))
+        else {
+            return false;
+        };
+        let up = (ls + rs) / 2.0 - (lh + rh) / 2.0;
+        let normal = (ls - rs).cross(&up);
+        let centre = (ls + rs + lh + rh) / 4.0;
+        normal.dot(&(self.cameras[cam].pose(f).centre() - centre)) > 0.0
     }
 
     /// World time of a reference frame.
