@@ -235,3 +235,44 @@ fn a_crossing_person_makes_the_cut_switch_away_while_they_block_the_view() {
     let nodes = node_costs(&s, 0, &people, None, &params);
     assert!(!nodes.iter().find(|n| n.0 == 30).unwrap().1[preferred].1, "camera {preferred} counts as occluded");
 }
+
+/// `troupe cut` as a user runs it, on a scene whose stages are the truth's (sync, identities, 3D):
+/// it writes the cut and the four exports and says how long the shots are; footage that is not
+/// in the folder is named; a person no camera ever sees is an error that says so, and writes nothing.
+#[test]
+fn troupe_cut_writes_every_export_and_refuses_a_person_nobody_sees() {
+    let (dir, _s, _people) = setup();
+    let out = dir.path().join("troupe");
+    std::fs::create_dir_all(&out).unwrap();
+    for (from, to) in
+        [("offsets.json", "sync.json"), ("skeletons3d.csv", "skeletons3d.csv"), ("identities.csv", "identities.csv")]
+    {
+        std::fs::copy(dir.path().join("gt").join(from), out.join(to)).unwrap();
+    }
+    let cut = |person: &str| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_troupe"))
+            .args(["cut", dir.path().to_str().unwrap(), "--person", person])
+            .output()
+            .unwrap()
+    };
+    let o = cut("0");
+    let text = String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{text}");
+    assert!(text.contains("median") && text.contains("shots"), "{text}");
+    assert!(text.contains("no footage in the scene folder for cam01"), "JSON-only scene: {text}");
+    for ext in ["csv", "edl", "otio", "fcpxml", "xml"] {
+        assert!(out.join(format!("cut/person_0.{ext}")).is_file(), "{ext}");
+    }
+    // person 1's detections all made unassigned: no camera sees them, whatever the skeleton says
+    let ids = std::fs::read_to_string(out.join("identities.csv")).unwrap();
+    let blind: String = ids
+        .lines()
+        .map(|l| if l.ends_with(",1") { format!("{},-1\n", l.rsplit_once(',').unwrap().0) } else { format!("{l}\n") })
+        .collect();
+    std::fs::write(out.join("identities.csv"), blind).unwrap();
+    let o = cut("1");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(err.contains("person 1 is never visible"), "{err}");
+    assert!(!out.join("cut/person_1.csv").exists(), "nothing written for a cut that cannot be made");
+}

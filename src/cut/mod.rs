@@ -407,3 +407,83 @@ pub fn lost_ranges(cut: &[CutFrame]) -> Vec<(i64, i64)> {
     }
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector3;
+
+    /// A skeleton of one joint at x(t) per frame.
+    fn track(frames: i64, x: impl Fn(i64) -> f64) -> Track3d {
+        (0..frames).map(|f| (f, vec![Some(Vector3::new(x(f), 0.0, 1.0))])).collect()
+    }
+
+    fn shots(cut: &[CutFrame]) -> Vec<(i64, usize)> {
+        let mut out: Vec<(i64, usize)> = Vec::new();
+        for f in cut {
+            if out.last().is_none_or(|s| s.1 != f.camera) {
+                out.push((f.frame, f.camera));
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn a_shot_ends_early_only_where_its_camera_loses_the_person() {
+        // camera 1 is a little better on even 10-frame stripes: without a shortest shot the cut
+        // flickers; with 1 s (30 frames) it holds
+        let nodes: NodeCosts =
+            (0..300).map(|f| (f, vec![(0.5, true), (if (f / 10) % 2 == 0 { 0.1 } else { 0.9 }, true)])).collect();
+        let still = track(300, |_| 0.0);
+        let free = solve(&nodes, &still, &[], &CutParams { min_shot_s: 0.0, action: 0.0, ..Default::default() }, 30.0);
+        assert!(shots(&free).len() > 20, "{} shots", shots(&free).len());
+        let p = CutParams { min_shot_s: 1.0, action: 0.0, ..Default::default() };
+        let held = solve(&nodes, &still, &[], &p, 30.0);
+        let s = shots(&held);
+        for w in s.windows(2) {
+            assert!(w[1].0 - w[0].0 >= 30, "a shot of {} frames: {s:?}", w[1].0 - w[0].0);
+        }
+        // camera 0 loses the person for frames 100–140: the cut leaves at once (even from a shot
+        // just begun) and shows someone who sees them
+        let mut lossy = nodes.clone();
+        for n in lossy.iter_mut().filter(|n| (100..=140).contains(&n.0)) {
+            n.1[0] = (p.invisible, false);
+        }
+        for n in lossy.iter_mut().filter(|n| (90..100).contains(&n.0)) {
+            n.1[1] = (p.invisible, false); // only camera 0 sees them just before
+        }
+        let cut = solve(&lossy, &still, &[], &p, 30.0);
+        assert!(cut.iter().filter(|f| (90..=140).contains(&f.frame)).all(|f| f.visible), "{:?}", shots(&cut));
+        assert_eq!(lost_ranges(&cut), vec![]);
+        // a pin is obeyed and its edges may cut short
+        let pin = Pin { from: 150, to: 160, camera: 0 };
+        let pinned = solve(&nodes, &still, &[pin], &p, 30.0);
+        assert!(pinned.iter().filter(|f| (150..=160).contains(&f.frame)).all(|f| f.camera == 0));
+    }
+
+    #[test]
+    fn where_the_choice_is_free_the_cut_falls_on_motion() {
+        // camera 0 is best until 40, camera 1 from 160; between, both are equal: one switch
+        // somewhere in 40..160. The person stands until 100 and walks after.
+        let nodes: NodeCosts = (0..200)
+            .map(|f| {
+                let (a, b) = if f < 40 {
+                    (0.0, 1.0)
+                } else if f > 160 {
+                    (1.0, 0.0)
+                } else {
+                    (0.5, 0.5)
+                };
+                (f, vec![(a, true), (b, true)])
+            })
+            .collect();
+        let walk = track(200, |f| if f < 100 { 0.0 } else { (f - 100) as f64 * 1.2 / 30.0 });
+        let cut = solve(&nodes, &walk, &[], &CutParams { min_shot_s: 0.5, ..Default::default() }, 30.0);
+        let s = shots(&cut);
+        assert_eq!(s.len(), 2, "{s:?}");
+        assert!((100..=160).contains(&s[1].0), "the switch at {} falls while they walk", s[1].0);
+        let stand = track(200, |f| if f < 100 { (f as f64) * 1.2 / 30.0 } else { 100.0 * 1.2 / 30.0 });
+        let s = shots(&solve(&nodes, &stand, &[], &CutParams { min_shot_s: 0.5, ..Default::default() }, 30.0));
+        assert!((40..100).contains(&s[1].0), "the switch at {} falls while they walk", s[1].0);
+    }
+}
