@@ -220,13 +220,17 @@ pub fn cut(a: CutArgs) -> anyhow::Result<()> {
         bar.finish_and_clear();
         let s = t.elapsed().as_secs_f64();
         println!(
-            "rendered {} frames {}×{} ({}) in {s:.1} s = {:.1} frames/s{} → {}",
+            "rendered {} frames {}×{} ({}) in {s:.1} s = {:.1} frames/s{}, {} → {}",
             stats.frames,
             stats.width,
             stats.height,
             stats.codec,
             stats.frames as f64 / s,
             if stats.missing > 0 { format!(", {} black (no footage)", stats.missing) } else { String::new() },
+            match &stats.audio {
+                Ok(cam) => format!("sound from {cam}"),
+                Err(why) => format!("no sound ({why})"),
+            },
             path.display()
         );
     }

@@ -32,6 +32,9 @@ pub struct RenderStats {
     pub codec: String,
     /// Frames shown black: no footage of that camera at that time.
     pub missing: usize,
+    /// The camera whose sound the render carries (the reference camera's, when its footage has
+    /// audio), or why there is none.
+    pub audio: std::result::Result<String, String>,
 }
 
 /// One sequential reader per camera, seeking only when the cut jumps.
@@ -91,7 +94,20 @@ pub fn render_cut(
         ((((mw as f64 * s) as u32) & !1).max(2), (((mh as f64 * s) as u32) & !1).max(2))
     });
     let fps = scene.timeline.reference_fps;
-    let mut writer = match VideoWriter::create(out, w, h, fps, 0, None) {
+    // the sound of the reference camera (the timeline's camera 0), under every shot
+    let reference = 0;
+    let audio = match (&scene.media.first().cloned().flatten(), scene.timeline.offsets.first().copied().flatten()) {
+        (Some(MediaSource::Video(p)), Some(_)) if crate::io::video_writer::has_audio(p) => {
+            let origin = crate::io::video::probe(p).map(|i| i.start_time).unwrap_or(0.0);
+            Ok(crate::io::video_writer::AudioSource { path: p.clone(), origin })
+        }
+        (Some(MediaSource::Video(_)), Some(_)) => {
+            Err(format!("{}'s footage has no audio", scene.cameras[reference].name))
+        }
+        (Some(MediaSource::Video(_)), None) => Err(format!("{} is not synchronised", scene.cameras[reference].name)),
+        _ => Err(format!("{} has no video file (no audio to carry)", scene.cameras[reference].name)),
+    };
+    let mut writer = match VideoWriter::create_with_audio(out, w, h, fps, 0, None, audio.as_ref().ok()) {
         Ok(v) => v,
         Err(e) => return Ok(Err(e)),
     };
@@ -131,10 +147,18 @@ pub fn render_cut(
         if let Err(e) = writer.push_rgb(&canvas) {
             return Ok(Err(e));
         }
+        if let Some(k0) = audio.is_ok().then(|| scene.timeline.camera_frame(reference, cf.frame as f64)).flatten() {
+            let f0 = scene.timeline.fps[reference];
+            let from = k0 / f0;
+            if let Err(e) = writer.copy_audio(from, from + 1.0 / fps, i as f64 / fps) {
+                return Ok(Err(e));
+            }
+        }
     }
     let codec = writer.codec_name.clone();
     job.progress(1.0, "finishing");
-    Ok(writer.finish().map(|_| RenderStats { frames: cut.len(), width: w, height: h, codec, missing }))
+    let audio = audio.map(|_| scene.cameras[reference].name.clone());
+    Ok(writer.finish().map(|_| RenderStats { frames: cut.len(), width: w, height: h, codec, missing, audio }))
 }
 
 /// The frame scaled into the canvas, aspect kept and centred; returns (scale, x offset, y offset).
@@ -247,6 +271,7 @@ mod tests {
         let opts = RenderOptions { size: None, overlay: None, label: None };
         let stats = render_cut(&scene, &cut, &|_, _, _| -1, &out, &opts, &job).unwrap().unwrap();
         assert_eq!((stats.frames, stats.width, stats.height, stats.missing), (20, 320, 180, 0));
+        assert!(stats.audio.is_err(), "synthetic footage has no sound");
         let info = crate::io::video::probe(&out).unwrap();
         assert_eq!(info.frames, 20);
         let video = |c: usize| match &scene.media[c] {
@@ -260,6 +285,33 @@ mod tests {
             let other = crate::io::video::decode_frame(&video(1 - cf.camera), k).unwrap();
             let (d, e) = (diff(&got.data, &want.data), diff(&got.data, &other.data));
             assert!(d < 6.0 && d < e, "frame {}: {d:.2} from its camera, {e:.2} from the other", cf.frame);
+        }
+        // with sound on the reference camera: the render carries it, in step with the pictures —
+        // a tone that steps every sixth of a second is heard where the shots' times say
+        let tone = |t: f64| 300.0 + 300.0 * (6.0 * t).floor();
+        let toned = dir.path().join("cam0_sound.mp4");
+        crate::io::video_writer::with_test_tone(&video(0), &toned, tone).unwrap();
+        let mut loud = scene.clone();
+        loud.media[0] = Some(MediaSource::Video(toned));
+        let out_a = dir.path().join("cut_sound.mp4");
+        let st = render_cut(&loud, &cut, &|_, _, _| -1, &out_a, &opts, &job).unwrap().unwrap();
+        assert_eq!(st.audio.as_deref(), Ok(scene.cameras[0].name.as_str()));
+        assert_eq!(crate::io::video::probe(&out_a).unwrap().frames, 20);
+        let (samples, rate, first) = crate::io::video_writer::read_test_audio(&out_a).unwrap();
+        assert!(first.abs() < 0.03, "the sound starts with the pictures, not at {first:.3} s");
+        let length = samples.len() as f64 / rate as f64;
+        assert!((length - 20.0 / 30.0).abs() < 0.06, "{length:.3} s of sound under 0.667 s of pictures");
+        let start = cut[0].frame as f64 / 30.0; // the reference camera's time at the render's start
+        for k in 1..=4 {
+            let at = (k as f64 + 0.5) / 6.0 - start; // the middle of the tone's k-th step, in the render
+            let (a, b) = (((at - 0.02) * rate as f64) as usize, ((at + 0.02) * rate as f64) as usize);
+            let crossings = samples[a..b].windows(2).filter(|w| (w[0] < 0.0) != (w[1] < 0.0)).count();
+            let hz = crossings as f64 / 2.0 / 0.04;
+            let want = tone(at + start);
+            assert!(
+                (hz - want).abs() < 0.15 * want,
+                "at {at:.3} s of the render: {hz:.0} Hz, the source has {want:.0} Hz"
+            );
         }
         // cancelled: no file takes the name
         let out2 = dir.path().join("cancelled.mp4");

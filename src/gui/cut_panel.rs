@@ -492,11 +492,15 @@ pub fn start_render(s: &mut Session, person: i64, path: std::path::PathBuf, repa
                 Err(_) => Err(format!("render cancelled: {} was not written", path.display())),
                 Ok(Err(e)) => Err(format!("render failed: {e}")),
                 Ok(Ok(st)) => Ok(format!(
-                    "rendered {} frames {}×{} ({}) → {}",
+                    "rendered {} frames {}×{} ({}, {}) → {}",
                     st.frames,
                     st.width,
                     st.height,
                     st.codec,
+                    match &st.audio {
+                        Ok(cam) => format!("sound from {cam}"),
+                        Err(why) => format!("no sound: {why}"),
+                    },
                     path.display()
                 )),
             };

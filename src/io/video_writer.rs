@@ -16,6 +16,34 @@ pub struct VideoWriter {
     height: u32,
     next_pts: i64,
     pub codec_name: String,
+    audio: Option<AudioCopy>,
+}
+
+/// Audio carried over from another file's audio stream, packet by packet (not re-encoded).
+struct AudioCopy {
+    input: ff::format::context::Input,
+    stream: usize,
+    in_tb: ff::Rational,
+    /// Source seconds of the source video's frame 0.
+    origin: f64,
+    out_tb: ff::Rational,
+    pending: Option<ff::Packet>,
+    last_dts: Option<i64>,
+    eof: bool,
+}
+
+/// The audio of `source` (its best audio stream) to carry into a written video; `origin`: the
+/// source time (s) of its video's frame 0.
+#[derive(Debug, Clone)]
+pub struct AudioSource {
+    pub path: PathBuf,
+    pub origin: f64,
+}
+
+/// Whether a file has an audio stream (false when it cannot be opened).
+pub fn has_audio(path: &Path) -> bool {
+    super::video::init_ffmpeg();
+    ff::format::input(&path).is_ok_and(|i| i.streams().best(ff::media::Type::Audio).is_some())
 }
 
 fn rational(fps: f64) -> ff::Rational {
@@ -42,6 +70,19 @@ impl VideoWriter {
         fps: f64,
         threads: usize,
         creation_time: Option<f64>,
+    ) -> Result<Self> {
+        Self::create_with_audio(path, width, height, fps, threads, creation_time, None)
+    }
+
+    /// As `create`, with a second stream that carries `audio`'s sound (see `copy_audio`).
+    pub fn create_with_audio(
+        path: &Path,
+        width: u32,
+        height: u32,
+        fps: f64,
+        threads: usize,
+        creation_time: Option<f64>,
+        audio: Option<&AudioSource>,
     ) -> Result<Self> {
         super::video::init_ffmpeg();
         if width % 2 == 1 || height % 2 == 1 {
@@ -86,6 +127,23 @@ impl VideoWriter {
         let mut st = out.add_stream(codec).map_err(|e| err(path, "cannot add a stream", e))?;
         st.set_parameters(&encoder);
         st.set_time_base(codec_tb);
+        let mut audio_in = None;
+        if let Some(a) = audio {
+            let input = ff::format::input(&a.path).map_err(|e| err(&a.path, "cannot open for its audio", e))?;
+            let Some(ist) = input.streams().best(ff::media::Type::Audio) else {
+                return Err(FormatError::new(&a.path, "has no audio stream"));
+            };
+            let (index, in_tb, params) = (ist.index(), ist.time_base(), ist.parameters());
+            let mut ost = out
+                .add_stream(ff::encoder::find(ff::codec::Id::None))
+                .map_err(|e| err(path, "cannot add the audio stream", e))?;
+            ost.set_parameters(params);
+            // the source container's codec tag may not fit mp4's: let the muxer choose
+            unsafe {
+                (*ost.parameters().as_mut_ptr()).codec_tag = 0;
+            }
+            audio_in = Some((input, index, in_tb, a.origin));
+        }
         if let Some(t) = creation_time {
             let mut md = ff::Dictionary::new();
             md.set("creation_time", &iso8601(t));
@@ -93,6 +151,16 @@ impl VideoWriter {
         }
         out.write_header().map_err(|e| err(path, "cannot write the header", e))?;
         let stream_tb = out.stream(0).map(|s| s.time_base()).unwrap_or(codec_tb);
+        let audio = audio_in.map(|(input, stream, in_tb, origin)| AudioCopy {
+            input,
+            stream,
+            in_tb,
+            origin,
+            out_tb: out.stream(1).map(|s| s.time_base()).unwrap_or(in_tb),
+            pending: None,
+            last_dts: None,
+            eof: false,
+        });
         Ok(VideoWriter {
             path: path.to_path_buf(),
             tmp,
@@ -104,7 +172,56 @@ impl VideoWriter {
             height,
             next_pts: 0,
             codec_name,
+            audio,
         })
+    }
+
+    /// Carries the audio of source seconds `[from, to)` (packets by their start) to the output at
+    /// `out_from` seconds on. Spans must come in increasing source time: the source is read once,
+    /// in order; audio between spans is left out (the cut jumps there).
+    pub fn copy_audio(&mut self, from: f64, to: f64, out_from: f64) -> Result<()> {
+        let Some(a) = self.audio.as_mut() else { return Ok(()) };
+        let tb = f64::from(a.in_tb);
+        loop {
+            let packet = match a.pending.take() {
+                Some(p) => p,
+                None if a.eof => return Ok(()),
+                None => {
+                    let mut p = ff::Packet::empty();
+                    match p.read(&mut a.input) {
+                        Ok(()) if p.stream() == a.stream => p,
+                        Ok(()) => continue,
+                        Err(ff::Error::Eof) => {
+                            a.eof = true;
+                            return Ok(());
+                        }
+                        Err(e) => return Err(err(&self.path, "cannot read the audio", e)),
+                    }
+                }
+            };
+            let Some(pts) = packet.pts() else { continue };
+            let t = pts as f64 * tb - a.origin;
+            if t >= to {
+                a.pending = Some(packet);
+                return Ok(());
+            }
+            if t < from {
+                continue;
+            }
+            let shift = ((out_from - from - a.origin) / tb).round() as i64;
+            let mut p = packet;
+            p.set_pts(Some(pts + shift));
+            p.set_dts(p.dts().map(|d| d + shift));
+            p.rescale_ts(a.in_tb, a.out_tb);
+            let dts = p.dts().or(p.pts());
+            if dts.is_some_and(|d| d < 0 || a.last_dts.is_some_and(|l| d <= l)) {
+                continue; // where two spans meet, a packet that would go back in time is dropped
+            }
+            a.last_dts = dts;
+            p.set_stream(1);
+            p.set_position(-1);
+            p.write_interleaved(&mut self.out).map_err(|e| err(&self.path, "cannot write the audio", e))?;
+        }
     }
 
     /// Appends one packed RGB8 frame of the writer's size.
@@ -227,4 +344,108 @@ fn iso8601(t: f64) -> String {
     let m = if mp < 10 { mp + 3 } else { mp - 9 };
     let y = yoe + era * 400 + (m <= 2) as i64;
     format!("{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}.{micros:06}Z", rem / 3600, rem / 60 % 60, rem % 60)
+}
+
+/// For tests: `video` with a mono AAC track added whose tone at source second t is `hz(t)` Hz
+/// (48 kHz, the video's length), written to `out`.
+#[cfg(test)]
+pub(crate) fn with_test_tone(video: &Path, out: &Path, hz: impl Fn(f64) -> f64) -> Result<()> {
+    super::video::init_ffmpeg();
+    let mut input = ff::format::input(&video).map_err(|e| err(video, "open", e))?;
+    let mut octx = ff::format::output(&out).map_err(|e| err(out, "create", e))?;
+    let ist = input.streams().best(ff::media::Type::Video).ok_or_else(|| FormatError::new(video, "no video"))?;
+    let (vindex, vtb, duration) = (ist.index(), ist.time_base(), ist.duration() as f64 * f64::from(ist.time_base()));
+    let mut ost = octx.add_stream(ff::encoder::find(ff::codec::Id::None)).map_err(|e| err(out, "stream", e))?;
+    ost.set_parameters(ist.parameters());
+    unsafe {
+        (*ost.parameters().as_mut_ptr()).codec_tag = 0;
+    }
+    let codec = ff::encoder::find(ff::codec::Id::AAC).ok_or_else(|| FormatError::new(out, "no AAC encoder"))?;
+    let mut enc =
+        ff::codec::context::Context::new_with_codec(codec).encoder().audio().map_err(|e| err(out, "aac", e))?;
+    let rate = 48_000;
+    enc.set_rate(rate);
+    enc.set_channel_layout(ff::ChannelLayout::MONO);
+    enc.set_format(ff::format::Sample::F32(ff::format::sample::Type::Planar));
+    enc.set_time_base(ff::Rational::new(1, rate));
+    if octx.format().flags().contains(ff::format::Flags::GLOBAL_HEADER) {
+        enc.set_flags(ff::codec::Flags::GLOBAL_HEADER);
+    }
+    let mut enc = enc.open_as(codec).map_err(|e| err(out, "open aac", e))?;
+    let mut ast = octx.add_stream(codec).map_err(|e| err(out, "stream", e))?;
+    ast.set_parameters(&enc);
+    ast.set_time_base(ff::Rational::new(1, rate));
+    octx.write_header().map_err(|e| err(out, "header", e))?;
+    let (vout_tb, aout_tb) = (octx.stream(0).unwrap().time_base(), octx.stream(1).unwrap().time_base());
+    for (stream, mut packet) in input.packets() {
+        if stream.index() != vindex {
+            continue;
+        }
+        packet.rescale_ts(vtb, vout_tb);
+        packet.set_stream(0);
+        packet.set_position(-1);
+        packet.write_interleaved(&mut octx).map_err(|e| err(out, "video", e))?;
+    }
+    let n = enc.frame_size().max(1024) as usize;
+    let total = (duration * rate as f64) as usize;
+    let mut phase = 0.0f64;
+    let mut drain = |enc: &mut ff::encoder::Audio, octx: &mut ff::format::context::Output| -> Result<()> {
+        let mut p = ff::Packet::empty();
+        while enc.receive_packet(&mut p).is_ok() {
+            p.set_stream(1);
+            p.rescale_ts(ff::Rational::new(1, rate), aout_tb);
+            p.write_interleaved(octx).map_err(|e| err(out, "audio", e))?;
+        }
+        Ok(())
+    };
+    let mut at = 0;
+    while at < total {
+        let mut f = ff::frame::Audio::new(
+            ff::format::Sample::F32(ff::format::sample::Type::Planar),
+            n,
+            ff::ChannelLayout::MONO,
+        );
+        f.set_rate(rate as u32);
+        for (k, x) in f.plane_mut::<f32>(0).iter_mut().enumerate() {
+            let t = (at + k) as f64 / rate as f64;
+            phase += std::f64::consts::TAU * hz(t) / rate as f64;
+            *x = (0.5 * phase.sin()) as f32;
+        }
+        f.set_pts(Some(at as i64));
+        enc.send_frame(&f).map_err(|e| err(out, "encode", e))?;
+        drain(&mut enc, &mut octx)?;
+        at += n;
+    }
+    enc.send_eof().map_err(|e| err(out, "flush", e))?;
+    drain(&mut enc, &mut octx)?;
+    octx.write_trailer().map_err(|e| err(out, "trailer", e))
+}
+
+/// For tests: the mono samples (f32) of a file's audio, their rate and the first packet's time (s).
+#[cfg(test)]
+pub(crate) fn read_test_audio(path: &Path) -> Result<(Vec<f32>, u32, f64)> {
+    super::video::init_ffmpeg();
+    let mut input = ff::format::input(&path).map_err(|e| err(path, "open", e))?;
+    let ist = input.streams().best(ff::media::Type::Audio).ok_or_else(|| FormatError::new(path, "no audio"))?;
+    let (index, tb) = (ist.index(), f64::from(ist.time_base()));
+    let mut first = None;
+    let ctx = ff::codec::context::Context::from_parameters(ist.parameters()).map_err(|e| err(path, "params", e))?;
+    let mut dec = ctx.decoder().audio().map_err(|e| err(path, "decoder", e))?;
+    let mut samples = Vec::new();
+    let mut take = |dec: &mut ff::decoder::Audio, samples: &mut Vec<f32>| {
+        let mut f = ff::frame::Audio::empty();
+        while dec.receive_frame(&mut f).is_ok() {
+            samples.extend_from_slice(&f.plane::<f32>(0)[..f.samples()]);
+        }
+    };
+    for (stream, packet) in input.packets() {
+        if stream.index() == index {
+            first = first.or(packet.pts().map(|p| p as f64 * tb));
+            dec.send_packet(&packet).map_err(|e| err(path, "decode", e))?;
+            take(&mut dec, &mut samples);
+        }
+    }
+    let _ = dec.send_eof();
+    take(&mut dec, &mut samples);
+    Ok((samples, dec.rate(), first.unwrap_or(f64::NAN)))
 }
