@@ -389,7 +389,7 @@ pub(crate) fn with_test_tone(video: &Path, out: &Path, hz: impl Fn(f64) -> f64) 
     let n = enc.frame_size().max(1024) as usize;
     let total = (duration * rate as f64) as usize;
     let mut phase = 0.0f64;
-    let mut drain = |enc: &mut ff::encoder::Audio, octx: &mut ff::format::context::Output| -> Result<()> {
+    let drain = |enc: &mut ff::encoder::Audio, octx: &mut ff::format::context::Output| -> Result<()> {
         let mut p = ff::Packet::empty();
         while enc.receive_packet(&mut p).is_ok() {
             p.set_stream(1);
@@ -432,7 +432,7 @@ pub(crate) fn read_test_audio(path: &Path) -> Result<(Vec<f32>, u32, f64)> {
     let ctx = ff::codec::context::Context::from_parameters(ist.parameters()).map_err(|e| err(path, "params", e))?;
     let mut dec = ctx.decoder().audio().map_err(|e| err(path, "decoder", e))?;
     let mut samples = Vec::new();
-    let mut take = |dec: &mut ff::decoder::Audio, samples: &mut Vec<f32>| {
+    let take = |dec: &mut ff::decoder::Audio, samples: &mut Vec<f32>| {
         let mut f = ff::frame::Audio::empty();
         while dec.receive_frame(&mut f).is_ok() {
             samples.extend_from_slice(&f.plane::<f32>(0)[..f.samples()]);
