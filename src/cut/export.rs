@@ -123,6 +123,16 @@ pub struct Multicam {
     pub unplaced: Vec<String>,
     /// The multicam's length in reference frames.
     pub length: i64,
+    /// The sound under the cut: the reference camera's (the timeline's camera 0), when its footage
+    /// has audio and it is synchronised.
+    pub audio: Option<(usize, crate::io::video_writer::AudioInfo)>,
+}
+
+/// The reference camera's sound, when its footage has any.
+fn reference_audio(scene: &Scene) -> Option<(usize, crate::io::video_writer::AudioInfo)> {
+    let Some(MediaSource::Video(p)) = scene.media.first()? else { return None };
+    scene.timeline.offsets.first().copied().flatten()?;
+    crate::io::video_writer::audio_info(p).map(|a| (0, a))
 }
 
 pub fn multicam(scene: &Scene) -> Multicam {
@@ -143,7 +153,7 @@ pub fn multicam(scene: &Scene) -> Multicam {
     let unplaced =
         (0..scene.cameras.len()).filter(|c| tl.offsets[*c].is_none()).map(|c| scene.cameras[c].name.clone()).collect();
     let length = angles.iter().map(|a| a.place + a.length).max().unwrap_or(0);
-    Multicam { origin, angles, unplaced, length }
+    Multicam { origin, angles, unplaced, length, audio: reference_audio(scene) }
 }
 
 /// CMX 3600: one video event per shot; record timecode on the reference timeline.
@@ -241,6 +251,18 @@ pub fn otio(scene: &Scene, title: &str, shots: &[Shot]) -> String {
         at = sh.end + 1;
     }
     tracks.push(otio_track("cut", cut, serde_json::json!({"troupe": {"cut": true}})));
+    if let Some((c, _)) = mc.audio {
+        // the reference camera's sound, in sync under every angle and the cut
+        let a = mc.angles.iter().find(|a| a.camera == c).expect("the reference camera is an angle");
+        let mut children = Vec::new();
+        if a.place > 0 {
+            children.push(otio_gap(a.place, fps));
+        }
+        children.push(otio_clip(scene, c, &a.name, (0.0, a.frames as f64), serde_json::json!({})));
+        let mut track = otio_track("sound", children, serde_json::json!({"troupe": {"sound_of": a.name}}));
+        track["kind"] = "Audio".into();
+        tracks.push(track);
+    }
     let angles: Vec<&str> = mc.angles.iter().map(|a| a.name.as_str()).collect();
     let timeline = serde_json::json!({
         "OTIO_SCHEMA": "Timeline.1",
@@ -308,9 +330,15 @@ pub fn fcpxml(scene: &Scene, title: &str, shots: &[Shot]) -> String {
     }
     let ref_cam = mc.angles.first().map_or(0, |a| a.camera);
     for (c, cam) in scene.cameras.iter().enumerate() {
+        let sound = match mc.audio {
+            Some((ac, a)) if ac == c => {
+                format!(" hasAudio=\"1\" audioSources=\"1\" audioChannels=\"{}\" audioRate=\"{}\"", a.channels, a.rate)
+            }
+            _ => String::new(),
+        };
         let _ = writeln!(
             s,
-            "    <asset id=\"a{c}\" name=\"{}\" start=\"0s\" duration=\"{}\" hasVideo=\"1\" format=\"{}\" videoSources=\"1\">\n      <media-rep kind=\"original-media\" src=\"{}\"/>\n    </asset>",
+            "    <asset id=\"a{c}\" name=\"{}\" start=\"0s\" duration=\"{}\" hasVideo=\"1\" format=\"{}\" videoSources=\"1\"{sound}>\n      <media-rep kind=\"original-media\" src=\"{}\"/>\n    </asset>",
             xml_escape(&cam.name),
             fcp_time(scene.frames[c] as i64, scene.timeline.fps[c]),
             fmt(c),
@@ -375,11 +403,19 @@ pub fn fcpxml(scene: &Scene, title: &str, shots: &[Shot]) -> String {
         let name = xml_escape(&scene.cameras[sh.camera].name);
         let _ = writeln!(
             s,
-            "            <mc-clip ref=\"mc\" name=\"{}\" offset=\"{}\" start=\"{}\" duration=\"{}\">\n              <mc-source angleID=\"{name}\" srcEnable=\"all\"/>\n            </mc-clip>",
+            "            <mc-clip ref=\"mc\" name=\"{}\" offset=\"{}\" start=\"{}\" duration=\"{}\">\n{}            </mc-clip>",
             xml_escape(&mc_name),
             fcp_time(sh.start - first, fps),
             fcp_time(sh.start - mc.origin, fps),
             fcp_time(sh.end + 1 - sh.start, fps),
+            // the picture of the shot's angle; the sound of the reference camera's, throughout
+            match mc.audio.map(|a| a.0) {
+                Some(ac) if ac != sh.camera => format!(
+                    "              <mc-source angleID=\"{}\" srcEnable=\"audio\"/>\n              <mc-source angleID=\"{name}\" srcEnable=\"video\"/>\n",
+                    xml_escape(&scene.cameras[ac].name)
+                ),
+                _ => format!("              <mc-source angleID=\"{name}\" srcEnable=\"all\"/>\n"),
+            }
         );
         at = sh.end + 1;
     }
@@ -433,9 +469,16 @@ pub fn xmeml(scene: &Scene, title: &str, shots: &[Shot]) -> String {
         let cam = &scene.cameras[c];
         let path = media_path(scene, c);
         let base = std::path::Path::new(&path).file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or(path);
+        let sound = match mc.audio {
+            Some((ac, a)) if ac == c => format!(
+                "<audio><channelcount>{}</channelcount><samplecharacteristics><samplerate>{}</samplerate></samplecharacteristics></audio>",
+                a.channels, a.rate
+            ),
+            _ => String::new(),
+        };
         let _ = writeln!(
             s,
-            "{indent}<file id=\"file-{c}\">\n{indent}  <name>{}</name>\n{indent}  <pathurl>{}</pathurl>\n{indent}  {}\n{indent}  <duration>{}</duration>\n{indent}  <media><video><samplecharacteristics><width>{}</width><height>{}</height></samplecharacteristics></video></media>\n{indent}</file>",
+            "{indent}<file id=\"file-{c}\">\n{indent}  <name>{}</name>\n{indent}  <pathurl>{}</pathurl>\n{indent}  {}\n{indent}  <duration>{}</duration>\n{indent}  <media><video><samplecharacteristics><width>{}</width><height>{}</height></samplecharacteristics></video>{sound}</media>\n{indent}</file>",
             xml_escape(&base),
             xml_escape(&media_url(scene, c)),
             xmeml_rate(scene.timeline.fps[c]),
@@ -466,6 +509,16 @@ pub fn xmeml(scene: &Scene, title: &str, shots: &[Shot]) -> String {
             xml_escape(name)
         );
     };
+    // the reference camera's sound: one clip over (timeline start, end) from its frame `src`
+    let sound = |s: &mut String, file: &mut dyn FnMut(&mut String, usize, &str), id: &str, tl: (i64, i64), src: i64| {
+        let Some((c, _)) = mc.audio else { return };
+        let len = ((tl.1 - tl.0) as f64 * scene.timeline.fps[c] / fps).round() as i64;
+        s.push_str("          <audio>\n          <track>\n");
+        clipitem(s, id, c, tl, (src, src + len));
+        file(s, c, "              ");
+        s.push_str("              <sourcetrack><mediatype>audio</mediatype><trackindex>1</trackindex></sourcetrack>\n");
+        s.push_str("            </clipitem>\n          </track>\n          </audio>\n");
+    };
     // the angles, stacked and in sync
     seq_open(&mut s, "angles", &format!("{title} angles"), mc.length);
     for a in &mc.angles {
@@ -474,7 +527,11 @@ pub fn xmeml(scene: &Scene, title: &str, shots: &[Shot]) -> String {
         file(&mut s, a.camera, "              ");
         s.push_str("            </clipitem>\n          </track>\n");
     }
-    s.push_str("          </video>\n        </media>\n      </sequence>\n");
+    s.push_str("          </video>\n");
+    if let Some(a) = mc.audio.and_then(|(c, _)| mc.angles.iter().find(|a| a.camera == c)) {
+        sound(&mut s, &mut file, "angles-sound", (a.place, a.place + a.length), 0);
+    }
+    s.push_str("        </media>\n      </sequence>\n");
     // the cut, from the first shot
     let first = shots.first().map_or(0, |sh| sh.start);
     let duration = shots.last().map_or(0, |sh| sh.end + 1 - first);
@@ -494,7 +551,12 @@ pub fn xmeml(scene: &Scene, title: &str, shots: &[Shot]) -> String {
         file(&mut s, sh.camera, "              ");
         s.push_str("            </clipitem>\n");
     }
-    s.push_str("          </track>\n          </video>\n        </media>\n      </sequence>\n    </children>\n  </project>\n</xmeml>\n");
+    s.push_str("          </track>\n          </video>\n");
+    if let Some((c, _)) = mc.audio {
+        let src = source_frame(scene, c, first).round() as i64;
+        sound(&mut s, &mut file, "cut-sound", (0, duration), src);
+    }
+    s.push_str("        </media>\n      </sequence>\n    </children>\n  </project>\n</xmeml>\n");
     s
 }
 
@@ -505,6 +567,84 @@ mod tests {
         assert_eq!(super::timecode(0, 30.0), "00:00:00:00");
         assert_eq!(super::timecode(30 * 3661 + 7, 30.0), "01:01:01:07");
         assert_eq!(super::timecode(59, 60.0), "00:00:00:59");
+    }
+
+    /// With sound on the reference camera: the FCPXML multicam takes its sound under every
+    /// shot (and the shot's angle for the picture), FCP 7 XML and OTIO carry it on an audio
+    /// track; OpenTimelineIO's adapters still read every file.
+    #[test]
+    fn the_reference_cameras_sound_carries_into_every_multicam() {
+        use crate::scene::MediaSource;
+        let dir = tempfile::tempdir().unwrap();
+        let p = crate::synth::SynthParams {
+            people: 2,
+            bystanders: 0,
+            cameras: 2,
+            frames: 30,
+            width: 320,
+            height: 180,
+            render: true,
+            ..Default::default()
+        };
+        crate::synth::write_scene(&crate::synth::generate(&p), dir.path()).unwrap();
+        let mut scene = crate::ingest::open_scene(dir.path()).unwrap();
+        scene.timeline.offsets = vec![Some(0.0), Some(3.0)];
+        let Some(MediaSource::Video(v0)) = scene.media[0].clone() else { panic!("rendered footage") };
+        let toned = dir.path().join("cam0_sound.mp4");
+        crate::io::video_writer::with_test_tone(&v0, &toned, |_| 440.0).unwrap();
+        scene.media[0] = Some(MediaSource::Video(toned));
+        let cut: Vec<super::CutFrame> = (5..25)
+            .map(|f| super::CutFrame { frame: f, camera: if f < 15 { 1 } else { 0 }, cost: 0.0, visible: true })
+            .collect();
+        let shots = super::shots(&scene, &cut);
+        let fcp = super::fcpxml(&scene, "p", &shots);
+        let dtd = || roxmltree::ParsingOptions { allow_dtd: true, ..Default::default() };
+        let doc = roxmltree::Document::parse_with_options(&fcp, dtd()).unwrap();
+        let asset = doc.descendants().find(|n| n.has_tag_name("asset") && n.attribute("id") == Some("a0")).unwrap();
+        assert_eq!((asset.attribute("hasAudio"), asset.attribute("audioChannels")), (Some("1"), Some("1")));
+        let clips: Vec<_> = doc.descendants().filter(|n| n.has_tag_name("mc-clip")).collect();
+        assert_eq!(clips.len(), 2);
+        let sources = |n: &roxmltree::Node| -> Vec<(String, String)> {
+            n.children()
+                .filter(|c| c.has_tag_name("mc-source"))
+                .map(|c| (c.attribute("angleID").unwrap().into(), c.attribute("srcEnable").unwrap().into()))
+                .collect()
+        };
+        let (c0, c1) = (scene.cameras[0].name.clone(), scene.cameras[1].name.clone());
+        assert_eq!(sources(&clips[0]), vec![(c0.clone(), "audio".into()), (c1, "video".into())]);
+        assert_eq!(sources(&clips[1]), vec![(c0.clone(), "all".into())]);
+        let xml = super::xmeml(&scene, "p", &shots);
+        let doc = roxmltree::Document::parse_with_options(&xml, dtd()).unwrap();
+        let seq = doc.descendants().find(|n| n.has_tag_name("sequence") && n.attribute("id") == Some("cut")).unwrap();
+        let audio =
+            seq.descendants().find(|n| n.has_tag_name("audio") && n.parent().unwrap().has_tag_name("media")).unwrap();
+        let item = audio.descendants().find(|n| n.has_tag_name("clipitem")).unwrap();
+        let num =
+            |tag: &str| item.children().find(|c| c.has_tag_name(tag)).unwrap().text().unwrap().parse::<i64>().unwrap();
+        assert_eq!(
+            (num("start"), num("end"), num("in")),
+            (0, 20, 5),
+            "the sound under the whole cut, from reference frame 5"
+        );
+        let otio: serde_json::Value = serde_json::from_str(&super::otio(&scene, "p", &shots)).unwrap();
+        let tracks = otio["tracks"]["children"].as_array().unwrap();
+        let sound = tracks.iter().find(|t| t["kind"] == "Audio").unwrap();
+        assert_eq!(sound["children"].as_array().unwrap().last().unwrap()["name"], c0.as_str());
+        // the independent readers take them too
+        for (ext, text) in [
+            ("otio", super::otio(&scene, "p", &shots)),
+            ("fcpxml", fcp),
+            ("xml", xml),
+            ("edl", super::edl(&scene, "p", &shots)),
+        ] {
+            std::fs::write(dir.path().join(format!("p.{ext}")), text).unwrap();
+        }
+        let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/readers/read_exports.py");
+        if let Ok(o) = std::process::Command::new("python3").arg(&script).arg(dir.path()).arg("p").arg("30").output() {
+            if o.status.code() != Some(3) {
+                assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+            }
+        }
     }
 
     #[test]

@@ -40,10 +40,24 @@ pub struct AudioSource {
     pub origin: f64,
 }
 
-/// Whether a file has an audio stream (false when it cannot be opened).
-pub fn has_audio(path: &Path) -> bool {
+/// A file's sound: channels and sample rate of its best audio stream.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AudioInfo {
+    pub channels: u16,
+    pub rate: u32,
+}
+
+/// The file's audio stream, if it has one (`None` also when it cannot be opened).
+pub fn audio_info(path: &Path) -> Option<AudioInfo> {
     super::video::init_ffmpeg();
-    ff::format::input(&path).is_ok_and(|i| i.streams().best(ff::media::Type::Audio).is_some())
+    let input = ff::format::input(&path).ok()?;
+    let st = input.streams().best(ff::media::Type::Audio)?;
+    let dec = ff::codec::context::Context::from_parameters(st.parameters()).ok()?.decoder().audio().ok()?;
+    Some(AudioInfo { channels: dec.channels(), rate: dec.rate() })
+}
+
+pub fn has_audio(path: &Path) -> bool {
+    audio_info(path).is_some()
 }
 
 fn rational(fps: f64) -> ff::Rational {

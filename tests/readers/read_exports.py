@@ -101,9 +101,11 @@ for item in seq.find("spine"):
     dur = frames(item.get("duration"), mfmt)
     if item.tag == "mc-clip":
         assert item.get("ref") == mc_media.get("id")
-        src = item.find("mc-source")
-        assert src.get("angleID") in {a[0] for a in angles} and src.get("srcEnable") in ("all", "video")
-        cut.append([off, dur, src.get("angleID"), frames(item.get("start"), mfmt)])
+        sources = item.findall("mc-source")
+        assert all(x.get("angleID") in {a[0] for a in angles} for x in sources)
+        picture = [x for x in sources if x.get("srcEnable") in ("all", "video")]
+        assert len(picture) == 1, "one angle gives the picture"
+        cut.append([off, dur, picture[0].get("angleID"), frames(item.get("start"), mfmt)])
     else:
         assert item.tag == "gap", item.tag
     at = off + dur
