@@ -12,7 +12,7 @@ pub struct BenchArgs {
     /// Only the descriptor and adaptation section.
     #[arg(long)]
     descriptors_only: bool,
-    /// Only the cut's dynamic programme (10 cameras × 10 000 frames).
+    /// Only the cut's dynamic programme (10 cameras × 10 000 frames of seeded costs).
     #[arg(long)]
     cut: bool,
     /// Only the review window's UI frame time and playback rate (6 × 1080p cameras from proxies).
