@@ -68,6 +68,7 @@ fn ground_truth_scores_perfectly_and_damage_shows() {
     assert_eq!(d.nn_accuracy, 100.0);
     let c = &r.cut.as_ref().unwrap()[0];
     assert_eq!((c.switches, c.visible_pct), (0, 100.0));
+    assert!((c.median_shot_s - c.frames as f64 / 30.0).abs() < 1e-9, "one shot: the whole cut");
 
     // damage: merge person 1 into 0 and shift a camera by 3 frames
     let text = std::fs::read_to_string(out.join("identities.csv")).unwrap();

@@ -206,13 +206,18 @@ pub fn cuts(n: usize, seed: Option<u64>, noise: NoiseModel, max_occluders: usize
                 let (mut agree, mut n) = (0, 0);
                 for (t, costs) in &nodes {
                     for (c, cost) in costs.iter().enumerate().filter(|x| x.1 .1) {
-                        let Some(k) = scene.timeline.camera_frame(c, *t as f64).map(|x| x.round() as usize) else { continue };
+                        let Some(k) = scene.timeline.camera_frame(c, *t as f64).map(|x| x.round() as usize) else {
+                            continue;
+                        };
                         let est = (cost.0 - cp.centre * 0.0) / cp.front < 1.0;
                         agree += (est == synth.faces(c, k.min(scene.frames[c] - 1), person as usize)) as usize;
                         n += 1;
                     }
                 }
-                println!("      facing: the skeleton agrees with the truth on {:.1} % of visible views", 100.0 * agree as f64 / n.max(1) as f64);
+                println!(
+                    "      facing: the skeleton agrees with the truth on {:.1} % of visible views",
+                    100.0 * agree as f64 / n.max(1) as f64
+                );
                 println!(
                     "      misses: {believed} believed visible, {held} held through; their true shares (median) {:.2}",
                     seen_share.get(seen_share.len() / 2).copied().unwrap_or(0.0)

@@ -12,6 +12,8 @@ pub struct CutMetrics {
     pub switches: usize,
     /// % of frames where the chosen camera has a detection of the (matched) true person.
     pub visible_pct: f64,
+    /// The median shot's length in seconds.
+    pub median_shot_s: f64,
 }
 
 /// Rows of `cut/person_<P>.csv`: (reference frame, camera name).
@@ -33,8 +35,24 @@ pub fn read_cut(path: &Path) -> Result<Vec<(i64, String)>> {
 }
 
 /// `seen` holds (camera, reference frame) where the true person is detected.
-pub fn cut_metrics(person: i64, rows: &[(i64, String)], seen: &HashSet<(String, i64)>) -> CutMetrics {
+/// `fps`: the reference timeline's rate.
+pub fn cut_metrics(person: i64, rows: &[(i64, String)], seen: &HashSet<(String, i64)>, fps: f64) -> CutMetrics {
     let switches = rows.windows(2).filter(|w| w[0].1 != w[1].1).count();
     let visible = rows.iter().filter(|(f, c)| seen.contains(&(c.clone(), *f))).count();
-    CutMetrics { person, frames: rows.len(), switches, visible_pct: 100.0 * visible as f64 / rows.len().max(1) as f64 }
+    let mut shots: Vec<usize> = Vec::new();
+    for (i, r) in rows.iter().enumerate() {
+        if i == 0 || rows[i - 1].1 != r.1 {
+            shots.push(0);
+        }
+        *shots.last_mut().expect("a shot") += 1;
+    }
+    shots.sort_unstable();
+    let median_shot_s = shots.get(shots.len() / 2).map_or(0.0, |n| *n as f64 / fps.max(1e-9));
+    CutMetrics {
+        person,
+        frames: rows.len(),
+        switches,
+        visible_pct: 100.0 * visible as f64 / rows.len().max(1) as f64,
+        median_shot_s,
+    }
 }

@@ -239,7 +239,7 @@ fn cut_section(
                 Some((names[r.camera].clone(), (r.frame as f64 + off).round() as i64))
             })
             .collect();
-        v.push(cut_metrics(p, &read_cut(&path)?, &seen));
+        v.push(cut_metrics(p, &read_cut(&path)?, &seen, scene.timeline.reference_fps));
     }
     Ok(Ok(v))
 }
@@ -423,8 +423,8 @@ impl EvalReport {
                 for c in v {
                     let _ = writeln!(
                         s,
-                        "cut           person {}: {} switches over {} frames, on a camera that sees them {:.1} %",
-                        c.person, c.switches, c.frames, c.visible_pct
+                        "cut           person {}: {} switches over {} frames (median shot {:.1} s), on a camera that sees them {:.1} %",
+                        c.person, c.switches, c.frames, c.median_shot_s, c.visible_pct
                     );
                 }
             }
