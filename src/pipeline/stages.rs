@@ -103,302 +103,348 @@ pub fn run_stage(
     outputs: &mut StageOutputs,
     job: &Job,
 ) -> Result<(bool, String), StageError> {
-    let names: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();
     match stage {
-        Stage::Tracklets => {
-            let p = stage_params(stage, store, params)?;
-            let key = stage_key(stage, fingerprint, &p, outputs);
-            let fresh = store.is_fresh(stage.name(), &key);
-            let tracklets = if fresh {
-                read_tracklets(&store.path("tracklets.csv"), &names).map_err(|e| StageError::Input(e.to_string()))?
-            } else {
-                job.check()?;
-                job.progress(0.0, "linking detections");
-                let t =
-                    track2d::tracklets(scene, &params.tracklets, job)?.map_err(|e| StageError::Input(e.to_string()))?;
-                let mut files = vec!["tracklets.csv".to_string()];
-                store.write_file("tracklets.csv", tracklets_csv(&names, &t).as_bytes())?;
-                for (c, name) in names.iter().enumerate() {
-                    let mine: Vec<&Tracklet> = t.iter().filter(|x| x.camera == c).collect();
-                    // (not tracks/<cam>.txt: that is the cluster stage's, with person ids — two
-                    // artifacts sharing a file left whichever ran last, and a stale record of it)
-                    let rel = format!("tracks/tracklets/{name}.txt");
-                    store.write_file(
-                        &rel,
-                        track2d::mot_lines(&mine, &scene.poses[c], &|x| x.id as i64 + 1).as_bytes(),
-                    )?;
-                    files.push(rel);
-                }
-                store.record(stage.name(), ArtifactRecord::new(files, key.clone(), p))?;
-                job.progress(1.0, "done");
-                t
-            };
-            let n = tracklets.len();
-            let mean = tracklets.iter().map(|t| t.members.len()).sum::<usize>() as f64 / n.max(1) as f64;
-            outputs.tracklets = Some(tracklets);
-            outputs.keys.insert(stage.name(), key);
-            Ok((fresh, format!("{n} tracklets, mean length {mean:.1} frames")))
-        }
-        Stage::Describe => {
-            let backbone = stage_params(stage, store, params)?;
-            let key = stage_key(stage, fingerprint, &backbone, outputs);
-            if scene.media.iter().all(Option::is_none) {
-                outputs.keys.insert(stage.name(), key);
-                return Ok((true, "no footage: no appearance descriptors".into()));
-            }
-            let fresh = store.is_fresh(stage.name(), &key);
-            let d = if fresh {
-                load_descriptors(store, &names, "pretrained")?
-            } else {
-                let d = match &params.reid {
-                    Some(card) => {
-                        let workers = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(2).min(8);
-                        let min_kp = crate::descriptor::builtin::MIN_KEYPOINTS;
-                        match crate::descriptor::reid::describe_scene_onnx(scene, card, workers, min_kp, job) {
-                            Ok(d) => d,
-                            Err(crate::descriptor::reid::ReidError::Cancelled(c)) => return Err(c.into()),
-                            Err(e) => return Err(StageError::Input(e.to_string())),
-                        }
-                    }
-                    None => {
-                        crate::descriptor::describe_scene(scene, job)?.map_err(|e| StageError::Input(e.to_string()))?
-                    }
-                };
-                let mut index = String::from("camera,frame,detection\n");
-                for (c, f, k) in &d.index {
-                    index.push_str(&format!("{},{f},{k}\n", names[*c]));
-                }
-                let m = crate::io::npy::Matrix { rows: d.index.len(), cols: d.dims, data: d.data.clone() };
-                store.write_file("descriptors/pretrained.npy", &crate::io::npy::npy_bytes(&m))?;
-                store.write_file("descriptors/index.csv", index.as_bytes())?;
-                let files = vec!["descriptors/index.csv".into(), "descriptors/pretrained.npy".into()];
-                store.record(
-                    stage.name(),
-                    ArtifactRecord::new(files, key.clone(), serde_json::json!({ "backbone": backbone })),
-                )?;
-                d
-            };
-            let what = match &params.reid {
-                Some(card) => format!("ONNX {}", card.model.file_name().and_then(|n| n.to_str()).unwrap_or("model")),
-                None => "built-in pose-guided".into(),
-            };
-            let summary = format!("{} descriptors of {} dimensions ({what})", d.index.len(), d.dims);
-            outputs.descriptors = Some(d);
-            outputs.keys.insert(stage.name(), key);
-            Ok((fresh, summary))
-        }
+        Stage::Tracklets => run_tracklets(scene, store, params, fingerprint, outputs, job),
+        Stage::Describe => run_describe(scene, store, params, fingerprint, outputs, job),
+        Stage::Sync => run_sync(scene, store, params, fingerprint, outputs, job),
         Stage::Adapt => run_adapt(scene, store, params, fingerprint, outputs, job),
-        Stage::Reconstruct => {
-            let p = stage_params(stage, store, params)?;
-            let key = stage_key(stage, fingerprint, &p, outputs);
-            let fresh = store.is_fresh(stage.name(), &key);
-            let Some(layout) = scene.layout else {
-                outputs.keys.insert(stage.name(), key);
-                return Ok((true, "no poses: nothing to reconstruct".into()));
-            };
-            let summary = if fresh {
-                "skeletons up to date".to_string()
-            } else {
-                let ids = outputs.identities.as_deref().unwrap_or_default();
-                let synced = with_sync_offsets(scene, outputs.sync.as_ref());
-                job.progress(0.0, "triangulating");
-                let init = crate::recon3d::triangulate_people(&synced, ids, &params.reconstruct);
-                job.check()?;
-                job.progress(
-                    0.3,
-                    if params.reconstruct.baseline_only { "per-frame refinement" } else { "spatiotemporal solve" },
-                );
-                let skeletons = crate::recon3d::solve_people(&synced, ids, &init, &params.reconstruct);
-                job.check()?;
-                let rows = crate::recon3d::skeleton_rows(&skeletons, layout);
-                store.write_file("skeletons3d.csv", crate::io::truth_csv::skeletons_csv(&rows).as_bytes())?;
-                let mut files = vec!["skeletons3d.csv".to_string(), "skeletons_stats.json".to_string()];
-                let mut stats = Vec::new();
-                for (person, skeleton) in &skeletons {
-                    let track = &skeleton.track;
-                    let rel = format!("trc/person_{person}.trc");
-                    let name = format!("person_{person}.trc");
-                    store.write_file(
-                        &rel,
-                        crate::recon3d::trc_text(&name, track, layout, synced.timeline.reference_fps).as_bytes(),
-                    )?;
-                    files.push(rel);
-                    let rel = format!("bvh/person_{person}.bvh");
-                    let fps = synced.timeline.reference_fps;
-                    store.write_file(
-                        &rel,
-                        crate::recon3d::bvh::bvh_text(track, layout, &skeleton.lengths, fps).as_bytes(),
-                    )?;
-                    files.push(rel);
-                    stats.push(crate::recon3d::person_stats(&synced, ids, *person, track, layout));
-                }
-                store.write_file(
-                    "skeletons_stats.json",
-                    serde_json::to_string_pretty(&stats).expect("stats serialise").as_bytes(),
-                )?;
-                store.record(stage.name(), ArtifactRecord::new(files, key.clone(), p))?;
-                let n = stats.len().max(1) as f64;
-                let share = |views: u32| {
-                    let k = rows.iter().filter(|r| r.support.is_some_and(|s| s.0 == views)).count();
-                    100.0 * k as f64 / rows.len().max(1) as f64
-                };
-                let (inferred, single) = (share(0), share(1));
-                if stats.is_empty() {
-                    "no person is seen by two synced cameras at once: no skeletons".to_string()
-                } else {
-                    format!(
-                        "{} people, {} joint positions ({inferred:.1} % inferred, {single:.1} % from one view); \
-                         bone-length deviation {:.2} cm, symmetry deviation {:.2} cm, reprojection {:.1} px ({})",
-                        stats.len(),
-                        rows.len(),
-                        100.0 * stats.iter().map(|s| s.bone_length_deviation).sum::<f64>() / n,
-                        100.0 * stats.iter().map(|s| s.symmetry_deviation).sum::<f64>() / n,
-                        stats.iter().map(|s| s.mean_reprojection_px).sum::<f64>() / n,
-                        if params.reconstruct.baseline_only { "per-frame baseline" } else { "spatiotemporal" }
-                    )
-                }
-            };
-            outputs.keys.insert(stage.name(), key);
-            Ok((fresh, summary))
-        }
-        Stage::Sync => {
-            let p = stage_params(stage, store, params)?;
-            let key = stage_key(stage, fingerprint, &p, outputs);
-            let fresh = store.is_fresh(stage.name(), &key);
-            let result: SyncResult = if fresh {
-                let bytes = store.read_file("sync.json")?;
-                serde_json::from_slice(&bytes)
-                    .map_err(|e| StageError::Input(format!("{}: {e}", store.path("sync.json").display())))?
-            } else {
-                let tracklets = outputs.tracklets.as_deref().unwrap_or_default();
-                let sp = sync_params(store, params)?;
-                let r = sync::synchronise_robust(scene, tracklets, outputs.descriptors.as_ref(), &sp, job)?;
-                let text = serde_json::to_string_pretty(&r).expect("sync result serialises");
-                store.write_file("sync.json", text.as_bytes())?;
-                store.record(stage.name(), ArtifactRecord::new(vec!["sync.json".into()], key.clone(), p))?;
-                r
-            };
-            let known = result.offsets.values().filter(|o| o.is_some()).count();
-            let unsure: Vec<String> = result
-                .offsets
-                .iter()
-                .filter(|(name, o)| o.is_some() && result.confidence.get(*name).is_some_and(|c| *c < 0.9))
-                .map(|(name, _)| format!("{name} ({:.2})", result.confidence[name]))
-                .collect();
-            let mut summary =
-                format!("{known}/{} cameras aligned, {} tracklet matches", result.offsets.len(), result.matches.len());
-            if !unsure.is_empty() {
-                summary += &format!("; confidence under 0.9: {}", unsure.join(", "));
-            }
-            // why a camera is left unsynchronised, and what else sync noticed, on the console too
-            for m in &result.messages {
-                summary += &format!("\n           {m}");
-            }
-            outputs.sync = Some(result);
-            outputs.keys.insert(stage.name(), key);
-            Ok((fresh, summary))
-        }
-        Stage::Cluster => {
-            // the human edits are an input: a new edit makes the clustering stale
-            let log_path = store.path(cluster::edits::EDIT_LOG);
-            let log = cluster::edits::read_edit_log(&log_path).map_err(|e| StageError::Input(e.to_string()))?;
-            let human = cluster::edits::constraints(&log);
-            let p = stage_params(stage, store, params)?;
-            let key = stage_key(stage, fingerprint, &p, outputs);
-            let fresh = store.is_fresh(stage.name(), &key);
-            let mut reentries: Option<cluster::reentry::Report> = None;
-            let rows = if fresh {
-                read_identities(&store.path("identities.csv"), &names).map_err(|e| StageError::Input(e.to_string()))?
-            } else {
-                let tracklets = outputs.tracklets.as_deref().unwrap_or_default();
-                let synced = with_sync_offsets(scene, outputs.sync.as_ref());
-                let described = outputs.descriptors.as_ref().filter(|d| !d.index.is_empty());
-                let method = params.cluster.method.for_scene(&synced, described.is_some());
-                if method == cluster::Method::Rcc && described.is_none() {
-                    return Err(StageError::Input(format!(
-                        "{}: clustering by appearance (--cluster rcc) needs descriptors, and this scene has no \
-                         footage to describe (videos/); --cluster geometry or auto clusters it by geometry",
-                        scene.root.display()
-                    )));
-                }
-                let rows = match (params.people, described, method) {
-                    // the number of people known and descriptors at hand: the paper's k-means baseline
-                    (Some(n), Some(d), _) => cluster::identities_from_kmeans(&synced, d, n),
-                    (_, Some(d), cluster::Method::Rcc) => cluster::identities_from_appearance(
-                        &synced,
-                        tracklets,
-                        d,
-                        &sync_links(&names, tracklets, outputs.sync.as_ref()),
-                        &params.cluster,
-                        &human,
-                        job,
-                    )?,
-                    _ => {
-                        let c = cluster::identities_from_geometry(
-                            &synced,
-                            tracklets,
-                            outputs.descriptors.as_ref(),
-                            &cluster::ClusterParams {
-                                appearance_joins: params.cluster.method == cluster::Method::Auto,
-                                ..cluster_params_for(&params.cluster, outputs.sync.as_ref())
-                            },
-                            &human,
-                            job,
-                        )?;
-                        reentries = Some(c.reentries);
-                        c.rows
-                    }
-                };
-                let mut files = vec!["identities.csv".to_string(), "tracks/all.txt".to_string()];
-                if let Some(r) = &reentries {
-                    // the joins across gaps, and the pairs left apart for a human to decide
-                    let text = serde_json::to_string_pretty(r).map_err(|e| StageError::Input(e.to_string()))? + "\n";
-                    store.write_file("reentries.json", text.as_bytes())?;
-                    files.push("reentries.json".to_string());
-                }
-                store.write_file("identities.csv", identities_csv(&names, &rows).as_bytes())?;
-                let person: HashMap<(usize, usize, usize), i64> =
-                    rows.iter().map(|r| ((r.camera, r.frame, r.detection), r.person)).collect();
-                let mut all = String::new();
-                for (c, name) in names.iter().enumerate() {
-                    // one MOT track per (tracklet, person): a person's id on every box of theirs
-                    let mine: Vec<&Tracklet> = tracklets.iter().filter(|t| t.camera == c).collect();
-                    let label = |t: &Tracklet| {
-                        t.members.first().and_then(|&(f, d)| person.get(&(c, f, d))).map_or(-1, |p| p + 1)
-                    };
-                    let text = track2d::mot_lines(&mine, &scene.poses[c], &label);
-                    for line in text.lines() {
-                        all.push_str(name);
-                        all.push(',');
-                        all.push_str(line);
-                        all.push('\n');
-                    }
-                    let rel = format!("tracks/{name}.txt");
-                    store.write_file(&rel, text.as_bytes())?;
-                    files.push(rel);
-                }
-                store.write_file("tracks/all.txt", all.as_bytes())?;
-                store.record(stage.name(), ArtifactRecord::new(files, key.clone(), p))?;
-                rows
-            };
-            let people: std::collections::HashSet<i64> =
-                rows.iter().filter(|r| r.person >= 0).map(|r| r.person).collect();
-            let assigned = rows.iter().filter(|r| r.person >= 0).count();
-            outputs.keys.insert(stage.name(), key);
-            let method = match (params.people, outputs.descriptors.as_ref().filter(|d| !d.index.is_empty())) {
-                (Some(_), Some(_)) => " (k-means on descriptors: the paper's baseline)",
-                _ => "",
-            };
-            let mut summary = format!("{} people, {assigned}/{} detections assigned{method}", people.len(), rows.len());
-            // the joins across gaps, and the pairs left for a human (fresh runs only)
-            if let Some(r) = reentries.as_ref().filter(|r| !r.decisions.is_empty()) {
-                summary +=
-                    &format!("; across gaps {} joined, {} left unsure (reentries.json)", r.joins(), r.undecided());
-            }
-            outputs.identities = Some(rows);
-            Ok((fresh, summary))
-        }
+        Stage::Cluster => run_cluster(scene, store, params, fingerprint, outputs, job),
+        Stage::Reconstruct => run_reconstruct(scene, store, params, fingerprint, outputs, job),
     }
+}
+
+/// The tracklets stage: single-view tracks (purity first), and their MOT files.
+fn run_tracklets(
+    scene: &Scene,
+    store: &mut Store,
+    params: &Params,
+    fingerprint: &str,
+    outputs: &mut StageOutputs,
+    job: &Job,
+) -> Result<(bool, String), StageError> {
+    let stage = Stage::Tracklets;
+    let names: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();
+    let p = stage_params(stage, store, params)?;
+    let key = stage_key(stage, fingerprint, &p, outputs);
+    let fresh = store.is_fresh(stage.name(), &key);
+    let tracklets = if fresh {
+        read_tracklets(&store.path("tracklets.csv"), &names).map_err(|e| StageError::Input(e.to_string()))?
+    } else {
+        job.check()?;
+        job.progress(0.0, "linking detections");
+        let t = track2d::tracklets(scene, &params.tracklets, job)?.map_err(|e| StageError::Input(e.to_string()))?;
+        let mut files = vec!["tracklets.csv".to_string()];
+        store.write_file("tracklets.csv", tracklets_csv(&names, &t).as_bytes())?;
+        for (c, name) in names.iter().enumerate() {
+            let mine: Vec<&Tracklet> = t.iter().filter(|x| x.camera == c).collect();
+            // (not tracks/<cam>.txt: that is the cluster stage's, with person ids — two
+            // artifacts sharing a file left whichever ran last, and a stale record of it)
+            let rel = format!("tracks/tracklets/{name}.txt");
+            store.write_file(&rel, track2d::mot_lines(&mine, &scene.poses[c], &|x| x.id as i64 + 1).as_bytes())?;
+            files.push(rel);
+        }
+        store.record(stage.name(), ArtifactRecord::new(files, key.clone(), p))?;
+        job.progress(1.0, "done");
+        t
+    };
+    let n = tracklets.len();
+    let mean = tracklets.iter().map(|t| t.members.len()).sum::<usize>() as f64 / n.max(1) as f64;
+    outputs.tracklets = Some(tracklets);
+    outputs.keys.insert(stage.name(), key);
+    Ok((fresh, format!("{n} tracklets, mean length {mean:.1} frames")))
+}
+
+/// The describe stage: a descriptor per detection (the built-in one or an ONNX ReID model).
+fn run_describe(
+    scene: &Scene,
+    store: &mut Store,
+    params: &Params,
+    fingerprint: &str,
+    outputs: &mut StageOutputs,
+    job: &Job,
+) -> Result<(bool, String), StageError> {
+    let stage = Stage::Describe;
+    let names: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();
+    let backbone = stage_params(stage, store, params)?;
+    let key = stage_key(stage, fingerprint, &backbone, outputs);
+    if scene.media.iter().all(Option::is_none) {
+        outputs.keys.insert(stage.name(), key);
+        return Ok((true, "no footage: no appearance descriptors".into()));
+    }
+    let fresh = store.is_fresh(stage.name(), &key);
+    let d = if fresh {
+        load_descriptors(store, &names, "pretrained")?
+    } else {
+        let d = match &params.reid {
+            Some(card) => {
+                let workers = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(2).min(8);
+                let min_kp = crate::descriptor::builtin::MIN_KEYPOINTS;
+                match crate::descriptor::reid::describe_scene_onnx(scene, card, workers, min_kp, job) {
+                    Ok(d) => d,
+                    Err(crate::descriptor::reid::ReidError::Cancelled(c)) => return Err(c.into()),
+                    Err(e) => return Err(StageError::Input(e.to_string())),
+                }
+            }
+            None => crate::descriptor::describe_scene(scene, job)?.map_err(|e| StageError::Input(e.to_string()))?,
+        };
+        let mut index = String::from("camera,frame,detection\n");
+        for (c, f, k) in &d.index {
+            index.push_str(&format!("{},{f},{k}\n", names[*c]));
+        }
+        let m = crate::io::npy::Matrix { rows: d.index.len(), cols: d.dims, data: d.data.clone() };
+        store.write_file("descriptors/pretrained.npy", &crate::io::npy::npy_bytes(&m))?;
+        store.write_file("descriptors/index.csv", index.as_bytes())?;
+        let files = vec!["descriptors/index.csv".into(), "descriptors/pretrained.npy".into()];
+        store.record(
+            stage.name(),
+            ArtifactRecord::new(files, key.clone(), serde_json::json!({ "backbone": backbone })),
+        )?;
+        d
+    };
+    let what = match &params.reid {
+        Some(card) => format!("ONNX {}", card.model.file_name().and_then(|n| n.to_str()).unwrap_or("model")),
+        None => "built-in pose-guided".into(),
+    };
+    let summary = format!("{} descriptors of {} dimensions ({what})", d.index.len(), d.dims);
+    outputs.descriptors = Some(d);
+    outputs.keys.insert(stage.name(), key);
+    Ok((fresh, summary))
+}
+
+/// The reconstruct stage: every person's 3D skeleton, TRC, BVH and their statistics.
+fn run_reconstruct(
+    scene: &Scene,
+    store: &mut Store,
+    params: &Params,
+    fingerprint: &str,
+    outputs: &mut StageOutputs,
+    job: &Job,
+) -> Result<(bool, String), StageError> {
+    let stage = Stage::Reconstruct;
+    let p = stage_params(stage, store, params)?;
+    let key = stage_key(stage, fingerprint, &p, outputs);
+    let fresh = store.is_fresh(stage.name(), &key);
+    let Some(layout) = scene.layout else {
+        outputs.keys.insert(stage.name(), key);
+        return Ok((true, "no poses: nothing to reconstruct".into()));
+    };
+    let summary = if fresh {
+        "skeletons up to date".to_string()
+    } else {
+        let ids = outputs.identities.as_deref().unwrap_or_default();
+        let synced = with_sync_offsets(scene, outputs.sync.as_ref());
+        job.progress(0.0, "triangulating");
+        let init = crate::recon3d::triangulate_people(&synced, ids, &params.reconstruct);
+        job.check()?;
+        job.progress(
+            0.3,
+            if params.reconstruct.baseline_only { "per-frame refinement" } else { "spatiotemporal solve" },
+        );
+        let skeletons = crate::recon3d::solve_people(&synced, ids, &init, &params.reconstruct);
+        job.check()?;
+        let rows = crate::recon3d::skeleton_rows(&skeletons, layout);
+        store.write_file("skeletons3d.csv", crate::io::truth_csv::skeletons_csv(&rows).as_bytes())?;
+        let mut files = vec!["skeletons3d.csv".to_string(), "skeletons_stats.json".to_string()];
+        let mut stats = Vec::new();
+        for (person, skeleton) in &skeletons {
+            let track = &skeleton.track;
+            let rel = format!("trc/person_{person}.trc");
+            let name = format!("person_{person}.trc");
+            store.write_file(
+                &rel,
+                crate::recon3d::trc_text(&name, track, layout, synced.timeline.reference_fps).as_bytes(),
+            )?;
+            files.push(rel);
+            let rel = format!("bvh/person_{person}.bvh");
+            let fps = synced.timeline.reference_fps;
+            store.write_file(&rel, crate::recon3d::bvh::bvh_text(track, layout, &skeleton.lengths, fps).as_bytes())?;
+            files.push(rel);
+            stats.push(crate::recon3d::person_stats(&synced, ids, *person, track, layout));
+        }
+        store.write_file(
+            "skeletons_stats.json",
+            serde_json::to_string_pretty(&stats).expect("stats serialise").as_bytes(),
+        )?;
+        store.record(stage.name(), ArtifactRecord::new(files, key.clone(), p))?;
+        let n = stats.len().max(1) as f64;
+        let share = |views: u32| {
+            let k = rows.iter().filter(|r| r.support.is_some_and(|s| s.0 == views)).count();
+            100.0 * k as f64 / rows.len().max(1) as f64
+        };
+        let (inferred, single) = (share(0), share(1));
+        if stats.is_empty() {
+            "no person is seen by two synced cameras at once: no skeletons".to_string()
+        } else {
+            format!(
+                "{} people, {} joint positions ({inferred:.1} % inferred, {single:.1} % from one view); \
+                     bone-length deviation {:.2} cm, symmetry deviation {:.2} cm, reprojection {:.1} px ({})",
+                stats.len(),
+                rows.len(),
+                100.0 * stats.iter().map(|s| s.bone_length_deviation).sum::<f64>() / n,
+                100.0 * stats.iter().map(|s| s.symmetry_deviation).sum::<f64>() / n,
+                stats.iter().map(|s| s.mean_reprojection_px).sum::<f64>() / n,
+                if params.reconstruct.baseline_only { "per-frame baseline" } else { "spatiotemporal" }
+            )
+        }
+    };
+    outputs.keys.insert(stage.name(), key);
+    Ok((fresh, summary))
+}
+
+/// The sync stage: the cameras' offsets, their confidence, and why a camera is left out.
+fn run_sync(
+    scene: &Scene,
+    store: &mut Store,
+    params: &Params,
+    fingerprint: &str,
+    outputs: &mut StageOutputs,
+    job: &Job,
+) -> Result<(bool, String), StageError> {
+    let stage = Stage::Sync;
+    let p = stage_params(stage, store, params)?;
+    let key = stage_key(stage, fingerprint, &p, outputs);
+    let fresh = store.is_fresh(stage.name(), &key);
+    let result: SyncResult = if fresh {
+        let bytes = store.read_file("sync.json")?;
+        serde_json::from_slice(&bytes)
+            .map_err(|e| StageError::Input(format!("{}: {e}", store.path("sync.json").display())))?
+    } else {
+        let tracklets = outputs.tracklets.as_deref().unwrap_or_default();
+        let sp = sync_params(store, params)?;
+        let r = sync::synchronise_robust(scene, tracklets, outputs.descriptors.as_ref(), &sp, job)?;
+        let text = serde_json::to_string_pretty(&r).expect("sync result serialises");
+        store.write_file("sync.json", text.as_bytes())?;
+        store.record(stage.name(), ArtifactRecord::new(vec!["sync.json".into()], key.clone(), p))?;
+        r
+    };
+    let known = result.offsets.values().filter(|o| o.is_some()).count();
+    let unsure: Vec<String> = result
+        .offsets
+        .iter()
+        .filter(|(name, o)| o.is_some() && result.confidence.get(*name).is_some_and(|c| *c < 0.9))
+        .map(|(name, _)| format!("{name} ({:.2})", result.confidence[name]))
+        .collect();
+    let mut summary =
+        format!("{known}/{} cameras aligned, {} tracklet matches", result.offsets.len(), result.matches.len());
+    if !unsure.is_empty() {
+        summary += &format!("; confidence under 0.9: {}", unsure.join(", "));
+    }
+    // why a camera is left unsynchronised, and what else sync noticed, on the console too
+    for m in &result.messages {
+        summary += &format!("\n           {m}");
+    }
+    outputs.sync = Some(result);
+    outputs.keys.insert(stage.name(), key);
+    Ok((fresh, summary))
+}
+
+/// The cluster stage: who every detection is (the human edits as constraints), the MOT files and
+/// the joins across gaps.
+fn run_cluster(
+    scene: &Scene,
+    store: &mut Store,
+    params: &Params,
+    fingerprint: &str,
+    outputs: &mut StageOutputs,
+    job: &Job,
+) -> Result<(bool, String), StageError> {
+    let stage = Stage::Cluster;
+    let names: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();
+    // the human edits are an input: a new edit makes the clustering stale
+    let log_path = store.path(cluster::edits::EDIT_LOG);
+    let log = cluster::edits::read_edit_log(&log_path).map_err(|e| StageError::Input(e.to_string()))?;
+    let human = cluster::edits::constraints(&log);
+    let p = stage_params(stage, store, params)?;
+    let key = stage_key(stage, fingerprint, &p, outputs);
+    let fresh = store.is_fresh(stage.name(), &key);
+    let mut reentries: Option<cluster::reentry::Report> = None;
+    let rows = if fresh {
+        read_identities(&store.path("identities.csv"), &names).map_err(|e| StageError::Input(e.to_string()))?
+    } else {
+        let tracklets = outputs.tracklets.as_deref().unwrap_or_default();
+        let synced = with_sync_offsets(scene, outputs.sync.as_ref());
+        let described = outputs.descriptors.as_ref().filter(|d| !d.index.is_empty());
+        let method = params.cluster.method.for_scene(&synced, described.is_some());
+        if method == cluster::Method::Rcc && described.is_none() {
+            return Err(StageError::Input(format!(
+                "{}: clustering by appearance (--cluster rcc) needs descriptors, and this scene has no \
+                     footage to describe (videos/); --cluster geometry or auto clusters it by geometry",
+                scene.root.display()
+            )));
+        }
+        let rows = match (params.people, described, method) {
+            // the number of people known and descriptors at hand: the paper's k-means baseline
+            (Some(n), Some(d), _) => cluster::identities_from_kmeans(&synced, d, n),
+            (_, Some(d), cluster::Method::Rcc) => cluster::identities_from_appearance(
+                &synced,
+                tracklets,
+                d,
+                &sync_links(&names, tracklets, outputs.sync.as_ref()),
+                &params.cluster,
+                &human,
+                job,
+            )?,
+            _ => {
+                let c = cluster::identities_from_geometry(
+                    &synced,
+                    tracklets,
+                    outputs.descriptors.as_ref(),
+                    &cluster::ClusterParams {
+                        appearance_joins: params.cluster.method == cluster::Method::Auto,
+                        ..cluster_params_for(&params.cluster, outputs.sync.as_ref())
+                    },
+                    &human,
+                    job,
+                )?;
+                reentries = Some(c.reentries);
+                c.rows
+            }
+        };
+        let mut files = vec!["identities.csv".to_string(), "tracks/all.txt".to_string()];
+        if let Some(r) = &reentries {
+            // the joins across gaps, and the pairs left apart for a human to decide
+            let text = serde_json::to_string_pretty(r).map_err(|e| StageError::Input(e.to_string()))? + "\n";
+            store.write_file("reentries.json", text.as_bytes())?;
+            files.push("reentries.json".to_string());
+        }
+        store.write_file("identities.csv", identities_csv(&names, &rows).as_bytes())?;
+        let person: HashMap<(usize, usize, usize), i64> =
+            rows.iter().map(|r| ((r.camera, r.frame, r.detection), r.person)).collect();
+        let mut all = String::new();
+        for (c, name) in names.iter().enumerate() {
+            // one MOT track per (tracklet, person): a person's id on every box of theirs
+            let mine: Vec<&Tracklet> = tracklets.iter().filter(|t| t.camera == c).collect();
+            let label =
+                |t: &Tracklet| t.members.first().and_then(|&(f, d)| person.get(&(c, f, d))).map_or(-1, |p| p + 1);
+            let text = track2d::mot_lines(&mine, &scene.poses[c], &label);
+            for line in text.lines() {
+                all.push_str(name);
+                all.push(',');
+                all.push_str(line);
+                all.push('\n');
+            }
+            let rel = format!("tracks/{name}.txt");
+            store.write_file(&rel, text.as_bytes())?;
+            files.push(rel);
+        }
+        store.write_file("tracks/all.txt", all.as_bytes())?;
+        store.record(stage.name(), ArtifactRecord::new(files, key.clone(), p))?;
+        rows
+    };
+    let people: std::collections::HashSet<i64> = rows.iter().filter(|r| r.person >= 0).map(|r| r.person).collect();
+    let assigned = rows.iter().filter(|r| r.person >= 0).count();
+    outputs.keys.insert(stage.name(), key);
+    let method = match (params.people, outputs.descriptors.as_ref().filter(|d| !d.index.is_empty())) {
+        (Some(_), Some(_)) => " (k-means on descriptors: the paper's baseline)",
+        _ => "",
+    };
+    let mut summary = format!("{} people, {assigned}/{} detections assigned{method}", people.len(), rows.len());
+    // the joins across gaps, and the pairs left for a human (fresh runs only)
+    if let Some(r) = reentries.as_ref().filter(|r| !r.decisions.is_empty()) {
+        summary += &format!("; across gaps {} joined, {} left unsure (reentries.json)", r.joins(), r.undecided());
+    }
+    outputs.identities = Some(rows);
+    Ok((fresh, summary))
 }
 
 /// The scene with the offsets sync found (cameras it could not align keep theirs unknown).
