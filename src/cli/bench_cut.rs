@@ -22,6 +22,8 @@ struct Score {
     faces: f64,
     median_shot_s: f64,
     switches_per_min: f64,
+    /// Shots under half a second (%).
+    flashes: f64,
 }
 
 fn score(synth: &SynthScene, scene: &troupe::scene::Scene, person: i64, cut: &[CutFrame]) -> Score {
@@ -57,12 +59,14 @@ fn score(synth: &SynthScene, scene: &troupe::scene::Scene, person: i64, cut: &[C
     }
     shots.sort_unstable();
     let n = cut.len().max(1) as f64;
+    let flashes = 100.0 * shots.iter().filter(|s| (**s as f64) < 0.5 * fps).count() as f64 / shots.len().max(1) as f64;
     Score {
         seen: 100.0 * seen as f64 / possible.max(1) as f64,
         possible: 100.0 * possible as f64 / n,
         faces: 100.0 * faces as f64 / n,
         median_shot_s: shots.get(shots.len() / 2).copied().unwrap_or(0) as f64 / fps,
         switches_per_min: (shots.len().saturating_sub(1)) as f64 / (n / fps / 60.0),
+        flashes,
     }
 }
 
@@ -255,6 +259,7 @@ pub fn cuts(n: usize, seed: Option<u64>, noise: NoiseModel, max_occluders: usize
     stat("facing the chosen camera (%)", ours.iter().map(|s| s.faces).collect(), true);
     stat("median shot (s)", ours.iter().map(|s| s.median_shot_s).collect(), true);
     stat("switches per minute", ours.iter().map(|s| s.switches_per_min).collect(), false);
+    stat("shots under 0.5 s (%)", ours.iter().map(|s| s.flashes).collect(), false);
     stat("paper's trellis: seen (% of possible)", paper.iter().map(|s| s.seen).collect(), true);
     stat("paper's trellis: facing (%)", paper.iter().map(|s| s.faces).collect(), true);
     stat("paper's trellis: median shot (s)", paper.iter().map(|s| s.median_shot_s).collect(), true);

@@ -49,6 +49,9 @@ pub struct CutParams {
     pub min_shot_s: f64,
     /// Share of the person's box another, nearer person may cover before the view counts as occluded.
     pub occlusion: f64,
+    /// No shot is shorter than this (seconds), even where its camera loses the person — a flash
+    /// of a fraction of a second is worse than a few frames of a hidden person; pins aside.
+    pub min_flash_s: f64,
     /// The cost of a shot that ends at once where its camera loses the person, falling linearly to
     /// 0 at the shortest shot: how many frames of an invisible person (`invisible` each) a
     /// too-short shot is worth.
@@ -69,6 +72,7 @@ impl Default for CutParams {
             action_speed: 0.3,
             switch: 0.7,
             min_shot_s: 2.0,
+            min_flash_s: 0.5,
             occlusion: 0.5,
             short_shot: 36.0,
             detected_share: 0.5,
@@ -276,15 +280,17 @@ pub type NodeCosts = Vec<(i64, Vec<(f64, bool)>)>;
 /// The cheapest path over given node costs (reference frames at `fps`), by dynamic programming
 /// over (camera, length of the current shot so far, counted up to the shortest shot L): a shot may
 /// end before L frames only where its camera does not see the person at the next frame (the
-/// person would be lost) or a pin begins or ends. A switch costs γ plus the cut-on-action term,
-/// which makes switches while the person is still dearer than switches on motion. `pins` are
-/// obeyed exactly. O(frames × cameras × L) time, O(frames × cameras) memory.
+/// person would be lost) — and then not before `min_flash_s` — or where a pin begins or ends. A
+/// switch costs γ plus the cut-on-action term, which makes switches while the person is still
+/// dearer than switches on motion. `pins` are obeyed exactly. O(frames × cameras × L) time, O(frames × cameras) memory.
 pub fn solve(nodes: &NodeCosts, track: &Track3d, pins: &[Pin], p: &CutParams, fps: f64) -> Vec<CutFrame> {
     let n = nodes.first().map_or(0, |x| x.1.len());
     if nodes.is_empty() || n == 0 {
         return Vec::new();
     }
     let l = p.min_shot_frames(fps);
+    // no flash shots: even where its camera loses the person, a shot lasts this long (pins aside)
+    let flash = ((p.min_flash_s * fps).round() as usize).max(1);
     let pinned = |t: i64| pins.iter().rev().find(|q| q.from <= t && t <= q.to).map(|q| q.camera);
     let pin_at: Vec<Option<usize>> = nodes.iter().map(|x| pinned(x.0)).collect();
     let node = |i: usize, c: usize| -> f64 {
@@ -328,7 +334,11 @@ pub fn solve(nodes: &NodeCosts, track: &Track3d, pins: &[Pin], p: &CutParams, fp
                 if early {
                     // a shot cut short where the camera loses the person costs its missing share
                     let short = |d: usize| if boundary { 0.0 } else { p.short_shot * (l - d) as f64 / l as f64 };
-                    (1..=l).map(|d| (cost[at(c, d)] + short(d), d)).min_by(|a, b| a.0.total_cmp(&b.0)).expect("l ≥ 1")
+                    let floor = if boundary { 1 } else { flash.min(l) };
+                    (floor..=l)
+                        .map(|d| (cost[at(c, d)] + short(d), d))
+                        .min_by(|a, b| a.0.total_cmp(&b.0))
+                        .expect("l ≥ 1")
                 } else {
                     (cost[at(c, l)], l)
                 }
@@ -455,6 +465,20 @@ mod tests {
         let cut = solve(&lossy, &still, &[], &p, 30.0);
         assert!(cut.iter().filter(|f| (90..=140).contains(&f.frame)).all(|f| f.visible), "{:?}", shots(&cut));
         assert_eq!(lost_ranges(&cut), vec![]);
+        // camera 0 loses the person for 3 frames and only camera 1 sees them then, for 8 frames:
+        // without the floor the cut flashes to camera 1; with it (0.5 s), it holds camera 0
+        let mut flicker = nodes.clone();
+        for n in flicker.iter_mut() {
+            n.1[1] = if (200..208).contains(&n.0) { (0.5, true) } else { (p.invisible, false) };
+            if (202..205).contains(&n.0) {
+                n.1[0] = (p.invisible, false);
+            }
+        }
+        let flashy = solve(&flicker, &still, &[], &CutParams { min_flash_s: 0.0, ..p.clone() }, 30.0);
+        assert!(flashy.iter().any(|f| f.camera == 1), "without the floor: a flash to camera 1");
+        let held = solve(&flicker, &still, &[], &p, 30.0);
+        assert!(held.iter().all(|f| f.camera == 0), "{:?}", shots(&held));
+        assert_eq!(lost_ranges(&held), vec![(202, 204)]);
         // a pin is obeyed and its edges may cut short
         let pin = Pin { from: 150, to: 160, camera: 0 };
         let pinned = solve(&nodes, &still, &[pin], &p, 30.0);
