@@ -423,21 +423,38 @@ pub fn fcpxml(scene: &Scene, title: &str, shots: &[Shot]) -> String {
     // the same cut flattened: each shot an asset-clip of its camera's footage
     sequence_open(&mut s, &format!("{title} (flattened)"));
     let mut at = first;
-    for sh in shots {
+    for (i, sh) in shots.iter().enumerate() {
         if sh.start > at {
             gap(&mut s, at - first, sh.start - at);
         }
         let cam_fps = scene.timeline.fps[sh.camera];
         let len = ((sh.end - sh.start + 1) as f64 * cam_fps / fps).round() as i64;
+        let start = sh.source_start.round() as i64;
+        // with the reference camera's sound: the pictures only, and that sound as one clip
+        // connected below the first shot (its offset in the first clip's own time), under the cut
+        let sound = mc.audio.filter(|_| i == 0).map(|(c, _)| {
+            let src = source_frame(scene, c, first).round() as i64;
+            let len = (duration as f64 * scene.timeline.fps[c] / fps).round() as i64;
+            format!(
+                ">\n              <asset-clip ref=\"a{c}\" name=\"{} (sound)\" lane=\"-1\" offset=\"{}\" start=\"{}\" duration=\"{}\" format=\"{}\" tcFormat=\"NDF\" srcEnable=\"audio\"/>\n            </asset-clip",
+                xml_escape(&scene.cameras[c].name),
+                fcp_time(start, cam_fps),
+                fcp_time(src, scene.timeline.fps[c]),
+                fcp_time(len, scene.timeline.fps[c]),
+                fmt(c)
+            )
+        });
         let _ = writeln!(
             s,
-            "            <asset-clip ref=\"a{}\" name=\"{}\" offset=\"{}\" start=\"{}\" duration=\"{}\" format=\"{}\" tcFormat=\"NDF\"/>",
+            "            <asset-clip ref=\"a{}\" name=\"{}\" offset=\"{}\" start=\"{}\" duration=\"{}\" format=\"{}\" tcFormat=\"NDF\"{}{}>",
             sh.camera,
             xml_escape(&scene.cameras[sh.camera].name),
             fcp_time(sh.start - first, fps),
-            fcp_time(sh.source_start.round() as i64, cam_fps),
+            fcp_time(start, cam_fps),
             fcp_time(len, cam_fps),
-            fmt(sh.camera)
+            fmt(sh.camera),
+            if mc.audio.is_some() { " srcEnable=\"video\"" } else { "" },
+            sound.unwrap_or_else(|| "/".into())
         );
         at = sh.end + 1;
     }
@@ -613,6 +630,22 @@ mod tests {
         let (c0, c1) = (scene.cameras[0].name.clone(), scene.cameras[1].name.clone());
         assert_eq!(sources(&clips[0]), vec![(c0.clone(), "audio".into()), (c1, "video".into())]);
         assert_eq!(sources(&clips[1]), vec![(c0.clone(), "all".into())]);
+        let flat = doc
+            .descendants()
+            .find(|n| n.has_tag_name("project") && n.attribute("name") == Some("p (flattened)"))
+            .unwrap();
+        let sound = flat.descendants().find(|n| n.attribute("lane") == Some("-1")).unwrap();
+        assert_eq!(
+            (
+                sound.attribute("ref"),
+                sound.attribute("srcEnable"),
+                sound.attribute("start"),
+                sound.attribute("duration")
+            ),
+            (Some("a0"), Some("audio"), Some("5/30s"), Some("20/30s")),
+            "the reference camera's sound from reference frame 5, under the whole cut"
+        );
+        assert_eq!(sound.parent().unwrap().attribute("offset"), Some("0s"), "connected to the first shot");
         let xml = super::xmeml(&scene, "p", &shots);
         let doc = roxmltree::Document::parse_with_options(&xml, dtd()).unwrap();
         let seq = doc.descendants().find(|n| n.has_tag_name("sequence") && n.attribute("id") == Some("cut")).unwrap();
@@ -643,6 +676,9 @@ mod tests {
         if let Ok(o) = std::process::Command::new("python3").arg(&script).arg(dir.path()).arg("p").arg("30").output() {
             if o.status.code() != Some(3) {
                 assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+                let got: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+                let sound = &got["fcpxml_adapter"]["sound"];
+                assert_eq!((sound[0][0].as_i64(), sound[0][1].as_i64()), (Some(0), Some(20)), "{sound}");
             }
         }
     }

@@ -52,7 +52,8 @@ except Exception as ex:  # the adapter missing
 
 x = otio.adapters.read_from_file(f"{d}/{title}.fcpxml")
 flat = [tl for tl in x if tl.name.endswith("(flattened)")][0]
-out["fcpxml_adapter"] = {"cut": clips_of(flat.tracks[0])}
+lanes = {tr.name: tr for tr in flat.tracks}  # "0": the storyline; "-1": the sound below it, if any
+out["fcpxml_adapter"] = {"cut": clips_of(lanes["0"]), "sound": clips_of(lanes["-1"]) if "-1" in lanes else []}
 
 # the multicam project, exactly
 root = ET.parse(f"{d}/{title}.fcpxml").getroot()
