@@ -47,7 +47,9 @@ pub struct CutParams {
     /// The shortest shot (seconds): a shot ends sooner only where its camera loses the person or a
     /// pin demands it. Editors cut every 2–4 s when following a person.
     pub min_shot_s: f64,
-    /// Share of the person's box another, nearer person may cover before the view counts as occluded.
+    /// Share of the person's box another, nearer person may cover before the view counts as
+    /// occluded (boxes are coarse: partial cover is what the person's detections measure, joint by
+    /// joint, so the boxes only decide a nearly complete one; 0.5 before the detections were used).
     pub occlusion: f64,
     /// No shot is shorter than this (seconds), even where its camera loses the person — a flash
     /// of a fraction of a second is worse than a few frames of a hidden person; pins aside.
@@ -73,7 +75,7 @@ impl Default for CutParams {
             switch: 0.7,
             min_shot_s: 2.0,
             min_flash_s: 0.5,
-            occlusion: 0.5,
+            occlusion: 0.8,
             short_shot: 36.0,
             detected_share: 0.5,
         }
