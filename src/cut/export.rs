@@ -39,9 +39,15 @@ fn source_frame(scene: &Scene, cam: usize, t: i64) -> f64 {
     (t - off) as f64 * scene.timeline.fps[cam] / scene.timeline.reference_fps
 }
 
+/// The cut's shots; frames where the chosen camera has no footage (before its first frame or
+/// after its last) are left out: there is nothing of it to show there.
 pub fn shots(scene: &Scene, cut: &[CutFrame]) -> Vec<Shot> {
     let mut out: Vec<Shot> = Vec::new();
-    for f in cut {
+    let has_footage = |f: &CutFrame| {
+        let k = source_frame(scene, f.camera, f.frame).round();
+        placed(scene, f.camera).is_some() && k >= 0.0 && (k as usize) < scene.frames[f.camera]
+    };
+    for f in cut.iter().filter(|f| has_footage(f)) {
         match out.last_mut() {
             Some(s) if s.camera == f.camera && s.end + 1 == f.frame => s.end = f.frame,
             _ => out.push(Shot {
@@ -680,6 +686,33 @@ mod tests {
                 let sound = &got["fcpxml_adapter"]["sound"];
                 assert_eq!((sound[0][0].as_i64(), sound[0][1].as_i64()), (Some(0), Some(20)), "{sound}");
             }
+        }
+    }
+
+    #[test]
+    fn frames_without_the_cameras_footage_are_left_out_of_the_shots() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = crate::synth::SynthParams { people: 1, bystanders: 0, cameras: 2, frames: 30, ..Default::default() };
+        crate::synth::write_scene(&crate::synth::generate(&p), dir.path()).unwrap();
+        let mut scene = crate::ingest::open_scene(dir.path()).unwrap();
+        scene.timeline.offsets = vec![Some(0.0), Some(3.0)];
+        // camera 1 for reference frames 0..10: its footage begins at reference frame 3
+        let cut: Vec<super::CutFrame> = (0..35)
+            .map(|f| super::CutFrame { frame: f, camera: usize::from(f < 10), cost: 0.0, visible: true })
+            .collect();
+        let shots = super::shots(&scene, &cut);
+        assert_eq!(shots[0].start, 3);
+        assert_eq!(shots[0].source_start, 0.0);
+        assert_eq!(shots.last().unwrap().end, 29, "camera 0's footage ends at frame 29");
+        // the EDL's source and record lengths agree on every event
+        let edl = super::edl(&scene, "p", &shots);
+        let frames = |tc: &str| {
+            let v: Vec<i64> = tc.split(':').map(|x| x.parse().unwrap()).collect();
+            ((v[0] * 60 + v[1]) * 60 + v[2]) * 30 + v[3]
+        };
+        for line in edl.lines().filter(|l| l.starts_with("00")) {
+            let f: Vec<&str> = line.split_whitespace().collect();
+            assert_eq!(frames(f[5]) - frames(f[4]), frames(f[7]) - frames(f[6]), "{line}");
         }
     }
 

@@ -217,7 +217,9 @@ pub fn node_costs(
                 .map(|f| f.round())
                 .filter(|f| *f >= 0.0 && (*f as usize) < scene.frames[c])
             else {
-                costs.push((p.invisible, false));
+                // no footage of this camera at that time (or not synchronised): worse than a view
+                // where the person is hidden — the exports would have nothing to show
+                costs.push((2.0 * p.invisible, false));
                 continue;
             };
             let cf = cf as usize;
