@@ -16,6 +16,9 @@ from fractions import Fraction
 
 try:
     import opentimelineio as otio
+    import otio_cmx3600_adapter  # noqa: F401 (the readers are plugins: present, or skip)
+    import otio_fcp_adapter  # noqa: F401
+    import otio_fcpx_xml_adapter  # noqa: F401
 except ImportError:
     sys.exit(3)
 
