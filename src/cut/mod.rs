@@ -376,7 +376,14 @@ pub fn solve(nodes: &NodeCosts, track: &Track3d, pins: &[Pin], p: &CutParams, fp
         switch_from.push(sf);
         full_from.push(ff);
     }
-    let best = (0..n * l).min_by(|&a, &b| cost[a].total_cmp(&cost[b])).expect("states");
+    // the last shot is no flash either (unless the whole cut is shorter, or a pin ends it)
+    let last_floor = if pin_at[nodes.len() - 1].is_some() { 1 } else { flash.min(l).min(nodes.len()) };
+    let ending = |k: &usize| k % l + 1 >= last_floor && cost[*k].is_finite();
+    let best = (0..n * l)
+        .filter(ending)
+        .min_by(|&a, &b| cost[a].total_cmp(&cost[b]))
+        .or_else(|| (0..n * l).min_by(|&a, &b| cost[a].total_cmp(&cost[b])))
+        .expect("states");
     let (mut c, mut d) = (best / l, best % l + 1);
     let mut path = vec![0usize; nodes.len()];
     for i in (0..nodes.len()).rev() {
@@ -483,6 +490,19 @@ mod tests {
         let held = solve(&flicker, &still, &[], &p, 30.0);
         assert!(held.iter().all(|f| f.camera == 0), "{:?}", shots(&held));
         assert_eq!(lost_ranges(&held), vec![(202, 204)]);
+        // camera 0 loses the person for the last 5 frames, camera 1 sees them there: the cut
+        // holds camera 0 rather than end on a 5-frame flash
+        let mut tail = nodes.clone();
+        for n in tail.iter_mut() {
+            n.1[1] = if n.0 >= 295 { (0.5, true) } else { (p.invisible, false) };
+            if n.0 >= 295 {
+                n.1[0] = (p.invisible, false);
+            }
+        }
+        let ended = solve(&tail, &still, &[], &p, 30.0);
+        assert!(ended.iter().all(|f| f.camera == 0), "{:?}", shots(&ended));
+        let flashy = solve(&tail, &still, &[], &CutParams { min_flash_s: 0.0, ..p.clone() }, 30.0);
+        assert_eq!(flashy.last().unwrap().camera, 1, "without the floor it ends on camera 1");
         // a pin is obeyed and its edges may cut short
         let pin = Pin { from: 150, to: 160, camera: 0 };
         let pinned = solve(&nodes, &still, &[pin], &p, 30.0);
