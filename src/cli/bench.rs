@@ -80,6 +80,19 @@ pub fn first_seed(seed: Option<u64>) -> u64 {
     })
 }
 
+/// The median and the worst of a matrix's figures (the lowest when higher is better, else the
+/// highest). `v` must not be empty.
+pub fn median_worst(mut v: Vec<f64>, higher_is_better: bool) -> (f64, f64) {
+    v.sort_by(f64::total_cmp);
+    (v[v.len() / 2], if higher_is_better { v[0] } else { v[v.len() - 1] })
+}
+
+/// Prints one line of a matrix's summary: `name  median …  worst …`.
+pub fn print_median_worst(name: &str, v: Vec<f64>, higher_is_better: bool) {
+    let (median, worst) = median_worst(v, higher_is_better);
+    println!("{name:<42} median {median:>8.2}   worst {worst:>8.2}");
+}
+
 /// A generated scene written to a temporary folder and run through sync as `troupe run` would:
 /// the folder (kept alive), the scene with sync's offsets, the tracklets and sync's result.
 pub struct Synced {

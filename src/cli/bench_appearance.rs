@@ -267,11 +267,7 @@ pub fn appearance(n: usize, seed: Option<u64>, noise: NoiseModel, max_occluders:
         "{:>5} {:>16} {:>16} {:>18} {:>16} {:>16} {:>16} {:>16} {:>16}",
         "step", "1-NN %", "ARI", "clusters − people", "assigned %", "no RCC ARI", "k-means ARI", "geometry", "auto"
     );
-    let stat = |v: Vec<f64>, higher: bool| {
-        let mut v = v;
-        v.sort_by(f64::total_cmp);
-        (v[v.len() / 2], if higher { v[0] } else { v[v.len() - 1] })
-    };
+    let stat = super::bench::median_worst;
     for &step in &STEPS {
         let at: Vec<&Point> = points.iter().filter(|p| p.step == step).collect();
         if at.is_empty() {

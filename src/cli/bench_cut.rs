@@ -15,6 +15,17 @@ use troupe::synth::{generate, write_scene, NoiseModel, Rng, SynthParams, SynthSc
 /// Seen on this share of the joints or more: the camera sees the person.
 const SEES: f64 = 0.5;
 
+/// Camera `c`'s own frame at reference frame `t`, where it has one.
+fn camera_frame(scene: &troupe::scene::Scene, c: usize, t: i64) -> Option<usize> {
+    let k = scene.timeline.camera_frame(c, t as f64)?.round();
+    (k >= 0.0 && (k as usize) < scene.frames[c]).then_some(k as usize)
+}
+
+/// The truth: camera `c` sees `person` at reference frame `t`.
+fn truly_sees(synth: &SynthScene, scene: &troupe::scene::Scene, person: i64, t: i64, c: usize) -> bool {
+    camera_frame(scene, c, t).is_some_and(|k| synth.seen_share(c, k, person as usize) >= SEES)
+}
+
 #[derive(Default, Clone, Copy)]
 struct Score {
     seen: f64,
@@ -32,21 +43,14 @@ fn score(synth: &SynthScene, scene: &troupe::scene::Scene, person: i64, cut: &[C
     let mut possible = 0;
     let mut faces = 0;
     for f in cut {
-        let cam_frame = |c: usize| {
-            scene
-                .timeline
-                .camera_frame(c, f.frame as f64)
-                .map(|x| x.round())
-                .filter(|x| *x >= 0.0 && (*x as usize) < scene.frames[c])
-        };
-        let sees = |c: usize| cam_frame(c).is_some_and(|k| synth.seen_share(c, k as usize, person as usize) >= SEES);
+        let sees = |c: usize| truly_sees(synth, scene, person, f.frame, c);
         if sees(f.camera) {
             seen += 1;
         }
         if (0..scene.cameras.len()).any(sees) {
             possible += 1;
         }
-        if cam_frame(f.camera).is_some_and(|k| synth.faces(f.camera, k as usize, person as usize)) {
+        if camera_frame(scene, f.camera, f.frame).is_some_and(|k| synth.faces(f.camera, k, person as usize)) {
             faces += 1;
         }
     }
@@ -157,12 +161,7 @@ pub fn cuts(n: usize, seed: Option<u64>, noise: NoiseModel, max_occluders: usize
                 let mut oracle = nodes.clone();
                 for (t, costs) in oracle.iter_mut() {
                     for (c, cost) in costs.iter_mut().enumerate() {
-                        let sees = scene
-                            .timeline
-                            .camera_frame(c, *t as f64)
-                            .map(|x| x.round())
-                            .filter(|x| *x >= 0.0 && (*x as usize) < scene.frames[c])
-                            .is_some_and(|k| synth.seen_share(c, k as usize, person as usize) >= SEES);
+                        let sees = truly_sees(&synth, &scene, person, *t, c);
                         if sees && !cost.1 {
                             *cost = (1.0, true)
                         } else if !sees {
@@ -244,13 +243,7 @@ pub fn cuts(n: usize, seed: Option<u64>, noise: NoiseModel, max_occluders: usize
             times.push(ms);
         }
     }
-    let stat = |name: &str, v: Vec<f64>, higher_is_better: bool| {
-        let mut v = v;
-        v.sort_by(f64::total_cmp);
-        let median = v[v.len() / 2];
-        let worst = if higher_is_better { v[0] } else { v[v.len() - 1] };
-        println!("{name:<42} median {median:>8.2}   worst {worst:>8.2}");
-    };
+    let stat = super::bench::print_median_worst;
     println!("\n{} cuts over {n} scenes (first seed {first}):", ours.len());
     if ours.is_empty() {
         return Ok(());
@@ -268,9 +261,7 @@ pub fn cuts(n: usize, seed: Option<u64>, noise: NoiseModel, max_occluders: usize
     stat("bound: median shot keeping them always seen (s)", bound, true);
     for ((name, _), v) in variants.iter().zip(&varied) {
         let med = |f: &dyn Fn(&Score) -> f64, best_high: bool| {
-            let mut x: Vec<f64> = v.iter().map(f).collect();
-            x.sort_by(f64::total_cmp);
-            (x[x.len() / 2], if best_high { x[0] } else { x[x.len() - 1] })
+            super::bench::median_worst(v.iter().map(f).collect(), best_high)
         };
         let ((s1, s2), (f1, f2), (m1, m2)) =
             (med(&|s| s.seen, true), med(&|s| s.faces, true), med(&|s| s.median_shot_s, true));
@@ -316,17 +307,7 @@ fn long_take(quick: bool) -> anyhow::Result<()> {
 fn visibility_runs(synth: &SynthScene, scene: &troupe::scene::Scene, person: i64, nodes: &troupe::cut::NodeCosts) {
     for c in 0..scene.cameras.len() {
         let est: Vec<bool> = nodes.iter().map(|n| n.1[c].1).collect();
-        let truth: Vec<bool> = nodes
-            .iter()
-            .map(|n| {
-                scene
-                    .timeline
-                    .camera_frame(c, n.0 as f64)
-                    .map(|x| x.round())
-                    .filter(|x| *x >= 0.0 && (*x as usize) < scene.frames[c])
-                    .is_some_and(|k| synth.seen_share(c, k as usize, person as usize) >= SEES)
-            })
-            .collect();
+        let truth: Vec<bool> = nodes.iter().map(|n| truly_sees(synth, scene, person, n.0, c)).collect();
         let runs = |v: &[bool]| {
             let mut r = Vec::new();
             let mut n = 0;
@@ -363,15 +344,10 @@ fn visibility_runs(synth: &SynthScene, scene: &troupe::scene::Scene, person: i64
 /// each cut, the camera that keeps seeing them longest). What no cut that always shows the person
 /// can beat on this scene.
 fn fewest_shots(synth: &SynthScene, scene: &troupe::scene::Scene, person: i64, nodes: &troupe::cut::NodeCosts) -> f64 {
-    let sees = |t: i64, c: usize| {
-        scene
-            .timeline
-            .camera_frame(c, t as f64)
-            .map(|x| x.round())
-            .filter(|x| *x >= 0.0 && (*x as usize) < scene.frames[c])
-            .is_some_and(|k| synth.seen_share(c, k as usize, person as usize) >= SEES)
-    };
-    let vis: Vec<Vec<bool>> = nodes.iter().map(|n| (0..scene.cameras.len()).map(|c| sees(n.0, c)).collect()).collect();
+    let vis: Vec<Vec<bool>> = nodes
+        .iter()
+        .map(|n| (0..scene.cameras.len()).map(|c| truly_sees(synth, scene, person, n.0, c)).collect())
+        .collect();
     let (mut i, mut lens) = (0, Vec::new());
     while i < vis.len() {
         let run = |c: usize| (i..vis.len()).take_while(|&k| vis[k][c]).count();

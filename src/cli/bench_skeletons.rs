@@ -107,10 +107,7 @@ pub fn skeletons(
         rows.push(Row { complete, pcp, mpjpe_mm, base_pcp, base_mpjpe_mm, bone_dev_mm, seconds });
     }
     let stat = |name: &str, v: Vec<f64>, higher_is_better: bool| {
-        let mut v = v;
-        v.sort_by(f64::total_cmp);
-        let median = v[v.len() / 2];
-        let worst = if higher_is_better { v[0] } else { v[v.len() - 1] };
+        let (median, worst) = super::bench::median_worst(v, higher_is_better);
         println!("{name:<28} median {median:>8.2}   worst {worst:>8.2}");
     };
     println!("\n{} scenes (first seed {first}):", rows.len());

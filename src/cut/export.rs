@@ -599,19 +599,7 @@ mod tests {
     fn the_reference_cameras_sound_carries_into_every_multicam() {
         use crate::scene::MediaSource;
         let dir = tempfile::tempdir().unwrap();
-        let p = crate::synth::SynthParams {
-            people: 2,
-            bystanders: 0,
-            cameras: 2,
-            frames: 30,
-            width: 320,
-            height: 180,
-            render: true,
-            ..Default::default()
-        };
-        crate::synth::write_scene(&crate::synth::generate(&p), dir.path()).unwrap();
-        let mut scene = crate::ingest::open_scene(dir.path()).unwrap();
-        scene.timeline.offsets = vec![Some(0.0), Some(3.0)];
+        let mut scene = crate::cut::two_camera_footage(dir.path());
         let Some(MediaSource::Video(v0)) = scene.media[0].clone() else { panic!("rendered footage") };
         let toned = dir.path().join("cam0_sound.mp4");
         crate::io::video_writer::with_test_tone(&v0, &toned, |_| 440.0).unwrap();

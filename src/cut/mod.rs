@@ -429,6 +429,26 @@ pub fn lost_ranges(cut: &[CutFrame]) -> Vec<(i64, i64)> {
     out
 }
 
+/// For tests: a rendered scene of two people seen by two cameras (30 frames, 320×180), camera 1
+/// starting 3 reference frames late.
+#[cfg(test)]
+pub(crate) fn two_camera_footage(dir: &std::path::Path) -> Scene {
+    let p = crate::synth::SynthParams {
+        people: 2,
+        bystanders: 0,
+        cameras: 2,
+        frames: 30,
+        width: 320,
+        height: 180,
+        render: true,
+        ..Default::default()
+    };
+    crate::synth::write_scene(&crate::synth::generate(&p), dir).unwrap();
+    let mut scene = crate::ingest::open_scene(dir).unwrap();
+    scene.timeline.offsets = vec![Some(0.0), Some(3.0)];
+    scene
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -249,19 +249,7 @@ mod tests {
     #[test]
     fn each_frame_of_the_render_is_its_cameras_frame_at_that_time() {
         let dir = tempfile::tempdir().unwrap();
-        let p = crate::synth::SynthParams {
-            people: 2,
-            bystanders: 0,
-            cameras: 2,
-            frames: 30,
-            width: 320,
-            height: 180,
-            render: true,
-            ..Default::default()
-        };
-        crate::synth::write_scene(&crate::synth::generate(&p), dir.path()).unwrap();
-        let mut scene = crate::ingest::open_scene(dir.path()).unwrap();
-        scene.timeline.offsets = vec![Some(0.0), Some(3.0)];
+        let scene = crate::cut::two_camera_footage(dir.path());
         // camera 0 for frames 5..15, camera 1 for 15..25
         let cut: Vec<CutFrame> = (5..25)
             .map(|f| CutFrame { frame: f, camera: if f < 15 { 0 } else { 1 }, cost: 0.0, visible: true })
