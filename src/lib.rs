@@ -24,6 +24,7 @@ pub mod job;
 pub mod onnx;
 pub mod pipeline;
 pub mod proxy;
+pub mod queue;
 pub mod recon3d;
 pub mod review;
 pub mod scene;

@@ -51,6 +51,9 @@ enum Command {
     Tsne(cli::tsne::TsneArgs),
     /// The multi-angle cut of one person (after `troupe run`): cut/person_<P>.csv.
     Cut(cli::cut::CutArgs),
+    /// The review queue (after `troupe run`): the most doubtful decisions (`--list`), and answers
+    /// to them (`--answer ID accept|reject`), recorded in the edit log.
+    Review(cli::review::ReviewArgs),
     /// Time the stages on synthetic scenes (figures for BENCHMARKS.md).
     Bench(cli::bench::BenchArgs),
     /// Compare what the pipeline wrote with the scene's gt/ (association, tracklets, sync, 3D, …).
@@ -76,7 +79,7 @@ enum Command {
     Gui {
         /// A scene folder to open.
         scene: Option<PathBuf>,
-        /// The panel to start on: cameras, tsne, 3d or cut.
+        /// The panel to start on: cameras, tsne, 3d, cut or queue (the review queue).
         #[arg(long, default_value = "cameras")]
         tab: String,
     },
@@ -91,7 +94,8 @@ fn main() -> ExitCode {
             "tsne" => troupe::gui::run(scene, troupe::gui::Tab::Tsne),
             "3d" => troupe::gui::run(scene, troupe::gui::Tab::View3d),
             "cut" => troupe::gui::run(scene, troupe::gui::Tab::Cut),
-            other => Err(anyhow::anyhow!("--tab {other}: expected cameras, tsne, 3d or cut")),
+            "queue" => troupe::gui::run(scene, troupe::gui::Tab::Queue),
+            other => Err(anyhow::anyhow!("--tab {other}: expected cameras, tsne, 3d, cut or queue")),
         },
         Some(Command::Info { scene, json }) => cmd_info(&scene, json),
         Some(Command::Demo(a)) => cli::demo::demo(a),
@@ -101,6 +105,7 @@ fn main() -> ExitCode {
         Some(Command::Bench(a)) => cli::bench::bench(a),
         Some(Command::Fuzz(a)) => cli::fuzz::fuzz(a),
         Some(Command::Cut(a)) => cli::cut::cut(a),
+        Some(Command::Review(a)) => cli::review::review(a),
         Some(Command::Tsne(a)) => cli::tsne::tsne(a),
         Some(Command::Cluster { descriptors, out, k, graph }) => cmd_cluster(&descriptors, &out, k, graph.as_deref()),
         Some(Command::Eval { scene, out, json }) => cmd_eval(&scene, out, json),

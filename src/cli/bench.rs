@@ -49,6 +49,17 @@ pub struct BenchArgs {
     /// person, shot lengths, beside the paper's trellis; then the cut on a 10-camera × 10-minute take.
     #[arg(long, value_name = "N")]
     cuts: Option<usize>,
+    /// Only the review queue over N fresh random scenes (long takes with absences, crowded
+    /// crossings): a simulated annotator answers the queue's top decisions from the truth, ARI
+    /// after 0, 5, 10, 20, 50 answers against random ones, the re-cluster time, the reliability table.
+    #[arg(long, value_name = "N")]
+    review: Option<usize>,
+    /// With --review: answers per scene (default 50).
+    #[arg(long, default_value_t = 50)]
+    answers: usize,
+    /// With --review: also fit the calibration's Platt parameters on these scenes.
+    #[arg(long)]
+    fit: bool,
     /// Which scenes of the --sync matrix keep their calibration: both (alternating), yes or no.
     #[arg(long, default_value = "both")]
     calibration: String,
@@ -153,6 +164,9 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
     }
     if let Some(n) = a.cuts {
         return super::bench_cut::cuts(n, a.seed, noise()?, a.occluders, a.quick);
+    }
+    if let Some(n) = a.review {
+        return super::bench_review::review(n, a.seed, noise()?, a.answers, a.fit);
     }
     if let Some(n) = a.away {
         return super::bench_away::away(n, a.seed, noise()?, a.frames.unwrap_or(3600));

@@ -7,12 +7,14 @@ mod bench_away;
 mod bench_cut;
 mod bench_gui;
 mod bench_recon3d;
+mod bench_review;
 mod bench_skeletons;
 mod bench_sync;
 pub mod cut;
 pub mod demo;
 pub mod detect;
 pub mod fuzz;
+pub mod review;
 pub mod run;
 pub mod tsne;
 

@@ -25,8 +25,9 @@ pub struct RunArgs {
     /// `rcc` (the paper's appearance path: tracklet appearance refined by RCC, a link model
     /// measured on the scene, constrained merging), or `auto`: geometry where two calibrated
     /// cameras are synced, then appearance joining what geometry could not; else `rcc`.
-    #[arg(long, value_enum, default_value_t = troupe::cluster::Method::Auto)]
-    cluster: troupe::cluster::Method,
+    /// (Default: what this output folder was last run with, else auto.)
+    #[arg(long, value_enum)]
+    cluster: Option<troupe::cluster::Method>,
     /// Reconstruct with the paper's per-frame baseline (triangulation refined per frame with
     /// left/right symmetry, no temporal term) instead of the spatiotemporal solve — its Table 7.
     #[arg(long)]
@@ -39,6 +40,10 @@ pub struct RunArgs {
     /// the built-in pose-guided descriptor).
     #[arg(long)]
     reid_model: Option<PathBuf>,
+    /// Forget the options this output folder was last run with (models, methods): defaults and
+    /// the flags given. Without it, a flag not given keeps its last value (`run_options.json`).
+    #[arg(long)]
+    defaults: bool,
     /// When another `troupe run` computes in the same output folder: wait for it instead of stopping.
     #[arg(long)]
     wait: bool,
@@ -93,17 +98,36 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
         _ => scene,
     };
     let config = troupe::ingest::read_config(&a.scene)?;
-    let labelled = a.labelled.clone().or_else(|| config.adapt.as_ref().and_then(|c| c.labelled.clone()));
+    // the options of the last run, unless told otherwise
+    let last = if a.defaults { None } else { pipeline::read_run_options(&out)? };
+    let remembered = last.clone().unwrap_or_default();
+    let labelled = a
+        .labelled
+        .clone()
+        .or_else(|| config.adapt.as_ref().and_then(|c| c.labelled.clone()))
+        .or(remembered.labelled.clone());
     let reid = match (a.reid_model, config.reid) {
         (Some(p), Some(c)) => Some(troupe::descriptor::reid::ReidCard { model: p, ..c }),
         (Some(p), None) => Some(troupe::descriptor::reid::ReidCard::new(p)),
-        (None, c) => c,
+        (None, Some(c)) => Some(c),
+        (None, None) => remembered.reid.clone(),
     };
-    let mut params = Params { people: a.people, reid, ..Default::default() };
-    params.reconstruct.baseline_only = a.baseline_3d;
-    params.cluster.method = a.cluster;
-    params.adapt.labelled = labelled;
-    run_with_progress(scene, &out, stages, params)?;
+    let options = pipeline::RunOptions {
+        people: a.people.or(remembered.people),
+        cluster: a.cluster.unwrap_or(remembered.cluster),
+        baseline_3d: a.baseline_3d || remembered.baseline_3d,
+        labelled,
+        reid,
+    };
+    if last.as_ref().is_some_and(|l| *l == options) {
+        eprintln!("{:>10} as last run: {}", "options", options.describe());
+    } else if last.is_some() {
+        eprintln!("{:>10} {} (changed since the last run)", "options", options.describe());
+    }
+    pipeline::write_run_options(&out, &options).map_err(|e| {
+        anyhow::anyhow!("{}: cannot keep the run's options: {e}", out.join(pipeline::RUN_OPTIONS).display())
+    })?;
+    run_with_progress(scene, &out, stages, options.params())?;
     println!("outputs in {}", out.display());
     Ok(())
 }

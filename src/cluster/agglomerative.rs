@@ -202,7 +202,7 @@ pub fn merge(
 /// person early then no longer keeps the two halves apart. `size`: detections per node (the
 /// shorter is evicted); `together(x, y)`: whether two nodes whose spans overlap really have
 /// detections at the same time (a tracker that bridges a gap makes spans overlap that do not);
-/// nodes in `must`/`cannot` are never evicted.
+/// nodes in `must`/`cannot` are never evicted, and `must` pairs join whatever mutual exclusion says.
 pub fn merge_evicting(
     spans: &[Span],
     size: &[usize],
@@ -291,9 +291,11 @@ pub fn merge_evicting(
                 queue: &mut Candidates| {
         absorb(a, b, members, label, adj, queue);
     };
+    // a human's link joins even where one camera would then see the person twice: the human
+    // decision stands, and the review queue asks which of the two detections is someone else
     for &(a, b) in must {
         let (ra, rb) = (label[a], label[b]);
-        if ra != rb && conflicts(&members[ra], &members[rb]).is_empty() && !blocked_by_human(&members[ra], rb, &label) {
+        if ra != rb && !blocked_by_human(&members[ra], rb, &label) {
             join(ra.min(rb), ra.max(rb), &mut members, &mut label, &mut adj, &mut queue);
         }
     }

@@ -7,6 +7,7 @@
 //! {"op":"merge","a":{"camera":"cam01","tracklet":4},"b":{"camera":"cam03","tracklet":17}}
 //! {"op":"split","person":{"camera":"cam01","tracklet":4},"tracklets":[{"camera":"cam02","tracklet":9}]}
 //! {"op":"assign","tracklet":{"camera":"cam02","tracklet":9},"person":{"camera":"cam01","tracklet":4}}
+//! {"op":"apart","a":{"camera":"cam01","tracklet":4},"b":{"camera":"cam03","tracklet":17}}   (not one person; b leaves a's person)
 //! {"op":"spurious","tracklet":{"camera":"cam05","tracklet":31}}
 //! {"op":"spurious_detection","camera":"cam05","frame":120,"detection":3}
 //! {"op":"lock","person":{"camera":"cam01","tracklet":4},"id":7,"tracklets":[…every tracklet of the person…]}
@@ -48,6 +49,12 @@ pub enum Edit {
     Assign {
         tracklet: TrackletRef,
         person: TrackletRef,
+    },
+    /// The tracklets `a` and `b` are not one person (a review-queue "reject"): a cannot-link
+    /// only — unlike a split, `b` becomes nobody's until clustering places it elsewhere.
+    Apart {
+        a: TrackletRef,
+        b: TrackletRef,
     },
     /// Not a person.
     Spurious {
@@ -158,6 +165,8 @@ pub fn append_edit(path: &Path, e: &Edit) -> std::io::Result<()> {
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Constraints {
     pub must: Vec<(TrackletRef, TrackletRef)>,
+    /// The must-links that put one tracklet into a person (`assign`): the tracklet moves alone.
+    pub assign: Vec<(TrackletRef, TrackletRef)>,
     pub cannot: Vec<(TrackletRef, TrackletRef)>,
     pub spurious: Vec<TrackletRef>,
     pub spurious_detections: Vec<(String, usize, usize)>,
@@ -194,7 +203,13 @@ fn add_constraints(c: &mut Constraints, e: Edit) {
         Edit::Assign { tracklet, person } => {
             // an earlier link of this tracklet elsewhere gives way
             c.must.retain(|(x, y)| *x != tracklet && *y != tracklet);
+            c.assign.retain(|(x, _)| *x != tracklet);
+            c.assign.push((tracklet.clone(), person.clone()));
             c.must.push((tracklet, person));
+        }
+        Edit::Apart { a, b } => {
+            c.must.retain(|(x, y)| !((*x == a && *y == b) || (*x == b && *y == a)));
+            c.cannot.push((b, a));
         }
         Edit::Spurious { tracklet } => c.spurious.push(tracklet),
         Edit::SpuriousDetection { camera, frame, detection } => c.spurious_detections.push((camera, frame, detection)),

@@ -16,6 +16,7 @@ mod wide;
 pub use agglomerative::{merge, merge_evicting, Span};
 pub use graph::{multiview_edges, GraphParams, SignedEdges};
 pub use resolve::ResolveParams;
+pub(crate) use trajectory::trajectories;
 pub use trajectory::{join_by_trajectory, TrajectoryParams};
 
 use crate::io::truth_csv::{IdentityRow, Tracklet};
@@ -88,6 +89,8 @@ impl Default for ClusterParams {
 /// The human edits resolved against this run's tracklets (indices into its tracklet list).
 struct Human {
     must: Vec<(usize, usize)>,
+    /// (tracklet, a tracklet of the person it was put in): of `must`, the ones that move one tracklet.
+    assign: Vec<(usize, usize)>,
     cannot: Vec<(usize, usize)>,
     spurious: std::collections::HashSet<usize>,
     /// (person id, its tracklets) of each locked person.
@@ -117,6 +120,7 @@ impl Human {
         }
         Human {
             must,
+            assign: pairs(&human.assign),
             cannot: pairs(&human.cannot),
             spurious: human.spurious.iter().filter_map(find).collect(),
             locked,
@@ -147,14 +151,28 @@ pub fn identities_from_geometry(
     human: &edits::Constraints,
     job: &Job,
 ) -> Result<Clustering, Cancelled> {
+    job.progress(0.0, "multi-view evidence");
+    let edges = multiview_edges(scene, tracklets, &p.graph);
+    job.check()?;
+    identities_from_edges(scene, tracklets, &edges, descriptors, p, human, job)
+}
+
+/// `identities_from_geometry` from its multi-view evidence (`multiview_edges` with `p.graph`),
+/// which human edits do not change: re-clustering after an answer reuses it.
+pub fn identities_from_edges(
+    scene: &Scene,
+    tracklets: &[Tracklet],
+    edges: &SignedEdges,
+    descriptors: Option<&crate::descriptor::Descriptors>,
+    p: &ClusterParams,
+    human: &edits::Constraints,
+    job: &Job,
+) -> Result<Clustering, Cancelled> {
     use std::collections::HashSet;
     let human = Human::resolve(scene, tracklets, human);
     let (must, cannot, spurious) = (&human.must, &human.cannot, &human.spurious);
-
-    job.progress(0.0, "multi-view evidence");
-    let mut edges = multiview_edges(scene, tracklets, &p.graph);
+    let mut edges = edges.clone();
     edges.retain(|(a, b), _| !spurious.contains(a) && !spurious.contains(b));
-    job.check()?;
     job.progress(0.6, "merging tracklets");
     let spans: Vec<Vec<Span>> = tracklets.iter().map(|t| vec![Span::of(t)]).collect();
     let flat: Vec<Span> = spans.iter().map(|s| s[0]).collect();
@@ -163,7 +181,11 @@ pub fn identities_from_geometry(
     let together = |a: usize, b: usize| {
         flat[a].overlaps(&flat[b]) && appearance::two_bodies_at_once(scene, &tracklets[a], &tracklets[b])
     };
-    let first = merge_evicting(&flat, &size, &together, &edges, must, cannot);
+    // a human's links are made at the end, over whatever the automatic stages decided: made here,
+    // a link across time (a re-entry) breaks what the stages in between assume of a first-pass
+    // cluster (one stretch of presence), and a merge of two people one camera sees at once would
+    // be undone by mutual exclusion — the human decision stands instead. Cannot-links hold throughout.
+    let first = merge_evicting(&flat, &size, &together, &edges, &[], cannot);
     job.check()?;
     // second pass: whole clusters joined by where they are over time
     job.progress(0.8, "joining clusters by trajectory");
@@ -229,9 +251,48 @@ pub fn identities_from_geometry(
     let described = descriptors.filter(|d| !d.index.is_empty());
     let reentries = reentry::join_reentries(scene, tracklets, described, &mut labels, &vetoed, &p.reentry);
     job.check()?;
+    apply_links(&mut labels, &human);
     let rows = identities_from_labels(scene, tracklets, labels, &human, p);
     job.progress(1.0, "done");
     Ok(Clustering { rows, reentries })
+}
+
+/// A human's links over the automatic labels: an assigned tracklet moves alone into its person;
+/// the other links (merges, a split's tracklets together) join their whole clusters.
+fn apply_links(labels: &mut [Option<usize>], human: &Human) {
+    let mut fresh = labels.iter().flatten().max().map_or(0, |m| m + 1);
+    let mut next = || {
+        fresh += 1;
+        fresh - 1
+    };
+    for &(t, person) in &human.assign {
+        let to = match labels[person] {
+            Some(l) => l,
+            None => {
+                let l = next();
+                labels[person] = Some(l);
+                l
+            }
+        };
+        labels[t] = Some(to);
+    }
+    for &(a, b) in human.must.iter().filter(|p| !human.assign.contains(p)) {
+        match (labels[a], labels[b]) {
+            (Some(x), Some(y)) if x != y => {
+                for l in labels.iter_mut().filter(|l| **l == Some(y)) {
+                    *l = Some(x);
+                }
+            }
+            (Some(x), None) => labels[b] = Some(x),
+            (None, Some(y)) => labels[a] = Some(y),
+            (None, None) => {
+                let l = next();
+                labels[a] = Some(l);
+                labels[b] = Some(l);
+            }
+            _ => {}
+        }
+    }
 }
 
 /// Cluster-label pairs that must not be joined: geometry's summed evidence between them is

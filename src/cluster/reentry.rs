@@ -38,7 +38,7 @@ impl Default for ReentryParams {
 }
 
 /// One pair of clusters considered for a join across a gap.
-#[derive(Debug, Clone, serde::Serialize)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct Decision {
     /// The clusters' labels (before the join).
     pub a: usize,
@@ -64,7 +64,7 @@ pub struct Decision {
 }
 
 /// What re-identification did: the joins made and the pairs left for a human.
-#[derive(Debug, Clone, Default, serde::Serialize)]
+#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
 pub struct Report {
     /// How many one-person / two-people pairs each cue's model was measured on.
     pub shape_pairs: (usize, usize),

@@ -78,7 +78,7 @@ fn joints(layout: Layout, names: &[&str]) -> Vec<usize> {
 }
 
 /// Ground-plane (x, y) of each cluster at each reference frame.
-pub(super) fn trajectories(scene: &Scene, clusters: &[Vec<Member>]) -> Vec<BTreeMap<i64, Vector2<f64>>> {
+pub(crate) fn trajectories(scene: &Scene, clusters: &[Vec<Member>]) -> Vec<BTreeMap<i64, Vector2<f64>>> {
     let Some(layout) = scene.layout else {
         return vec![BTreeMap::new(); clusters.len()];
     };

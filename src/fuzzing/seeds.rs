@@ -114,6 +114,7 @@ fn edit_log_seed() -> Vec<u8> {
         Edit::Split { person: t("cam01", 0), tracklets: vec![t("cam03", 2)] },
         Edit::Assign { tracklet: t("cam02", 3), person: t("cam01", 2) },
         Edit::Spurious { tracklet: t("cam03", 5) },
+        Edit::Apart { a: t("cam01", 4), b: t("cam02", 7) },
         Edit::SpuriousDetection { camera: "cam02".into(), frame: 12, detection: 1 },
         Edit::Lock { person: t("cam01", 2), id: 7, tracklets: vec![t("cam01", 2), t("cam02", 3)] },
         Edit::Unlock { person: t("cam01", 2) },

@@ -3,7 +3,7 @@
 
 use super::session::{load, Loaded, Session, Tab};
 use super::shortcuts::{self, Action};
-use super::{cut_panel, edit, people, pipeline_panel, timeline, tsne_panel, viewport3d, views};
+use super::{cut_panel, edit, people, pipeline_panel, queue_panel, timeline, tsne_panel, viewport3d, views};
 use crate::pipeline::Stage;
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
@@ -187,12 +187,14 @@ impl ReviewApp {
                         ui.selectable_value(&mut s.tab, Tab::Tsne, "t-SNE of the descriptors");
                         ui.selectable_value(&mut s.tab, Tab::View3d, "3D skeletons");
                         ui.selectable_value(&mut s.tab, Tab::Cut, "Cut");
+                        ui.selectable_value(&mut s.tab, Tab::Queue, "Review queue");
                     });
                     match s.tab {
                         Tab::Cameras => views::camera_grid(ui, s),
                         Tab::Tsne => tsne_panel::tsne_panel(ui, s),
                         Tab::View3d => viewport3d::viewport(ui, s, wgpu),
                         Tab::Cut => cut_panel::cut_panel(ui, s),
+                        Tab::Queue => queue_panel::queue_panel(ui, s),
                     }
                 });
             }
@@ -404,7 +406,12 @@ impl ReviewApp {
 /// The session-level actions (edits, transport, view).
 pub fn act_on(s: &mut Session, a: Action) {
     match a {
+        // in the review queue, Space skips the decision shown
+        Action::PlayPause if s.tab == Tab::Queue => queue_panel::answer(s, None),
         Action::PlayPause => timeline::play_pause(s),
+        Action::QueueAccept if s.tab == Tab::Queue => queue_panel::answer(s, Some(crate::queue::Answer::Accept)),
+        Action::QueueReject if s.tab == Tab::Queue => queue_panel::answer(s, Some(crate::queue::Answer::Reject)),
+        Action::QueueAccept | Action::QueueReject => {}
         Action::ShuttleBack => timeline::shuttle(s, false),
         Action::ShuttleForward => timeline::shuttle(s, true),
         Action::Pause => s.play.playing = false,

@@ -36,6 +36,7 @@ pub fn pipeline_panel(ui: &mut egui::Ui, s: &mut Session) {
             ui.end_row();
         }
     });
+    options(ui, s, running.is_none());
     if s.needs_detection() {
         // what Run does first on footage without poses, said before it happens
         ui.label(
@@ -88,5 +89,48 @@ pub fn pipeline_panel(ui: &mut egui::Ui, s: &mut Session) {
         for n in &s.notes {
             ui.label(RichText::new(n).weak());
         }
+    }
+}
+
+/// The run's options (those the scene was last run with, `run_options.json`): shown, and changed
+/// here for the next run — a change makes the stages it touches stale.
+fn options(ui: &mut egui::Ui, s: &mut Session, idle: bool) {
+    use crate::cluster::Method;
+    let before = crate::pipeline::RunOptions::of(&s.params);
+    egui::CollapsingHeader::new(format!("Options: {}", before.describe())).id_salt("run options").show(ui, |ui| {
+        ui.add_enabled_ui(idle, |ui| {
+            ui.horizontal(|ui| {
+                ui.label("Cluster");
+                for (m, name) in [(Method::Auto, "auto"), (Method::Geometry, "geometry"), (Method::Rcc, "rcc")] {
+                    ui.radio_value(&mut s.params.cluster.method, m, name);
+                }
+            });
+            ui.horizontal(|ui| {
+                let mut known = s.params.people.is_some();
+                ui.checkbox(&mut known, "People known (k-means)");
+                if known {
+                    let mut n = s.params.people.unwrap_or(2);
+                    ui.add(egui::DragValue::new(&mut n).range(1..=200));
+                    s.params.people = Some(n);
+                } else {
+                    s.params.people = None;
+                }
+            });
+            ui.checkbox(&mut s.params.reconstruct.baseline_only, "3D: the paper's per-frame baseline");
+            ui.horizontal(|ui| match &s.params.reid {
+                Some(r) => {
+                    ui.label(format!("ReID model {}", r.model.display()));
+                    if ui.small_button("Use the built-in descriptor").clicked() {
+                        s.params.reid = None;
+                    }
+                }
+                None => {
+                    ui.label("Descriptor: built-in");
+                }
+            });
+        });
+    });
+    if crate::pipeline::RunOptions::of(&s.params) != before {
+        s.refresh_status();
     }
 }

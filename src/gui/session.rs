@@ -26,7 +26,12 @@ pub fn load(root: &Path) -> Result<Loaded, String> {
     let (review, mut notes) = crate::review::open_review(&scene, &out).map_err(|e| e.to_string())?;
     notes.extend(scene.warnings.iter().cloned());
     let reid = crate::ingest::read_config(root).map_err(|e| e.to_string())?.reid;
-    Ok(Loaded { scene, out, review, notes, params: Params { reid, ..Default::default() } })
+    // the options the scene was last run with (models, methods), else the defaults and troupe.toml's
+    let params = match crate::pipeline::read_run_options(&out).map_err(|e| e.to_string())? {
+        Some(o) => o.params(),
+        None => Params { reid, ..Default::default() },
+    };
+    Ok(Loaded { scene, out, review, notes, params })
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -68,6 +73,7 @@ pub enum Tab {
     Tsne,
     View3d,
     Cut,
+    Queue,
 }
 
 pub struct Message {
@@ -108,6 +114,7 @@ pub struct Session {
     pub tab: Tab,
     pub view3d: super::viewport3d::View3d,
     pub cut: super::cut_panel::CutView,
+    pub queue: super::queue_panel::QueueView,
     /// The manifest's modification time when the artifacts were last read, and when it was last
     /// looked at: a `troupe run` in a terminal that replaces them is noticed within a second.
     outputs_seen: (Option<std::time::SystemTime>, std::time::Instant),
@@ -164,6 +171,7 @@ impl Session {
             tab: Tab::Cameras,
             view3d: Default::default(),
             cut: Default::default(),
+            queue: Default::default(),
             outputs_seen: (manifest_time(&out), std::time::Instant::now()),
             repaint: ctx.clone(),
         };
@@ -312,6 +320,7 @@ impl Session {
                 self.view3d.skeletons = None;
                 self.view3d.load_error = None;
                 self.cut.forget_tracks();
+                self.queue.invalidate();
             }
             Err(e) => self.say(format!("cannot read the pipeline's outputs: {e}"), true),
         }
@@ -332,6 +341,11 @@ impl Session {
             return;
         }
         self.stage_errors.clear();
+        // the options of this run are the scene's from now on (the CLI's next run uses them too)
+        if let Err(e) = crate::pipeline::write_run_options(&self.out, &crate::pipeline::RunOptions::of(&self.params)) {
+            self.say(format!("{}: cannot keep the run's options: {e}", self.out.display()), true);
+            return;
+        }
         // footage without poses: detect first with the bundled model, as `troupe run` does
         let detect = if self.needs_detection() {
             match crate::detect::bundled::movenet_card() {

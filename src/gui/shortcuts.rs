@@ -36,6 +36,9 @@ pub enum Action {
     Cancel,
     FrameTime,
     Help,
+    /// Review queue: the decision shown is right / wrong (Space skips it there).
+    QueueAccept,
+    QueueReject,
 }
 
 pub struct Shortcut {
@@ -62,7 +65,9 @@ pub const SHORTCUTS: &[Shortcut] = &[
     k(CMD, Key::R, Action::RunPipeline, "Run the pipeline (stale and missing stages)"),
     k(CMD_SHIFT, Key::R, Action::Recluster, "Re-cluster with my edits"),
     k(CMD, Key::Period, Action::Cancel, "Cancel the running work"),
-    k(NONE, Key::Space, Action::PlayPause, "Play / pause"),
+    k(NONE, Key::Space, Action::PlayPause, "Play / pause (in the review queue: skip the decision)"),
+    k(NONE, Key::Enter, Action::QueueAccept, "Review queue: accept the decision shown"),
+    k(NONE, Key::X, Action::QueueReject, "Review queue: reject it (split / keep apart)"),
     k(NONE, Key::J, Action::ShuttleBack, "Play backwards (again: faster)"),
     k(NONE, Key::K, Action::Pause, "Pause"),
     k(NONE, Key::L, Action::ShuttleForward, "Play forwards (again: faster)"),

@@ -3,9 +3,11 @@
 //! `troupe run` and the GUI's background work.
 
 mod fingerprint;
+mod options;
 mod stages;
 
 pub use fingerprint::scene_fingerprint;
+pub use options::{read_run_options, write_run_options, RunOptions, RUN_OPTIONS};
 pub use stages::{Params, StageOutputs};
 
 use crate::job::{Cancelled, Job};

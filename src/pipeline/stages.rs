@@ -358,6 +358,8 @@ fn run_cluster(
     let key = stage_key(stage, fingerprint, &p, outputs);
     let fresh = store.is_fresh(stage.name(), &key);
     let mut reentries: Option<cluster::reentry::Report> = None;
+    let mut edges: Option<cluster::SignedEdges> = None;
+    let mut queue_summary: Option<(usize, f64)> = None;
     let rows = if fresh {
         read_identities(&store.path("identities.csv"), &names).map_err(|e| StageError::Input(e.to_string()))?
     } else {
@@ -385,14 +387,20 @@ fn run_cluster(
                 job,
             )?,
             _ => {
-                let c = cluster::identities_from_geometry(
+                let cp = cluster::ClusterParams {
+                    appearance_joins: params.cluster.method == cluster::Method::Auto,
+                    ..cluster_params_for(&params.cluster, outputs.sync.as_ref())
+                };
+                job.progress(0.0, "multi-view evidence");
+                edges = Some(cluster::multiview_edges(&synced, tracklets, &cp.graph));
+                job.check()?;
+                let e = edges.as_ref().expect("just computed");
+                let c = cluster::identities_from_edges(
                     &synced,
                     tracklets,
+                    e,
                     outputs.descriptors.as_ref(),
-                    &cluster::ClusterParams {
-                        appearance_joins: params.cluster.method == cluster::Method::Auto,
-                        ..cluster_params_for(&params.cluster, outputs.sync.as_ref())
-                    },
+                    &cp,
                     &human,
                     job,
                 )?;
@@ -400,7 +408,21 @@ fn run_cluster(
                 c.rows
             }
         };
-        let mut files = vec!["identities.csv".to_string(), "tracks/all.txt".to_string()];
+        // the review queue: the decisions a person could overturn, most doubtful first
+        let decisions = {
+            let mut review = crate::review::Review::new(&synced, tracklets.to_vec(), &rows, Some(store.dir()))
+                .map_err(|e| StageError::Input(e.to_string()))?;
+            if let Some(s) = outputs.sync.as_ref() {
+                let status =
+                    names.iter().map(|n| (s.confidence.get(n).copied(), s.unsynchronised.get(n).cloned())).collect();
+                review.set_sync(synced.timeline.offsets.clone(), status);
+            }
+            crate::queue::build(&synced, &review, edges.as_ref(), reentries.as_ref())
+        };
+        store.write_file(crate::queue::DECISIONS, crate::queue::to_jsonl(&decisions).as_bytes())?;
+        queue_summary = Some((decisions.len(), decisions.iter().map(|d| d.urgency()).sum::<f64>()));
+        let mut files =
+            vec!["identities.csv".to_string(), "tracks/all.txt".to_string(), crate::queue::DECISIONS.to_string()];
         if let Some(r) = &reentries {
             // the joins across gaps, and the pairs left apart for a human to decide
             let text = serde_json::to_string_pretty(r).map_err(|e| StageError::Input(e.to_string()))? + "\n";
@@ -442,6 +464,10 @@ fn run_cluster(
     // the joins across gaps, and the pairs left for a human (fresh runs only)
     if let Some(r) = reentries.as_ref().filter(|r| !r.decisions.is_empty()) {
         summary += &format!("; across gaps {} joined, {} left unsure (reentries.json)", r.joins(), r.undecided());
+    }
+    if let Some((n, expected)) = queue_summary {
+        summary +=
+            &format!("; review queue {n} decisions, ≈{expected:.0} detections estimated wrong (decisions.jsonl)");
     }
     outputs.identities = Some(rows);
     Ok((fresh, summary))

@@ -39,6 +39,7 @@ pub enum EditError {
     Log { path: PathBuf, message: String },
 }
 
+#[derive(Clone)]
 pub struct Review {
     pub cameras: Vec<String>,
     pub tracklets: Vec<Tracklet>,
@@ -165,13 +166,19 @@ impl Review {
     /// Sets `camera`'s offset by hand (`None`: not synchronised), relative to the first other
     /// camera that has one (or to the first other camera, taken as the origin, when none has).
     pub fn set_offset(&mut self, camera: usize, offset: Option<f64>) -> Result<(), EditError> {
+        let edit = self.offset_edit(camera, offset)?;
+        self.apply(edit)
+    }
+
+    /// The edit that sets `camera`'s offset by hand (see `set_offset`), not yet applied.
+    pub fn offset_edit(&self, camera: usize, offset: Option<f64>) -> Result<Edit, EditError> {
         let reference = (0..self.cameras.len())
             .filter(|&r| r != camera)
             .find(|&r| self.timeline.offsets[r].is_some())
             .or_else(|| (0..self.cameras.len()).find(|&r| r != camera))
             .ok_or_else(|| refuse("one camera alone has no offset to set".into()))?;
         let base = self.timeline.offsets[reference].unwrap_or(0.0);
-        self.apply(Edit::Offset {
+        Ok(Edit::Offset {
             camera: self.cameras[camera].clone(),
             reference: self.cameras[reference].clone(),
             offset: offset.map(|o| ((o - base) * 100.0).round() / 100.0),

@@ -85,6 +85,12 @@ fn apply(
             }
             tp[t] = tp[p];
         }
+        Edit::Apart { a: x, b: y } => {
+            let (Some(x), Some(y)) = (find(&x), find(&y)) else { return };
+            if tp[x] >= 0 && tp[x] == tp[y] {
+                tp[y] = -1;
+            }
+        }
         Edit::Spurious { tracklet } => {
             if let Some(t) = find(&tracklet) {
                 tp[t] = -1;

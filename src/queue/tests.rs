@@ -1,0 +1,98 @@
+use super::*;
+use crate::io::truth_csv::{read_identities, IdentityRow, Tracklet};
+use std::collections::BTreeMap;
+
+/// A small synthetic scene whose tracklets are each true person's detections per camera in two
+/// halves, with the true association.
+fn fixture() -> (tempfile::TempDir, Scene, Vec<Tracklet>, Vec<IdentityRow>) {
+    let dir = tempfile::tempdir().unwrap();
+    let p = crate::synth::SynthParams { people: 3, bystanders: 0, cameras: 3, frames: 60, ..Default::default() };
+    crate::synth::write_scene(&crate::synth::generate(&p), dir.path()).unwrap();
+    let scene = crate::ingest::open_scene(dir.path()).unwrap();
+    let names: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();
+    let truth = read_identities(&dir.path().join("gt/identities.csv"), &names).unwrap();
+    let mut runs: BTreeMap<(usize, i64), Vec<(usize, usize)>> = BTreeMap::new();
+    for r in truth.iter().filter(|r| r.person >= 0) {
+        runs.entry((r.camera, r.person)).or_default().push((r.frame, r.detection));
+    }
+    let mut tracklets = Vec::new();
+    for ((camera, _), mut members) in runs {
+        members.sort();
+        let half = members.len() / 2;
+        for part in [members[..half].to_vec(), members[half..].to_vec()] {
+            let id = tracklets.iter().filter(|t: &&Tracklet| t.camera == camera).count();
+            tracklets.push(Tracklet { camera, id, members: part });
+        }
+    }
+    (dir, scene, tracklets, truth)
+}
+
+#[test]
+fn the_true_association_is_not_doubted_and_a_left_out_tracklet_is_placed_with_its_person() {
+    let (_d, scene, tracklets, truth) = fixture();
+    let review = Review::new(&scene, tracklets.clone(), &truth, None).unwrap();
+    let q = build(&scene, &review, None, None);
+    let members: Vec<&Decision> = q.iter().filter(|d| d.kind == Kind::Member).collect();
+    assert_eq!(members.len(), tracklets.len(), "every tracklet of a person of several is asked about");
+    let doubted = members.iter().filter(|d| d.p_wrong > 0.5).count();
+    assert!(doubted * 10 <= members.len(), "{doubted} of {} right decisions doubted", members.len());
+    // one tracklet left to nobody: the queue asks whether it is its true person, and thinks so
+    let k = 3;
+    let t = &tracklets[k];
+    let rows: Vec<IdentityRow> = truth
+        .iter()
+        .map(|r| IdentityRow {
+            person: if r.camera == t.camera && t.members.contains(&(r.frame, r.detection)) { -1 } else { r.person },
+            ..*r
+        })
+        .collect();
+    let review = Review::new(&scene, tracklets.clone(), &rows, None).unwrap();
+    let q = build(&scene, &review, None, None);
+    let d = q.iter().find(|d| d.kind == Kind::Unassigned && d.subject == vec![review.tracklet_ref(k)]).unwrap();
+    let (f, det) = t.members[0];
+    let own = truth.iter().find(|r| (r.camera, r.frame, r.detection) == (t.camera, f, det)).unwrap().person;
+    assert_eq!(d.person, Some(own), "{d:?}");
+    assert!(!d.joined && d.p_wrong > 0.5, "leaving it out is probably wrong: {d:?}");
+    // accepting it puts it there; the answer settles the question
+    let mut review = review;
+    let e = edit_for(&review, d, Answer::Accept).unwrap();
+    assert!(matches!(e, Edit::Assign { .. }), "{e:?}");
+    review.apply(e).unwrap();
+    assert_eq!(review.association().tracklet_person[k], own);
+    assert!(!build(&scene, &review, None, None).iter().any(
+        |x| x.subject.first() == Some(&review.tracklet_ref(k)) && matches!(x.kind, Kind::Member | Kind::Unassigned)
+    ));
+}
+
+#[test]
+fn each_kind_of_answer_is_the_edit_it_says() {
+    let (_d, scene, tracklets, truth) = fixture();
+    let review = Review::new(&scene, tracklets.clone(), &truth, None).unwrap();
+    let (a, b) = (review.tracklet_ref(0), review.tracklet_ref(1));
+    let d = |kind, joined| Decision {
+        id: "x".into(),
+        kind,
+        question: String::new(),
+        subject: vec![b.clone()],
+        candidate: Some(a.clone()),
+        person: None,
+        camera: None,
+        joined,
+        p_wrong: 0.5,
+        evidence: [0.0; 3],
+        impact: 1,
+        frame: None,
+        alternatives: Vec::new(),
+        raised_by_edit: false,
+    };
+    let edit = |kind, joined, answer| edit_for(&review, &d(kind, joined), answer).unwrap();
+    assert!(matches!(edit(Kind::Reentry, true, Answer::Reject), Edit::Split { .. }), "a join across a gap undone");
+    assert!(matches!(edit(Kind::Reentry, false, Answer::Reject), Edit::Apart { .. }));
+    assert!(matches!(edit(Kind::Pair, false, Answer::Accept), Edit::Merge { .. }));
+    assert!(matches!(edit(Kind::Member, true, Answer::Reject), Edit::Apart { .. }));
+    assert!(matches!(edit(Kind::Conflict, true, Answer::Accept), Edit::Assign { .. }));
+    // a decision that names tracklets this run does not have
+    let mut gone = d(Kind::Member, true);
+    gone.subject = vec![TrackletRef { camera: "cam01".into(), tracklet: 999 }];
+    assert!(edit_for(&review, &gone, Answer::Accept).unwrap_err().to_string().contains("re-list"));
+}
