@@ -630,3 +630,54 @@ fn outputs_a_terminal_run_replaces_are_reloaded_and_edits_made_during_a_recluste
     let names: Vec<String> = session(&h).review.people().iter().map(|p| p.name.clone()).collect();
     assert!(names.iter().any(|n| n == "Grace") && names.iter().any(|n| n == "Ada"), "{names:?}");
 }
+
+/// Steps until the review queue has been built for the current edit log.
+fn wait_for_queue(h: &mut Harness<'_, State>) {
+    let t0 = Instant::now();
+    loop {
+        h.step();
+        let s = session(h);
+        if s.queue.current().is_some() && !s.queue.decisions.is_empty() {
+            h.run_steps(2);
+            return;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(60), "the queue was not built");
+        std::thread::sleep(Duration::from_millis(15));
+    }
+}
+
+#[test]
+fn the_review_queue_answers_with_one_key_each_and_every_answer_is_in_the_log() {
+    let dir = scene();
+    let mut h = harness(dir.path());
+    session_mut(&mut h).tab = troupe::gui::Tab::Queue;
+    wait_for_queue(&mut h);
+    let first = session(&h).queue.current().cloned().unwrap();
+    assert!(h.query_all_by_label_contains(&first.question).count() >= 1, "the decision shown: {}", first.question);
+    // Space skips: nothing written, another decision shown, the playhead at its moment
+    h.key_press(Key::Space);
+    h.run_steps(2);
+    assert_eq!(log_lines(dir.path()), 0);
+    let second = session(&h).queue.current().cloned().unwrap();
+    assert_ne!(second.id, first.id);
+    if let Some(f) = second.frame {
+        let s = session(&h);
+        assert_eq!(s.play.t, (f as f64).clamp(s.play.first, s.play.last), "the views jump to it");
+    }
+    // Enter accepts: one edit on disk at once, the decision leaves the queue
+    h.key_press(Key::Enter);
+    h.run_steps(2);
+    assert_eq!(log_lines(dir.path()), 1);
+    assert_eq!(session(&h).queue.answered, 1);
+    assert!(session(&h).queue.decisions.iter().all(|d| d.id != second.id));
+    // X rejects the next one shown
+    wait_for_queue(&mut h);
+    let third = session(&h).queue.current().cloned().unwrap();
+    h.key_press(Key::X);
+    h.run_steps(2);
+    assert_eq!(log_lines(dir.path()), 2, "{third:?}");
+    // the answers re-cluster in the background; the log is what the association replays
+    wait_for_pipeline(&mut h, Duration::from_secs(180));
+    let log = troupe::cluster::edits::read_edit_log(&dir.path().join("troupe/edits.jsonl")).unwrap();
+    assert_eq!(session(&h).review.edit_log(), &log[..]);
+}
