@@ -93,7 +93,8 @@ fn a_wrong_assignment_tops_the_queue_and_rejecting_it_takes_it_out() {
     assert!(decisions.iter().filter(|x| x.kind == Kind::Member).all(|x| x.urgency() <= before || x.impact > d.impact));
     // rejecting it: an "apart" edit on disk; the tracklet leaves that person
     let edit = queue::edit_for(&review, d, Answer::Reject).unwrap();
-    assert!(matches!(edit, Edit::Apart { .. }), "{edit:?}");
+    assert!(matches!(edit.inner(), Edit::Apart { .. }), "{edit:?}");
+    assert!(matches!(edit, Edit::Answer { wrong: true, .. }), "the answer says the pipeline was wrong: {edit:?}");
     review.apply(edit).unwrap();
     assert_eq!(review.association().tracklet_person[k], -1);
     let again = queue::build(&scene_on_sync(&scene, &review), &review, None, None);

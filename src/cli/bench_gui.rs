@@ -97,12 +97,48 @@ pub fn gui(quick: bool) -> anyhow::Result<()> {
             scene.cameras[0].fps.unwrap_or(30.0)
         );
     }
-    // let the cancelled pipeline wind down before the folder goes
-    let t = Instant::now();
-    while app.session.as_ref().is_some_and(|s| s.pipeline.is_some()) && t.elapsed().as_secs() < 60 {
-        frame(&mut app);
-        std::thread::sleep(Duration::from_millis(20));
+    // let the cancelled pipeline wind down, then cluster for the review queue
+    let wind_down = |app: &mut ReviewApp, limit: u64| {
+        let t = Instant::now();
+        while app.session.as_ref().is_some_and(|s| s.pipeline.is_some()) && t.elapsed().as_secs() < limit {
+            frame(app);
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    };
+    wind_down(&mut app, 60);
+    app.session.as_mut().expect("open").run_stages(troupe::pipeline::Stage::ALL.to_vec());
+    wind_down(&mut app, 1800);
+    // the review queue tab, an answer a second (each rebuilds the queue and re-clusters in the background)
+    let s = app.session.as_mut().expect("open");
+    s.tab = troupe::gui::Tab::Queue;
+    let mut times = Vec::new();
+    let t0 = Instant::now();
+    let mut answered = 0;
+    while t0.elapsed().as_secs_f64() < seconds {
+        let tick = Instant::now();
+        times.push(frame(&mut app));
+        let s = app.session.as_mut().expect("open");
+        if t0.elapsed().as_secs_f64() > answered as f64 + 1.0 && s.queue.current().is_some() {
+            act_on(s, Action::QueueAccept);
+            answered += 1;
+        }
+        if let Some(rest) = Duration::from_micros(16_667).checked_sub(tick.elapsed()) {
+            std::thread::sleep(rest);
+        }
     }
+    times.sort_by(f64::total_cmp);
+    let q = |x: f64| times[((times.len() - 1) as f64 * x).round() as usize];
+    let s = app.session.as_ref().expect("open");
+    println!(
+        "UI frame, review queue tab, an answer a second ({answered} answers, {} decisions) p50 {:.2} ms  p95 {:.2} ms  max {:.2} ms  ({} frames)",
+        s.queue.decisions.len(),
+        q(0.5),
+        q(0.95),
+        q(1.0),
+        times.len()
+    );
+    app.session.as_ref().expect("open").cancel_work();
+    wind_down(&mut app, 60);
     Ok(())
 }
 

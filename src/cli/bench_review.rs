@@ -308,7 +308,18 @@ pub fn review(n: usize, seed: Option<u64>, noise: NoiseModel, steps: usize, fit:
             }
         }
         if fit {
-            let pairs: Vec<(calibration::Features, bool)> = s.iter().map(|x| (x.0, x.2)).collect();
+            // a pair's size is left out: the tuning scenes' large pairs that truly were one person
+            // (a crowd's mixed clusters) made it stand for "large ⇒ wrong" whatever the evidence said
+            let pairs: Vec<(calibration::Features, bool)> = s
+                .iter()
+                .map(|x| {
+                    let mut f = x.0;
+                    if kind == Kind::Pair {
+                        f[2] = 0.0;
+                    }
+                    (f, x.2)
+                })
+                .collect();
             match calibration::fit(&pairs) {
                 Some(m) => {
                     println!("    fitted: Model {{ w: [{:.4}, {:.4}, {:.4}], b: {:.4} }}", m.w[0], m.w[1], m.w[2], m.b)

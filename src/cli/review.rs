@@ -37,13 +37,17 @@ pub fn review(a: ReviewArgs) -> anyhow::Result<()> {
     let (mut review, _notes) = troupe::review::open_review(&scene, &out)?;
     let reentries = queue::read_reentries(&out)?;
     // clustering's multi-view evidence, on sync's offsets (the cameras it placed)
+    let t0 = std::time::Instant::now();
     let edges = {
         let own = std::mem::replace(&mut scene.timeline, review.timeline.clone());
         let e = troupe::cluster::multiview_edges(&scene, &review.tracklets, &troupe::cluster::GraphParams::default());
         scene.timeline = own;
         e
     };
+    let t1 = std::time::Instant::now();
     let decisions = queue::build(&scene, &review, Some(&edges), reentries.as_ref());
+    let timing =
+        format!("multi-view evidence {:.2} s, the queue {:.2} s", (t1 - t0).as_secs_f64(), t1.elapsed().as_secs_f64());
     if let Some(answer) = a.answer {
         let _lock = super::lock_output(&out, false)?;
         let (id, said) = (&answer[0], answer[1].to_lowercase());
@@ -68,7 +72,7 @@ pub fn review(a: ReviewArgs) -> anyhow::Result<()> {
     }
     let expected: f64 = decisions.iter().map(|d| d.urgency()).sum();
     println!(
-        "{} decisions; estimated {:.0} wrongly associated detections among them (Σ p × detections)",
+        "{} decisions; estimated {:.0} wrongly associated detections among them (Σ p × detections); {timing}",
         decisions.len(),
         expected
     );

@@ -1,6 +1,9 @@
 //! Human edits as constraints. The GUI appends one JSON object per line to `edits.jsonl` (append-only,
 //! fsynced: closing or crashing loses nothing); clustering replays the log as hard constraints, so a
-//! re-run never undoes a human decision. People are named by *anchor* tracklets (camera + tracklet
+//! re-run never undoes a human decision: cannot-links hold throughout, and the links (merge,
+//! assign, a split's tracklets together) are made over whatever the automatic stages decided —
+//! a merge of two people one camera sees at once stands, and the review queue asks which
+//! detections are someone else. People are named by *anchor* tracklets (camera + tracklet
 //! id), which survive re-runs, rather than by person ids, which a re-run may renumber.
 //!
 //! ```text
@@ -16,6 +19,8 @@
 //! {"op":"pin","person":{"camera":"cam01","tracklet":4},"from":120,"to":240,"camera":"cam03"}
 //! {"op":"offset","camera":"cam04","reference":"cam01","offset":-73.0}   (o_cam04 − o_cam01 in reference frames; null: not synchronised)
 //! {"op":"batch","edits":[{"op":"assign",…},{"op":"assign",…}]}   (several edits, one undo step)
+//! {"op":"answer","decision":"member:cam02/17","kind":"member","p_wrong":0.31,"wrong":false,"edit":{"op":"assign",…}}
+//!     (an answer to the review queue: the edit it made, and what the queue learns from it)
 //! {"op":"undo"}   {"op":"redo"}
 //! ```
 
@@ -98,10 +103,29 @@ pub enum Edit {
     Batch {
         edits: Vec<Edit>,
     },
+    /// An answer to a review-queue decision: the edit it made, the decision's estimated chance of
+    /// being wrong and whether it was (the queue's calibration learns from its answers).
+    Answer {
+        decision: String,
+        kind: String,
+        p_wrong: f64,
+        wrong: bool,
+        edit: Box<Edit>,
+    },
     /// Cancels the latest edit still in effect.
     Undo,
     /// Restores the latest undone edit (while nothing new came after it).
     Redo,
+}
+
+impl Edit {
+    /// The edit itself: an answer's edit, else this one.
+    pub fn inner(&self) -> &Edit {
+        match self {
+            Edit::Answer { edit, .. } => edit.inner(),
+            e => e,
+        }
+    }
 }
 
 /// The edits in effect after undo/redo, in order.
@@ -221,6 +245,7 @@ fn add_constraints(c: &mut Constraints, e: Edit) {
                 add_constraints(c, e);
             }
         }
+        Edit::Answer { edit, .. } => add_constraints(c, *edit),
         Edit::Pin { .. } | Edit::Offset { .. } | Edit::Undo | Edit::Redo => {}
     }
 }
@@ -233,6 +258,7 @@ pub fn hand_offsets(log: &[Edit]) -> std::collections::BTreeMap<String, (String,
                 out.insert(camera.clone(), (reference.clone(), *offset));
             }
             Edit::Batch { edits } => edits.iter().for_each(|e| walk(e, out)),
+            Edit::Answer { edit, .. } => walk(edit, out),
             _ => {}
         }
     }

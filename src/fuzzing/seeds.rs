@@ -115,6 +115,13 @@ fn edit_log_seed() -> Vec<u8> {
         Edit::Assign { tracklet: t("cam02", 3), person: t("cam01", 2) },
         Edit::Spurious { tracklet: t("cam03", 5) },
         Edit::Apart { a: t("cam01", 4), b: t("cam02", 7) },
+        Edit::Answer {
+            decision: "member:cam02/7".into(),
+            kind: "member".into(),
+            p_wrong: 0.4,
+            wrong: true,
+            edit: Box::new(Edit::Apart { a: t("cam01", 4), b: t("cam02", 7) }),
+        },
         Edit::SpuriousDetection { camera: "cam02".into(), frame: 12, detection: 1 },
         Edit::Lock { person: t("cam01", 2), id: 7, tracklets: vec![t("cam01", 2), t("cam02", 3)] },
         Edit::Unlock { person: t("cam01", 2) },

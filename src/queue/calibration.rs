@@ -33,13 +33,14 @@ impl Model {
     }
 }
 
-/// Fitted by `troupe bench --review 8 --seed 4242 --answers 0 --fit` (tuning seeds 4242000–7;
+/// Fitted by `troupe bench --review 8 --seed 4242 --answers 0 --fit` (tuning seeds 4242000–7; a
+/// pair's size left out of its fit, see the bench;
 /// the reliability table in BENCHMARKS.md "The review queue" is measured on other seeds). Sync's
 /// confidence is its own calibration (BENCHMARKS.md "Synchronisation"): used as it is.
 pub const MEMBER: Model = Model { w: [0.0643, 0.0563, -0.5231], b: 2.1181 };
 pub const UNASSIGNED: Model = Model { w: [0.1459, 0.1632, -2.0815], b: 1.2706 };
 pub const REENTRY: Model = Model { w: [1.1726, 0.0, 0.1559], b: -0.3538 };
-pub const PAIR: Model = Model { w: [0.0751, 0.8431, -0.6474], b: 1.0504 };
+pub const PAIR: Model = Model { w: [0.0699, 0.6900, 0.0], b: -1.8754 };
 pub const CONFLICT: Model = Model { w: [0.0, 0.0, -0.9201], b: 2.5062 };
 pub const SYNC: Model = Model { w: [1.0, 0.0, 0.0], b: 0.0 };
 

@@ -321,10 +321,50 @@ fn build_on_timeline(
     out.extend(sync_decisions(review, scene));
     out.extend(conflict_decisions(scene, review, &settled, &person));
     out.extend(pair_decisions(scene, review, &settled, &person, &scales, &longest));
+    // what the answers so far taught: per kind, the odds of being wrong scaled by how often the
+    // answered ones were wrong against how often they were expected to be (one pseudo-count each)
+    let learned = learned_odds(log);
+    for d in &mut out {
+        if let Some(&scale) = learned.get(d.kind.name()) {
+            let p = d.p_wrong.clamp(1e-9, 1.0 - 1e-9);
+            let odds = p / (1.0 - p) * scale;
+            d.p_wrong = odds / (1.0 + odds);
+        }
+    }
     out.sort_by(|a, b| {
         b.raised_by_edit.cmp(&a.raised_by_edit).then(b.urgency().total_cmp(&a.urgency())).then_with(|| a.id.cmp(&b.id))
     });
     out
+}
+
+/// Per kind of decision, the factor on the odds of being wrong that the answers in the log call
+/// for: (wrong answers + 1) / (expected wrong + 1) over (1 − p) odds — a calibration that keeps
+/// learning from this scene's annotator.
+fn learned_odds(log: &[Edit]) -> HashMap<String, f64> {
+    let mut tally: HashMap<String, (f64, f64)> = HashMap::new();
+    for e in effective(log) {
+        if let Edit::Answer { kind, p_wrong, wrong, .. } = e {
+            let t = tally.entry(kind).or_default();
+            t.0 += if wrong { 1.0 } else { 0.0 };
+            t.1 += p_wrong;
+        }
+    }
+    // wrong / expected wrong, and right / expected right: the odds' factor
+    let mut right: HashMap<String, (f64, f64)> = HashMap::new();
+    for e in effective(log) {
+        if let Edit::Answer { kind, p_wrong, wrong, .. } = e {
+            let t = right.entry(kind).or_default();
+            t.0 += if wrong { 0.0 } else { 1.0 };
+            t.1 += 1.0 - p_wrong;
+        }
+    }
+    tally
+        .into_iter()
+        .map(|(k, (wrong, expected))| {
+            let (r, er) = right[&k];
+            (k, ((wrong + 1.0) / (expected + 1.0)) / ((r + 1.0) / (er + 1.0)))
+        })
+        .collect()
 }
 
 /// The third feature: how much a decision decides, on a log scale.
@@ -567,7 +607,13 @@ pub fn edit_for(review: &Review, d: &Decision, answer: Answer) -> Result<Edit, E
             Answer::Accept => review.timeline.offsets[c],
             Answer::Reject => None,
         };
-        return review.offset_edit(c, offset);
+        return Ok(Edit::Answer {
+            decision: d.id.clone(),
+            kind: d.kind.name().into(),
+            p_wrong: d.p_wrong,
+            wrong: answer == Answer::Reject,
+            edit: Box::new(review.offset_edit(c, offset)?),
+        });
     }
     let index = tracklet_index(review);
     let (Some(candidate), Some(first)) = (d.candidate.as_ref(), d.subject.first()) else {
@@ -598,6 +644,13 @@ pub fn edit_for(review: &Review, d: &Decision, answer: Answer) -> Result<Edit, E
     let contradicts = match answer {
         Answer::Accept => settled.kept_apart(kc, ks),
         Answer::Reject => settled.same(kc, ks),
+    };
+    let edit = Edit::Answer {
+        decision: d.id.clone(),
+        kind: d.kind.name().into(),
+        p_wrong: d.p_wrong,
+        wrong: (answer == Answer::Accept) != d.joined,
+        edit: Box::new(edit),
     };
     if contradicts {
         let earlier = effective(log)

@@ -56,7 +56,7 @@ fn the_true_association_is_not_doubted_and_a_left_out_tracklet_is_placed_with_it
     // accepting it puts it there; the answer settles the question
     let mut review = review;
     let e = edit_for(&review, d, Answer::Accept).unwrap();
-    assert!(matches!(e, Edit::Assign { .. }), "{e:?}");
+    assert!(matches!(e.inner(), Edit::Assign { .. }), "{e:?}");
     review.apply(e).unwrap();
     assert_eq!(review.association().tracklet_person[k], own);
     assert!(!build(&scene, &review, None, None).iter().any(
@@ -85,7 +85,7 @@ fn each_kind_of_answer_is_the_edit_it_says() {
         alternatives: Vec::new(),
         raised_by_edit: false,
     };
-    let edit = |kind, joined, answer| edit_for(&review, &d(kind, joined), answer).unwrap();
+    let edit = |kind, joined, answer| edit_for(&review, &d(kind, joined), answer).unwrap().inner().clone();
     assert!(matches!(edit(Kind::Reentry, true, Answer::Reject), Edit::Split { .. }), "a join across a gap undone");
     assert!(matches!(edit(Kind::Reentry, false, Answer::Reject), Edit::Apart { .. }));
     assert!(matches!(edit(Kind::Pair, false, Answer::Accept), Edit::Merge { .. }));
@@ -95,4 +95,23 @@ fn each_kind_of_answer_is_the_edit_it_says() {
     let mut gone = d(Kind::Member, true);
     gone.subject = vec![TrackletRef { camera: "cam01".into(), tracklet: 999 }];
     assert!(edit_for(&review, &gone, Answer::Accept).unwrap_err().to_string().contains("re-list"));
+}
+
+#[test]
+fn answers_teach_the_queue_how_often_its_kind_is_wrong() {
+    let (_d, scene, tracklets, truth) = fixture();
+    let mut review = Review::new(&scene, tracklets.clone(), &truth, None).unwrap();
+    let before = build(&scene, &review, None, None);
+    let member = |q: &[Decision]| q.iter().filter(|d| d.kind == Kind::Member).map(|d| d.p_wrong).sum::<f64>();
+    // three answers that each say a doubted member decision was right
+    for _ in 0..3 {
+        let q = build(&scene, &review, None, None);
+        let d = q.iter().find(|d| d.kind == Kind::Member).unwrap();
+        let e = edit_for(&review, d, Answer::Accept).unwrap();
+        assert!(matches!(e, Edit::Answer { wrong: false, .. }));
+        review.apply(e).unwrap();
+    }
+    let after = build(&scene, &review, None, None);
+    let n = |q: &[Decision]| q.iter().filter(|d| d.kind == Kind::Member).count() as f64;
+    assert!(member(&after) / n(&after) < member(&before) / n(&before), "right answers lower the kind's doubt");
 }

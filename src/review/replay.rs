@@ -126,6 +126,7 @@ fn apply(
                 apply(a, e, cameras, find, fresh);
             }
         }
+        Edit::Answer { edit, .. } => apply(a, *edit, cameras, find, fresh),
         // (time offsets: the review's timeline, not the association)
         Edit::Offset { .. } | Edit::Undo | Edit::Redo => {}
     }
