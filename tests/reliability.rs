@@ -62,13 +62,22 @@ fn artifacts(out: &Path) -> BTreeMap<String, Vec<u8>> {
             let name = e.file_name().to_string_lossy().to_string();
             if p.is_dir() {
                 stack.push(p);
-            } else if name != "manifest.json" && !name.starts_with('.') {
+            } else if name != "manifest.json" && name != troupe::pipeline::RUN_OPTIONS && !name.starts_with('.') {
+                // (run_options.json: how the CLI was asked to run, not something the stages compute)
                 let rel = p.strip_prefix(out).unwrap().to_string_lossy().to_string();
                 files.insert(rel, std::fs::read(&p).unwrap());
             }
         }
     }
     files
+}
+
+/// The files on which two outputs differ (for messages that name them rather than dump bytes).
+fn differing(a: &BTreeMap<String, Vec<u8>>, b: &BTreeMap<String, Vec<u8>>) -> Vec<String> {
+    let mut keys: Vec<&String> = a.keys().chain(b.keys()).collect();
+    keys.sort();
+    keys.dedup();
+    keys.into_iter().filter(|k| a.get(*k) != b.get(*k)).cloned().collect()
 }
 
 /// Hidden files a writer leaves behind (temp files of atomic writes, locks).
@@ -214,7 +223,12 @@ fn kill_9_at_random_moments_tears_nothing_and_resumed_runs_are_identical() {
         // now and then, resume to the end right away: the answer is the uninterrupted run's
         if rng.chance(0.2) {
             run_to_end(&scene, &out);
-            assert_eq!(artifacts(&out), want, "a run resumed after a kill in {killed_in} differs (seed {s})");
+            let got = artifacts(&out);
+            assert!(
+                got == want,
+                "a run resumed after a kill in {killed_in} differs (seed {s}): {:?}",
+                differing(&got, &want)
+            );
             resumed += 1;
         }
     }
@@ -373,7 +387,8 @@ fn a_full_disk_during_an_artifact_write_or_an_edit_loses_nothing() {
     assert!(store.existing("sync").is_some() && store.existing("cluster").is_none());
     drop(store);
     run(&scene, &out, &[Stage::Reconstruct], &Params::default(), &tx, cancel).unwrap();
-    assert_eq!(artifacts(&out), artifacts(&reference), "after the disk has room again the run completes as usual");
+    let (got, want) = (artifacts(&out), artifacts(&reference));
+    assert!(got == want, "after the disk has room again the run completes as usual: {:?}", differing(&got, &want));
 
     // an edit that cannot be written is not acknowledged, and the log before it stands
     let (mut r, _) = troupe::review::open_review(&scene, &out).unwrap();

@@ -324,11 +324,19 @@ fn build_on_timeline(
     // what the answers so far taught: per kind, the odds of being wrong scaled by how often the
     // answered ones were wrong against how often they were expected to be (one pseudo-count each)
     let learned = learned_odds(log);
+    // (figures rounded to 1e-9: inputs read back from JSON differ from the computed ones in the
+    // last bits, and a resumed run must write the same queue)
+    let round = |x: f64| (x * 1e9).round() / 1e9;
     for d in &mut out {
         if let Some(&scale) = learned.get(d.kind.name()) {
             let p = d.p_wrong.clamp(1e-9, 1.0 - 1e-9);
             let odds = p / (1.0 - p) * scale;
             d.p_wrong = odds / (1.0 + odds);
+        }
+        d.p_wrong = round(d.p_wrong);
+        d.evidence = d.evidence.map(round);
+        for a in &mut d.alternatives {
+            a.score = round(a.score);
         }
     }
     out.sort_by(|a, b| {
