@@ -528,9 +528,11 @@ fn conflict_decisions(scene: &Scene, review: &Review, settled: &Settled, person:
     // a person a human's edit shaped (a merge, an assignment): their conflicts are its questions
     let edited: std::collections::HashSet<i64> =
         (0..review.tracklets.len()).filter(|&k| component[&settled.root[k]] > 1).map(|k| person[k]).collect();
-    frames_of
+    let open: Vec<((usize, usize), (usize, usize))> =
+        frames_of.into_iter().filter(|&((a, b), _)| !settled.same(a, b) && !settled.kept_apart(a, b)).collect();
+    let shared_of: Vec<usize> = open.iter().map(|(_, (_, n))| *n).collect();
+    let mut out: Vec<Decision> = open
         .into_iter()
-        .filter(|&((a, b), _)| !settled.same(a, b) && !settled.kept_apart(a, b))
         .map(|((a, b), (frame, shared))| {
             let (long, short) = if (size(a), std::cmp::Reverse(a)) >= (size(b), std::cmp::Reverse(b)) { (a, b) } else { (b, a) };
             let (l, s) = (review.tracklet_ref(long), review.tracklet_ref(short));
@@ -563,7 +565,22 @@ fn conflict_decisions(scene: &Scene, review: &Review, settled: &Settled, person:
                 raised_by_edit: edited.contains(&p),
             }
         })
-        .collect()
+        .collect();
+    // of the conflicts of a person an edit shaped, the one seen longest is the question asked next
+    // (a join across a gap leaves a few frames of overlap at its ends; those rank as the rest)
+    let mut longest: HashMap<i64, (usize, usize)> = HashMap::new();
+    for (i, d) in out.iter().enumerate().filter(|(_, d)| d.raised_by_edit) {
+        let p = d.person.expect("a conflict's person");
+        let shared = shared_of[i];
+        if longest.get(&p).is_none_or(|&(s, _)| shared > s) {
+            longest.insert(p, (shared, i));
+        }
+    }
+    let first: std::collections::HashSet<usize> = longest.values().map(|&(_, i)| i).collect();
+    for (i, d) in out.iter_mut().enumerate() {
+        d.raised_by_edit &= first.contains(&i);
+    }
+    out
 }
 
 /// Sync's offsets, each as sure as sync says (the reference camera and hand-set ones aside).
