@@ -521,13 +521,17 @@ fn conflict_decisions(scene: &Scene, review: &Review, settled: &Settled, person:
         }
     }
     let size = |k: usize| review.tracklets[k].members.len();
-    let mut component: HashMap<usize, usize> = HashMap::new();
-    for k in 0..review.tracklets.len() {
-        *component.entry(settled.root[k]).or_default() += 1;
-    }
-    // a person a human's edit shaped (a merge, an assignment): their conflicts are its questions
-    let edited: std::collections::HashSet<i64> =
-        (0..review.tracklets.len()).filter(|&k| component[&settled.root[k]] > 1).map(|k| person[k]).collect();
+    // a person a human merged by hand (not an answer to the queue, whose joins across gaps leave
+    // only a few frames of overlap): their conflicts are the merge's questions
+    let index = tracklet_index(review);
+    let edited: std::collections::HashSet<i64> = effective(review.edit_log())
+        .iter()
+        .filter_map(|e| match e {
+            Edit::Merge { a, .. } => index.get(a).map(|&k| person[k]),
+            _ => None,
+        })
+        .filter(|&p| p >= 0)
+        .collect();
     let open: Vec<((usize, usize), (usize, usize))> =
         frames_of.into_iter().filter(|&((a, b), _)| !settled.same(a, b) && !settled.kept_apart(a, b)).collect();
     let shared_of: Vec<usize> = open.iter().map(|(_, (_, n))| *n).collect();
