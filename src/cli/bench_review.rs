@@ -3,9 +3,10 @@
 //! back (5–8 cameras, 900–1 800 frames, 6–12 actors, 1–2 absences of 3–8 s) and crowded crossings
 //! (4–8 cameras, 600–900 frames, 12–20 actors) — with detections that err as OpenPose does, up to
 //! two occluders, offsets up to 30 frames and sync for real. Per scene the annotator answers the
-//! queue's top decision from the truth, the scene is re-clustered with the answer as a hard
-//! constraint (the multi-view evidence reused) and the queue rebuilt; ARI after k = 0, 5, 10, 20,
-//! 50 answers, against answering decisions picked at random, and the time per re-cluster. Every
+//! queue's top decision from the truth, the answer is replayed over the association at once and
+//! the queue rebuilt; at k = 5, 10, 20, 50 the scene is also re-clustered with every answer as a
+//! hard constraint (the multi-view evidence reused). ARI after k answers, against answering
+//! decisions picked at random, and the times of the rebuild and the re-cluster. Every
 //! decision of the first queue, with its truth, goes to the reliability table (observed error
 //! rate per estimated p(wrong)); `--fit` prints the Platt parameters per kind from these scenes
 //! (fit on tuning seeds, report on others). A scene is remade with `troupe synth S --seed SEED
