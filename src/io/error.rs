@@ -41,6 +41,18 @@ pub fn read_text(path: &Path) -> Result<String> {
     std::fs::read_to_string(path).map_err(|e| FormatError::io(path, e))
 }
 
+/// A JSON file read into `T`, or None when there is no such file; malformed JSON is an error naming
+/// the file and line.
+pub fn read_json_if_exists<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Option<T>> {
+    if !path.exists() {
+        return Ok(None);
+    }
+    let text = read_text(path)?;
+    serde_json::from_str(&text)
+        .map(Some)
+        .map_err(|e| FormatError::at(path, format!("line {}", e.line()), e.to_string()))
+}
+
 /// 1-based line number of a byte offset.
 pub fn line_of(text: &str, offset: usize) -> usize {
     text[..offset.min(text.len())].bytes().filter(|b| *b == b'\n').count() + 1

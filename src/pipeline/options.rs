@@ -80,14 +80,7 @@ impl RunOptions {
 
 /// The options the output folder `out` was last run with (None: never run, or before they were kept).
 pub fn read_run_options(out: &Path) -> crate::io::error::Result<Option<RunOptions>> {
-    let path = out.join(RUN_OPTIONS);
-    if !path.exists() {
-        return Ok(None);
-    }
-    let text = crate::io::error::read_text(&path)?;
-    serde_json::from_str(&text)
-        .map(Some)
-        .map_err(|e| crate::io::error::FormatError::at(&path, format!("line {}", e.line()), e.to_string()))
+    crate::io::error::read_json_if_exists(&out.join(RUN_OPTIONS))
 }
 
 /// Keeps `options` with the outputs (atomically).

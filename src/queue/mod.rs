@@ -725,14 +725,7 @@ pub fn read_decisions(path: &std::path::Path) -> crate::io::error::Result<Vec<De
 
 /// Re-identification's report of the last clustering (`reentries.json`), if it wrote one.
 pub fn read_reentries(out: &std::path::Path) -> crate::io::error::Result<Option<reentry::Report>> {
-    let path = out.join("reentries.json");
-    if !path.exists() {
-        return Ok(None);
-    }
-    let text = crate::io::error::read_text(&path)?;
-    serde_json::from_str(&text)
-        .map(Some)
-        .map_err(|e| crate::io::error::FormatError::at(&path, format!("line {}", e.line()), e.to_string()))
+    crate::io::error::read_json_if_exists(&out.join("reentries.json"))
 }
 
 #[cfg(test)]

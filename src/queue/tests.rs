@@ -1,31 +1,6 @@
 use super::*;
-use crate::io::truth_csv::{read_identities, IdentityRow, Tracklet};
-use std::collections::BTreeMap;
-
-/// A small synthetic scene whose tracklets are each true person's detections per camera in two
-/// halves, with the true association.
-fn fixture() -> (tempfile::TempDir, Scene, Vec<Tracklet>, Vec<IdentityRow>) {
-    let dir = tempfile::tempdir().unwrap();
-    let p = crate::synth::SynthParams { people: 3, bystanders: 0, cameras: 3, frames: 60, ..Default::default() };
-    crate::synth::write_scene(&crate::synth::generate(&p), dir.path()).unwrap();
-    let scene = crate::ingest::open_scene(dir.path()).unwrap();
-    let names: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();
-    let truth = read_identities(&dir.path().join("gt/identities.csv"), &names).unwrap();
-    let mut runs: BTreeMap<(usize, i64), Vec<(usize, usize)>> = BTreeMap::new();
-    for r in truth.iter().filter(|r| r.person >= 0) {
-        runs.entry((r.camera, r.person)).or_default().push((r.frame, r.detection));
-    }
-    let mut tracklets = Vec::new();
-    for ((camera, _), mut members) in runs {
-        members.sort();
-        let half = members.len() / 2;
-        for part in [members[..half].to_vec(), members[half..].to_vec()] {
-            let id = tracklets.iter().filter(|t: &&Tracklet| t.camera == camera).count();
-            tracklets.push(Tracklet { camera, id, members: part });
-        }
-    }
-    (dir, scene, tracklets, truth)
-}
+use crate::io::truth_csv::IdentityRow;
+use crate::review::tests::fixture;
 
 #[test]
 fn the_true_association_is_not_doubted_and_a_left_out_tracklet_is_placed_with_its_person() {

@@ -487,4 +487,4 @@ fn refuse(m: String) -> EditError {
 }
 
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;

@@ -2,8 +2,9 @@ use super::*;
 use crate::io::truth_csv::read_identities;
 
 /// A small synthetic scene; tracklets = each true person's detections per camera, cut in two
-/// halves (so a person has several tracklets per camera, as after real tracking).
-fn fixture() -> (tempfile::TempDir, Scene, Vec<Tracklet>, Vec<IdentityRow>) {
+/// halves (so a person has several tracklets per camera, as after real tracking). (Also the
+/// review queue's tests' scene.)
+pub(crate) fn fixture() -> (tempfile::TempDir, Scene, Vec<Tracklet>, Vec<IdentityRow>) {
     let dir = tempfile::tempdir().unwrap();
     let p = crate::synth::SynthParams { people: 3, bystanders: 0, cameras: 3, frames: 40, ..Default::default() };
     crate::synth::write_scene(&crate::synth::generate(&p), dir.path()).unwrap();
