@@ -63,6 +63,8 @@ pub fn poll(s: &mut Session, ctx: &egui::Context) {
             s.queue.decisions = decisions;
             if s.queue.current().is_none() {
                 s.queue.current = s.queue.next_open();
+                // a new decision shown: the views go to it
+                jump_to_current(s);
             }
         }
     }
@@ -168,6 +170,8 @@ pub fn queue_panel(ui: &mut egui::Ui, s: &mut Session) {
     }
     if s.queue.current.is_none() {
         s.queue.current = s.queue.next_open();
+        // the first decision shown: the views go to it too
+        jump_to_current(s);
     }
     let mut pick: Option<String> = None;
     egui::Panel::left("queue list").resizable(true).default_size(380.0).show(ui, |ui| {
