@@ -53,8 +53,7 @@ impl Truth {
             let want = (self.offsets[c] - self.offsets[reference]) as f64;
             return (got - want).abs() <= 1.0;
         }
-        let index: HashMap<_, usize> = (0..review.tracklets.len()).map(|k| (review.tracklet_ref(k), k)).collect();
-        let subject: Vec<usize> = d.subject.iter().filter_map(|r| index.get(r).copied()).collect();
+        let subject: Vec<usize> = d.subject.iter().filter_map(|r| review.tracklet_index(r)).collect();
         let dets = |ks: &[usize]| -> Vec<(usize, usize, usize)> {
             ks.iter()
                 .flat_map(|&k| {
@@ -64,7 +63,7 @@ impl Truth {
                 .collect()
         };
         let who = self.majority(dets(&subject).into_iter());
-        let Some(&anchor) = d.candidate.as_ref().and_then(|r| index.get(r)) else { return false };
+        let Some(anchor) = d.candidate.as_ref().and_then(|r| review.tracklet_index(r)) else { return false };
         let person = review.association().tracklet_person[anchor];
         let theirs: Vec<usize> = (0..review.tracklets.len())
             .filter(|&k| if person >= 0 { review.association().tracklet_person[k] == person } else { k == anchor })

@@ -130,7 +130,7 @@ fn jump_to_current(s: &mut Session) {
         s.play.playing = false;
     }
     let person_of = |r: &crate::cluster::edits::TrackletRef| {
-        let k = (0..s.review.tracklets.len()).find(|&k| s.review.tracklet_ref(k) == *r)?;
+        let k = s.review.tracklet_index(r)?;
         Some((k, s.review.association().tracklet_person[k]))
     };
     let mut people = Vec::new();
@@ -231,7 +231,7 @@ fn side(ui: &mut egui::Ui, s: &mut Session, d: &Decision, subject: bool) {
     } else {
         // the candidate person's tracklets, as the association has them now
         let anchor = d.candidate.clone();
-        let k = anchor.and_then(|r| (0..s.review.tracklets.len()).find(|&k| s.review.tracklet_ref(k) == r));
+        let k = anchor.and_then(|r| s.review.tracklet_index(&r));
         let p = k.map(|k| s.review.association().tracklet_person[k]);
         match (k, p) {
             (Some(_), Some(p)) if p >= 0 => (0..s.review.tracklets.len())
@@ -244,8 +244,7 @@ fn side(ui: &mut egui::Ui, s: &mut Session, d: &Decision, subject: bool) {
             _ => Vec::new(),
         }
     };
-    let index: Vec<usize> =
-        refs.iter().filter_map(|r| (0..s.review.tracklets.len()).find(|&k| s.review.tracklet_ref(k) == *r)).collect();
+    let index: Vec<usize> = refs.iter().filter_map(|r| s.review.tracklet_index(r)).collect();
     let title = match (subject, d.kind) {
         (_, queue::Kind::Sync) => "".to_string(),
         (true, _) => format!("this ({} tracklets)", index.len()),

@@ -147,8 +147,7 @@ impl Settled {
             }
             x
         }
-        let index = tracklet_index(review);
-        let look = |r: &TrackletRef| index.get(r).copied();
+        let look = |r: &TrackletRef| review.tracklet_index(r);
         let mut pairs: Vec<(usize, usize)> = c.must.iter().filter_map(|(a, b)| Some((look(a)?, look(b)?))).collect();
         for (_, g) in &c.locked {
             let g: Vec<usize> = g.iter().filter_map(look).collect();
@@ -179,10 +178,6 @@ impl Settled {
     }
 }
 
-fn tracklet_index(review: &Review) -> HashMap<TrackletRef, usize> {
-    (0..review.tracklets.len()).map(|k| (review.tracklet_ref(k), k)).collect()
-}
-
 /// The queue of `review` as it stands (its association with the edits replayed), most urgent
 /// first. `edges`: clustering's multi-view evidence (`cluster::multiview_edges`), where it was
 /// computed; `reentries`: re-identification's report of the last clustering. The scene is read on the review's timeline (its hand-set offsets).
@@ -209,7 +204,8 @@ fn build_on_timeline(
 ) -> Vec<Decision> {
     let state = review.association();
     let log = review.edit_log();
-    let settled = Settled::new(review, &constraints(log));
+    let human = constraints(log);
+    let settled = Settled::new(review, &human);
     let person: Vec<i64> = state.tracklet_person.clone();
     let people = review.people();
     // a person is named by their longest tracklet: the one most surely theirs (the review's anchor,
@@ -224,9 +220,13 @@ fn build_on_timeline(
     let anchor: HashMap<i64, TrackletRef> = longest.iter().map(|(&p, &k)| (p, review.tracklet_ref(k))).collect();
     let first_of = &longest;
     let locked = |p: i64| p >= 0 && state.locked.contains(&p);
-    // a tracklet a human placed (or locked) is not asked about again
-    let placed = |k: usize| -> bool { (0..review.tracklets.len()).any(|j| j != k && settled.same(j, k)) };
-    let spurious: std::collections::HashSet<TrackletRef> = constraints(log).spurious.into_iter().collect();
+    // a tracklet a human placed (or locked) is not asked about again: it shares a component
+    let mut component: HashMap<usize, usize> = HashMap::new();
+    for &r in &settled.root {
+        *component.entry(r).or_default() += 1;
+    }
+    let placed = |k: usize| component[&settled.root[k]] > 1;
+    let spurious: std::collections::HashSet<TrackletRef> = human.spurious.into_iter().collect();
     let which: Vec<usize> = (0..review.tracklets.len())
         .filter(|&k| !locked(person[k]) && !spurious.contains(&review.tracklet_ref(k)))
         .filter(|&k| !placed(k))
@@ -349,30 +349,18 @@ fn build_on_timeline(
 /// for: (wrong answers + 1) / (expected wrong + 1) over (1 − p) odds — a calibration that keeps
 /// learning from this scene's annotator.
 fn learned_odds(log: &[Edit]) -> HashMap<String, f64> {
-    let mut tally: HashMap<String, (f64, f64)> = HashMap::new();
+    // per kind: (wrong, expected wrong, right, expected right)
+    let mut tally: HashMap<String, [f64; 4]> = HashMap::new();
     for e in effective(log) {
         if let Edit::Answer { kind, p_wrong, wrong, .. } = e {
             let t = tally.entry(kind).or_default();
-            t.0 += if wrong { 1.0 } else { 0.0 };
-            t.1 += p_wrong;
+            t[0] += if wrong { 1.0 } else { 0.0 };
+            t[1] += p_wrong;
+            t[2] += if wrong { 0.0 } else { 1.0 };
+            t[3] += 1.0 - p_wrong;
         }
     }
-    // wrong / expected wrong, and right / expected right: the odds' factor
-    let mut right: HashMap<String, (f64, f64)> = HashMap::new();
-    for e in effective(log) {
-        if let Edit::Answer { kind, p_wrong, wrong, .. } = e {
-            let t = right.entry(kind).or_default();
-            t.0 += if wrong { 0.0 } else { 1.0 };
-            t.1 += 1.0 - p_wrong;
-        }
-    }
-    tally
-        .into_iter()
-        .map(|(k, (wrong, expected))| {
-            let (r, er) = right[&k];
-            (k, ((wrong + 1.0) / (expected + 1.0)) / ((r + 1.0) / (er + 1.0)))
-        })
-        .collect()
+    tally.into_iter().map(|(k, t)| (k, ((t[0] + 1.0) / (t[1] + 1.0)) / ((t[2] + 1.0) / (t[3] + 1.0)))).collect()
 }
 
 /// The third feature: how much a decision decides, on a log scale.
@@ -382,12 +370,11 @@ fn size_feature(detections: usize) -> f64 {
 
 /// Re-identification's pairs, as the association now has them.
 fn reentry_decisions(review: &Review, r: &reentry::Report, settled: &Settled, person: &[i64]) -> Vec<Decision> {
-    let index = tracklet_index(review);
     let state = review.association();
     let mut out = Vec::new();
     for d in &r.decisions {
         let (Some(a), Some(b)) = (d.a_tracklet.as_ref(), d.b_tracklet.as_ref()) else { continue };
-        let (Some(&ka), Some(&kb)) = (index.get(a), index.get(b)) else { continue };
+        let (Some(ka), Some(kb)) = (review.tracklet_index(a), review.tracklet_index(b)) else { continue };
         if settled.same(ka, kb) || settled.kept_apart(ka, kb) {
             continue;
         }
@@ -523,11 +510,10 @@ fn conflict_decisions(scene: &Scene, review: &Review, settled: &Settled, person:
     let size = |k: usize| review.tracklets[k].members.len();
     // a person a human merged by hand (not an answer to the queue, whose joins across gaps leave
     // only a few frames of overlap): their conflicts are the merge's questions
-    let index = tracklet_index(review);
     let edited: std::collections::HashSet<i64> = effective(review.edit_log())
         .iter()
         .filter_map(|e| match e {
-            Edit::Merge { a, .. } => index.get(a).map(|&k| person[k]),
+            Edit::Merge { a, .. } => review.tracklet_index(a).map(|k| person[k]),
             _ => None,
         })
         .filter(|&p| p >= 0)
@@ -644,11 +630,10 @@ pub fn edit_for(review: &Review, d: &Decision, answer: Answer) -> Result<Edit, E
             edit: Box::new(review.offset_edit(c, offset)?),
         });
     }
-    let index = tracklet_index(review);
     let (Some(candidate), Some(first)) = (d.candidate.as_ref(), d.subject.first()) else {
         return refuse(format!("{}: names no tracklets", d.id));
     };
-    let (Some(&kc), Some(&ks)) = (index.get(candidate), index.get(first)) else {
+    let (Some(kc), Some(ks)) = (review.tracklet_index(candidate), review.tracklet_index(first)) else {
         return refuse(format!("{}: its tracklets are not in this run (re-list the queue)", d.id));
     };
     let state = review.association();
@@ -688,7 +673,7 @@ pub fn edit_for(review: &Review, d: &Decision, answer: Answer) -> Result<Edit, E
             .find(|e| {
                 let c = constraints(std::slice::from_ref(e));
                 let pairs = if answer == Answer::Accept { &c.cannot } else { &c.must };
-                let look = |r: &TrackletRef| index.get(r).copied();
+                let look = |r: &TrackletRef| review.tracklet_index(r);
                 pairs.iter().any(|(x, y)| match (look(x), look(y)) {
                     (Some(x), Some(y)) => {
                         (settled.same(x, kc) && settled.same(y, ks)) || (settled.same(x, ks) && settled.same(y, kc))

@@ -219,6 +219,12 @@ impl Review {
         }
     }
 
+    /// The tracklet a reference names (None: not in this run).
+    pub fn tracklet_index(&self, r: &TrackletRef) -> Option<usize> {
+        let c = self.camera_index(&r.camera)?;
+        self.by_ref.get(&(c, r.tracklet)).copied()
+    }
+
     pub fn tracklet_ref(&self, k: usize) -> TrackletRef {
         let t = &self.tracklets[k];
         TrackletRef { camera: self.cameras[t.camera].clone(), tracklet: t.id }
