@@ -185,6 +185,7 @@ fn pixel_tracklets_pure(seed: u64) {
         scene.media[0].as_ref().unwrap(),
         &scene.poses[0].frames,
         scene.layout,
+        0..usize::MAX,
         &Default::default(),
         &job,
     )

@@ -268,7 +268,7 @@ fn pixel_tracking(quick: bool) -> anyhow::Result<()> {
     println!("\nrendered 960×540, 10 people, {frames} frames, one camera (one core)");
     let pp = troupe::track2d::PixelParams::default();
     let (votes, s) = time("  decode + pyramids + LK votes (keypoints and DoG points)", || {
-        troupe::track2d::camera_votes(&src, &scene.poses[0].frames, scene.layout, &pp, &Job::default())
+        troupe::track2d::camera_votes(&src, &scene.poses[0].frames, scene.layout, 0..usize::MAX, &pp, &Job::default())
     });
     let votes = votes.expect("not cancelled")?;
     let voted = votes.iter().flatten().filter(|v| v.iter().any(|x| matches!(x, troupe::track2d::Vote::To(_)))).count();

@@ -6,9 +6,9 @@ pub mod builtin;
 pub mod reid;
 
 use crate::io::error::Result;
-use crate::io::{images, video};
+use crate::io::frames;
 use crate::job::{Cancelled, Job};
-use crate::scene::{MediaSource, Scene};
+use crate::scene::Scene;
 use rayon::prelude::*;
 
 /// Descriptors of one scene: rows in `(camera, frame, detection)` order.
@@ -50,52 +50,50 @@ impl Descriptors {
 
 /// Streams each camera's footage once and describes its detections (cameras in parallel).
 pub fn describe_scene(scene: &Scene, job: &Job) -> std::result::Result<Result<Descriptors>, Cancelled> {
+    let cams: Vec<usize> = (0..scene.cameras.len()).collect();
+    describe_chunk(scene, &cams, 0..usize::MAX, job)
+}
+
+/// The built-in descriptors of the detections in frames `frames` of cameras `cams` (one chunk of a
+/// sharded run; rows in `(camera, frame, detection)` order, as the whole scene's).
+pub fn describe_chunk(
+    scene: &Scene,
+    cams: &[usize],
+    frames: std::ops::Range<usize>,
+    job: &Job,
+) -> std::result::Result<Result<Descriptors>, Cancelled> {
     let Some(layout) = scene.layout else { return Ok(Ok(Descriptors::default())) };
     let done = std::sync::atomic::AtomicUsize::new(0);
-    let n = scene.cameras.len();
+    let n = cams.len();
     type Rows = Vec<((usize, usize, usize), Vec<f32>)>;
-    let per_cam: Vec<std::result::Result<Result<Rows>, Cancelled>> = (0..n)
-        .into_par_iter()
-        .map(|c| {
+    let per_cam: Vec<std::result::Result<Result<Rows>, Cancelled>> = cams
+        .par_iter()
+        .map(|&c| {
             let mut rows = Vec::new();
-            let frames = &scene.poses[c].frames;
-            let mut visit = |f: usize, w: usize, h: usize, rgb: &[u8]| {
-                for d in frames.get(f).map(Vec::as_slice).unwrap_or(&[]) {
-                    if let Some(v) = builtin::describe(layout, d, rgb, w, h) {
-                        rows.push(((c, f, d.index), v));
-                    }
-                }
-            };
-            match &scene.media[c] {
-                Some(MediaSource::Video(p)) => {
-                    let mut r = match video::VideoReader::open(p, None) {
-                        Ok(r) => r,
-                        Err(e) => return Ok(Err(e)),
-                    };
-                    loop {
-                        job.check()?;
-                        match r.next_frame() {
-                            Ok(Some(fr)) if fr.index < frames.len() => {
-                                visit(fr.index, fr.width as usize, fr.height as usize, &fr.data)
+            let dets = &scene.poses[c].frames;
+            if let Some(media) = &scene.media[c] {
+                let mut next = match frames::stream(media, None, frames.start..frames.end.min(dets.len())) {
+                    Ok(s) => s,
+                    Err(e) => return Ok(Err(e)),
+                };
+                loop {
+                    job.check()?;
+                    match next() {
+                        Ok(Some(fr)) => {
+                            let (w, h) = (fr.width as usize, fr.height as usize);
+                            for d in dets.get(fr.index).map(Vec::as_slice).unwrap_or(&[]) {
+                                if let Some(v) = builtin::describe(layout, d, &fr.data, w, h) {
+                                    rows.push(((c, fr.index, d.index), v));
+                                }
                             }
-                            Ok(_) => break,
-                            Err(e) => return Ok(Err(e)),
                         }
+                        Ok(None) => break,
+                        Err(e) => return Ok(Err(e)),
                     }
                 }
-                Some(MediaSource::Images(list)) => {
-                    for (i, p) in list.iter().enumerate().take(frames.len()) {
-                        job.check()?;
-                        match images::read_image(p, i) {
-                            Ok(fr) => visit(i, fr.width as usize, fr.height as usize, &fr.data),
-                            Err(e) => return Ok(Err(e)),
-                        }
-                    }
-                }
-                None => {}
             }
             let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-            job.progress(k as f64 / n as f64, &format!("{k}/{n} cameras"));
+            job.progress(k as f64 / n.max(1) as f64, &format!("{k}/{n} cameras"));
             Ok(Ok(rows))
         })
         .collect();

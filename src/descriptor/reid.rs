@@ -3,10 +3,10 @@
 //! model's input (as ReID models are trained), normalised per the card, batched, and run on a pool
 //! of sessions while one thread decodes (`job::pipelined`).
 
-use crate::io::{images, video};
+use crate::io::images;
 use crate::job::{pipelined, Job};
 use crate::onnx::{Element, Input, Model, OnnxError};
-use crate::scene::{Detection, MediaSource, Scene};
+use crate::scene::{Detection, Scene};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
@@ -148,13 +148,31 @@ pub fn describe_scene_onnx(
     min_keypoints: usize,
     job: &Job,
 ) -> Result<super::Descriptors, ReidError> {
+    let cams: Vec<usize> = (0..scene.cameras.len()).collect();
+    describe_chunk_onnx(scene, card, &cams, 0..usize::MAX, workers, min_keypoints, job)
+}
+
+/// The ONNX descriptors of frames `frames` of cameras `cams` (one chunk of a sharded run).
+pub fn describe_chunk_onnx(
+    scene: &Scene,
+    card: &ReidCard,
+    cams: &[usize],
+    range: std::ops::Range<usize>,
+    workers: usize,
+    min_keypoints: usize,
+    job: &Job,
+) -> Result<super::Descriptors, ReidError> {
     // open (and check) every session before decoding anything
     let mut pool: Vec<ReidModel> = (0..workers.max(1)).map(|_| ReidModel::open(card, 1)).collect::<Result<_, _>>()?;
     let (input, dims) = (pool[0].input, pool[0].dims);
-    let total: usize = scene.poses.iter().map(|t| t.frames.len()).sum::<usize>().max(1);
+    let span = |c: usize| {
+        let n = scene.poses[c].frames.len();
+        range.start.min(n)..range.end.min(n)
+    };
+    let total: usize = cams.iter().map(|&c| span(c).len()).sum::<usize>().max(1);
     let mut done = 0usize;
     let mut rows: Vec<(Key, Vec<f32>)> = Vec::new();
-    for c in 0..scene.cameras.len() {
+    for &c in cams {
         let Some(media) = &scene.media[c] else { continue };
         let frames = &scene.poses[c].frames;
         let name = &scene.cameras[c].name;
@@ -176,22 +194,10 @@ pub fn describe_scene_onnx(
                     }
                     crops.len() < 32 || send((std::mem::take(&mut keys), std::mem::take(&mut crops)))
                 };
-                match media {
-                    MediaSource::Video(p) => {
-                        let mut r = video::VideoReader::open(p, None)?;
-                        while let Some(fr) = r.next_frame()? {
-                            if fr.index >= frames.len() || !visit(fr.index, fr.width, fr.height, &fr.data) {
-                                break;
-                            }
-                        }
-                    }
-                    MediaSource::Images(list) => {
-                        for (i, p) in list.iter().enumerate().take(frames.len()) {
-                            let fr = images::read_image(p, i)?;
-                            if !visit(i, fr.width, fr.height, &fr.data) {
-                                break;
-                            }
-                        }
+                let mut next = crate::io::frames::stream(media, None, span(c))?;
+                while let Some(fr) = next()? {
+                    if !visit(fr.index, fr.width, fr.height, &fr.data) {
+                        break;
                     }
                 }
                 if !crops.is_empty() {
@@ -204,11 +210,12 @@ pub fn describe_scene_onnx(
                 job.check()?;
                 let last = keys.last().map(|k| k.1).unwrap_or(0);
                 rows.extend(keys.into_iter().zip(feats));
-                job.progress((done + last) as f64 / total as f64, &format!("{name} frame {last}"));
+                let into = last.saturating_sub(span(c).start);
+                job.progress((done + into) as f64 / total as f64, &format!("{name} frame {last}"));
                 Ok(())
             },
         )?;
-        done += frames.len();
+        done += span(c).len();
     }
     rows.sort_by_key(|r| r.0);
     let mut d = super::Descriptors { dims, ..Default::default() };

@@ -6,10 +6,11 @@ use super::decode::{iou, Person};
 use super::letterbox::{resample, tiles, Letterbox};
 use super::model::{ModelCard, PoseModel};
 use crate::io::error::FormatError;
-use crate::io::{images, openpose, video};
+use crate::io::{frames, openpose};
 use crate::job::{pipelined, Job};
 use crate::onnx::OnnxError;
 use crate::scene::{Detection, Keypoint, MediaSource, Scene};
+use std::ops::Range;
 use crate::store::write_atomic;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -77,21 +78,44 @@ pub fn detect_scene(
     pose_root: &Path,
     job: &Job,
 ) -> Result<Vec<CameraSummary>, DetectError> {
-    let mut pool = open_pool(card, opts)?;
     let cams: Vec<usize> = (0..scene.cameras.len()).filter(|&c| scene.media[c].is_some()).collect();
+    detect_chunk(scene, &cams, 0..usize::MAX, card, opts, pose_root, job)
+}
+
+/// Detects people in frames `frames` of cameras `cams` (one chunk of a sharded run, or the whole
+/// take); writes their `<pose_root>/<camera>_json/<camera>_<frame>_keypoints.json`.
+pub fn detect_chunk(
+    scene: &Scene,
+    cams: &[usize],
+    frames: Range<usize>,
+    card: &ModelCard,
+    opts: &DetectOptions,
+    pose_root: &Path,
+    job: &Job,
+) -> Result<Vec<CameraSummary>, DetectError> {
+    let mut pool = open_pool(card, opts)?;
     if cams.is_empty() {
         return Err(FormatError::new(&scene.root, "no footage (videos/ or images/) to detect people in").into());
     }
-    let total: usize = cams.iter().map(|&c| scene.frames[c].div_ceil(opts.every.max(1))).sum::<usize>().max(1);
+    if let Some(&c) = cams.iter().find(|&&c| scene.media[c].is_none()) {
+        let why = format!("camera {} has no footage (videos/ or images/) to detect people in", scene.cameras[c].name);
+        return Err(FormatError::new(&scene.root, why).into());
+    }
+    let every = opts.every.max(1);
+    let span = |c: usize| frames.start.min(scene.frames[c])..frames.end.min(scene.frames[c]);
+    let total: usize = cams.iter().map(|&c| span(c).len().div_ceil(every)).sum::<usize>().max(1);
     let mut done = 0usize;
     let mut out = Vec::new();
-    for &c in &cams {
+    for &c in cams {
         let name = &scene.cameras[c].name;
         let dir = pose_root.join(format!("{name}_json"));
         std::fs::create_dir_all(&dir).map_err(|e| FormatError::io(&dir, e))?;
-        let media = scene.media[c].as_ref().expect("filtered to cameras with footage");
-        let frame_size = (scene.cameras[c].width, scene.cameras[c].height);
-        let counted = detect_camera(media, frame_size, card, opts, &mut pool, job, |frame, dets| {
+        let footage = Footage {
+            media: scene.media[c].as_ref().expect("checked: every camera has footage"),
+            size: (scene.cameras[c].width, scene.cameras[c].height),
+            frames: frames.clone(),
+        };
+        let counted = detect_camera(footage, card, opts, &mut pool, job, |frame, dets| {
             let path = dir.join(openpose::pose_file_name(name, frame));
             write_atomic(&path, openpose::frame_json(dets).as_bytes()).map_err(|e| FormatError::io(&path, e))?;
             done += 1;
@@ -103,17 +127,24 @@ pub fn detect_scene(
     Ok(out)
 }
 
+/// One camera's footage, its frame size and the frames to run.
+struct Footage<'a> {
+    media: &'a MediaSource,
+    size: (u32, u32),
+    frames: Range<usize>,
+}
+
 /// Runs one camera through the pipeline; `emit` gets each frame's detections in frame order.
 /// Returns (frames, people).
 fn detect_camera(
-    media: &MediaSource,
-    frame_size: (u32, u32),
+    footage: Footage,
     card: &ModelCard,
     opts: &DetectOptions,
     pool: &mut [PoseModel],
     job: &Job,
     mut emit: impl FnMut(usize, &[Detection]) -> Result<(), DetectError>,
 ) -> Result<(usize, usize), DetectError> {
+    let Footage { media, size: frame_size, frames: range } = footage;
     let input = pool[0].input_size(card, frame_size);
     let pad = pool[0].pre.pad;
     // the whole frame, then tiles; the frame is decoded at the finest scale any of them needs
@@ -133,7 +164,7 @@ fn detect_camera(
     pipelined(
         pool,
         |send| {
-            let mut next = frames_of(media, decoded)?;
+            let mut next = frames::stream(media, Some(decoded), range)?;
             while let Some(f) = next()? {
                 if f.index % every != 0 {
                     continue;
@@ -165,34 +196,6 @@ fn detect_camera(
         },
     )?;
     Ok((frames, people))
-}
-
-type NextFrame<'a> = Box<dyn FnMut() -> Result<Option<video::RgbFrame>, FormatError> + 'a>;
-
-/// Frames of a video or image sequence at `size`, in order.
-fn frames_of(media: &MediaSource, size: (u32, u32)) -> Result<NextFrame<'_>, FormatError> {
-    match media {
-        MediaSource::Video(p) => {
-            let mut r = video::VideoReader::open(p, Some(size))?;
-            Ok(Box::new(move || r.next_frame()))
-        }
-        MediaSource::Images(list) => {
-            let mut i = 0usize;
-            Ok(Box::new(move || {
-                let Some(p) = list.get(i) else { return Ok(None) };
-                let f = images::read_image(p, i)?;
-                i += 1;
-                let img = image::RgbImage::from_raw(f.width, f.height, f.data)
-                    .ok_or_else(|| FormatError::new(p, "bad image buffer"))?;
-                let img = if (f.width, f.height) == size {
-                    img
-                } else {
-                    image::imageops::resize(&img, size.0, size.1, image::imageops::FilterType::Triangle)
-                };
-                Ok(Some(video::RgbFrame { index: f.index, width: size.0, height: size.1, data: img.into_raw() }))
-            }))
-        }
-    }
 }
 
 /// The model on every input of a frame, people mapped to frame pixels, tile duplicates merged.

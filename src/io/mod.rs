@@ -2,6 +2,7 @@
 
 pub mod calib_toml;
 pub mod error;
+pub mod frames;
 pub mod images;
 pub mod npy;
 pub mod opencv_xml;

@@ -6,7 +6,8 @@ use super::dog::dog_points;
 use super::lk::{track_bidirectional, LkParams};
 use super::pyramid::{pyramid, Grey, Level};
 use crate::io::error::Result;
-use crate::io::{images, video};
+use crate::io::frames;
+use std::ops::Range;
 use crate::job::{Cancelled, Job};
 use crate::scene::{BBox, Detection, Layout, MediaSource};
 
@@ -145,7 +146,9 @@ fn appearance_vote(this: Option<&Option<Vec<f32>>>, next: &[Option<Vec<f32>>], p
 }
 
 /// Streams a camera's frames once, in order, keeping only the previous frame's pyramid, and returns
-/// the votes of every frame towards the next: `[frame][detection]`.
+/// the votes of every frame of `range` towards the next: `[frame][detection]` (frames outside the
+/// range abstain). A chunk of a sharded run gives its own range and streams one frame past it — the
+/// link from its last frame to the next chunk's first is its to compute.
 ///
 /// Three trackers vote: LK of the keypoints, LK of DoG points, and (with `layout`) the built-in
 /// appearance descriptor matched between the two frames.
@@ -153,6 +156,7 @@ pub fn camera_votes(
     source: &MediaSource,
     frames: &[Vec<Detection>],
     layout: Option<Layout>,
+    range: Range<usize>,
     p: &PixelParams,
     job: &Job,
 ) -> std::result::Result<Result<Vec<Vec<[Vote; 3]>>>, Cancelled> {
@@ -181,32 +185,17 @@ pub fn camera_votes(
         prev = Some((idx, g, pyr, described));
     };
     let n = frames.len();
-    match source {
-        MediaSource::Video(path) => {
-            let mut r = match video::VideoReader::open(path, None) {
-                Ok(r) => r,
-                Err(e) => return Ok(Err(e)),
-            };
-            while let Some(f) = match r.next_frame() {
-                Ok(f) => f,
-                Err(e) => return Ok(Err(e)),
-            } {
-                job.check()?;
-                if f.index >= n {
-                    break;
-                }
-                visit(f.index, f.width as usize, f.height as usize, &f.data);
-            }
-        }
-        MediaSource::Images(list) => {
-            for (i, path) in list.iter().enumerate().take(n) {
-                job.check()?;
-                let f = match images::read_image(path, i) {
-                    Ok(f) => f,
-                    Err(e) => return Ok(Err(e)),
-                };
-                visit(i, f.width as usize, f.height as usize, &f.data);
-            }
+    let streamed = range.start.min(n)..range.end.saturating_add(1).min(n);
+    let mut next = match frames::stream(source, None, streamed) {
+        Ok(s) => s,
+        Err(e) => return Ok(Err(e)),
+    };
+    loop {
+        job.check()?;
+        match next() {
+            Ok(Some(f)) => visit(f.index, f.width as usize, f.height as usize, &f.data),
+            Ok(None) => break,
+            Err(e) => return Ok(Err(e)),
         }
     }
     Ok(Ok(votes))
