@@ -54,6 +54,12 @@ enum Command {
     /// The review queue (after `troupe run`): the most doubtful decisions (`--list`), and answers
     /// to them (`--answer ID accept|reject`), recorded in the edit log.
     Review(cli::review::ReviewArgs),
+    /// Combine the chunks of a sharded run (`troupe run … --cameras C --frames A..B --out CHUNK`)
+    /// into the artifacts one run writes; `troupe run <scene> --out OUT` continues from them.
+    Merge(cli::shard::MergeArgs),
+    /// Plan a sharded run: the chunks' commands (one camera × a frame window each), as JSON for a
+    /// driver (`scripts/troupe_ray.py`) or as Slurm scripts (`--slurm DIR`).
+    Plan(cli::shard::PlanArgs),
     /// Time the stages on synthetic scenes (figures for BENCHMARKS.md).
     Bench(cli::bench::BenchArgs),
     /// Compare what the pipeline wrote with the scene's gt/ (association, tracklets, sync, 3D, …).
@@ -102,6 +108,8 @@ fn main() -> ExitCode {
         Some(Command::Synth(a)) => cmd_synth(a),
         Some(Command::Run(a)) => cli::run::run(a),
         Some(Command::Detect(a)) => cli::detect::detect(a),
+        Some(Command::Merge(a)) => cli::shard::merge(a),
+        Some(Command::Plan(a)) => cli::shard::plan(a),
         Some(Command::Bench(a)) => cli::bench::bench(a),
         Some(Command::Fuzz(a)) => cli::fuzz::fuzz(a),
         Some(Command::Cut(a)) => cli::cut::cut(a),

@@ -44,10 +44,15 @@ pub struct DetectArgs {
     out: Option<PathBuf>,
     #[command(flatten)]
     model: ModelArgs,
+    #[command(flatten)]
+    chunk: super::shard::ChunkArgs,
 }
 
 pub fn detect(a: DetectArgs) -> anyhow::Result<()> {
     let scene = troupe::ingest::open_scene(&a.scene)?;
+    if a.chunk.given() {
+        return super::shard::detect_chunk(scene, &a.scene, &a.chunk, a.out.as_deref(), &a.model);
+    }
     let out = a.out.unwrap_or_else(|| troupe::store::default_out_dir(&a.scene));
     let _lock = super::lock_output(&out, false)?;
     let card = match model_card(&a.model, &a.scene)? {

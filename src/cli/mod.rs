@@ -16,6 +16,7 @@ pub mod detect;
 pub mod fuzz;
 pub mod review;
 pub mod run;
+pub mod shard;
 pub mod tsne;
 
 use std::sync::atomic::{AtomicBool, Ordering};

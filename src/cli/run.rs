@@ -50,6 +50,8 @@ pub struct RunArgs {
     /// Detect 2D poses in the footage first (needed when the scene has no pose files).
     #[command(flatten)]
     model: super::detect::ModelArgs,
+    #[command(flatten)]
+    chunk: super::shard::ChunkArgs,
 }
 
 pub fn run(a: RunArgs) -> anyhow::Result<()> {
@@ -71,7 +73,12 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
             })
             .collect::<anyhow::Result<_>>()?
     };
-    let out = a.out.unwrap_or_else(|| troupe::store::default_out_dir(&a.scene));
+    if a.chunk.given() {
+        let options = resolve_options(&a, None)?.0;
+        let named = (!a.stages.is_empty()).then_some(stages.as_slice());
+        return super::shard::run_chunk(scene, &a.scene, &a.chunk, a.out.as_deref(), named, &a.model, options);
+    }
+    let out = a.out.clone().unwrap_or_else(|| troupe::store::default_out_dir(&a.scene));
     let _lock = super::lock_output(&out, a.wait)?;
     let scene = match super::detect::model_card(&a.model, &a.scene)? {
         Some(card) if scene.media.iter().any(Option::is_some) => {
@@ -97,16 +104,38 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
         }
         _ => scene,
     };
+    let (options, last) = resolve_options(&a, Some(&out))?;
+    if last.as_ref().is_some_and(|l| *l == options) {
+        eprintln!("{:>10} as last run: {}", "options", options.describe());
+    } else if last.is_some() {
+        eprintln!("{:>10} {} (changed since the last run)", "options", options.describe());
+    }
+    pipeline::write_run_options(&out, &options).map_err(|e| {
+        anyhow::anyhow!("{}: cannot keep the run's options: {e}", out.join(pipeline::RUN_OPTIONS).display())
+    })?;
+    run_with_progress(scene, &out, stages, options.params())?;
+    println!("outputs in {}", out.display());
+    Ok(())
+}
+
+/// The run's options: the flags, then troupe.toml, then (unless `--defaults`) what `out` was last
+/// run with. Returns them and the last run's.
+fn resolve_options(
+    a: &RunArgs,
+    out: Option<&std::path::Path>,
+) -> anyhow::Result<(pipeline::RunOptions, Option<pipeline::RunOptions>)> {
     let config = troupe::ingest::read_config(&a.scene)?;
-    // the options of the last run, unless told otherwise
-    let last = if a.defaults { None } else { pipeline::read_run_options(&out)? };
+    let last = match out {
+        Some(out) if !a.defaults => pipeline::read_run_options(out)?,
+        _ => None,
+    };
     let remembered = last.clone().unwrap_or_default();
     let labelled = a
         .labelled
         .clone()
         .or_else(|| config.adapt.as_ref().and_then(|c| c.labelled.clone()))
         .or(remembered.labelled.clone());
-    let reid = match (a.reid_model, config.reid) {
+    let reid = match (a.reid_model.clone(), config.reid) {
         (Some(p), Some(c)) => Some(troupe::descriptor::reid::ReidCard { model: p, ..c }),
         (Some(p), None) => Some(troupe::descriptor::reid::ReidCard::new(p)),
         (None, Some(c)) => Some(c),
@@ -119,17 +148,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
         labelled,
         reid,
     };
-    if last.as_ref().is_some_and(|l| *l == options) {
-        eprintln!("{:>10} as last run: {}", "options", options.describe());
-    } else if last.is_some() {
-        eprintln!("{:>10} {} (changed since the last run)", "options", options.describe());
-    }
-    pipeline::write_run_options(&out, &options).map_err(|e| {
-        anyhow::anyhow!("{}: cannot keep the run's options: {e}", out.join(pipeline::RUN_OPTIONS).display())
-    })?;
-    run_with_progress(scene, &out, stages, options.params())?;
-    println!("outputs in {}", out.display());
-    Ok(())
+    Ok((options, last))
 }
 
 /// Runs the pipeline on a worker thread, drawing its progress; Ctrl-C cancels.

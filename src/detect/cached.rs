@@ -30,9 +30,34 @@ pub fn detect_cached(
     job: &Job,
 ) -> Result<String, CachedError> {
     let mut store = Store::open(out)?;
+    let (key, params) = detect_key(scene, card, opts)?;
+    if store.is_fresh("detect", &key) {
+        return Ok("detect: up to date".to_string());
+    }
+    let t0 = std::time::Instant::now();
+    let cams = detect_scene(scene, card, opts, &out.join("pose"), job)?;
+    let frames: usize = cams.iter().map(|c| c.frames).sum();
+    let names: Vec<&str> = cams.iter().map(|c| c.camera.as_str()).collect();
+    record_detect(&mut store, &names, key, params)?;
+    let per: Vec<String> = cams.iter().map(|c| format!("{} {}/{}", c.camera, c.people, c.frames)).collect();
+    let s = t0.elapsed().as_secs_f64();
+    Ok(format!(
+        "detect: done: {frames} frames in {s:.1} s ({:.1} frames/s); people/frames per camera: {}",
+        frames as f64 / s.max(1e-9),
+        per.join(", ")
+    ))
+}
+
+/// The cache key of detection on `scene` with `card` and `opts`, and the parameters it covers:
+/// the program's build, the model file's hash, the footage (paths, sizes, times) and the options
+/// that change results (worker count and threads change speed only).
+pub fn detect_key(
+    scene: &Scene,
+    card: &ModelCard,
+    opts: &DetectOptions,
+) -> Result<(String, serde_json::Value), CachedError> {
     let model_hash = crate::onnx::file_hash(&card.model).map_err(|e| CachedError::Model(card.model.clone(), e))?;
     let footage = footage_fingerprint(scene);
-    // worker count and threads change speed, not results
     let params = serde_json::json!({ "card": card, "every": opts.every, "tiles": opts.tiles,
         "min_person_score": opts.min_person_score, "min_keypoint_score": opts.min_keypoint_score });
     let key = hash_parts([
@@ -42,21 +67,19 @@ pub fn detect_cached(
         footage.as_bytes(),
         params.to_string().as_bytes(),
     ]);
-    if store.is_fresh("detect", &key) {
-        return Ok("detect: up to date".to_string());
-    }
-    let t0 = std::time::Instant::now();
-    let cams = detect_scene(scene, card, opts, &out.join("pose"), job)?;
-    let frames: usize = cams.iter().map(|c| c.frames).sum();
-    let files: Vec<String> = cams.iter().map(|c| format!("pose/{}_json", c.camera)).collect();
-    store.record("detect", ArtifactRecord::new(files, key, params))?;
-    let per: Vec<String> = cams.iter().map(|c| format!("{} {}/{}", c.camera, c.people, c.frames)).collect();
-    let s = t0.elapsed().as_secs_f64();
-    Ok(format!(
-        "detect: done: {frames} frames in {s:.1} s ({:.1} frames/s); people/frames per camera: {}",
-        frames as f64 / s.max(1e-9),
-        per.join(", ")
-    ))
+    Ok((key, params))
+}
+
+/// Records the pose folders of `cameras` as the detect artifact under `key` (after a run, or a
+/// sharded run's merge).
+pub fn record_detect(
+    store: &mut Store,
+    cameras: &[&str],
+    key: String,
+    params: serde_json::Value,
+) -> Result<(), crate::store::StoreError> {
+    let files: Vec<String> = cameras.iter().map(|c| format!("pose/{c}_json")).collect();
+    store.record("detect", ArtifactRecord::new(files, key, params))
 }
 
 /// Paths, sizes and modification times of the footage (a changed video invalidates its poses).

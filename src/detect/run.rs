@@ -10,9 +10,9 @@ use crate::io::{frames, openpose};
 use crate::job::{pipelined, Job};
 use crate::onnx::OnnxError;
 use crate::scene::{Detection, Keypoint, MediaSource, Scene};
-use std::ops::Range;
 use crate::store::write_atomic;
 use serde::Serialize;
+use std::ops::Range;
 use std::path::{Path, PathBuf};
 
 #[derive(Debug, Clone, Serialize)]

@@ -8,7 +8,7 @@ mod stages;
 
 pub use fingerprint::scene_fingerprint;
 pub use options::{read_run_options, write_run_options, RunOptions, RUN_OPTIONS};
-pub use stages::{Params, StageOutputs};
+pub use stages::{adopt, stage_params, write_descriptors, Adopted, Params, StageOutputs};
 
 use crate::job::{Cancelled, Job};
 use crate::scene::Scene;

@@ -46,7 +46,7 @@ pub enum StageError {
 }
 
 /// The parameters that go into a stage's cache key (its own settings, the backbone's hash, the edits).
-pub(super) fn stage_params(stage: Stage, store: &Store, params: &Params) -> Result<serde_json::Value, StageError> {
+pub fn stage_params(stage: Stage, store: &Store, params: &Params) -> Result<serde_json::Value, StageError> {
     Ok(match stage {
         Stage::Tracklets => json(&params.tracklets),
         // (the fallback thresholds are part of what sync computes)
@@ -133,17 +133,7 @@ fn run_tracklets(
         job.check()?;
         job.progress(0.0, "linking detections");
         let t = track2d::tracklets(scene, &params.tracklets, job)?.map_err(|e| StageError::Input(e.to_string()))?;
-        let mut files = vec!["tracklets.csv".to_string()];
-        store.write_file("tracklets.csv", tracklets_csv(&names, &t).as_bytes())?;
-        for (c, name) in names.iter().enumerate() {
-            let mine: Vec<&Tracklet> = t.iter().filter(|x| x.camera == c).collect();
-            // (not tracks/<cam>.txt: that is the cluster stage's, with person ids — two
-            // artifacts sharing a file left whichever ran last, and a stale record of it)
-            let rel = format!("tracks/tracklets/{name}.txt");
-            store.write_file(&rel, track2d::mot_lines(&mine, &scene.poses[c], &|x| x.id as i64 + 1).as_bytes())?;
-            files.push(rel);
-        }
-        store.record(stage.name(), ArtifactRecord::new(files, key.clone(), p))?;
+        write_tracklets(scene, store, &t, &key, p)?;
         job.progress(1.0, "done");
         t
     };
@@ -187,13 +177,7 @@ fn run_describe(
             }
             None => crate::descriptor::describe_scene(scene, job)?.map_err(|e| StageError::Input(e.to_string()))?,
         };
-        let mut index = String::from("camera,frame,detection\n");
-        for (c, f, k) in &d.index {
-            index.push_str(&format!("{},{f},{k}\n", names[*c]));
-        }
-        let m = crate::io::npy::Matrix { rows: d.index.len(), cols: d.dims, data: d.data.clone() };
-        store.write_file("descriptors/pretrained.npy", &crate::io::npy::npy_bytes(&m))?;
-        store.write_file("descriptors/index.csv", index.as_bytes())?;
+        write_descriptors(store, &names, &d)?;
         let files = vec!["descriptors/index.csv".into(), "descriptors/pretrained.npy".into()];
         store.record(
             stage.name(),
@@ -209,6 +193,78 @@ fn run_describe(
     outputs.descriptors = Some(d);
     outputs.keys.insert(stage.name(), key);
     Ok((fresh, summary))
+}
+
+/// Writes the tracklets stage's files (`tracklets.csv`, one MOT file per camera) and records them
+/// under `key`.
+fn write_tracklets(
+    scene: &Scene,
+    store: &mut Store,
+    t: &[Tracklet],
+    key: &str,
+    p: serde_json::Value,
+) -> Result<(), StageError> {
+    let names: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();
+    let mut files = vec!["tracklets.csv".to_string()];
+    store.write_file("tracklets.csv", tracklets_csv(&names, t).as_bytes())?;
+    for (c, name) in names.iter().enumerate() {
+        let mine: Vec<&Tracklet> = t.iter().filter(|x| x.camera == c).collect();
+        // (not tracks/<cam>.txt: that is the cluster stage's, with person ids — two
+        // artifacts sharing a file left whichever ran last, and a stale record of it)
+        let rel = format!("tracks/tracklets/{name}.txt");
+        store.write_file(&rel, track2d::mot_lines(&mine, &scene.poses[c], &|x| x.id as i64 + 1).as_bytes())?;
+        files.push(rel);
+    }
+    store.record(Stage::Tracklets.name(), ArtifactRecord::new(files, key.to_string(), p))?;
+    Ok(())
+}
+
+/// Writes descriptors as `descriptors/index.csv` + `descriptors/pretrained.npy` (the describe
+/// stage's files; a chunk of a sharded run writes the same into its own folder).
+pub fn write_descriptors(
+    store: &Store,
+    names: &[String],
+    d: &crate::descriptor::Descriptors,
+) -> Result<(), StoreError> {
+    let mut index = String::from("camera,frame,detection\n");
+    for (c, f, k) in &d.index {
+        index.push_str(&format!("{},{f},{k}\n", names[*c]));
+    }
+    let m = crate::io::npy::Matrix { rows: d.index.len(), cols: d.dims, data: d.data.clone() };
+    store.write_file("descriptors/pretrained.npy", &crate::io::npy::npy_bytes(&m))?;
+    store.write_file("descriptors/index.csv", index.as_bytes())?;
+    Ok(())
+}
+
+/// What a stage computed elsewhere — the chunks of a sharded run, merged — adopted as this output
+/// folder's artifact, under the cache key a run of the stage on `scene` with `params` would give
+/// it: a later `troupe run` sees it as up to date. Only the per-frame stages can be adopted.
+pub enum Adopted<'a> {
+    Tracklets(&'a [Tracklet]),
+    Descriptors(&'a crate::descriptor::Descriptors),
+}
+
+/// Records `what` in `store` (see [`Adopted`]); returns the key it was recorded under.
+pub fn adopt(scene: &Scene, store: &mut Store, params: &Params, what: Adopted) -> Result<String, StageError> {
+    let fingerprint = super::scene_fingerprint(scene);
+    let stage = match what {
+        Adopted::Tracklets(_) => Stage::Tracklets,
+        Adopted::Descriptors(_) => Stage::Describe,
+    };
+    let p = stage_params(stage, store, params)?;
+    // (the per-frame stages need no other stage: their key is the scene's and their own parameters')
+    let key = stage_key(stage, &fingerprint, &p, &StageOutputs::default());
+    match what {
+        Adopted::Tracklets(t) => write_tracklets(scene, store, t, &key, p)?,
+        Adopted::Descriptors(d) => {
+            let names: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();
+            write_descriptors(store, &names, d)?;
+            let files = vec!["descriptors/index.csv".into(), "descriptors/pretrained.npy".into()];
+            store
+                .record(stage.name(), ArtifactRecord::new(files, key.clone(), serde_json::json!({ "backbone": p })))?;
+        }
+    }
+    Ok(key)
 }
 
 /// The reconstruct stage: every person's 3D skeleton, TRC, BVH and their statistics.

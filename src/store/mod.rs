@@ -98,6 +98,17 @@ impl Store {
 }
 
 impl Store {
+    /// Drops an artifact's record (its files stay): what is about to be rewritten by other means
+    /// than its stage must not look up to date while it is half written.
+    pub fn forget(&mut self, name: &str) -> Result<(), StoreError> {
+        if self.manifest.artifacts.remove(name).is_some() {
+            let p = self.dir.join(MANIFEST_FILE);
+            let text = serde_json::to_vec_pretty(&self.manifest).expect("manifest serialises");
+            write_atomic(&p, &text).map_err(io_err(&p))?;
+        }
+        Ok(())
+    }
+
     /// Every recorded file that is missing or no longer has its recorded hash, as "artifact: file (why)".
     pub fn verify(&self) -> Vec<String> {
         let mut problems = Vec::new();

@@ -40,10 +40,12 @@ pub fn tracklets(
         .into_par_iter()
         .map(|c| {
             let votes = match (&scene.media[c], p.no_pixels) {
-                (Some(src), false) => match camera_votes(src, &scene.poses[c].frames, scene.layout, 0..usize::MAX, &p.pixels, job)? {
-                    Ok(v) => Some(v),
-                    Err(e) => return Ok(Err(e)),
-                },
+                (Some(src), false) => {
+                    match camera_votes(src, &scene.poses[c].frames, scene.layout, 0..usize::MAX, &p.pixels, job)? {
+                        Ok(v) => Some(v),
+                        Err(e) => return Ok(Err(e)),
+                    }
+                }
                 _ => None,
             };
             let t = link_camera(c, &scene.poses[c], &p.link, votes.as_deref());

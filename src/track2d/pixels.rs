@@ -7,9 +7,9 @@ use super::lk::{track_bidirectional, LkParams};
 use super::pyramid::{pyramid, Grey, Level};
 use crate::io::error::Result;
 use crate::io::frames;
-use std::ops::Range;
 use crate::job::{Cancelled, Job};
 use crate::scene::{BBox, Detection, Layout, MediaSource};
+use std::ops::Range;
 
 /// One tracker's opinion of where a detection went.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
