@@ -54,6 +54,13 @@ pub struct BenchArgs {
     /// after 0, 5, 10, 20, 50 answers against random ones, the re-cluster time, the reliability table.
     #[arg(long, value_name = "N")]
     review: Option<usize>,
+    /// Only sharding: the per-frame stages of this scene (with footage) run once and in chunks
+    /// on 1 and 2 local workers, one CPU each — overhead, throughput, and that the merge equals the run.
+    #[arg(long, value_name = "SCENE")]
+    shard: Option<std::path::PathBuf>,
+    /// With --shard: at least this many chunks (default 8).
+    #[arg(long, default_value_t = 8)]
+    chunks: usize,
     /// With --review: answers per scene (default 50).
     #[arg(long, default_value_t = 50)]
     answers: usize,
@@ -164,6 +171,13 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
     }
     if let Some(n) = a.cuts {
         return super::bench_cut::cuts(n, a.seed, noise()?, a.occluders, a.quick);
+    }
+    if let Some(scene) = &a.shard {
+        let extra: Vec<String> = match &a.reid_model {
+            Some(m) => vec!["--reid-model".into(), m.display().to_string()],
+            None => Vec::new(),
+        };
+        return super::bench_shard::shard(scene, a.chunks, &extra);
     }
     if let Some(n) = a.review {
         return super::bench_review::review(n, a.seed, noise()?, a.answers, a.fit);

@@ -35,15 +35,8 @@ pub fn stream(media: &MediaSource, size: Option<(u32, u32)>, range: Range<usize>
                 if let Some(f) = first.take() {
                     return Ok(Some(f));
                 }
-                while let Some(f) = r.next_frame()? {
-                    if f.index >= end {
-                        return Ok(None);
-                    }
-                    if f.index >= start {
-                        return Ok(Some(f));
-                    }
-                }
-                Ok(None)
+                // (frames before the range are decoded, not converted)
+                Ok(r.next_from(start)?.filter(|f| f.index < end))
             }))
         }
         MediaSource::Images(list) => {

@@ -176,10 +176,19 @@ impl VideoReader {
 
     /// The next frame in decode order (presentation order for the decoder's output), or `None` at the end.
     pub fn next_frame(&mut self) -> Result<Option<RgbFrame>> {
+        self.next_from(0)
+    }
+
+    /// The next frame whose index is at least `n` (frames before it decoded, not converted), or
+    /// `None` at the end.
+    pub fn next_from(&mut self, n: usize) -> Result<Option<RgbFrame>> {
         let mut decoded = ff::frame::Video::empty();
         loop {
             if self.decoder.receive_frame(&mut decoded).is_ok() {
                 let idx = decoded.timestamp().or(decoded.pts()).map(|p| self.frame_index(p)).unwrap_or(0);
+                if idx < n {
+                    continue; // (a frame before the one wanted: its pixels are not needed)
+                }
                 return self.convert_rgb(&decoded, idx).map(Some);
             }
             if self.eof_sent {
@@ -201,19 +210,14 @@ impl VideoReader {
         }
     }
 
-    /// Seeks to a frame and decodes it (dropping the frames before it from the key frame on).
+    /// Seeks to a frame and decodes it (decoding the frames before it from the key frame on).
     pub fn seek_frame(&mut self, n: usize) -> Result<Option<RgbFrame>> {
         // container-level timestamps are in AV_TIME_BASE when the stream index is -1
         let ts = ((n as f64 / self.info.fps + self.info.start_time) * ff::ffi::AV_TIME_BASE as f64) as i64;
         self.input.seek(ts, ..ts).map_err(|e| ff_err(&self.path, &format!("cannot seek to frame {n}"), e))?;
         self.decoder.flush();
         self.eof_sent = false;
-        while let Some(f) = self.next_frame()? {
-            if f.index >= n {
-                return Ok(Some(f));
-            }
-        }
-        Ok(None)
+        self.next_from(n)
     }
 
     fn convert_rgb(&mut self, f: &ff::frame::Video, index: usize) -> Result<RgbFrame> {
