@@ -8,7 +8,7 @@ use crate::job::{Cancelled, Job};
 use crate::pipeline::{stage_params, write_descriptors, RunOptions, Stage};
 use crate::scene::Scene;
 use crate::store::{write_atomic, Store};
-use crate::track2d::{camera_votes, Vote};
+use crate::track2d::{votes_and_descriptors, Vote};
 use std::collections::BTreeMap;
 use std::ops::Range;
 use std::path::Path;
@@ -84,6 +84,9 @@ pub fn compute_chunk(mut scene: Scene, req: &ChunkRequest, out: &Path, job: &Job
         None => None,
     };
 
+    // the built-in descriptors are the appearance tracker's: with the votes, one decode gives both
+    let reuse = req.votes && req.describe && params.reid.is_none() && !params.tracklets.no_pixels;
+    let mut described: Vec<((usize, usize, usize), Vec<f32>)> = Vec::new();
     let votes = if req.votes {
         let t0 = Instant::now();
         let p = &params.tracklets;
@@ -92,10 +95,13 @@ pub fn compute_chunk(mut scene: Scene, req: &ChunkRequest, out: &Path, job: &Job
             for (i, &c) in req.cameras.iter().enumerate() {
                 let Some(media) = &scene.media[c] else { continue };
                 let frames = &scene.poses[c].frames;
-                let v = match camera_votes(media, frames, scene.layout, req.frames.clone(), &p.pixels, &sub(part))? {
-                    Ok(v) => v,
-                    Err(e) => return Err(e.into()),
-                };
+                let range = req.frames.clone();
+                let (v, kept) =
+                    match votes_and_descriptors(media, frames, scene.layout, range, &p.pixels, reuse, &sub(part))? {
+                        Ok(v) => v,
+                        Err(e) => return Err(e.into()),
+                    };
+                described.extend(kept.into_iter().map(|(f, k, v)| ((c, f, k), v)));
                 let text = votes_csv(&v, req.frames.clone());
                 rows += text.lines().count() - 1;
                 store.write_file(&format!("votes/{}.csv", names[i]), text.as_bytes())?;
@@ -114,6 +120,18 @@ pub fn compute_chunk(mut scene: Scene, req: &ChunkRequest, out: &Path, job: &Job
         let t0 = Instant::now();
         let j = sub(part);
         let d = match &params.reid {
+            _ if reuse => {
+                described.sort_by_key(|r| r.0);
+                let mut d = crate::descriptor::Descriptors::default();
+                if scene.layout.is_some() {
+                    d.dims = crate::descriptor::builtin::DIMS;
+                    for (k, v) in described.drain(..) {
+                        d.index.push(k);
+                        d.data.extend(v);
+                    }
+                }
+                d
+            }
             Some(card) => {
                 let workers = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(2).min(8);
                 let min_kp = crate::descriptor::builtin::MIN_KEYPOINTS;

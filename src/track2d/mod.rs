@@ -11,7 +11,7 @@ pub mod pyramid;
 
 pub use link::{link_camera, LinkParams};
 pub use mot::mot_lines;
-pub use pixels::{camera_votes, PixelParams, Vote};
+pub use pixels::{camera_votes, votes_and_descriptors, PixelParams, Vote};
 
 use crate::io::error::Result;
 use crate::io::truth_csv::Tracklet;

@@ -160,18 +160,43 @@ pub fn camera_votes(
     p: &PixelParams,
     job: &Job,
 ) -> std::result::Result<Result<Vec<Vec<[Vote; 3]>>>, Cancelled> {
+    Ok(votes_and_descriptors(source, frames, layout, range, p, false, job)?.map(|(v, _)| v))
+}
+
+/// The built-in descriptor of each detection of a frame range: `(frame, detection, descriptor)`.
+pub type Described = Vec<(usize, usize, Vec<f32>)>;
+
+/// [`camera_votes`], and with `keep` the built-in descriptors of the range's detections too —
+/// the appearance tracker computes them anyway, so a chunk that needs both decodes its frames once.
+pub fn votes_and_descriptors(
+    source: &MediaSource,
+    frames: &[Vec<Detection>],
+    layout: Option<Layout>,
+    range: Range<usize>,
+    p: &PixelParams,
+    keep: bool,
+    job: &Job,
+) -> std::result::Result<Result<(Vec<Vec<[Vote; 3]>>, Described)>, Cancelled> {
+    let mut kept: Described = Vec::new();
     let mut votes: Vec<Vec<[Vote; 3]>> = frames.iter().map(|d| vec![[Vote::Abstain; 3]; d.len()]).collect();
-    type Described = Vec<Option<Vec<f32>>>;
-    let mut prev: Option<(usize, Grey, Vec<Level>, Described)> = None;
+    type OfFrame = Vec<Option<Vec<f32>>>;
+    let mut prev: Option<(usize, Grey, Vec<Level>, OfFrame)> = None;
     let mut visit = |idx: usize, w: usize, h: usize, rgb: &[u8]| {
         let g = Grey::from_rgb(w, h, rgb);
         let pyr = pyramid(&g, p.levels);
-        let described: Described = match (layout, frames.get(idx)) {
+        let described: OfFrame = match (layout, frames.get(idx)) {
             (Some(l), Some(dets)) => {
                 dets.iter().map(|d| crate::descriptor::builtin::describe(l, d, rgb, w, h)).collect()
             }
             _ => Vec::new(),
         };
+        if keep && range.contains(&idx) {
+            for (d, v) in frames[idx].iter().zip(&described) {
+                if let Some(v) = v {
+                    kept.push((idx, d.index, v.clone()));
+                }
+            }
+        }
         if let Some((pi, pg, ppyr, pdesc)) = &prev {
             if *pi + 1 == idx && idx < frames.len() && !frames[*pi].is_empty() && !frames[idx].is_empty() {
                 let pix = frame_votes(pg, ppyr, &pyr, &frames[*pi], &frames[idx], p);
@@ -198,5 +223,5 @@ pub fn camera_votes(
             Err(e) => return Ok(Err(e)),
         }
     }
-    Ok(Ok(votes))
+    Ok(Ok((votes, kept)))
 }
