@@ -215,7 +215,7 @@ fn chunks_of_a_rendered_scene_merge_into_one_run_and_bad_chunks_are_refused() {
 
 #[test]
 fn detection_in_chunks_is_byte_for_byte_one_detection() {
-    let dir = rendered(30);
+    let dir = rendered(40);
     let scene = dir.path().join("scene");
     // footage only: the poses are the detector's
     std::fs::remove_dir_all(scene.join("pose")).unwrap();
@@ -223,8 +223,9 @@ fn detection_in_chunks_is_byte_for_byte_one_detection() {
     ok(&troupe(&["detect", scene.to_str().unwrap(), "--out", single.to_str().unwrap()]));
     let mut chunk_dirs = Vec::new();
     for cam in ["cam01", "cam02", "cam03"] {
-        // (windows that start between key frames: a seek decodes from the one before)
-        for (a, b) in [(0, 13), (13, 30)] {
+        // (the writer puts a key frame every 30 frames: windows that start between key frames
+        // decode from the one before, frame 0 or frame 30)
+        for (a, b) in [(0, 13), (13, 32), (32, 40)] {
             let out = dir.path().join(format!("chunks/{cam}_{a}"));
             let frames = format!("{a}..{b}");
             ok(&troupe(&[
@@ -244,7 +245,7 @@ fn detection_in_chunks_is_byte_for_byte_one_detection() {
     let dirs: Vec<&Path> = chunk_dirs.iter().map(PathBuf::as_path).collect();
     ok(&merge(&dirs, &merged));
     for cam in ["cam01", "cam02", "cam03"] {
-        assert_eq!(same_tree(&single, &merged, &format!("pose/{cam}_json")), 30);
+        assert_eq!(same_tree(&single, &merged, &format!("pose/{cam}_json")), 40);
     }
 }
 

@@ -105,3 +105,44 @@ mod tests {
         assert!(collect(&media, None, 7..9).is_empty());
     }
 }
+
+#[cfg(test)]
+mod video_tests {
+    use super::*;
+    use crate::io::video_writer::VideoWriter;
+
+    /// A 40-frame video (key frames every 30) whose frame i is a flat grey of level 5·i.
+    fn video(dir: &std::path::Path) -> MediaSource {
+        let p = dir.join("v.mp4");
+        let mut w = VideoWriter::create(&p, 64, 48, 30.0, 1, None).unwrap();
+        for i in 0..40u8 {
+            w.push_rgb(&vec![i * 5; 64 * 48 * 3]).unwrap();
+        }
+        w.finish().unwrap();
+        MediaSource::Video(p)
+    }
+
+    #[test]
+    fn a_range_of_a_video_is_those_frames_of_the_whole_to_the_last() {
+        let dir = tempfile::tempdir().unwrap();
+        let media = video(dir.path());
+        let all = |r: Range<usize>| {
+            let mut next = stream(&media, None, r).unwrap();
+            let mut v = Vec::new();
+            while let Some(f) = next().unwrap() {
+                v.push(f);
+            }
+            v
+        };
+        let whole = all(0..usize::MAX);
+        assert_eq!(whole.iter().map(|f| f.index).collect::<Vec<_>>(), (0..40).collect::<Vec<_>>());
+        for r in [13..32, 28..40, 32..40, 32..usize::MAX, 39..40] {
+            let part = all(r.clone());
+            let want: Vec<usize> = (r.start..r.end.min(40)).collect();
+            assert_eq!(part.iter().map(|f| f.index).collect::<Vec<_>>(), want, "{r:?}");
+            for f in &part {
+                assert!(f.data == whole[f.index].data, "frame {} of {r:?} differs from the whole video's", f.index);
+            }
+        }
+    }
+}

@@ -255,6 +255,11 @@ impl VideoWriter {
     fn drain(&mut self) -> Result<()> {
         let mut packet = ff::Packet::empty();
         while self.encoder.receive_packet(&mut packet).is_ok() {
+            // one frame long (the codec's time base is 1/fps): without a duration MP4's edit list
+            // ends at the last frame's start, and readers drop that frame
+            if packet.duration() <= 0 {
+                packet.set_duration(1);
+            }
             packet.set_stream(0);
             packet.rescale_ts(self.codec_tb, self.stream_tb);
             packet.write_interleaved(&mut self.out).map_err(|e| err(&self.path, "cannot write", e))?;
