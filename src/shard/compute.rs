@@ -97,10 +97,7 @@ pub fn compute_chunk(mut scene: Scene, req: &ChunkRequest, out: &Path, job: &Job
                 let frames = &scene.poses[c].frames;
                 let range = req.frames.clone();
                 let (v, kept) =
-                    match votes_and_descriptors(media, frames, scene.layout, range, &p.pixels, reuse, &sub(part))? {
-                        Ok(v) => v,
-                        Err(e) => return Err(e.into()),
-                    };
+                    votes_and_descriptors(media, frames, scene.layout, range, &p.pixels, reuse, &sub(part))??;
                 described.extend(kept.into_iter().map(|(f, k, v)| ((c, f, k), v)));
                 let text = votes_csv(&v, req.frames.clone());
                 rows += text.lines().count() - 1;

@@ -124,7 +124,7 @@ pub fn merge_shards(
         None
     };
     crate::pipeline::write_run_options(out, &first.options)
-        .map_err(|e| FormatError::io(&out.join(crate::pipeline::RUN_OPTIONS), e))?;
+        .map_err(|e| FormatError::io(out.join(crate::pipeline::RUN_OPTIONS), e))?;
     job.progress(1.0, "merged");
     Ok(MergeSummary {
         chunks: chunks.len(),
@@ -408,7 +408,8 @@ fn link_from_votes(
 /// be of the chunk's own cameras and frames.
 fn concat_descriptors(chunks: &[Chunk], scene: &Scene) -> Result<crate::descriptor::Descriptors, MergeError> {
     let names: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();
-    let mut rows: Vec<((usize, usize, usize), &[f32])> = Vec::new();
+    type Row<'a> = ((usize, usize, usize), &'a [f32]);
+    let mut rows: Vec<Row> = Vec::new();
     let loaded: Vec<crate::descriptor::Descriptors> = chunks
         .iter()
         .map(|ch| crate::descriptor::load_descriptors(&ch.dir, &names, "pretrained"))

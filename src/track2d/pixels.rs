@@ -166,6 +166,9 @@ pub fn camera_votes(
 /// The built-in descriptor of each detection of a frame range: `(frame, detection, descriptor)`.
 pub type Described = Vec<(usize, usize, Vec<f32>)>;
 
+/// Votes `[frame][detection]` (keypoints, DoG, appearance).
+pub type Votes = Vec<Vec<[Vote; 3]>>;
+
 /// [`camera_votes`], and with `keep` the built-in descriptors of the range's detections too —
 /// the appearance tracker computes them anyway, so a chunk that needs both decodes its frames once.
 pub fn votes_and_descriptors(
@@ -176,7 +179,7 @@ pub fn votes_and_descriptors(
     p: &PixelParams,
     keep: bool,
     job: &Job,
-) -> std::result::Result<Result<(Vec<Vec<[Vote; 3]>>, Described)>, Cancelled> {
+) -> std::result::Result<Result<(Votes, Described)>, Cancelled> {
     let mut kept: Described = Vec::new();
     let mut votes: Vec<Vec<[Vote; 3]>> = frames.iter().map(|d| vec![[Vote::Abstain; 3]; d.len()]).collect();
     type OfFrame = Vec<Option<Vec<f32>>>;
