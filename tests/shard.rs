@@ -279,26 +279,79 @@ fn slurm_scripts_run_the_plan() {
         let o = Command::new("bash").arg("-n").arg(slurm.join(f)).output().unwrap();
         assert!(o.status.success(), "{f}: {}", String::from_utf8_lossy(&o.stderr));
     }
-    if Command::new("sbatch").arg("--version").output().is_ok_and(|o| o.status.success()) {
-        let o = Command::new("sbatch").arg("--test-only").arg(slurm.join("chunks.sbatch")).output().unwrap();
-        eprintln!("sbatch --test-only: {}", String::from_utf8_lossy(&o.stderr));
-    } else {
-        eprintln!("no sbatch here: the scripts are run as Slurm would run them, task by task");
-    }
-    // each array task as Slurm runs it, then the merge job
-    for i in 0..6 {
-        let o = Command::new("bash")
+    let cluster = LocalSlurm::start(&dir.path().join("slurm-cluster"));
+    if let Some(c) = &cluster {
+        // a real (one-node) Slurm: the dry run, then the array and the merge that waits for it
+        let o = Command::new("sbatch")
+            .arg("--test-only")
             .arg(slurm.join("chunks.sbatch"))
-            .env("SLURM_ARRAY_TASK_ID", i.to_string())
+            .env("SLURM_CONF", &c.conf)
             .output()
             .unwrap();
-        ok(&o);
+        assert!(o.status.success(), "sbatch --test-only: {}", String::from_utf8_lossy(&o.stderr));
+        let said = ok(&Command::new("bash").arg(slurm.join("submit.sh")).env("SLURM_CONF", &c.conf).output().unwrap());
+        assert!(said.contains("merge: job"), "{said}");
+        let t0 = std::time::Instant::now();
+        loop {
+            let q = Command::new("squeue").arg("-h").env("SLURM_CONF", &c.conf).output().unwrap();
+            if String::from_utf8_lossy(&q.stdout).trim().is_empty() {
+                break;
+            }
+            assert!(
+                t0.elapsed().as_secs() < 300,
+                "the Slurm jobs did not finish: {}",
+                String::from_utf8_lossy(&q.stdout)
+            );
+            std::thread::sleep(std::time::Duration::from_millis(500));
+        }
+        let log = std::fs::read_to_string(slurm.join("logs/merge.log")).unwrap_or_default();
+        assert!(log.contains("merged 6 chunks"), "the merge job: {log}");
+        for i in 0..6 {
+            assert!(slurm.join(format!("logs/chunk-{i}.log")).exists(), "array task {i} left no log");
+        }
+    } else {
+        eprintln!("no Slurm to start here (scripts/slurm-local needs slurm-wlm, munge and root): the scripts run as Slurm runs them, task by task");
+        for i in 0..6 {
+            let o = Command::new("bash")
+                .arg(slurm.join("chunks.sbatch"))
+                .env("SLURM_ARRAY_TASK_ID", i.to_string())
+                .output()
+                .unwrap();
+            ok(&o);
+        }
+        ok(&Command::new("bash").arg(slurm.join("merge.sbatch")).output().unwrap());
     }
     let o = Command::new("bash").arg(slurm.join("chunks.sbatch")).env("SLURM_ARRAY_TASK_ID", "6").output().unwrap();
     assert!(!o.status.success(), "a task id past the plan must fail");
-    ok(&Command::new("bash").arg(slurm.join("merge.sbatch")).output().unwrap());
     same_bytes(&single, &merged, "tracklets.csv");
     descriptors_close(&single, &merged, 0.0);
+}
+
+/// A one-node Slurm cluster of this machine (`scripts/slurm-local`), stopped when dropped; `None`
+/// where it cannot start (no slurm-wlm, not root).
+struct LocalSlurm {
+    dir: PathBuf,
+    conf: PathBuf,
+}
+
+impl LocalSlurm {
+    fn start(dir: &Path) -> Option<LocalSlurm> {
+        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/slurm-local");
+        let o = Command::new(&script).arg("start").arg(dir).output().ok()?;
+        if !o.status.success() {
+            eprintln!("scripts/slurm-local: {}", String::from_utf8_lossy(&o.stderr));
+            let _ = Command::new(&script).arg("stop").arg(dir).output();
+            return None;
+        }
+        Some(LocalSlurm { dir: dir.to_path_buf(), conf: dir.join("slurm.conf") })
+    }
+}
+
+impl Drop for LocalSlurm {
+    fn drop(&mut self) {
+        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/slurm-local");
+        let _ = Command::new(script).arg("stop").arg(&self.dir).output();
+    }
 }
 
 /// The check: the Pose2Sim demo (4 real videos, detection with the bundled MoveNet) in 8

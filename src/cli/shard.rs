@@ -238,6 +238,8 @@ pub fn plan(a: PlanArgs) -> anyhow::Result<()> {
     if let Some(dir) = &a.slurm {
         std::fs::create_dir_all(dir)?;
         let logs = abs(dir).join("logs");
+        // (Slurm opens a job's --output file before the script runs: the folder must exist)
+        std::fs::create_dir_all(&logs)?;
         for (name, text, exec) in shard::slurm_scripts(&troupe, &root, &plan, &extra, &out, a.cpus_per_chunk, &logs) {
             let p = dir.join(&name);
             troupe::store::write_atomic(&p, text.as_bytes())?;

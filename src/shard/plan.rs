@@ -97,7 +97,6 @@ pub fn slurm_scripts(
     cpus_per_chunk: usize,
     logs: &Path,
 ) -> Vec<(String, String, bool)> {
-    let logs_w = shell_word(&logs.display().to_string());
     let mut chunks = format!(
         "#!/bin/bash\n\
          # Troupe: the per-frame stages of {scene}, one chunk per array task ({n} chunks).\n\
@@ -107,7 +106,6 @@ pub fn slurm_scripts(
          #SBATCH --cpus-per-task={cpus_per_chunk}\n\
          #SBATCH --output={logs}/chunk-%a.log\n\
          set -euo pipefail\n\
-         mkdir -p {logs_w}\n\
          export RAYON_NUM_THREADS=\"${{SLURM_CPUS_PER_TASK:-{cpus_per_chunk}}}\"\n\
          case \"$SLURM_ARRAY_TASK_ID\" in\n",
         scene = scene.display(),
