@@ -398,4 +398,9 @@ fn the_pose2sim_demo_in_8_chunks_on_a_local_ray_cluster_equals_one_run() {
     let dirs: Vec<&Path> = chunks.iter().map(PathBuf::as_path).collect();
     let e = refused(&merge(&dirs, &dir.path().join("again")));
     assert!(e.contains("disagree on cam01 frame 50") && e.contains("cam01_000050-000100"), "{e}");
+    // a chunk detected with another model file (its detection key differs)
+    edit_record(&shards.join("cam03_000050-000100"), |v| v["detect"]["key"] = "0123456789abcdef0123".into());
+    let e = refused(&merge(&dirs, &dir.path().join("again")));
+    assert!(e.contains("not computed alike") && e.contains("detection") && e.contains("cam03_000050-000100"), "{e}");
+    assert!(!dir.path().join("again/pose").exists(), "a refused merge wrote poses");
 }

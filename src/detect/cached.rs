@@ -91,6 +91,8 @@ fn footage_fingerprint(scene: &Scene) -> String {
             MediaSource::Images(v) => v.iter().collect(),
         };
         for f in files {
+            // (the same file however the scene was named: relative or absolute, through a link)
+            let f = &std::fs::canonicalize(f).unwrap_or_else(|_| f.clone());
             let meta = std::fs::metadata(f).ok();
             let mtime = meta
                 .as_ref()

@@ -307,10 +307,15 @@ fn stage_poses(
             let src = chunks[*i].dir.join("pose").join(format!("{cam}_json"));
             for f in r.clone() {
                 let name = pose_file_name(cam, f);
-                match std::fs::read(src.join(&name)) {
+                let (from, to) = (src.join(&name), dir.join(&name));
+                // a hard link where the chunk is on the output's filesystem (an hour of 16 cameras is
+                // 1.7 M pose files: links move no bytes), else a copy
+                let linked = from.is_file() && std::fs::hard_link(&from, &to).is_ok();
+                match if linked { Ok(Vec::new()) } else { std::fs::read(&from) } {
                     Ok(bytes) => {
-                        let p = dir.join(&name);
-                        write_atomic(&p, &bytes).map_err(|e| FormatError::io(&p, e))?;
+                        if !linked {
+                            write_atomic(&to, &bytes).map_err(|e| FormatError::io(&to, e))?;
+                        }
                         n += 1;
                     }
                     Err(_) if f % every != 0 => {}
