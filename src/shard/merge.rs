@@ -166,10 +166,11 @@ fn check_alike(chunks: &[Chunk]) -> Result<(), MergeError> {
                 } else {
                     "the same options: another pose model file or other footage".into()
                 };
+                let short = |k: &str| k.get(..12).unwrap_or(k).to_string();
                 return Err(differs(
                     "detection",
-                    format!("key {}", &x.key[..12]),
-                    format!("key {} — {why}", &y.key[..12]),
+                    format!("key {}", short(&x.key)),
+                    format!("key {} — {why}", short(&y.key)),
                 ));
             }
             (x, y) if x.is_some() != y.is_some() => {
