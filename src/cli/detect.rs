@@ -1,12 +1,8 @@
 //! `troupe detect` (and the detect step of `troupe run`): 2D poses from footage with a pose model,
 //! written as OpenPose JSON to `<out>/pose/`, reused while model, options and footage are unchanged.
 
-use super::cancel_flag;
-use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 use troupe::detect::{self, DetectOptions, Family, ModelCard};
-use troupe::job::Job;
 use troupe::scene::Scene;
 
 #[derive(clap::Args, Clone, Default)]
@@ -119,17 +115,7 @@ pub fn detect_into(
     opts: &DetectOptions,
     out: &Path,
 ) -> anyhow::Result<(Scene, String)> {
-    let bar = ProgressBar::new(1000)
-        .with_style(ProgressStyle::with_template("{prefix:>10} [{bar:30}] {percent:>3}% {msg}")?.progress_chars("=> "))
-        .with_prefix("detect");
-    let b = bar.clone();
-    let job = Job::new(
-        cancel_flag(),
-        Arc::new(move |f, m: &str| {
-            b.set_position((f * 1000.0) as u64);
-            b.set_message(m.to_string());
-        }),
-    );
+    let (bar, job) = super::progress_job("detect")?;
     let summary = detect::cached::detect_cached(&scene, card, opts, out, &job);
     bar.finish_and_clear();
     let summary = summary?;

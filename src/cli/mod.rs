@@ -38,6 +38,21 @@ pub fn cancel_flag() -> Arc<AtomicBool> {
     .clone()
 }
 
+/// A progress bar labelled `prefix` and the job that draws on it (Ctrl-C cancels).
+pub fn progress_job(prefix: &str) -> anyhow::Result<(indicatif::ProgressBar, troupe::job::Job)> {
+    let style = indicatif::ProgressStyle::with_template("{prefix:>10} [{bar:30}] {percent:>3}% {msg}")?;
+    let bar = indicatif::ProgressBar::new(1000).with_style(style.progress_chars("=> ")).with_prefix(prefix.to_string());
+    let b = bar.clone();
+    let job = troupe::job::Job::new(
+        cancel_flag(),
+        Arc::new(move |f, m: &str| {
+            b.set_position((f * 1000.0) as u64);
+            b.set_message(m.to_string());
+        }),
+    );
+    Ok((bar, job))
+}
+
 /// Takes the output folder's lock for this command (detection and the pipeline write there), or
 /// waits for its holder with `wait`; a read-only scene folder gets told to use `--out`.
 pub fn lock_output(out: &std::path::Path, wait: bool) -> anyhow::Result<troupe::store::OutputLock> {

@@ -1,12 +1,8 @@
 //! One chunk of a sharded run (`troupe run|detect … --cameras C --frames A..B --out CHUNK`), and
 //! `troupe merge` and `troupe plan`, which combine and plan chunks.
 
-use super::cancel_flag;
 use super::detect::ModelArgs;
-use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
-use troupe::job::Job;
 use troupe::pipeline::{RunOptions, Stage};
 use troupe::scene::Scene;
 use troupe::shard::{self, ChunkRequest};
@@ -26,22 +22,6 @@ impl ChunkArgs {
     pub fn given(&self) -> bool {
         !self.cameras.is_empty() || self.frames.is_some()
     }
-}
-
-/// A progress bar and the job that draws on it (Ctrl-C cancels).
-fn bar_job(prefix: &str) -> anyhow::Result<(ProgressBar, Job)> {
-    let bar = ProgressBar::new(1000)
-        .with_style(ProgressStyle::with_template("{prefix:>10} [{bar:30}] {percent:>3}% {msg}")?.progress_chars("=> "))
-        .with_prefix(prefix.to_string());
-    let b = bar.clone();
-    let job = Job::new(
-        cancel_flag(),
-        Arc::new(move |f, m: &str| {
-            b.set_position((f * 1000.0) as u64);
-            b.set_message(m.to_string());
-        }),
-    );
-    Ok((bar, job))
 }
 
 /// Computes one chunk. `stages`: the stages named (None: both per-frame stages; detection only
@@ -135,7 +115,7 @@ fn chunk_of(
         options: &options,
     };
     let _lock = super::lock_output(out, false)?;
-    let (bar, job) = bar_job("chunk")?;
+    let (bar, job) = super::progress_job("chunk")?;
     let record = shard::compute_chunk(scene, &req, out, &job);
     bar.finish_and_clear();
     let record = record?;
@@ -165,7 +145,7 @@ pub struct MergeArgs {
 
 pub fn merge(a: MergeArgs) -> anyhow::Result<()> {
     let _lock = super::lock_output(&a.out, false)?;
-    let (bar, job) = bar_job("merge")?;
+    let (bar, job) = super::progress_job("merge")?;
     let t0 = std::time::Instant::now();
     let s = shard::merge_shards(&a.chunks, &a.out, a.scene.as_deref(), &job);
     bar.finish_and_clear();

@@ -63,6 +63,8 @@ pub const TARGETS: &[Target] = &[
     },
     Target { name: "edit_log", what: "edits.jsonl, replayed into a review", file: "edits.jsonl", run: edit_log },
     Target { name: "video", what: "video files (MP4 through FFmpeg)", file: "clip.mp4", run: video },
+    Target { name: "shard_json", what: "a sharded run's chunk record", file: "shard.json", run: shard_json },
+    Target { name: "votes_csv", what: "a chunk's pixel votes", file: "cam01.csv", run: votes_csv },
 ];
 
 pub fn target(name: &str) -> Option<&'static Target> {
@@ -233,6 +235,60 @@ fn sync_json(p: &Path, data: &[u8]) -> Result<(), String> {
         (Err(e), _) => Err(refuse(e)),
         _ => Ok(()),
     }
+}
+
+fn shard_json(p: &Path, _: &[u8]) -> Result<(), String> {
+    let dir = p.parent().expect("scratch file has a folder");
+    let r = crate::shard::read_record(dir).map_err(refuse)?;
+    for c in &r.cameras {
+        let own = r.own(c);
+        if own.start > own.end {
+            return Err(defect(format!("{c}: own frames {own:?} run backwards")));
+        }
+    }
+    // what was read survives being written and read again
+    let again = dir.join("again");
+    std::fs::create_dir_all(&again).map_err(defect)?;
+    std::fs::write(again.join("shard.json"), serde_json::to_vec(&r).map_err(defect)?).map_err(defect)?;
+    // (serde_json reads a float to within an ulp, not always exactly: numbers compare that close)
+    fn close(a: &serde_json::Value, b: &serde_json::Value) -> bool {
+        use serde_json::Value::*;
+        match (a, b) {
+            (Number(x), Number(y)) => match (x.as_f64(), y.as_f64()) {
+                (Some(x), Some(y)) if x.is_finite() => (x - y).abs() <= 4.0 * f64::EPSILON * x.abs().max(y.abs()),
+                _ => x == y,
+            },
+            (Array(x), Array(y)) => x.len() == y.len() && x.iter().zip(y).all(|(p, q)| close(p, q)),
+            (Object(x), Object(y)) => {
+                x.len() == y.len() && x.iter().all(|(k, v)| y.get(k).is_some_and(|w| close(v, w)))
+            }
+            _ => a == b,
+        }
+    }
+    let value = |r: &crate::shard::ShardRecord| serde_json::to_value(r).expect("a record serialises");
+    match crate::shard::read_record(&again) {
+        Ok(back) if close(&value(&back), &value(&r)) => Ok(()),
+        Ok(_) => Err(defect("the record read back differs")),
+        Err(e) => Err(defect(format!("own output unreadable: {e}"))),
+    }
+}
+
+/// Votes read against a fixed shape of detections (5 frames of 0–3 people).
+fn votes_csv(p: &Path, _: &[u8]) -> Result<(), String> {
+    use crate::shard::compute::{read_votes_csv, votes_csv};
+    use crate::track2d::Vote;
+    let shape = [2usize, 0, 3, 1, 2];
+    let blank = || -> Vec<Vec<[Vote; 3]>> { shape.iter().map(|&n| vec![[Vote::Abstain; 3]; n]).collect() };
+    let mut v = blank();
+    read_votes_csv(p, &mut v).map_err(refuse)?;
+    let again = p.with_file_name("again-cam01.csv");
+    std::fs::write(&again, votes_csv(&v, 0..shape.len())).map_err(defect)?;
+    let mut back = blank();
+    read_votes_csv(&again, &mut back).map_err(|e| defect(format!("own output unreadable: {e}")))?;
+    if back != v {
+        return Err(defect("the votes read back differ"));
+    }
+    Ok(())
 }
 
 fn manifest_json(p: &Path, _: &[u8]) -> Result<(), String> {

@@ -216,6 +216,8 @@ pub fn corpus(target: &str, data: Option<&Path>) -> Result<Vec<Vec<u8>>, String>
         "manifest_json" => paths.push(out.join(crate::store::MANIFEST_FILE)),
         "edit_log" => extra.push(edit_log_seed()),
         "video" => paths.extend(files(&root.join("clips"), ".mp4", 2)),
+        "shard_json" => extra.push(SHARD_JSON.as_bytes().to_vec()),
+        "votes_csv" => extra.push(VOTES_CSV.as_bytes().to_vec()),
         other => return Err(format!("no fuzz target `{other}`")),
     }
     let mut seeds: Vec<Vec<u8>> = paths.iter().filter_map(|p| read(p)).collect();
@@ -232,6 +234,25 @@ pub fn corpus(target: &str, data: Option<&Path>) -> Result<Vec<Vec<u8>>, String>
     }
     Ok(seeds)
 }
+
+/// A chunk's record as `troupe run … --cameras cam01 --frames 0..50` writes it.
+const SHARD_JSON: &str = r#"{
+  "format": "troupe-shard/1",
+  "build": "0.1.0+0123456789ab",
+  "scene": "/data/scene",
+  "cameras": ["cam01"],
+  "frames": [0, 50],
+  "take_frames": {"cam01": 100},
+  "detect": {"key": "9f2c", "params": {"every": 1, "tiles": 1}, "poses": [0, 51]},
+  "votes": {"params": {"no_pixels": false}, "rows": 120},
+  "descriptors": {"params": {"builtin": 150}, "rows": 118},
+  "options": {"people": null, "cluster": "auto", "baseline_3d": false},
+  "seconds": {"detect": 1.8, "votes": 2.2}
+}"#;
+
+/// A chunk's votes of the fuzz target's shape (5 frames of 2, 0, 3, 1, 2 detections).
+const VOTES_CSV: &str =
+    "frame,detection,keypoints,dog,appearance\n0,0,1,1,-\n0,1,x,0,0\n2,0,-,-,-\n2,1,0,x,0\n2,2,0,0,0\n3,0,1,1,1\n";
 
 /// Minimal well-formed examples of formats the seed scene cannot write (used with or without the
 /// real data sets), after the structure of the real files.

@@ -104,6 +104,18 @@ pub fn read_record(dir: &Path) -> Result<ShardRecord, FormatError> {
     if r.format != FORMAT {
         return Err(FormatError::new(&path, format!("format {:?}, this program reads {FORMAT:?}", r.format)));
     }
+    if r.frames[0] >= r.frames[1] {
+        return Err(FormatError::new(
+            &path,
+            format!("frames {:?}: not a range (the start must come before the end)", r.frames),
+        ));
+    }
+    if let Some(c) = r.cameras.iter().find(|c| !r.take_frames.contains_key(*c)) {
+        return Err(FormatError::new(&path, format!("camera {c} has no take_frames entry")));
+    }
+    if let Some(d) = r.detect.as_ref().filter(|d| d.poses[0] > d.poses[1]) {
+        return Err(FormatError::new(&path, format!("detect.poses {:?}: not a range", d.poses)));
+    }
     Ok(r)
 }
 
