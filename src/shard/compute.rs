@@ -160,7 +160,8 @@ pub fn compute_chunk(mut scene: Scene, req: &ChunkRequest, out: &Path, job: &Job
     let record = ShardRecord {
         format: FORMAT.to_string(),
         build: crate::BUILD.to_string(),
-        scene: scene.root.clone(),
+        // (absolute: the merge may run elsewhere in the shared filesystem's tree)
+        scene: std::path::absolute(&scene.root).unwrap_or_else(|_| scene.root.clone()),
         cameras: names,
         frames: [req.frames.start, req.frames.end],
         take_frames,

@@ -95,7 +95,7 @@ pub fn merge_shards(
             store.forget(name)?;
         }
         let cams: Vec<String> = owners.iter().map(|(c, _)| scene.cameras[*c].name.clone()).collect();
-        swap_in(&staging, &out.join("pose"), &cams)?;
+        swap_in(&staging, &out.join("pose"))?;
         let names: Vec<&str> = cams.iter().map(String::as_str).collect();
         crate::detect::cached::record_detect(&mut store, &names, detect.key.clone(), detect.params.clone())?;
         crate::ingest::attach_pose_folders(&mut scene, &out.join("pose"))?;
@@ -353,19 +353,15 @@ fn stage_poses(
     Ok(n)
 }
 
-/// Puts each staged `<camera>_json` folder in place of the output's (the old one removed after).
-fn swap_in(staging: &Path, pose: &Path, cams: &[String]) -> Result<(), MergeError> {
-    std::fs::create_dir_all(pose).map_err(|e| FormatError::io(pose, e))?;
-    for cam in cams {
-        let (from, to) = (staging.join(format!("{cam}_json")), pose.join(format!("{cam}_json")));
-        let old = pose.join(format!(".{cam}_json.old-{}", std::process::id()));
-        if to.exists() {
-            std::fs::rename(&to, &old).map_err(|e| FormatError::io(&to, e))?;
-        }
-        std::fs::rename(&from, &to).map_err(|e| FormatError::io(&to, e))?;
-        let _ = std::fs::remove_dir_all(&old);
+/// Puts the staged pose folder in place of the output's in one rename (every camera old or every
+/// camera new; the old folder removed after).
+fn swap_in(staging: &Path, pose: &Path) -> Result<(), MergeError> {
+    let old = pose.with_file_name(format!(".pose-old-{}", std::process::id()));
+    if pose.exists() {
+        std::fs::rename(pose, &old).map_err(|e| FormatError::io(pose, e))?;
     }
-    let _ = std::fs::remove_dir_all(staging);
+    std::fs::rename(staging, pose).map_err(|e| FormatError::io(pose, e))?;
+    let _ = std::fs::remove_dir_all(&old);
     Ok(())
 }
 
