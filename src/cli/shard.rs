@@ -97,6 +97,13 @@ fn chunk_of(
         Some(f) => shard::parse_frames(f).map_err(anyhow::Error::msg)?,
         None => 0..usize::MAX,
     };
+    let longest = cameras.iter().map(|&c| scene.frames[c]).max().unwrap_or(0);
+    if frames.start >= longest {
+        anyhow::bail!(
+            "--frames {}: past the end of the take ({longest} frames in the longest of these cameras)",
+            shard::show(&frames)
+        );
+    }
     let footage = cameras.iter().any(|&c| scene.media[c].is_some());
     let no_poses = scene.poses.iter().all(|t| t.detection_count() == 0);
     let named = super::detect::model_card(model, root)?;
