@@ -1,5 +1,5 @@
-//! `troupe bench --shard SCENE`: the cost of sharding the per-frame stages (detect, the tracklets'
-//! pixel votes, descriptors) and the throughput of k local workers. Every process gets one CPU
+//! `troupe bench --shard SCENE`: the cost of sharding detection alone, then the per-frame stages
+//! (detect, the tracklets' pixel votes, descriptors), and the throughput of k local workers. Every process gets one CPU
 //! (`taskset` where it exists, one ONNX worker, one rayon thread), so that a chunk's time is what
 //! one worker of a cluster spends on it:
 //! - the single run's wall time, and the sum of the chunks' wall times (sharding's overhead: the
@@ -65,32 +65,58 @@ fn on_workers(troupe: &Path, chunks: &[Vec<String>], k: usize) -> anyhow::Result
 }
 
 pub fn shard(scene: &Path, chunks: usize, extra: &[String]) -> anyhow::Result<()> {
-    let troupe = std::env::current_exe()?;
     let opened = troupe::ingest::open_scene(scene)?;
     let root = std::path::absolute(scene)?;
+    let frames: usize =
+        (0..opened.cameras.len()).filter(|&c| opened.media[c].is_some()).map(|c| opened.frames[c]).sum();
+    println!("scene {} ({} frames with footage), {chunks} chunks, one CPU per process", root.display(), frames);
+    println!("\ndetection alone (`troupe detect`, chunks by `troupe detect --cameras C --frames A..B`)");
+    measure(&opened, &root, chunks, &[], true)?;
+    println!("\nthe per-frame stages (detect, tracklets' votes, describe; `troupe run --stages tracklets,describe`)");
+    measure(&opened, &root, chunks, extra, false)
+}
+
+/// One row set: the single run, then the chunks on 1 and 2 workers, merged and compared.
+fn measure(
+    opened: &troupe::scene::Scene,
+    root: &Path,
+    chunks: usize,
+    extra: &[String],
+    detect_only: bool,
+) -> anyhow::Result<()> {
+    let troupe = std::env::current_exe()?;
     let frames: usize =
         (0..opened.cameras.len()).filter(|&c| opened.media[c].is_some()).map(|c| opened.frames[c]).sum();
     let tmp = tempfile::tempdir()?;
     let mut extra = extra.to_vec();
     extra.extend(["--workers".to_string(), "1".to_string()]);
     let single_out = tmp.path().join("single");
-    let mut single =
-        vec!["run".to_string(), root.display().to_string(), "--stages".into(), "tracklets,describe".into()];
+    let mut single = if detect_only {
+        vec!["detect".to_string(), root.display().to_string()]
+    } else {
+        vec!["run".to_string(), root.display().to_string(), "--stages".into(), "tracklets,describe".into()]
+    };
     single.extend(["--out".to_string(), single_out.display().to_string()]);
     single.extend(extra.iter().cloned());
-    println!("scene {} ({} frames with footage), {chunks} chunks, one CPU per process", root.display(), frames);
     let t_single = timed(&troupe, &single, 0)?;
-    println!(
-        "{:<44} {t_single:>8.2} s  ({:.1} frames/s)",
-        "single run (detect, tracklets, describe)",
-        frames as f64 / t_single
-    );
+    println!("{:<44} {t_single:>8.2} s  ({:.1} frames/s)", "single run", frames as f64 / t_single);
 
-    let mut rows = Vec::new();
+    let mut walls = Vec::new();
     for k in [1usize, 2] {
         let shards = tmp.path().join(format!("chunks-{k}"));
-        let plan = troupe::shard::plan_chunks(&opened, Some(chunks), 1800, &shards);
-        let args: Vec<Vec<String>> = plan.iter().map(|c| troupe::shard::plan::chunk_args(&root, c, &extra)).collect();
+        let plan = troupe::shard::plan_chunks(opened, Some(chunks), 1800, &shards);
+        let args: Vec<Vec<String>> = plan
+            .iter()
+            .map(|c| {
+                let mut a = troupe::shard::plan::chunk_args(root, c, &extra);
+                if detect_only {
+                    // `troupe detect SCENE --cameras … --frames … --out …` (no stages)
+                    a[0] = "detect".into();
+                    a.drain(2..4);
+                }
+                a
+            })
+            .collect();
         let (wall, each) = on_workers(&troupe, &args, k)?;
         let merged = tmp.path().join(format!("merged-{k}"));
         let t_merge = timed(&troupe, &troupe::shard::plan::merge_args(&plan, &merged), 0)?;
@@ -109,13 +135,11 @@ pub fn shard(scene: &Path, chunks: usize, extra: &[String]) -> anyhow::Result<()
             format!("{} chunks on {k} worker{}", plan.len(), if k > 1 { "s" } else { "" }),
             frames as f64 / wall
         );
-        rows.push((k, wall, t_merge, sum));
+        walls.push(wall);
         let same = compare(&single_out, &merged)?;
         println!("{:<44} {same}", "merged against the single run");
     }
-    let (_, w1, _, _) = rows[0];
-    let (_, w2, _, _) = rows[1];
-    println!("{:<44} {:>8.2}×", "speed-up of 2 workers over 1", w1 / w2);
+    println!("{:<44} {:>8.2}×", "speed-up of 2 workers over 1", walls[0] / walls[1]);
     Ok(())
 }
 
@@ -145,12 +169,13 @@ fn compare(single: &Path, merged: &Path) -> anyhow::Result<String> {
             differ.push(rel.display().to_string());
         }
     }
-    let a = troupe::io::npy::read_npy(&single.join("descriptors/pretrained.npy"))?;
-    let b = troupe::io::npy::read_npy(&merged.join("descriptors/pretrained.npy"))?;
-    let worst = if a.rows == b.rows && a.cols == b.cols {
-        a.data.iter().zip(&b.data).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max)
-    } else {
-        f32::INFINITY
+    let npy = |d: &Path| troupe::io::npy::read_npy(&d.join("descriptors/pretrained.npy")).ok();
+    let worst = match (npy(single), npy(merged)) {
+        (Some(a), Some(b)) if a.rows == b.rows && a.cols == b.cols => {
+            a.data.iter().zip(&b.data).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max)
+        }
+        (None, None) => 0.0,
+        _ => f32::INFINITY,
     };
     Ok(if differ.is_empty() && worst <= 1e-5 {
         format!("identical ({} files; descriptors differ by at most {worst:.1e})", list.len())
