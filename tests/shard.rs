@@ -192,6 +192,9 @@ fn chunks_of_a_rendered_scene_merge_into_one_run_and_bad_chunks_are_refused() {
     edit_record(&twin, |v| v["build"] = "0.0.0+other".into());
     let e = refused(&merge(&[&dirs[..4], &[twin.as_path()], &dirs[5..]].concat(), &elsewhere));
     assert!(e.contains("troupe build") && e.contains(&twin.display().to_string()), "{e}");
+    // every chunk of another build than the merge's own
+    let e = refused(&merge(&[twin.as_path()], &elsewhere));
+    assert!(e.contains("computed by troupe 0.0.0+other"), "{e}");
     // a chunk that did not finish
     std::fs::remove_file(twin.join("shard.json")).unwrap();
     let e = refused(&merge(&[&dirs[..4], &[twin.as_path()], &dirs[5..]].concat(), &elsewhere));

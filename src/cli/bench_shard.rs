@@ -163,6 +163,7 @@ fn compare(single: &Path, merged: &Path) -> anyhow::Result<String> {
         files(&single.join(sub), single, &mut list);
     }
     list.extend([PathBuf::from("tracklets.csv"), PathBuf::from("descriptors/index.csv")]);
+    list.retain(|rel| single.join(rel).exists());
     let mut differ = Vec::new();
     for rel in &list {
         if std::fs::read(single.join(rel)).ok() != std::fs::read(merged.join(rel)).ok() {

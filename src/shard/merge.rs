@@ -70,6 +70,16 @@ pub fn merge_shards(
         .collect::<Result<_, FormatError>>()?;
     check_alike(&chunks)?;
     let first = &chunks[0].record;
+    // the merge records its artifacts under its own build's keys: they must be its own build's answers
+    if first.build != crate::BUILD {
+        return Err(MergeError::Refused(format!(
+            "chunk {} was computed by troupe {}, this is troupe {}: merge with the build that computed the chunks, \
+             or compute them again with this one",
+            chunks[0].name(),
+            first.build,
+            crate::BUILD
+        )));
+    }
     let root = scene_root.map(Path::to_path_buf).unwrap_or_else(|| first.scene.clone());
     let mut scene = crate::ingest::open_scene(&root)?;
     let owners = coverage(&chunks, &scene)?;
