@@ -46,111 +46,44 @@ pub fn compute_chunk(mut scene: Scene, req: &ChunkRequest, out: &Path, job: &Job
     // a folder reused for another chunk must not keep the old record while the new one computes
     let _ = std::fs::remove_file(out.join(SHARD_FILE));
     let params = req.options.params();
-    let names: Vec<String> = req.cameras.iter().map(|&c| scene.cameras[c].name.clone()).collect();
     let take_frames: BTreeMap<String, usize> =
         req.cameras.iter().map(|&c| (scene.cameras[c].name.clone(), scene.frames[c])).collect();
     let mut seconds = BTreeMap::new();
     let parts = (req.detect.is_some() as usize + req.votes as usize + req.describe as usize).max(1) as f64;
     let mut part = 0.0;
-    let sub = |part: f64| job.part(part / parts, (part + 1.0) / parts);
+    let mut next_part = |name: &str, t0: Instant| {
+        seconds.insert(name.to_string(), t0.elapsed().as_secs_f64());
+        part += 1.0;
+        job.part(part / parts, (part + 1.0) / parts)
+    };
 
+    let mut sub = job.part(0.0, 1.0 / parts);
     let detect = match req.detect {
         Some((card, opts)) => {
             let t0 = Instant::now();
-            let (key, dparams) = crate::detect::cached::detect_key(&scene, card, opts).map_err(stage_err)?;
-            // one frame past the chunk when it links: the link into the next chunk is this one's
-            let end = if req.votes { req.frames.end.saturating_add(1) } else { req.frames.end };
-            let range = req.frames.start..end;
-            crate::detect::run::detect_chunk(
-                &scene,
-                &req.cameras,
-                range.clone(),
-                card,
-                opts,
-                &out.join("pose"),
-                &sub(part),
-            )
-            .map_err(|e| match e {
-                crate::onnx::RunError::Cancelled(c) => ChunkError::Cancelled(c),
-                e => ChunkError::Stage(e.to_string()),
-            })?;
-            crate::ingest::attach_pose_folders(&mut scene, &out.join("pose"))?;
-            seconds.insert("detect".to_string(), t0.elapsed().as_secs_f64());
-            part += 1.0;
-            let take = req.cameras.iter().map(|&c| scene.frames[c]).max().unwrap_or(0);
-            let poses = [range.start.min(take), range.end.min(take)];
-            Some(DetectPart { key, params: dparams, poses })
+            let d = detect_part(&mut scene, req, card, opts, out, &sub)?;
+            sub = next_part("detect", t0);
+            Some(d)
         }
         None => None,
     };
-
     // the built-in descriptors are the appearance tracker's: with the votes, one decode gives both
     let reuse = req.votes && req.describe && params.reid.is_none() && !params.tracklets.no_pixels;
-    let mut described: Vec<((usize, usize, usize), Vec<f32>)> = Vec::new();
+    let mut described = Vec::new();
     let votes = if req.votes {
         let t0 = Instant::now();
-        let p = &params.tracklets;
-        let mut rows = 0;
-        if !p.no_pixels {
-            for (i, &c) in req.cameras.iter().enumerate() {
-                let Some(media) = &scene.media[c] else { continue };
-                let frames = &scene.poses[c].frames;
-                let range = req.frames.clone();
-                let (v, kept) =
-                    votes_and_descriptors(media, frames, scene.layout, range, &p.pixels, reuse, &sub(part))??;
-                described.extend(kept.into_iter().map(|(f, k, v)| ((c, f, k), v)));
-                let text = votes_csv(&v, req.frames.clone());
-                rows += text.lines().count() - 1;
-                store.write_file(&format!("votes/{}.csv", names[i]), text.as_bytes())?;
-                job.progress((part + (i + 1) as f64 / req.cameras.len() as f64) / parts, &names[i]);
-            }
-        }
-        seconds.insert("votes".to_string(), t0.elapsed().as_secs_f64());
-        part += 1.0;
-        let sp = stage_params(Stage::Tracklets, &store, &params).map_err(stage_err)?;
-        Some(StagePart { params: sp, rows })
+        let rows = votes_part(&scene, req, &params, reuse, &store, &mut described, &sub)?;
+        sub = next_part("votes", t0);
+        Some(StagePart { params: stage_params(Stage::Tracklets, &store, &params).map_err(stage_err)?, rows })
     } else {
         None
     };
-
     let descriptors = if req.describe {
         let t0 = Instant::now();
-        let j = sub(part);
-        let d = match &params.reid {
-            _ if reuse => {
-                described.sort_by_key(|r| r.0);
-                let mut d = crate::descriptor::Descriptors::default();
-                if scene.layout.is_some() {
-                    d.dims = crate::descriptor::builtin::DIMS;
-                    for (k, v) in described.drain(..) {
-                        d.index.push(k);
-                        d.data.extend(v);
-                    }
-                }
-                d
-            }
-            Some(card) => {
-                let workers = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(2).min(8);
-                let min_kp = crate::descriptor::builtin::MIN_KEYPOINTS;
-                crate::descriptor::reid::describe_chunk_onnx(
-                    &scene,
-                    card,
-                    &req.cameras,
-                    req.frames.clone(),
-                    workers,
-                    min_kp,
-                    &j,
-                )
-                .map_err(|e| match e {
-                    crate::onnx::RunError::Cancelled(c) => ChunkError::Cancelled(c),
-                    e => ChunkError::Stage(e.to_string()),
-                })?
-            }
-            None => crate::descriptor::describe_chunk(&scene, &req.cameras, req.frames.clone(), &j)??,
-        };
+        let d = if reuse { built_in_of(&scene, described) } else { describe_part(&scene, req, &params, &sub)? };
         let all: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();
         write_descriptors(&store, &all, &d)?;
-        seconds.insert("describe".to_string(), t0.elapsed().as_secs_f64());
+        next_part("describe", t0);
         let sp = stage_params(Stage::Describe, &store, &params).map_err(stage_err)?;
         Some(StagePart { params: sp, rows: d.index.len() })
     } else {
@@ -162,7 +95,7 @@ pub fn compute_chunk(mut scene: Scene, req: &ChunkRequest, out: &Path, job: &Job
         build: crate::BUILD.to_string(),
         // (absolute: the merge may run elsewhere in the shared filesystem's tree)
         scene: std::path::absolute(&scene.root).unwrap_or_else(|_| scene.root.clone()),
-        cameras: names,
+        cameras: req.cameras.iter().map(|&c| scene.cameras[c].name.clone()).collect(),
         frames: [req.frames.start, req.frames.end],
         take_frames,
         detect,
@@ -175,6 +108,106 @@ pub fn compute_chunk(mut scene: Scene, req: &ChunkRequest, out: &Path, job: &Job
     let text = serde_json::to_vec_pretty(&record).expect("shard record serialises");
     write_atomic(&path, &text).map_err(|e| FormatError::io(&path, e))?;
     Ok(record)
+}
+
+/// Detection of the chunk's frames — and of the frame after them when it links: the link into the
+/// next chunk is this one's to compute — then the scene takes those poses.
+fn detect_part(
+    scene: &mut Scene,
+    req: &ChunkRequest,
+    card: &ModelCard,
+    opts: &DetectOptions,
+    out: &Path,
+    job: &Job,
+) -> Result<DetectPart, ChunkError> {
+    let (key, params) = crate::detect::cached::detect_key(scene, card, opts).map_err(stage_err)?;
+    let end = if req.votes { req.frames.end.saturating_add(1) } else { req.frames.end };
+    let range = req.frames.start..end;
+    let pose = out.join("pose");
+    crate::detect::run::detect_chunk(scene, &req.cameras, range.clone(), card, opts, &pose, job).map_err(run_err)?;
+    crate::ingest::attach_pose_folders(scene, &pose)?;
+    let take = req.cameras.iter().map(|&c| scene.frames[c]).max().unwrap_or(0);
+    Ok(DetectPart { key, params, poses: [range.start.min(take), range.end.min(take)] })
+}
+
+/// The pixel votes of each camera's frames, written as `votes/<camera>.csv`; with `keep` the
+/// built-in descriptors the appearance tracker computed go to `described`. Returns the rows written.
+fn votes_part(
+    scene: &Scene,
+    req: &ChunkRequest,
+    params: &crate::pipeline::Params,
+    keep: bool,
+    store: &Store,
+    described: &mut DescriptorRows,
+    job: &Job,
+) -> Result<usize, ChunkError> {
+    let p = &params.tracklets;
+    let mut rows = 0;
+    if p.no_pixels {
+        return Ok(0);
+    }
+    for (i, &c) in req.cameras.iter().enumerate() {
+        let Some(media) = &scene.media[c] else { continue };
+        let frames = &scene.poses[c].frames;
+        let cam = job.part(i as f64 / req.cameras.len() as f64, (i + 1) as f64 / req.cameras.len() as f64);
+        let range = req.frames.clone();
+        let (v, kept) = votes_and_descriptors(media, frames, scene.layout, range, &p.pixels, keep, &cam)??;
+        described.extend(kept.into_iter().map(|(f, k, v)| ((c, f, k), v)));
+        let text = votes_csv(&v, req.frames.clone());
+        rows += text.lines().count() - 1;
+        store.write_file(&format!("votes/{}.csv", scene.cameras[c].name), text.as_bytes())?;
+    }
+    Ok(rows)
+}
+
+/// Descriptors by `(camera, frame, detection)`, in no particular order.
+type DescriptorRows = Vec<((usize, usize, usize), Vec<f32>)>;
+
+/// The built-in descriptors the votes pass kept, in the scene's row order.
+fn built_in_of(scene: &Scene, mut described: Vec<((usize, usize, usize), Vec<f32>)>) -> crate::descriptor::Descriptors {
+    described.sort_by_key(|r| r.0);
+    let mut d = crate::descriptor::Descriptors::default();
+    if scene.layout.is_some() {
+        d.dims = crate::descriptor::builtin::DIMS;
+        for (k, v) in described {
+            d.index.push(k);
+            d.data.extend(v);
+        }
+    }
+    d
+}
+
+/// The describe stage's descriptors of the chunk: the ONNX backbone's, or the built-in ones.
+fn describe_part(
+    scene: &Scene,
+    req: &ChunkRequest,
+    params: &crate::pipeline::Params,
+    job: &Job,
+) -> Result<crate::descriptor::Descriptors, ChunkError> {
+    Ok(match &params.reid {
+        Some(card) => {
+            let workers = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(2).min(8);
+            let min_kp = crate::descriptor::builtin::MIN_KEYPOINTS;
+            crate::descriptor::reid::describe_chunk_onnx(
+                scene,
+                card,
+                &req.cameras,
+                req.frames.clone(),
+                workers,
+                min_kp,
+                job,
+            )
+            .map_err(run_err)?
+        }
+        None => crate::descriptor::describe_chunk(scene, &req.cameras, req.frames.clone(), job)??,
+    })
+}
+
+fn run_err(e: crate::onnx::RunError) -> ChunkError {
+    match e {
+        crate::onnx::RunError::Cancelled(c) => ChunkError::Cancelled(c),
+        e => ChunkError::Stage(e.to_string()),
+    }
 }
 
 fn stage_err(e: impl std::fmt::Display) -> ChunkError {
