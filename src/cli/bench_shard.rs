@@ -14,7 +14,8 @@ use std::time::Instant;
 
 /// Runs `troupe <args>` on one CPU (`cpu`), returning its wall time; fails with its stderr.
 fn timed(troupe: &Path, args: &[String], cpu: usize) -> anyhow::Result<f64> {
-    let pinned = Command::new("taskset").arg("-V").output().is_ok_and(|o| o.status.success());
+    static PINNED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    let pinned = *PINNED.get_or_init(|| Command::new("taskset").arg("-V").output().is_ok_and(|o| o.status.success()));
     let mut cmd = if pinned {
         let mut c = Command::new("taskset");
         c.arg("-c").arg(cpu.to_string()).arg(troupe);

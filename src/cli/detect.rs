@@ -47,7 +47,8 @@ pub struct DetectArgs {
 pub fn detect(a: DetectArgs) -> anyhow::Result<()> {
     let scene = troupe::ingest::open_scene(&a.scene)?;
     if a.chunk.given() {
-        return super::shard::detect_chunk(scene, &a.scene, &a.chunk, a.out.as_deref(), &a.model);
+        use super::shard::{compute_chunk, ChunkOf};
+        return compute_chunk(scene, &a.scene, &a.chunk, a.out.as_deref(), &a.model, ChunkOf::Detect);
     }
     let out = a.out.unwrap_or_else(|| troupe::store::default_out_dir(&a.scene));
     let _lock = super::lock_output(&out, false)?;

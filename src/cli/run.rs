@@ -76,7 +76,8 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
     if a.chunk.given() {
         let options = resolve_options(&a, None)?.0;
         let named = (!a.stages.is_empty()).then_some(stages.as_slice());
-        return super::shard::run_chunk(scene, &a.scene, &a.chunk, a.out.as_deref(), named, &a.model, options);
+        let what = super::shard::ChunkOf::Run { stages: named, options };
+        return super::shard::compute_chunk(scene, &a.scene, &a.chunk, a.out.as_deref(), &a.model, what);
     }
     let out = a.out.clone().unwrap_or_else(|| troupe::store::default_out_dir(&a.scene));
     let _lock = super::lock_output(&out, a.wait)?;

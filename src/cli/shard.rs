@@ -24,42 +24,29 @@ impl ChunkArgs {
     }
 }
 
-/// Computes one chunk. `stages`: the stages named (None: both per-frame stages; detection only
-/// when `troupe detect` asked for the chunk, `detect_only`).
-pub fn run_chunk(
-    scene: Scene,
-    root: &Path,
-    chunk: &ChunkArgs,
-    out: Option<&Path>,
-    stages: Option<&[Stage]>,
-    model: &ModelArgs,
-    options: RunOptions,
-) -> anyhow::Result<()> {
-    chunk_of(scene, root, chunk, out, stages, model, options, false)
+/// What a verb asks a chunk for.
+pub enum ChunkOf<'a> {
+    /// `troupe run … --cameras/--frames`: the stages named (None: both per-frame stages), with
+    /// detection first where the scene needs it.
+    Run { stages: Option<&'a [Stage]>, options: RunOptions },
+    /// `troupe detect … --cameras/--frames`: detection only.
+    Detect,
 }
 
-/// `troupe detect … --cameras/--frames`: detection of one chunk.
-pub fn detect_chunk(
+/// Computes one chunk of `scene` (at `root`) into `out`.
+pub fn compute_chunk(
     scene: Scene,
     root: &Path,
     chunk: &ChunkArgs,
     out: Option<&Path>,
     model: &ModelArgs,
+    what: ChunkOf,
 ) -> anyhow::Result<()> {
-    chunk_of(scene, root, chunk, out, Some(&[]), model, RunOptions::default(), true)
-}
-
-#[allow(clippy::too_many_arguments)] // (the two verbs' flags, passed through once)
-fn chunk_of(
-    scene: Scene,
-    root: &Path,
-    chunk: &ChunkArgs,
-    out: Option<&Path>,
-    stages: Option<&[Stage]>,
-    model: &ModelArgs,
-    options: RunOptions,
-    detect_only: bool,
-) -> anyhow::Result<()> {
+    let detect_only = matches!(what, ChunkOf::Detect);
+    let (stages, options) = match what {
+        ChunkOf::Run { stages, options } => (stages, options),
+        ChunkOf::Detect => (Some(&[][..]), RunOptions::default()),
+    };
     let Some(out) = out else {
         anyhow::bail!(
             "a chunk (--cameras/--frames) needs its own folder: --out CHUNK_DIR (merged later with `troupe merge`)"

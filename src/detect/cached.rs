@@ -90,9 +90,17 @@ fn footage_fingerprint(scene: &Scene) -> String {
             MediaSource::Video(p) => vec![p],
             MediaSource::Images(v) => v.iter().collect(),
         };
+        // the same files however the scene was named (relative or absolute, through a link): a
+        // video resolved itself, an image sequence by its folder, once (not every image)
+        let folder = match m {
+            MediaSource::Images(v) => v.first().and_then(|f| f.parent()).and_then(|d| std::fs::canonicalize(d).ok()),
+            MediaSource::Video(_) => None,
+        };
         for f in files {
-            // (the same file however the scene was named: relative or absolute, through a link)
-            let f = &std::fs::canonicalize(f).unwrap_or_else(|_| f.clone());
+            let f = &match (&folder, f.file_name()) {
+                (Some(d), Some(n)) => d.join(n),
+                _ => std::fs::canonicalize(f).unwrap_or_else(|_| f.clone()),
+            };
             let meta = std::fs::metadata(f).ok();
             let mtime = meta
                 .as_ref()

@@ -321,12 +321,13 @@ fn stage_poses(
                 let (from, to) = (src.join(&name), dir.join(&name));
                 // a hard link where the chunk is on the output's filesystem (an hour of 16 cameras is
                 // 1.7 M pose files: links move no bytes), else a copy
-                let linked = from.is_file() && std::fs::hard_link(&from, &to).is_ok();
-                match if linked { Ok(Vec::new()) } else { std::fs::read(&from) } {
+                if from.is_file() && std::fs::hard_link(&from, &to).is_ok() {
+                    n += 1;
+                    continue;
+                }
+                match std::fs::read(&from) {
                     Ok(bytes) => {
-                        if !linked {
-                            write_atomic(&to, &bytes).map_err(|e| FormatError::io(&to, e))?;
-                        }
+                        write_atomic(&to, &bytes).map_err(|e| FormatError::io(&to, e))?;
                         n += 1;
                     }
                     Err(_) if f % every != 0 => {}
@@ -334,7 +335,7 @@ fn stage_poses(
                         return Err(MergeError::Refused(format!(
                             "chunk {} lacks its pose file of {cam} frame {f} ({}: {e}); compute the chunk again",
                             chunks[*i].name(),
-                            src.join(&name).display()
+                            from.display()
                         )))
                     }
                 }
