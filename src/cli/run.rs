@@ -169,34 +169,36 @@ pub fn run_with_progress(
     let style = ProgressStyle::with_template("{prefix:>10} [{bar:30}] {percent:>3}% {msg}")
         .expect("template")
         .progress_chars("=> ");
-    let mut open: HashMap<Stage, ProgressBar> = HashMap::new();
+    let mut open: HashMap<Stage, (ProgressBar, std::time::Instant)> = HashMap::new();
     for ev in rx {
         match ev {
             Event::Started(s) => {
                 let b = bars.add(ProgressBar::new(1000).with_style(style.clone()).with_prefix(s.name()));
-                open.insert(s, b);
+                open.insert(s, (b, std::time::Instant::now()));
             }
             Event::Progress { stage, fraction, message } => {
-                if let Some(b) = open.get(&stage) {
+                if let Some((b, _)) = open.get(&stage) {
                     b.set_position((fraction * 1000.0) as u64);
                     b.set_message(message);
                 }
             }
             Event::Finished { stage, cached, summary } => {
-                if let Some(b) = open.remove(&stage) {
+                let took = open.remove(&stage).map(|(b, t0)| {
                     b.finish_and_clear();
-                }
-                let verdict = if cached { "up to date:" } else { "done:" };
+                    t0.elapsed().as_secs_f64()
+                });
+                let verdict =
+                    if cached { "up to date:".to_string() } else { format!("done ({:.2} s):", took.unwrap_or(0.0)) };
                 bars.suspend(|| eprintln!("{:>10} {verdict} {summary}", stage.name()));
             }
             Event::Failed { stage, error } => {
-                if let Some(b) = open.remove(&stage) {
+                if let Some((b, _)) = open.remove(&stage) {
                     b.finish_and_clear();
                 }
                 bars.suspend(|| eprintln!("{:>10} failed: {error}", stage.name()));
             }
             Event::Cancelled(stage) => {
-                if let Some(b) = open.remove(&stage) {
+                if let Some((b, _)) = open.remove(&stage) {
                     b.finish_and_clear();
                 }
                 bars.suspend(|| eprintln!("{:>10} cancelled", stage.name()));

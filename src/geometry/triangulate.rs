@@ -2,7 +2,7 @@
 
 use super::projection::{project_pose, undistort_pixel};
 use crate::scene::{Camera, Pose};
-use nalgebra::{DMatrix, Vector2, Vector3};
+use nalgebra::{Matrix4, Vector2, Vector3, Vector4};
 
 /// One observation of a point: the camera, its pose at that instant, the pixel and a weight.
 #[derive(Debug, Clone, Copy)]
@@ -16,22 +16,27 @@ pub struct View<'a> {
 /// Triangulates by the homogeneous DLT on undistorted normalised coordinates, each view's two rows
 /// scaled by its weight. `None` with fewer than two usable views or a point behind a camera.
 pub fn triangulate_dlt(views: &[View]) -> Option<Vector3<f64>> {
-    let usable: Vec<&View> = views.iter().filter(|v| v.weight > 0.0).collect();
+    let usable: Vec<(Vector2<f64>, &View)> =
+        views.iter().filter(|v| v.weight > 0.0).map(|v| (undistort_pixel(v.camera, v.pixel), v)).collect();
+    dlt_normalised(&usable)
+}
+
+/// The DLT of views whose pixels are already undistorted and normalised (RANSAC undistorts each
+/// view once, not once per pair it is in).
+fn dlt_normalised(usable: &[(Vector2<f64>, &View)]) -> Option<Vector3<f64>> {
     if usable.len() < 2 {
         return None;
     }
-    let mut a = DMatrix::<f64>::zeros(2 * usable.len(), 4);
-    for (i, v) in usable.iter().enumerate() {
-        let n = undistort_pixel(v.camera, v.pixel);
-        // P = [R | t] in normalised coordinates
+    // AᵀA accumulated row by row (A: two rows per view, P = [R | t] in normalised coordinates)
+    let mut ata = Matrix4::<f64>::zeros();
+    for (n, v) in usable {
         let p = |r: usize, c: usize| if c < 3 { v.pose.r[(r, c)] } else { v.pose.t[r] };
-        for c in 0..4 {
-            a[(2 * i, c)] = v.weight * (n.x * p(2, c) - p(0, c));
-            a[(2 * i + 1, c)] = v.weight * (n.y * p(2, c) - p(1, c));
+        for (coord, r) in [(n.x, 0), (n.y, 1)] {
+            let row = Vector4::from_fn(|c, _| v.weight * (coord * p(2, c) - p(r, c)));
+            ata += row * row.transpose();
         }
     }
     // null vector of A = eigenvector of AᵀA with the smallest eigenvalue
-    let ata = a.transpose() * &a;
     let eig = ata.symmetric_eigen();
     let (imin, _) = eig.eigenvalues.iter().enumerate().min_by(|x, y| x.1.total_cmp(y.1))?;
     let h = eig.eigenvectors.column(imin);
@@ -39,7 +44,7 @@ pub fn triangulate_dlt(views: &[View]) -> Option<Vector3<f64>> {
         return None;
     }
     let x = Vector3::new(h[0] / h[3], h[1] / h[3], h[2] / h[3]);
-    let in_front = usable.iter().all(|v| (v.pose.r * x + v.pose.t).z > 0.0);
+    let in_front = usable.iter().all(|(_, v)| (v.pose.r * x + v.pose.t).z > 0.0);
     (in_front && x.iter().all(|c| c.is_finite())).then_some(x)
 }
 
@@ -60,13 +65,14 @@ pub fn triangulate_ransac(views: &[View], threshold: f64) -> Option<(Vector3<f64
         let total = errs.iter().zip(&mask).filter(|(_, m)| **m).map(|(e, _)| e.unwrap_or(0.0)).sum();
         (mask.iter().filter(|m| **m).count(), total, mask)
     };
+    let normalised: Vec<Vector2<f64>> = views.iter().map(|v| undistort_pixel(v.camera, v.pixel)).collect();
     let mut best: Option<(usize, f64, Vec<bool>)> = None;
     for (k, &i) in usable.iter().enumerate() {
         for &j in &usable[k + 1..] {
             if std::ptr::eq(views[i].camera, views[j].camera) {
                 continue;
             }
-            let Some(x) = triangulate_dlt(&[views[i], views[j]]) else { continue };
+            let Some(x) = dlt_normalised(&[(normalised[i], &views[i]), (normalised[j], &views[j])]) else { continue };
             let s = score(x);
             if best.as_ref().is_none_or(|b| s.0 > b.0 || (s.0 == b.0 && s.1 < b.1)) {
                 best = Some(s);
@@ -84,8 +90,9 @@ pub fn triangulate_ransac(views: &[View], threshold: f64) -> Option<(Vector3<f64
     if cameras(&mask) < 2 {
         return None;
     }
-    let inliers: Vec<View> = views.iter().zip(&mask).filter(|(_, m)| **m).map(|(v, _)| *v).collect();
-    let x = triangulate_dlt(&inliers)?;
+    let inliers: Vec<(Vector2<f64>, &View)> =
+        (0..views.len()).filter(|&i| mask[i]).map(|i| (normalised[i], &views[i])).collect();
+    let x = dlt_normalised(&inliers)?;
     let (_, _, mask) = score(x);
     (cameras(&mask) >= 2).then_some((x, mask))
 }

@@ -6,9 +6,13 @@
 //! Levenberg–Marquardt on the sparse normal equations JᵀWJ + λ·diag, factorised by faer's sparse
 //! Cholesky: the Jacobian is block-banded in time (a residual touches at most four joints and one
 //! limb length), so the normal matrix has a fixed sparsity pattern whose symbolic analysis (AMD
-//! ordering) is done once per person and reused by every iteration. The robust term uses IRLS
-//! weights ρ'(r²) (Gauss–Newton for the robust cost, as Ceres and scipy do without the second-order
-//! correction), and steps are accepted on the true robust cost.
+//! ordering) is done once per person and reused by every iteration and by the re-solve after
+//! outliers are removed. The robust term uses IRLS weights ρ'(r²) (Gauss–Newton for the robust
+//! cost, as Ceres and scipy do without the second-order correction), and steps are accepted on the
+//! true robust cost, evaluated without Jacobians. A factorisation is the expensive part, so the
+//! solve stops when the quadratic model promises less than the tolerance, and a step that
+//! overshoots is first shortened along its own direction (the minimum of the parabola through the
+//! two costs and the slope) before the damping is raised and the matrix factorised again.
 
 use super::Track3d;
 use crate::geometry::project_with_jacobian;
@@ -95,7 +99,9 @@ pub struct Observation<'a> {
     pub weight: f64,
 }
 
-/// A residual row: up to four joint variables (3 columns each) and one limb length.
+/// A residual row of the priors E_M, E_L and E_S: up to four joint variables (3 columns each) and
+/// one limb length. (The image term E_I and the anchors E_P touch one joint each: they are added to
+/// the joint's 3×3 block directly, without rows.)
 struct Row {
     joints: [(usize, [f64; 3]); 4],
     n_joints: usize,
@@ -104,29 +110,9 @@ struct Row {
     limb: Option<(usize, f64)>,
     /// The residual, in its σ units.
     value: f64,
-    /// The keypoint's confidence (image rows), else 1.
-    weight: f64,
-    /// Image rows carry the Cauchy ρ; the prior rows are plain squares.
-    robust: bool,
 }
 
 impl Row {
-    /// This row's share of E: confidence · c² ln(1 + r²/c²) for image rows, r² for the priors.
-    fn cost(&self, c: f64) -> f64 {
-        if self.robust {
-            self.weight * c * c * (self.value * self.value / (c * c)).ln_1p()
-        } else {
-            self.weight * self.value * self.value
-        }
-    }
-    /// The IRLS weight ρ'(r²) · confidence.
-    fn irls(&self, c: f64) -> f64 {
-        if self.robust {
-            self.weight / (1.0 + self.value * self.value / (c * c))
-        } else {
-            self.weight
-        }
-    }
     /// (scalar column, ∂r/∂column) — the same list, in the same order, at every estimate.
     fn entries(&self, n_joint_vars: usize, out: &mut Vec<(usize, f64)>) {
         out.clear();
@@ -142,19 +128,36 @@ impl Row {
     }
 }
 
-/// The normal matrix's fixed pattern (upper triangle), where each row's products land, and the
-/// symbolic Cholesky factorisation of that pattern.
+/// The robust share of E of one image coordinate's residual r (in σ_I): confidence · c² ln(1 + r²/c²).
+fn cauchy(weight: f64, r: f64, c: f64) -> f64 {
+    weight * c * c * (r * r / (c * c)).ln_1p()
+}
+
+/// The normal matrix's fixed pattern (upper triangle), where each prior row's products land, each
+/// joint's 3×3 block, and the symbolic Cholesky factorisation of that pattern. It depends only on
+/// the variables and on which prior terms are on, so one person's solves share it (the re-solve
+/// after outliers are removed too: observations and anchors touch only the joints' own blocks).
 struct Normal {
     pattern: SymbolicSparseColMat<usize>,
     symbolic: SymbolicLlt<usize>,
-    /// For each row, for each entry pair (a, b) with column(a) ≤ column(b): its slot in the values.
+    /// For each prior row, for each entry pair (a, b) with column(a) ≤ column(b): its slot in the values.
     slots: Vec<u32>,
+    /// For each joint variable: the slots of its block's upper triangle (xx, xy, xz, yy, yz, zz).
+    blocks: Vec<[u32; 6]>,
     diagonal: Vec<usize>,
+    /// The prior rows and dimension it was built for.
+    shape: (usize, usize),
 }
+
+/// The (a, b) coordinate pairs of a joint's upper 3×3 block, in `Normal::blocks` order.
+const BLOCK: [(usize, usize); 6] = [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)];
 
 impl Normal {
     fn new(rows: &[Row], nv: usize, dim: usize) -> Option<Normal> {
         let mut pairs: Vec<(u32, u32)> = (0..dim as u32).map(|i| (i, i)).collect(); // (column, row)
+        for v in 0..nv {
+            pairs.extend(BLOCK.iter().map(|&(a, b)| ((3 * v + b) as u32, (3 * v + a) as u32)));
+        }
         let mut e = Vec::new();
         for r in rows {
             r.entries(nv, &mut e);
@@ -191,47 +194,57 @@ impl Normal {
                 }
             }
         }
+        let blocks = (0..nv).map(|v| BLOCK.map(|(a, b)| find(3 * v + a, 3 * v + b) as u32)).collect();
         let diagonal = (0..dim).map(|i| find(i, i)).collect();
         let pattern = SymbolicSparseColMat::new_checked(dim, dim, col_ptr, None, row_idx);
         let symbolic = SymbolicLlt::try_new(pattern.as_ref(), Side::Upper).ok()?;
-        Some(Normal { pattern, symbolic, slots, diagonal })
+        Some(Normal { pattern, symbolic, slots, blocks, diagonal, shape: (rows.len(), dim) })
     }
 
-    /// JᵀWJ (upper triangle values) and the gradient JᵀWr at the rows' estimate.
-    fn assemble(&self, rows: &[Row], nv: usize, dim: usize, c: f64) -> (Vec<f64>, Vec<f64>) {
-        let mut h = vec![0.0; self.pattern.row_idx().len()];
-        let mut g = vec![0.0; dim];
+    /// Adds the prior rows' JᵀJ (upper triangle values) and Jᵀr.
+    fn add_rows(&self, rows: &[Row], nv: usize, h: &mut [f64], g: &mut [f64]) {
         let mut e = Vec::new();
         let mut slot = self.slots.iter();
         for r in rows {
-            let w = r.irls(c);
             r.entries(nv, &mut e);
             for a in &e {
-                g[a.0] += w * a.1 * r.value;
+                g[a.0] += a.1 * r.value;
                 for b in &e {
                     if a.0 <= b.0 {
-                        h[*slot.next().expect("one slot per pair") as usize] += w * a.1 * b.1;
+                        h[*slot.next().expect("one slot per pair") as usize] += a.1 * b.1;
                     }
                 }
             }
         }
-        (h, g)
     }
 
-    /// Solves (H + λ·diag(H)) δ = −g; `None` when the damped matrix is not positive definite.
-    fn solve(&self, h: &[f64], g: &[f64], damping: f64) -> Option<Vec<f64>> {
+    /// Adds w·dᵀd and w·r·d of one residual that touches joint `v` only (d: ∂r/∂x_v).
+    fn add_joint(&self, v: usize, d: [f64; 3], r: f64, w: f64, h: &mut [f64], g: &mut [f64]) {
+        for k in 0..3 {
+            g[3 * v + k] += w * d[k] * r;
+        }
+        for (&slot, &(a, b)) in self.blocks[v].iter().zip(&BLOCK) {
+            h[slot as usize] += w * d[a] * d[b];
+        }
+    }
+
+    /// Solves (H + λD) δ = −g, D = diag(H) (Marquardt's scaling); also returns δᵀDδ. `None` when
+    /// the damped matrix is not positive definite.
+    fn solve(&self, h: &[f64], g: &[f64], damping: f64) -> Option<(Vec<f64>, f64)> {
         let mut vals = h.to_vec();
         let scale = self.diagonal.iter().map(|&i| h[i]).fold(0.0, f64::max).max(1e-12);
-        for &i in &self.diagonal {
-            // Marquardt's scaling, with a floor for variables the rows barely touch
-            vals[i] += damping * h[i].max(1e-9 * scale);
+        // with a floor for variables the rows barely touch
+        let d: Vec<f64> = self.diagonal.iter().map(|&i| h[i].max(1e-9 * scale)).collect();
+        for (&i, d) in self.diagonal.iter().zip(&d) {
+            vals[i] += damping * d;
         }
         let mat = SparseColMatRef::new(self.pattern.as_ref(), &vals);
         let llt = Llt::try_new_with_symbolic(self.symbolic.clone(), mat, Side::Upper).ok()?;
         let mut rhs = Mat::from_fn(g.len(), 1, |i, _| -g[i]);
         llt.solve_in_place(rhs.as_mut());
         let delta: Vec<f64> = (0..g.len()).map(|i| rhs[(i, 0)]).collect();
-        delta.iter().all(|d| d.is_finite()).then_some(delta)
+        let d_delta = delta.iter().zip(&d).map(|(x, d)| d * x * x).sum();
+        delta.iter().all(|d| d.is_finite()).then_some((delta, d_delta))
     }
 }
 
@@ -263,6 +276,8 @@ pub struct Problem<'a> {
     pub fps: f64,
     /// E_P: (variable, first guess) for the joints that the per-frame triangulation did not find.
     pub anchors: Vec<(usize, Vector3<f64>)>,
+    /// The normal matrix's pattern and symbolic factorisation, kept for the next solve.
+    normal: Option<Normal>,
 }
 
 impl<'a> Problem<'a> {
@@ -291,7 +306,7 @@ impl<'a> Problem<'a> {
             }
         }
         let lengths = median_lengths(layout, init);
-        Problem { layout, vars, x, lengths, observations: Vec::new(), fps, anchors: Vec::new() }
+        Problem { layout, vars, x, lengths, observations: Vec::new(), fps, anchors: Vec::new(), normal: None }
     }
 
     /// Variables for every joint of every frame of `guess` (frame → one first guess per joint);
@@ -320,53 +335,15 @@ impl<'a> Problem<'a> {
                     .unwrap_or(0.3)
             })
             .collect();
-        Problem { layout, vars, x, lengths, observations: Vec::new(), fps, anchors }
+        Problem { layout, vars, x, lengths, observations: Vec::new(), fps, anchors, normal: None }
     }
 
-    fn rows(&self, p: &SolveParams) -> Vec<Row> {
-        let mut rows = Vec::new();
-        self.rows_into(p, &mut rows);
-        rows
-    }
-
-    /// The residual rows at the current estimate, into `rows` (cleared; its allocation is reused:
-    /// the solve evaluates them at every trial step, tens of thousands of rows each time).
-    fn rows_into(&self, p: &SolveParams, rows: &mut Vec<Row>) {
+    /// The prior rows E_M, E_L, E_S at the current estimate, into `rows` (cleared; its allocation is
+    /// reused: the solve evaluates them at every trial step, tens of thousands of rows each time).
+    fn prior_rows_into(&self, p: &SolveParams, rows: &mut Vec<Row>) {
         let spec = self.layout.spec();
         rows.clear();
-        // E_P: the weak prior of the joints without a triangulation, per coordinate
-        for &(v, g) in self.anchors.iter().filter(|_| p.sigma_prior.is_finite()) {
-            let s = 1.0 / p.sigma_prior;
-            for k in 0..3 {
-                rows.push(Row {
-                    joints: [(v, [s; 3]), Z, Z, Z],
-                    n_joints: 1,
-                    axis: Some(k),
-                    limb: None,
-                    value: (self.x[v][k] - g[k]) * s,
-                    weight: 1.0,
-                    robust: false,
-                });
-            }
-        }
-        // E_I: reprojection, one robust row per image coordinate
-        for o in &self.observations {
-            let (e, d) = match project_with_jacobian(o.camera, o.frame, self.x[o.var]) {
-                Some((px, j)) => ((px - o.pixel) / p.sigma_image, j / p.sigma_image),
-                None => (Vector2::new(BEHIND, BEHIND), nalgebra::Matrix2x3::zeros()),
-            };
-            for c in 0..2 {
-                rows.push(Row {
-                    joints: [(o.var, [d[(c, 0)], d[(c, 1)], d[(c, 2)]]), Z, Z, Z],
-                    n_joints: 1,
-                    axis: None,
-                    limb: None,
-                    value: e[c],
-                    weight: o.weight,
-                    robust: true,
-                });
-            }
-        }
+        let z = Z;
         for (&(t, j), &v) in &self.vars {
             // E_M: constant velocity between consecutive frames (an infinite σ_M turns it off)
             if let (true, Some(&w)) = (p.sigma_motion.is_finite(), self.vars.get(&(t + 1, j))) {
@@ -374,13 +351,11 @@ impl<'a> Problem<'a> {
                 let diff = (self.x[w] - self.x[v]) * s;
                 for k in 0..3 {
                     rows.push(Row {
-                        joints: [(v, [-s; 3]), (w, [s; 3]), Z, Z],
+                        joints: [(v, [-s; 3]), (w, [s; 3]), z, z],
                         n_joints: 2,
                         axis: Some(k),
                         limb: None,
                         value: diff[k],
-                        weight: 1.0,
-                        robust: false,
                     });
                 }
             }
@@ -401,13 +376,11 @@ impl<'a> Problem<'a> {
                     let s = 1.0 / p.sigma_limb;
                     // r = (L̄ − |xa − xb|)/σ
                     rows.push(Row {
-                        joints: [(va, [-u.x * s, -u.y * s, -u.z * s]), (vb, [u.x * s, u.y * s, u.z * s]), Z, Z],
+                        joints: [(va, [-u.x * s, -u.y * s, -u.z * s]), (vb, [u.x * s, u.y * s, u.z * s]), z, z],
                         n_joints: 2,
                         axis: None,
                         limb: Some((q, s)),
                         value: (self.lengths[q] - n) * s,
-                        weight: 1.0,
-                        robust: false,
                     });
                 }
             }
@@ -426,74 +399,137 @@ impl<'a> Problem<'a> {
                         axis: None,
                         limb: None,
                         value: (ln - rn) * s,
-                        weight: 1.0,
-                        robust: false,
                     });
                 }
             }
         }
     }
 
+    /// E at the current estimate, the prior rows left in `rows` (for the linearisation, when the
+    /// estimate is kept). Trial steps need only this: the image term is projected without Jacobians.
+    fn cost_into(&self, p: &SolveParams, rows: &mut Vec<Row>) -> f64 {
+        self.prior_rows_into(p, rows);
+        let c = p.robust;
+        let mut e: f64 = rows.iter().map(|r| r.value * r.value).sum();
+        // E_P: the weak prior of the joints without a triangulation
+        if p.sigma_prior.is_finite() {
+            e += self.anchors.iter().map(|(v, g)| (self.x[*v] - g).norm_squared()).sum::<f64>() / p.sigma_prior.powi(2);
+        }
+        // E_I: reprojection, robust per image coordinate
+        for o in &self.observations {
+            e += match crate::geometry::project(o.camera, o.frame, self.x[o.var]) {
+                Some(px) => {
+                    let r = (px - o.pixel) / p.sigma_image;
+                    cauchy(o.weight, r.x, c) + cauchy(o.weight, r.y, c)
+                }
+                None => 2.0 * cauchy(o.weight, BEHIND, c),
+            };
+        }
+        e
+    }
+
+    /// JᵀWJ (the normal pattern's values) and JᵀWr at the current estimate, `rows` being its prior
+    /// rows. The robust term uses IRLS weights ρ'(r²).
+    fn linearize(&self, p: &SolveParams, normal: &Normal, rows: &[Row]) -> (Vec<f64>, Vec<f64>) {
+        let (nv, dim) = self.dims();
+        let mut h = vec![0.0; normal.pattern.row_idx().len()];
+        let mut g = vec![0.0; dim];
+        normal.add_rows(rows, nv, &mut h, &mut g);
+        if p.sigma_prior.is_finite() {
+            let s = 1.0 / p.sigma_prior;
+            for &(v, guess) in &self.anchors {
+                for k in 0..3 {
+                    let mut d = [0.0; 3];
+                    d[k] = s;
+                    normal.add_joint(v, d, (self.x[v][k] - guess[k]) * s, 1.0, &mut h, &mut g);
+                }
+            }
+        }
+        let c2 = p.robust * p.robust;
+        for o in &self.observations {
+            // behind the camera: the largest cost and no slope (nothing to add)
+            let Some((px, j)) = project_with_jacobian(o.camera, o.frame, self.x[o.var]) else { continue };
+            let r = (px - o.pixel) / p.sigma_image;
+            for c in 0..2 {
+                let d = [j[(c, 0)] / p.sigma_image, j[(c, 1)] / p.sigma_image, j[(c, 2)] / p.sigma_image];
+                let w = o.weight / (1.0 + r[c] * r[c] / c2);
+                normal.add_joint(o.var, d, r[c], w, &mut h, &mut g);
+            }
+        }
+        (h, g)
+    }
+
     fn dims(&self) -> (usize, usize) {
         (self.x.len(), 3 * self.x.len() + self.lengths.len())
     }
 
-    /// ∇E over [joints…, limb lengths…] (for tests of the Jacobian).
-    pub fn gradient(&self, p: &SolveParams) -> Vec<f64> {
+    /// This problem's normal pattern: the one kept from the last solve while it fits, else built.
+    fn normal_for(&mut self, rows: &[Row]) -> Option<Normal> {
         let (nv, dim) = self.dims();
-        let mut g = vec![0.0; dim];
-        let mut e = Vec::new();
-        for r in self.rows(p) {
-            let w = 2.0 * r.irls(p.robust) * r.value;
-            r.entries(nv, &mut e);
-            for &(c, d) in &e {
-                g[c] += w * d;
-            }
+        match self.normal.take() {
+            Some(n) if n.shape == (rows.len(), dim) => Some(n),
+            _ => Normal::new(rows, nv, dim),
         }
-        g
+    }
+
+    /// ∇E over [joints…, limb lengths…] (for tests of the Jacobian).
+    pub fn gradient(&mut self, p: &SolveParams) -> Vec<f64> {
+        let mut rows = Vec::new();
+        self.cost_into(p, &mut rows);
+        let Some(normal) = self.normal_for(&rows) else { return vec![0.0; self.dims().1] };
+        let (_, g) = self.linearize(p, &normal, &rows);
+        self.normal = Some(normal);
+        // E = Σ w r²: ∇E = 2 Jᵀ W r (for the robust rows with W = ρ'(r²))
+        g.into_iter().map(|x| 2.0 * x).collect()
     }
 
     /// E at the current estimate (the robust cost itself).
     pub fn energy(&self, p: &SolveParams) -> f64 {
-        self.rows(p).iter().map(|r| r.cost(p.robust)).sum()
+        self.cost_into(p, &mut Vec::new())
     }
 
-    fn step(&mut self, delta: &[f64]) {
+    /// x += α·δ.
+    fn step(&mut self, delta: &[f64], alpha: f64) {
         let nv = self.x.len();
         for v in 0..nv {
-            self.x[v] += Vector3::new(delta[3 * v], delta[3 * v + 1], delta[3 * v + 2]);
+            self.x[v] += Vector3::new(delta[3 * v], delta[3 * v + 1], delta[3 * v + 2]) * alpha;
         }
         for (l, x) in self.lengths.iter_mut().enumerate() {
-            *x += delta[3 * nv + l];
+            *x += alpha * delta[3 * nv + l];
         }
     }
 
     /// Levenberg–Marquardt; returns the energy after each accepted step.
     pub fn solve(&mut self, p: &SolveParams) -> Vec<f64> {
-        let (nv, dim) = self.dims();
-        let mut rows = self.rows(p);
-        let mut trial = Vec::with_capacity(rows.len());
-        let mut history = vec![rows.iter().map(|r| r.cost(p.robust)).sum::<f64>()];
+        let (_, dim) = self.dims();
+        let mut rows = Vec::new();
+        let mut trial = Vec::new();
+        let mut history = vec![self.cost_into(p, &mut rows)];
         if dim == 0 {
             return history;
         }
-        let Some(normal) = Normal::new(&rows, nv, dim) else { return history };
+        let Some(normal) = self.normal_for(&rows) else { return history };
         let mut damping = 1e-4;
         'outer: for _ in 0..p.iterations {
-            let (h, g) = normal.assemble(&rows, nv, dim, p.robust);
+            let (h, g) = self.linearize(p, &normal, &rows);
             let last = *history.last().expect("not empty");
             loop {
                 if damping > 1e10 {
                     break 'outer;
                 }
-                let Some(delta) = normal.solve(&h, &g, damping) else {
+                let Some((delta, d_delta)) = normal.solve(&h, &g, damping) else {
                     damping *= 10.0;
                     continue;
                 };
+                // the quadratic model's decrease: E ≈ E₀ + 2gᵀδ + δᵀHδ with (H + λD)δ = −g gives
+                // E₀ − E(δ) = −gᵀδ + λ·δᵀDδ. Below the tolerance no step can be worth its factorisation.
+                let g_delta: f64 = g.iter().zip(&delta).map(|(a, b)| a * b).sum();
+                if -g_delta + damping * d_delta < p.tolerance * last {
+                    break 'outer;
+                }
                 let before = (self.x.clone(), self.lengths.clone());
-                self.step(&delta);
-                self.rows_into(p, &mut trial);
-                let e: f64 = trial.iter().map(|r| r.cost(p.robust)).sum();
+                self.step(&delta, 1.0);
+                let e = self.cost_into(p, &mut trial);
                 if e < last {
                     std::mem::swap(&mut rows, &mut trial);
                     history.push(e);
@@ -503,10 +539,28 @@ impl<'a> Problem<'a> {
                     }
                     break;
                 }
-                (self.x, self.lengths) = before;
+                // Too far: before a new factorisation, the minimum of the parabola through E(0),
+                // E'(0) = 2gᵀδ and E(1) along the same direction (a backtracking line search step).
+                (self.x, self.lengths) = before.clone();
+                let (slope, curvature) = (2.0 * g_delta, e - last - 2.0 * g_delta);
+                if slope < 0.0 && curvature > 0.0 && curvature.is_finite() {
+                    let alpha = (-slope / (2.0 * curvature)).clamp(0.1, 0.5);
+                    self.step(&delta, alpha);
+                    let e = self.cost_into(p, &mut trial);
+                    if e < last {
+                        std::mem::swap(&mut rows, &mut trial);
+                        history.push(e);
+                        if (last - e) / last.max(1e-300) < p.tolerance {
+                            break 'outer;
+                        }
+                        break;
+                    }
+                    (self.x, self.lengths) = before;
+                }
                 damping *= 10.0;
             }
         }
+        self.normal = Some(normal);
         history
     }
 
