@@ -207,6 +207,9 @@ pub fn solve_people(
 ) -> BTreeMap<i64, Skeleton> {
     use rayon::prelude::*;
     let people: Vec<(&i64, &Track3d)> = init.iter().collect();
+    // as many people as threads: one person per thread, each factorisation sequential (nesting
+    // them measured ~7 % slower on 4 people over 2 threads)
+    let inner = if people.len() >= rayon::current_num_threads() { faer::Par::Seq } else { faer::Par::rayon(0) };
     let p = &if p.baseline_only { ReconParams { solve: p.solve.per_frame(), ..p.clone() } } else { p.clone() };
     let fps = scene.timeline.reference_fps;
     people
@@ -214,6 +217,7 @@ pub fn solve_people(
         .filter_map(|(person, track)| {
             let t0 = std::time::Instant::now();
             let (mut prob, mut seen) = person_problem(scene, ids, **person, track, p)?;
+            prob.parallelism = inner;
             let t1 = t0.elapsed().as_secs_f64();
             let first = prob.solve(&p.solve).len() - 1;
             let t2 = t0.elapsed().as_secs_f64();

@@ -17,10 +17,11 @@
 use super::Track3d;
 use crate::geometry::project_with_jacobian;
 use crate::scene::{Camera, Layout};
-use faer::linalg::solvers::Solve;
-use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
+use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
+use faer::linalg::cholesky::llt::factor::LltRegularization;
+use faer::sparse::linalg::cholesky::{factorize_symbolic_cholesky, SymbolicCholesky, SymmetricOrdering};
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
-use faer::{Mat, Side};
+use faer::{Conj, Mat, Par, Side};
 use nalgebra::{Vector2, Vector3};
 use std::collections::BTreeMap;
 
@@ -139,7 +140,7 @@ fn cauchy(weight: f64, r: f64, c: f64) -> f64 {
 /// after outliers are removed too: observations and anchors touch only the joints' own blocks).
 struct Normal {
     pattern: SymbolicSparseColMat<usize>,
-    symbolic: SymbolicLlt<usize>,
+    symbolic: SymbolicCholesky<usize>,
     /// For each prior row, for each entry pair (a, b) with column(a) ≤ column(b): its slot in the values.
     slots: Vec<u32>,
     /// For each joint variable: the slots of its block's upper triangle (xx, xy, xz, yy, yz, zz).
@@ -197,7 +198,9 @@ impl Normal {
         let blocks = (0..nv).map(|v| BLOCK.map(|(a, b)| find(3 * v + a, 3 * v + b) as u32)).collect();
         let diagonal = (0..dim).map(|i| find(i, i)).collect();
         let pattern = SymbolicSparseColMat::new_checked(dim, dim, col_ptr, None, row_idx);
-        let symbolic = SymbolicLlt::try_new(pattern.as_ref(), Side::Upper).ok()?;
+        let symbolic =
+            factorize_symbolic_cholesky(pattern.as_ref(), Side::Upper, SymmetricOrdering::Amd, Default::default())
+                .ok()?;
         Some(Normal { pattern, symbolic, slots, blocks, diagonal, shape: (rows.len(), dim) })
     }
 
@@ -230,7 +233,7 @@ impl Normal {
 
     /// Solves (H + λD) δ = −g, D = diag(H) (Marquardt's scaling); also returns δᵀDδ. `None` when
     /// the damped matrix is not positive definite.
-    fn solve(&self, h: &[f64], g: &[f64], damping: f64) -> Option<(Vec<f64>, f64)> {
+    fn solve(&self, h: &[f64], g: &[f64], damping: f64, par: Par) -> Option<(Vec<f64>, f64)> {
         let mut vals = h.to_vec();
         let scale = self.diagonal.iter().map(|&i| h[i]).fold(0.0, f64::max).max(1e-12);
         // with a floor for variables the rows barely touch
@@ -239,9 +242,26 @@ impl Normal {
             vals[i] += damping * d;
         }
         let mat = SparseColMatRef::new(self.pattern.as_ref(), &vals);
-        let llt = Llt::try_new_with_symbolic(self.symbolic.clone(), mat, Side::Upper).ok()?;
+        let mut factor = vec![0.0; self.symbolic.len_val()];
+        let mut scratch = MemBuffer::new(StackReq::any_of(&[
+            self.symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
+            self.symbolic.solve_in_place_scratch::<f64>(1, par),
+        ]));
+        let stack = MemStack::new(&mut scratch);
+        let llt = self
+            .symbolic
+            .factorize_numeric_llt(
+                &mut factor,
+                mat,
+                Side::Upper,
+                LltRegularization::default(),
+                par,
+                stack,
+                Default::default(),
+            )
+            .ok()?;
         let mut rhs = Mat::from_fn(g.len(), 1, |i, _| -g[i]);
-        llt.solve_in_place(rhs.as_mut());
+        llt.solve_in_place_with_conj(Conj::No, rhs.as_mut(), par, stack);
         let delta: Vec<f64> = (0..g.len()).map(|i| rhs[(i, 0)]).collect();
         let d_delta = delta.iter().zip(&d).map(|(x, d)| d * x * x).sum();
         delta.iter().all(|d| d.is_finite()).then_some((delta, d_delta))
@@ -278,6 +298,8 @@ pub struct Problem<'a> {
     pub anchors: Vec<(usize, Vector3<f64>)>,
     /// The normal matrix's pattern and symbolic factorisation, kept for the next solve.
     normal: Option<Normal>,
+    /// Threads for the factorisation: sequential when people are solved in parallel already.
+    pub parallelism: Par,
 }
 
 impl<'a> Problem<'a> {
@@ -306,7 +328,17 @@ impl<'a> Problem<'a> {
             }
         }
         let lengths = median_lengths(layout, init);
-        Problem { layout, vars, x, lengths, observations: Vec::new(), fps, anchors: Vec::new(), normal: None }
+        Problem {
+            layout,
+            vars,
+            x,
+            lengths,
+            observations: Vec::new(),
+            fps,
+            anchors: Vec::new(),
+            normal: None,
+            parallelism: Par::rayon(0),
+        }
     }
 
     /// Variables for every joint of every frame of `guess` (frame → one first guess per joint);
@@ -335,7 +367,17 @@ impl<'a> Problem<'a> {
                     .unwrap_or(0.3)
             })
             .collect();
-        Problem { layout, vars, x, lengths, observations: Vec::new(), fps, anchors, normal: None }
+        Problem {
+            layout,
+            vars,
+            x,
+            lengths,
+            observations: Vec::new(),
+            fps,
+            anchors,
+            normal: None,
+            parallelism: Par::rayon(0),
+        }
     }
 
     /// The prior rows E_M, E_L, E_S at the current estimate, into `rows` (cleared; its allocation is
@@ -517,7 +559,7 @@ impl<'a> Problem<'a> {
                 if damping > 1e10 {
                     break 'outer;
                 }
-                let Some((delta, d_delta)) = normal.solve(&h, &g, damping) else {
+                let Some((delta, d_delta)) = normal.solve(&h, &g, damping, self.parallelism) else {
                     damping *= 10.0;
                     continue;
                 };
