@@ -135,12 +135,24 @@ fn support_breakdown(
     let at: std::collections::HashMap<(i64, i64, &str), [f64; 3]> =
         truth.iter().map(|r| ((r.person, r.frame, r.joint.as_str()), r.xyz)).collect();
     let mut by: std::collections::BTreeMap<(u32, String), Vec<f64>> = Default::default();
+    let mut dz: std::collections::BTreeMap<(u32, String), Vec<f64>> = Default::default();
     for r in rows {
         let (Some(t), Some((v, _))) = (matched.get(&r.person), r.support) else { continue };
         let Some(x) = at.get(&(*t, r.frame, r.joint.as_str())) else { continue };
         let e = ((r.xyz[0] - x[0]).powi(2) + (r.xyz[1] - x[1]).powi(2) + (r.xyz[2] - x[2]).powi(2)).sqrt();
         let part = r.joint.trim_start_matches(['L', 'R']).to_string();
+        dz.entry((v.min(2), part.clone())).or_default().push(r.xyz[2] - x[2]);
         by.entry((v.min(2), part)).or_default().push(e);
+    }
+    for ((v, part), mut e) in dz {
+        e.sort_by(f64::total_cmp);
+        let n = e.len();
+        println!(
+            "    dz views {v} {part:<10} p10 {:>6.1} median {:>6.1} p90 {:>6.1} mm",
+            1000.0 * e[n / 10],
+            1000.0 * e[n / 2],
+            1000.0 * e[n * 9 / 10]
+        );
     }
     for ((v, part), mut e) in by {
         e.sort_by(f64::total_cmp);

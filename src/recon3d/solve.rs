@@ -1,7 +1,9 @@
 //! The spatiotemporal skeleton (paper §5.2, Table 6): for one person over the whole sequence,
 //! minimise E = E_I + E_L + E_S + E_M over the joints K and the mean limb lengths L̄ — robust
 //! (Cauchy) reprojection residuals over σ_I, limb lengths against L̄ over σ_L, left/right limb
-//! symmetry over σ_S, and constant velocity (first differences over σ_M·Δt).
+//! symmetry over σ_S, and constant velocity (first differences over σ_M·Δt). E_L also holds the
+//! layout's rigid pairs (torso widths and diagonals, the head) at this person's own measured
+//! distances, each over its measured spread: with them a torso one camera sees has one depth.
 //!
 //! Levenberg–Marquardt on the sparse normal equations JᵀWJ + λ·diag, factorised by faer's sparse
 //! Cholesky: the Jacobian is block-banded in time (a residual touches at most four joints and one
@@ -286,6 +288,29 @@ fn median_length<'v>(
     l.get(l.len() / 2).copied()
 }
 
+/// Each rigid pair's median distance and robust spread (1.4826 × the median absolute deviation)
+/// over the frames where both its ends were triangulated; pairs seen in fewer than three are left out.
+fn measured_rigid(layout: Layout, init: &Track3d) -> Vec<(usize, usize, f64, f64)> {
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    layout
+        .spec()
+        .rigid
+        .iter()
+        .filter_map(|&(a, b)| {
+            let mut d: Vec<f64> = init.values().filter_map(|v| Some((v[a]? - v[b]?).norm())).collect();
+            if d.len() < 3 {
+                return None;
+            }
+            let m = median(&mut d);
+            let mut dev: Vec<f64> = d.iter().map(|x| (x - m).abs()).collect();
+            Some((a, b, m, 1.4826 * median(&mut dev)))
+        })
+        .collect()
+}
+
 /// The person's unknowns: which (frame, joint) has a variable, its index.
 pub struct Problem<'a> {
     pub layout: Layout,
@@ -296,6 +321,10 @@ pub struct Problem<'a> {
     pub fps: f64,
     /// E_P: (variable, first guess) for the joints that the per-frame triangulation did not find.
     pub anchors: Vec<(usize, Vector3<f64>)>,
+    /// The layout's rigid pairs as this person's own frames measured them: (a, b, median distance,
+    /// robust spread) over the frames where both ends were triangulated (pairs never measured are
+    /// left out). E_L holds them like limbs, each with its own measured σ.
+    pub rigid: Vec<(usize, usize, f64, f64)>,
     /// The normal matrix's pattern and symbolic factorisation, kept for the next solve.
     normal: Option<Normal>,
     /// Threads for the factorisation: sequential when people are solved in parallel already.
@@ -336,6 +365,7 @@ impl<'a> Problem<'a> {
             observations: Vec::new(),
             fps,
             anchors: Vec::new(),
+            rigid: measured_rigid(layout, init),
             normal: None,
             parallelism: Par::rayon(0),
         }
@@ -375,6 +405,7 @@ impl<'a> Problem<'a> {
             observations: Vec::new(),
             fps,
             anchors,
+            rigid: measured_rigid(layout, init),
             normal: None,
             parallelism: Par::rayon(0),
         }
@@ -425,6 +456,20 @@ impl<'a> Problem<'a> {
                         value: (self.lengths[q] - n) * s,
                     });
                 }
+            }
+            // the rigid pairs: r = (d̄ − |xa − xb|)/σ, σ this person's measured spread (at least σ_L)
+            for &(a, b, length, spread) in self.rigid.iter().filter(|_| p.sigma_limb.is_finite()) {
+                let (Some(&va), Some(&vb)) = (self.vars.get(&(t, a)), self.vars.get(&(t, b))) else { continue };
+                let d = self.x[va] - self.x[vb];
+                let n = d.norm().max(1e-9);
+                let (u, s) = (d / n, 1.0 / spread.max(p.sigma_limb));
+                rows.push(Row {
+                    joints: [(va, [-u.x * s, -u.y * s, -u.z * s]), (vb, [u.x * s, u.y * s, u.z * s]), z, z],
+                    n_joints: 2,
+                    axis: None,
+                    limb: None,
+                    value: (length - n) * s,
+                });
             }
             for &(l, r) in &spec.mirror_limbs {
                 if let (Some((la, lb, lu, ln)), Some((ra, rb, ru, rn))) = (limb(l), limb(r)) {
@@ -753,6 +798,42 @@ mod tests {
             for (q, &(a, b)) in spec.limbs.iter().enumerate() {
                 let l = (v[a].unwrap() - v[b].unwrap()).norm();
                 assert!((l - p.lengths[q]).abs() < 0.03, "frame {t} limb {q}: {l} vs {}", p.lengths[q]);
+            }
+        }
+    }
+
+    #[test]
+    fn a_torso_seen_by_one_camera_keeps_its_measured_shape() {
+        let cams = cams();
+        let (mut p, truth) = problem(&cams, 12, 1.0, 0.0);
+        let j = |n: &str| Layout::Coco18.joint_index(n).unwrap();
+        let (ls, rs, lh, rh) = (j("LShoulder"), j("RShoulder"), j("LHip"), j("RHip"));
+        // the rigid pairs are this person's own measured distances
+        let width = (truth[0][ls] - truth[0][rs]).norm();
+        let measured = p.rigid.iter().find(|r| (r.0, r.1) == (ls, rs)).expect("shoulder width measured");
+        assert!((measured.2 - width).abs() < 0.01, "shoulder width {} vs {width}", measured.2);
+        // frames 4–7: one camera sees the person, and the right shoulder and hip start 25 cm off
+        // along that camera's ray (a wrong depth, which the one view cannot see and a limb's length
+        // from the neck allows); no motion term to pull them back from the frames around
+        let first: *const Camera = &cams[0];
+        let stretch: std::collections::HashSet<usize> =
+            p.vars.iter().filter(|((t, _), _)| (4..8).contains(t)).map(|(_, v)| *v).collect();
+        p.observations.retain(|o| !stretch.contains(&o.var) || std::ptr::eq(o.camera, first));
+        let centre = cams[0].pose(0).centre();
+        for t in 4..8 {
+            for k in [rs, rh] {
+                let v = p.vars[&(t, k)];
+                let ray = (p.x[v] - centre).normalize();
+                p.x[v] -= ray * 0.25;
+            }
+        }
+        p.solve(&SolveParams { sigma_motion: f64::INFINITY, ..Default::default() });
+        let track = p.track();
+        for t in 4..8usize {
+            let (v, want) = (&track[&(t as i64)], &truth[t]);
+            for (a, b) in [(ls, rs), (lh, rh), (ls, rh), (rs, lh)] {
+                let (got, true_d) = ((v[a].unwrap() - v[b].unwrap()).norm(), (want[a] - want[b]).norm());
+                assert!((got - true_d).abs() < 0.02, "frame {t}: joints {a}–{b} {got:.3} m apart, truly {true_d:.3}");
             }
         }
     }

@@ -32,7 +32,27 @@ pub struct LayoutSpec {
     pub mirror_joints: Vec<(usize, usize)>,
     /// Left/right limb pairs, as indices into `limbs` (for the symmetry term).
     pub mirror_limbs: Vec<(usize, usize)>,
+    /// Joint pairs that are not limbs but keep their distance on a body: across the torso (shoulder
+    /// and hip widths, shoulder to hip) and the head (ear to ear, eye to eye, nose to ear). With
+    /// the limbs they make the torso and the head near-rigid, so that one view of them fixes their
+    /// depth (a rigid body's pose from one view) where the kinematic tree alone leaves it free.
+    pub rigid: Vec<(usize, usize)>,
 }
+
+/// The candidate rigid pairs by name; a layout keeps those whose joints it has and that are not
+/// already limbs.
+const RIGID_PAIRS: &[(&str, &str)] = &[
+    ("LShoulder", "RShoulder"),
+    ("LHip", "RHip"),
+    ("LShoulder", "LHip"),
+    ("RShoulder", "RHip"),
+    ("LShoulder", "RHip"),
+    ("RShoulder", "LHip"),
+    ("LEar", "REar"),
+    ("LEye", "REye"),
+    ("Nose", "LEar"),
+    ("Nose", "REar"),
+];
 
 const BODY_25: &[&str] = &[
     "Nose",
@@ -324,7 +344,14 @@ impl LayoutSpec {
                 }
             }
         }
-        LayoutSpec { name, joints, limbs, mirror_joints, mirror_limbs }
+        let rigid = RIGID_PAIRS
+            .iter()
+            .filter_map(|(a, b)| {
+                let (a, b) = (joints.iter().position(|n| n == a)?, joints.iter().position(|n| n == b)?);
+                (!limbs.iter().any(|&l| l == (a, b) || l == (b, a))).then_some((a, b))
+            })
+            .collect();
+        LayoutSpec { name, joints, limbs, mirror_joints, mirror_limbs, rigid }
     }
 }
 
@@ -367,5 +394,22 @@ mod tests {
             assert_eq!(names(p, q), names(mp, mq));
         }
         assert!(Layout::Body25.spec().mirror_limbs.len() >= 11);
+    }
+
+    #[test]
+    fn every_layout_has_a_rigid_torso_and_no_rigid_pair_is_a_limb() {
+        for l in Layout::ALL {
+            let s = l.spec();
+            let name = |(a, b): (usize, usize)| format!("{}-{}", s.joints[a], s.joints[b]);
+            // the torso's widths and diagonals are held, as limbs (COCO-17 has some) or rigid pairs
+            let held: Vec<String> =
+                s.rigid.iter().chain(&s.limbs).flat_map(|&(a, b)| [name((a, b)), name((b, a))]).collect();
+            for want in ["LShoulder-RShoulder", "LHip-RHip", "LShoulder-LHip", "RShoulder-RHip", "LShoulder-RHip"] {
+                assert!(held.iter().any(|p| p == want), "{l}: {want} is neither a limb nor rigid");
+            }
+            for &(a, b) in &s.rigid {
+                assert!(!s.limbs.iter().any(|&q| q == (a, b) || q == (b, a)), "{l}: {} is a limb", name((a, b)));
+            }
+        }
     }
 }
