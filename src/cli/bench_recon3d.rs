@@ -42,6 +42,8 @@ pub fn recon3d_vs_scipy(out: &Path, people: usize, frames: usize, cameras: usize
     let mut total = 0.0;
     for (person, track) in &init {
         let Some((mut prob, _)) = person_problem(&scene, &ids, *person, track, &rp) else { continue };
+        // the SciPy reference (benches/recon3d_scipy.py) has the paper's E_L over limbs only
+        prob.rigid.clear();
         let pdir = out.join(format!("person_{person}"));
         std::fs::create_dir_all(&pdir)?;
         let cam_index = |c: &troupe::scene::Camera| scene.cameras.iter().position(|x| std::ptr::eq(x, c)).unwrap();

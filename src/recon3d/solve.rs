@@ -321,9 +321,10 @@ pub struct Problem<'a> {
     pub fps: f64,
     /// E_P: (variable, first guess) for the joints that the per-frame triangulation did not find.
     pub anchors: Vec<(usize, Vector3<f64>)>,
-    /// The layout's rigid pairs as this person's own frames measured them: (a, b, median distance,
-    /// robust spread) over the frames where both ends were triangulated (pairs never measured are
-    /// left out). E_L holds them like limbs, each with its own measured σ.
+    /// The layout's rigid pairs: (a, b, distance, spread). Both measured over this person's frames
+    /// where the two ends were triangulated (pairs measured in fewer than three are left out); E_L
+    /// holds them like limbs, the distance an unknown of the solve (started at the median, so that
+    /// triangulation noise does not bias it), each over its own measured spread.
     pub rigid: Vec<(usize, usize, f64, f64)>,
     /// The normal matrix's pattern and symbolic factorisation, kept for the next solve.
     normal: Option<Normal>,
@@ -457,8 +458,10 @@ impl<'a> Problem<'a> {
                     });
                 }
             }
-            // the rigid pairs: r = (d̄ − |xa − xb|)/σ, σ this person's measured spread (at least σ_L)
-            for &(a, b, length, spread) in self.rigid.iter().filter(|_| p.sigma_limb.is_finite()) {
+            // the rigid pairs: r = (d̄ − |xa − xb|)/σ, d̄ an unknown like L̄, σ this person's measured
+            // spread (at least σ_L)
+            let first_rigid = self.lengths.len();
+            for (k, &(a, b, length, spread)) in self.rigid.iter().enumerate().filter(|_| p.sigma_limb.is_finite()) {
                 let (Some(&va), Some(&vb)) = (self.vars.get(&(t, a)), self.vars.get(&(t, b))) else { continue };
                 let d = self.x[va] - self.x[vb];
                 let n = d.norm().max(1e-9);
@@ -467,7 +470,7 @@ impl<'a> Problem<'a> {
                     joints: [(va, [-u.x * s, -u.y * s, -u.z * s]), (vb, [u.x * s, u.y * s, u.z * s]), z, z],
                     n_joints: 2,
                     axis: None,
-                    limb: None,
+                    limb: Some((first_rigid + k, s)),
                     value: (length - n) * s,
                 });
             }
@@ -547,7 +550,7 @@ impl<'a> Problem<'a> {
     }
 
     fn dims(&self) -> (usize, usize) {
-        (self.x.len(), 3 * self.x.len() + self.lengths.len())
+        (self.x.len(), 3 * self.x.len() + self.lengths.len() + self.rigid.len())
     }
 
     /// This problem's normal pattern: the one kept from the last solve while it fits, else built.
@@ -584,6 +587,10 @@ impl<'a> Problem<'a> {
         for (l, x) in self.lengths.iter_mut().enumerate() {
             *x += alpha * delta[3 * nv + l];
         }
+        let first_rigid = 3 * nv + self.lengths.len();
+        for (k, r) in self.rigid.iter_mut().enumerate() {
+            r.2 += alpha * delta[first_rigid + k];
+        }
     }
 
     /// Levenberg–Marquardt; returns the energy after each accepted step.
@@ -614,7 +621,7 @@ impl<'a> Problem<'a> {
                 if -g_delta + damping * d_delta < p.tolerance * last {
                     break 'outer;
                 }
-                let before = (self.x.clone(), self.lengths.clone());
+                let before = (self.x.clone(), self.lengths.clone(), self.rigid.clone());
                 self.step(&delta, 1.0);
                 let e = self.cost_into(p, &mut trial);
                 if e < last {
@@ -628,7 +635,7 @@ impl<'a> Problem<'a> {
                 }
                 // Too far: before a new factorisation, the minimum of the parabola through E(0),
                 // E'(0) = 2gᵀδ and E(1) along the same direction (a backtracking line search step).
-                (self.x, self.lengths) = before.clone();
+                (self.x, self.lengths, self.rigid) = before.clone();
                 let (slope, curvature) = (2.0 * g_delta, e - last - 2.0 * g_delta);
                 if slope < 0.0 && curvature > 0.0 && curvature.is_finite() {
                     let alpha = (-slope / (2.0 * curvature)).clamp(0.1, 0.5);
@@ -642,7 +649,7 @@ impl<'a> Problem<'a> {
                         }
                         break;
                     }
-                    (self.x, self.lengths) = before;
+                    (self.x, self.lengths, self.rigid) = before;
                 }
                 damping *= 10.0;
             }
