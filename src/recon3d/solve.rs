@@ -358,6 +358,20 @@ impl<'a> Problem<'a> {
             }
         }
         let lengths = median_lengths(layout, init);
+        Problem::with(layout, init, vars, x, lengths, Vec::new(), fps)
+    }
+
+    /// A problem with no observations yet; the rigid pairs measured from `init`.
+    fn with(
+        layout: Layout,
+        init: &Track3d,
+        vars: BTreeMap<(i64, usize), usize>,
+        x: Vec<Vector3<f64>>,
+        lengths: Vec<f64>,
+        anchors: Vec<(usize, Vector3<f64>)>,
+        fps: f64,
+    ) -> Problem<'a> {
+        let rigid = measured_rigid(layout, init);
         Problem {
             layout,
             vars,
@@ -365,8 +379,8 @@ impl<'a> Problem<'a> {
             lengths,
             observations: Vec::new(),
             fps,
-            anchors: Vec::new(),
-            rigid: measured_rigid(layout, init),
+            anchors,
+            rigid,
             normal: None,
             parallelism: Par::rayon(0),
         }
@@ -398,18 +412,7 @@ impl<'a> Problem<'a> {
                     .unwrap_or(0.3)
             })
             .collect();
-        Problem {
-            layout,
-            vars,
-            x,
-            lengths,
-            observations: Vec::new(),
-            fps,
-            anchors,
-            rigid: measured_rigid(layout, init),
-            normal: None,
-            parallelism: Par::rayon(0),
-        }
+        Problem::with(layout, init, vars, x, lengths, anchors, fps)
     }
 
     /// The prior rows E_M, E_L, E_S at the current estimate, into `rows` (cleared; its allocation is
