@@ -78,6 +78,14 @@ def main():
     here = os.getcwd()
     os.chdir(project)
     try:
+        # a Qualisys calibration (the Pose2Sim demo's) is converted by Pose2Sim itself first (not timed)
+        if not glob.glob(os.path.join(project, "calibration", "*.toml")):
+            qca = glob.glob(os.path.join(project, "calibration", "*.qca.txt"))
+            if not qca:
+                sys.exit(f"{a.scene}/calibration: no Pose2Sim .toml and no Qualisys .qca.txt to convert")
+            config["calibration"]["calibration_type"] = "convert"
+            config["calibration"]["convert"]["convert_from"] = "qualisys"
+            Pose2Sim.calibration(config)
         t0 = time.perf_counter()
         Pose2Sim.personAssociation(config)
         t1 = time.perf_counter()
