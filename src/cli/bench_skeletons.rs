@@ -144,15 +144,14 @@ fn support_breakdown(
         dz.entry((v.min(2), part.clone())).or_default().push(r.xyz[2] - x[2]);
         by.entry((v.min(2), part)).or_default().push(e);
     }
-    for ((v, part), mut e) in dz {
+    // (mm at the 10th, 50th and 90th percentile)
+    let mm = |e: &mut Vec<f64>, q: usize| {
         e.sort_by(f64::total_cmp);
-        let n = e.len();
-        println!(
-            "    dz views {v} {part:<10} p10 {:>6.1} median {:>6.1} p90 {:>6.1} mm",
-            1000.0 * e[n / 10],
-            1000.0 * e[n / 2],
-            1000.0 * e[n * 9 / 10]
-        );
+        1000.0 * e[e.len() * q / 100]
+    };
+    for ((v, part), mut e) in dz {
+        let (p10, p50, p90) = (mm(&mut e, 10), mm(&mut e, 50), mm(&mut e, 90));
+        println!("    dz views {v} {part:<10} p10 {p10:>6.1} median {p50:>6.1} p90 {p90:>6.1} mm");
     }
     for ((v, part), mut e) in by {
         e.sort_by(f64::total_cmp);

@@ -65,7 +65,11 @@ pub fn triangulate_ransac(views: &[View], threshold: f64) -> Option<(Vector3<f64
         let total = errs.iter().zip(&mask).filter(|(_, m)| **m).map(|(e, _)| e.unwrap_or(0.0)).sum();
         (mask.iter().filter(|m| **m).count(), total, mask)
     };
-    let normalised: Vec<Vector2<f64>> = views.iter().map(|v| undistort_pixel(v.camera, v.pixel)).collect();
+    // each usable view undistorted once (views without weight are never in a pair or an inlier)
+    let normalised: Vec<Vector2<f64>> = views
+        .iter()
+        .map(|v| if v.weight > 0.0 { undistort_pixel(v.camera, v.pixel) } else { Vector2::zeros() })
+        .collect();
     let mut best: Option<(usize, f64, Vec<bool>)> = None;
     for (k, &i) in usable.iter().enumerate() {
         for &j in &usable[k + 1..] {

@@ -88,39 +88,51 @@ pub fn triangulate_people(scene: &Scene, ids: &[IdentityRow], p: &ReconParams) -
     let seen: Vec<(i64, Seen)> = seen.into_iter().collect();
     seen.into_par_iter()
         .filter_map(|(person, frames)| {
-            let mut track = Track3d::new();
-            for (t, dets) in frames {
-                let mut cams: Vec<usize> = dets.iter().map(|d| d.0).collect();
-                cams.sort_unstable();
-                cams.dedup();
-                if cams.len() < 2 {
-                    continue; // one camera (twice, if its detector duplicated the person) gives no depth
-                }
-                let joints: Vec<Option<Vector3<f64>>> = (0..layout.joint_count())
-                    .map(|j| {
-                        let views: Vec<View> = dets
-                            .iter()
-                            .filter_map(|&(c, f, d)| {
-                                let k = scene.poses[c].at(f).get(d)?.keypoints.get(j)?;
-                                (k.visible() && k.c >= p.min_confidence).then(|| View {
-                                    camera: &scene.cameras[c],
-                                    pose: scene.cameras[c].pose(f),
-                                    pixel: Vector2::new(k.x as f64, k.y as f64),
-                                    weight: k.c as f64,
-                                })
-                            })
-                            .collect();
-                        let thr = p.ransac_px * views.first().map_or(960.0, |v| v.camera.width.max(1) as f64) / 960.0;
-                        triangulate_ransac(&views, thr).map(|(x, _)| x)
-                    })
-                    .collect();
-                if joints.iter().any(Option::is_some) {
-                    track.insert(t, joints);
-                }
-            }
+            let track = triangulate_person(scene, layout, &frames, p);
             (!track.is_empty()).then_some((person, track))
         })
         .collect()
+}
+
+/// One person's per-frame triangulation from their detections (reference frame → [(camera, camera
+/// frame, detection)]): the frames that two cameras see, each joint by RANSAC over its views.
+fn triangulate_person(
+    scene: &Scene,
+    layout: Layout,
+    frames: &BTreeMap<i64, Vec<(usize, usize, usize)>>,
+    p: &ReconParams,
+) -> Track3d {
+    let mut track = Track3d::new();
+    for (&t, dets) in frames {
+        let mut cams: Vec<usize> = dets.iter().map(|d| d.0).collect();
+        cams.sort_unstable();
+        cams.dedup();
+        if cams.len() < 2 {
+            continue; // one camera (twice, if its detector duplicated the person) gives no depth
+        }
+        let joints: Vec<Option<Vector3<f64>>> = (0..layout.joint_count())
+            .map(|j| {
+                let views: Vec<View> = dets
+                    .iter()
+                    .filter_map(|&(c, f, d)| {
+                        let k = scene.poses[c].at(f).get(d)?.keypoints.get(j)?;
+                        (k.visible() && k.c >= p.min_confidence).then(|| View {
+                            camera: &scene.cameras[c],
+                            pose: scene.cameras[c].pose(f),
+                            pixel: Vector2::new(k.x as f64, k.y as f64),
+                            weight: k.c as f64,
+                        })
+                    })
+                    .collect();
+                let thr = p.ransac_px * views.first().map_or(960.0, |v| v.camera.width.max(1) as f64) / 960.0;
+                triangulate_ransac(&views, thr).map(|(x, _)| x)
+            })
+            .collect();
+        if joints.iter().any(Option::is_some) {
+            track.insert(t, joints);
+        }
+    }
+    track
 }
 
 /// The rows of `skeletons3d.csv` (with each joint's support).

@@ -311,6 +311,8 @@ fn measured_rigid(layout: Layout, init: &Track3d) -> Vec<(usize, usize, f64, f64
         .collect()
 }
 
+type Unknowns = (Vec<Vector3<f64>>, Vec<f64>, Vec<(usize, usize, f64, f64)>);
+
 /// The person's unknowns: which (frame, joint) has a variable, its index.
 pub struct Problem<'a> {
     pub layout: Layout,
@@ -420,7 +422,6 @@ impl<'a> Problem<'a> {
     fn prior_rows_into(&self, p: &SolveParams, rows: &mut Vec<Row>) {
         let spec = self.layout.spec();
         rows.clear();
-        let z = Z;
         for (&(t, j), &v) in &self.vars {
             // E_M: constant velocity between consecutive frames (an infinite σ_M turns it off)
             if let (true, Some(&w)) = (p.sigma_motion.is_finite(), self.vars.get(&(t + 1, j))) {
@@ -428,7 +429,7 @@ impl<'a> Problem<'a> {
                 let diff = (self.x[w] - self.x[v]) * s;
                 for k in 0..3 {
                     rows.push(Row {
-                        joints: [(v, [-s; 3]), (w, [s; 3]), z, z],
+                        joints: [(v, [-s; 3]), (w, [s; 3]), Z, Z],
                         n_joints: 2,
                         axis: Some(k),
                         limb: None,
@@ -440,42 +441,36 @@ impl<'a> Problem<'a> {
         // E_L and E_S per frame
         let frames: std::collections::BTreeSet<i64> = self.vars.keys().map(|k| k.0).collect();
         for t in frames {
-            let limb = |q: usize| -> Option<(usize, usize, Vector3<f64>, f64)> {
-                let (a, b) = spec.limbs[q];
+            // two joints of this frame: their variables, the unit vector from b to a and the distance
+            let pair = |a: usize, b: usize| -> Option<(usize, usize, Vector3<f64>, f64)> {
                 let (&va, &vb) = (self.vars.get(&(t, a))?, self.vars.get(&(t, b))?);
                 let d = self.x[va] - self.x[vb];
                 let n = d.norm().max(1e-9);
                 Some((va, vb, d / n, n))
             };
+            let limb = |q: usize| pair(spec.limbs[q].0, spec.limbs[q].1);
+            // r = (d̄ − |xa − xb|)/σ, d̄ the unknown in column `col`
+            let distance_row =
+                |(va, vb, u, n): (usize, usize, Vector3<f64>, f64), target: f64, s: f64, col: usize| Row {
+                    joints: [(va, [-u.x * s, -u.y * s, -u.z * s]), (vb, [u.x * s, u.y * s, u.z * s]), Z, Z],
+                    n_joints: 2,
+                    axis: None,
+                    limb: Some((col, s)),
+                    value: (target - n) * s,
+                };
             // (an infinite σ_L turns E_L off: the per-frame baseline has no person-wide lengths)
             for q in (0..spec.limbs.len()).filter(|_| p.sigma_limb.is_finite()) {
-                if let Some((va, vb, u, n)) = limb(q) {
-                    let s = 1.0 / p.sigma_limb;
-                    // r = (L̄ − |xa − xb|)/σ
-                    rows.push(Row {
-                        joints: [(va, [-u.x * s, -u.y * s, -u.z * s]), (vb, [u.x * s, u.y * s, u.z * s]), z, z],
-                        n_joints: 2,
-                        axis: None,
-                        limb: Some((q, s)),
-                        value: (self.lengths[q] - n) * s,
-                    });
+                if let Some(d) = limb(q) {
+                    rows.push(distance_row(d, self.lengths[q], 1.0 / p.sigma_limb, q));
                 }
             }
             // the rigid pairs: r = (d̄ − |xa − xb|)/σ, d̄ an unknown like L̄, σ this person's measured
             // spread (at least σ_L)
             let first_rigid = self.lengths.len();
             for (k, &(a, b, length, spread)) in self.rigid.iter().enumerate().filter(|_| p.sigma_limb.is_finite()) {
-                let (Some(&va), Some(&vb)) = (self.vars.get(&(t, a)), self.vars.get(&(t, b))) else { continue };
-                let d = self.x[va] - self.x[vb];
-                let n = d.norm().max(1e-9);
-                let (u, s) = (d / n, 1.0 / spread.max(p.sigma_limb));
-                rows.push(Row {
-                    joints: [(va, [-u.x * s, -u.y * s, -u.z * s]), (vb, [u.x * s, u.y * s, u.z * s]), z, z],
-                    n_joints: 2,
-                    axis: None,
-                    limb: Some((first_rigid + k, s)),
-                    value: (length - n) * s,
-                });
+                if let Some(d) = pair(a, b) {
+                    rows.push(distance_row(d, length, 1.0 / spread.max(p.sigma_limb), first_rigid + k));
+                }
             }
             for &(l, r) in &spec.mirror_limbs {
                 if let (Some((la, lb, lu, ln)), Some((ra, rb, ru, rn))) = (limb(l), limb(r)) {
@@ -581,6 +576,15 @@ impl<'a> Problem<'a> {
         self.cost_into(p, &mut Vec::new())
     }
 
+    /// Every unknown's value (joints, limb lengths, rigid distances), to go back to after a step.
+    fn unknowns(&self) -> Unknowns {
+        (self.x.clone(), self.lengths.clone(), self.rigid.clone())
+    }
+
+    fn set_unknowns(&mut self, (x, lengths, rigid): Unknowns) {
+        (self.x, self.lengths, self.rigid) = (x, lengths, rigid);
+    }
+
     /// x += α·δ.
     fn step(&mut self, delta: &[f64], alpha: f64) {
         let nv = self.x.len();
@@ -624,7 +628,7 @@ impl<'a> Problem<'a> {
                 if -g_delta + damping * d_delta < p.tolerance * last {
                     break 'outer;
                 }
-                let before = (self.x.clone(), self.lengths.clone(), self.rigid.clone());
+                let before = self.unknowns();
                 self.step(&delta, 1.0);
                 let e = self.cost_into(p, &mut trial);
                 if e < last {
@@ -638,7 +642,7 @@ impl<'a> Problem<'a> {
                 }
                 // Too far: before a new factorisation, the minimum of the parabola through E(0),
                 // E'(0) = 2gᵀδ and E(1) along the same direction (a backtracking line search step).
-                (self.x, self.lengths, self.rigid) = before.clone();
+                self.set_unknowns(before.clone());
                 let (slope, curvature) = (2.0 * g_delta, e - last - 2.0 * g_delta);
                 if slope < 0.0 && curvature > 0.0 && curvature.is_finite() {
                     let alpha = (-slope / (2.0 * curvature)).clamp(0.1, 0.5);
@@ -652,7 +656,7 @@ impl<'a> Problem<'a> {
                         }
                         break;
                     }
-                    (self.x, self.lengths, self.rigid) = before;
+                    self.set_unknowns(before);
                 }
                 damping *= 10.0;
             }
