@@ -70,6 +70,10 @@ pub struct BenchArgs {
     /// Which scenes of the --sync matrix keep their calibration: both (alternating), yes or no.
     #[arg(long, default_value = "both")]
     calibration: String,
+    /// The --sync matrix's ranges: wide (3–12 cameras, 2–20 people, offsets up to 90 frames) or
+    /// target (the sync issue's: 6–10 cameras, 8–14 people, offsets up to 60 frames).
+    #[arg(long, default_value = "wide")]
+    sync_range: String,
     /// The first seed of a random matrix (default: from the clock).
     #[arg(long)]
     seed: Option<u64>,
@@ -192,7 +196,12 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
             "no" => Some(false),
             other => anyhow::bail!("--calibration {other}: expected both, yes or no"),
         };
-        return super::bench_sync::sync(n, a.seed, noise()?, a.cameras, calibration);
+        let range = match a.sync_range.as_str() {
+            "wide" => super::bench_sync::Range::WIDE,
+            "target" => super::bench_sync::Range::TARGET,
+            other => anyhow::bail!("--sync-range {other}: expected wide or target"),
+        };
+        return super::bench_sync::sync(n, a.seed, noise()?, a.cameras, calibration, range);
     }
     if a.cut {
         cut_dp(a.quick);

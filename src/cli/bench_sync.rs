@@ -19,6 +19,19 @@ struct Cam {
     confidence: f64,
 }
 
+/// The matrix's ranges (inclusive).
+pub struct Range {
+    pub cameras: (usize, usize),
+    pub people: (usize, usize),
+    pub max_offset: usize,
+}
+
+impl Range {
+    pub const WIDE: Range = Range { cameras: (3, 12), people: (2, 20), max_offset: 90 };
+    /// The sync issue's "numbers to reach" scenes.
+    pub const TARGET: Range = Range { cameras: (6, 10), people: (8, 14), max_offset: 60 };
+}
+
 /// `calibration`: `Some(true)` only calibrated scenes, `Some(false)` only uncalibrated, `None` both.
 pub fn sync(
     n: usize,
@@ -26,6 +39,7 @@ pub fn sync(
     noise: NoiseModel,
     cameras: Option<usize>,
     calibration: Option<bool>,
+    range: Range,
 ) -> anyhow::Result<()> {
     let first = super::bench::first_seed(seed);
     let mut pick = Rng::new(first);
@@ -38,10 +52,11 @@ pub fn sync(
     for i in 0..n {
         let seed = first * 1000 + i as u64;
         let calibrated = calibration.unwrap_or(i % 2 == 0);
-        let cams = cameras.unwrap_or(3 + pick.below(10));
-        let people = 2 + pick.below(19);
+        let mut span = |(lo, hi): (usize, usize)| lo + pick.below(hi - lo + 1);
+        let cams = cameras.unwrap_or_else(|| span(range.cameras));
+        let people = span(range.people);
         let bystanders = pick.below(3);
-        let max_offset = 90;
+        let max_offset = range.max_offset;
         let p = SynthParams {
             seed,
             people,
