@@ -8,11 +8,13 @@ mod duplicates;
 mod evidence;
 mod scan;
 mod solve;
+mod transfer;
 
 pub use duplicates::duplicated_cameras;
 pub use evidence::{matches, pair_evidence, pair_residual, CameraView, EvidenceParams, PairCounts, PairLines};
-pub use scan::{confirm_uncalibrated, scan_pair, scan_pair_uncalibrated, PairScan};
+pub use scan::{hypothesis_near, scan_pair, scan_pair_uncalibrated, PairScan};
 pub use solve::{solve_offsets, PairOffset};
+pub use transfer::{triple_evidence, verify_triples, PairHypothesis, TransferCounts, Verdict};
 
 use crate::geometry::{undistort_track, UndistortedTrack};
 use crate::io::truth_csv::Tracklet;
@@ -88,6 +90,10 @@ pub struct PairReport {
     /// scan had no clear peak).
     #[serde(default)]
     pub confirmed: bool,
+    /// Uncalibrated pairs: how many camera triples verified the offset by epipolar transfer
+    /// (`sync::transfer`); an uncalibrated pair is used only when some triple did.
+    #[serde(default)]
+    pub triples: u32,
 }
 
 /// `sync.json`.
@@ -267,19 +273,23 @@ pub fn synchronise(
         })
         .collect();
     job.check()?;
-    let mut estimates = Vec::new();
+    let mut fixed_estimates = Vec::new();
     let mut reports = Vec::new();
     let mut estimated_f: std::collections::HashMap<(usize, usize), nalgebra::Matrix3<f64>> = Default::default();
     let mut curves: std::collections::HashMap<(usize, usize), Vec<(i64, f64)>> = Default::default();
+    let mut hypotheses: std::collections::BTreeMap<(usize, usize), Vec<PairHypothesis>> = Default::default();
     for (a, b, scan) in scans.into_iter().flatten() {
         curves.insert((a, b), scan.curve);
         if let Some(f) = scan.fundamental {
             estimated_f.insert((a, b), f);
         }
+        if !scan.alternatives.is_empty() {
+            hypotheses.insert((a, b), scan.alternatives);
+        }
         if let Some(o) = scan.offset {
             let reliability = (1.0 - scan.runner_up / scan.score).clamp(0.0, 0.95);
             let weight = 1.0 / scan.precision.unwrap_or(CALIBRATED_PRECISION).powi(2);
-            estimates.push(PairOffset { a, b, offset: o, weight, reliability });
+            fixed_estimates.push(PairOffset { a, b, offset: o, weight, reliability });
         }
         reports.push(PairReport {
             cameras: [names[a].clone(), names[b].clone()],
@@ -288,58 +298,91 @@ pub fn synchronise(
             runner_up: scan.runner_up,
             used: false,
             confirmed: false,
+            triples: 0,
         });
     }
+    // an uncalibrated pair that a third camera can check is used only as the triples verify it
+    // (each verified hypothesis of it an estimate); one no triple can reach keeps its own peak
+    let key = |x: usize, y: usize| (x.min(y), x.max(y));
+    let testable = |hypotheses: &std::collections::BTreeMap<(usize, usize), Vec<PairHypothesis>>, a: usize, b: usize| {
+        (0..n).any(|c| {
+            c != a && c != b && hypotheses.contains_key(&key(a, c)) && hypotheses.contains_key(&key(b, c))
+        })
+    };
+    fixed_estimates.retain(|e| !(hypotheses.contains_key(&(e.a, e.b)) && testable(&hypotheses, e.a, e.b)));
+    let radius: Vec<f64> = (0..n).map(|c| 2.0 * keypoint_tau(c)).collect();
+    let with_triples = |fixed: &[PairOffset],
+                        hypotheses: &std::collections::BTreeMap<(usize, usize), Vec<PairHypothesis>>| {
+        let mut verdicts = verify_triples(&views, hypotheses, &radius);
+        keep_best_of_each_lobe(&mut verdicts, hypotheses);
+        let mut estimates = fixed.to_vec();
+        for (&(a, b, k), v) in &verdicts {
+            let h = &hypotheses[&(a, b)][k];
+            let reliability = (1.0 - v.chance).clamp(0.0, 0.95);
+            estimates.push(PairOffset { a, b, offset: h.offset, weight: 1.0 / h.precision.powi(2), reliability });
+        }
+        estimates.sort_by(|x, y| (x.a, x.b).cmp(&(y.a, y.b)).then(x.offset.total_cmp(&y.offset)));
+        (estimates, verdicts)
+    };
+    job.progress(0.9, "checking uncalibrated offsets across camera triples");
+    let (estimates, mut verdicts) = with_triples(&fixed_estimates, &hypotheses);
     let mut solved = solve_offsets(n, &estimates, 1.0);
-    // uncalibrated cameras that one pair alone places get a second look: each of their other pairs
-    // is tested at the offset the solution predicts for it (no search, so a weaker peak suffices);
-    // a confirmed pair closes a cycle
+    // a second look where the triples could not yet decide: pairs are tested at the offsets that
+    // the solution (and, for a camera not yet placed, each of its own pairs' hypotheses) predicts
+    // for them — no search, so a peak too weak to stand out of its own curve is found — and what
+    // is found there is used only once a camera triple verifies it
     for _round in 0..2 {
-        let calibrated = |c: usize| scene.cameras[c].calibrated;
-        let wanted: Vec<(usize, usize, f64, i64)> = pairs
-            .iter()
-            .filter(|&&(a, b)| !(calibrated(a) && calibrated(b)))
-            .filter(|&&(a, b)| !solved.verified[a] || !solved.verified[b])
-            .filter(|&&(a, b)| !solved.inliers.contains(&(a, b)))
-            .filter_map(|&(a, b)| Some((a, b, solved.offsets[b]? - solved.offsets[a]?, 1)))
-            .collect();
+        let wanted = second_looks(n, &pairs, &solved, &hypotheses, &|c| usable(c) && !scene.cameras[c].calibrated);
         if wanted.is_empty() {
             break;
         }
         job.check()?;
-        let confirmed: Vec<(usize, usize, scan::Confirmed)> = wanted
+        let found: Vec<(usize, usize, PairHypothesis)> = wanted
             .par_iter()
-            .filter_map(|&(a, b, predicted, slack)| {
+            .filter_map(|&(a, b, predicted)| {
                 let tau = keypoint_tau(a).max(keypoint_tau(b));
                 let gate = allowed(a, b);
-                let curve = curves.get(&(a, b))?;
-                let c = confirm_uncalibrated(
-                    &views[a],
-                    &views[b],
-                    predicted,
-                    slack,
-                    tau,
-                    p.peak_ratio,
-                    curve,
-                    gate.as_deref(),
-                )?;
-                Some((a, b, c))
+                Some((a, b, hypothesis_near(&views[a], &views[b], predicted, 1, tau, gate.as_deref())?))
             })
             .collect();
-        if confirmed.is_empty() {
+        if found.is_empty() {
             break;
         }
-        for (a, b, c) in confirmed {
-            let (o, reliability) = (c.offset, (1.0 - c.chance).clamp(0.0, 0.95));
-            estimates.retain(|e| (e.a, e.b) != (a, b));
-            estimates.push(PairOffset { a, b, offset: o, weight: 1.0 / c.precision.powi(2), reliability });
-            estimated_f.insert((a, b), c.f);
+        for (a, b, h) in found {
             if let Some(r) = reports.iter_mut().find(|r| r.cameras == [names[a].clone(), names[b].clone()]) {
-                r.offset = Some(o);
                 r.confirmed = true;
             }
+            let hs = hypotheses.entry((a, b)).or_default();
+            if hs.iter().all(|x| (x.offset - h.offset).abs() > 0.5) {
+                hs.push(h);
+            }
         }
+        fixed_estimates.retain(|e| !(hypotheses.contains_key(&(e.a, e.b)) && testable(&hypotheses, e.a, e.b)));
+        let (estimates, v) = with_triples(&fixed_estimates, &hypotheses);
+        verdicts = v;
         solved = solve_offsets(n, &estimates, 1.0);
+    }
+    // per uncalibrated pair, the hypothesis at the solved offsets: its F matches the tracklets
+    // below, and the report says what was used and how many triples verified it
+    for (&(a, b), hs) in &hypotheses {
+        let Some(at) = solved.offsets[b].zip(solved.offsets[a]).map(|(ob, oa)| ob - oa) else { continue };
+        let near = (0..hs.len())
+            .filter(|&k| (hs[k].offset - at).abs() <= 1.5)
+            .min_by(|&x, &y| (hs[x].offset - at).abs().total_cmp(&(hs[y].offset - at).abs()));
+        match near {
+            Some(k) => {
+                estimated_f.insert((a, b), hs[k].f);
+                if let Some(r) = reports.iter_mut().find(|r| r.cameras == [names[a].clone(), names[b].clone()]) {
+                    r.triples = verdicts.get(&(a, b, k)).map_or(0, |v| v.triples);
+                    if r.triples > 0 {
+                        r.offset = Some(hs[k].offset);
+                    }
+                }
+            }
+            None => {
+                estimated_f.remove(&(a, b));
+            }
+        }
     }
     for r in reports.iter_mut() {
         let (a, b) = (
@@ -463,6 +506,94 @@ pub fn synchronise(
         agreement: Some((p.tau_px, p.joint_frac)),
         unsynchronised,
     })
+}
+
+/// Verified hypotheses of one pair within this many frames of each other are one lobe of its curve
+/// placed twice (a wrong placement a frame or two off transfers almost as well as the right one).
+const SAME_LOBE: f64 = 4.0;
+
+/// Of the verified hypotheses of each pair that lie in one lobe, only the one whose transfer was the
+/// least likely by chance stays (more triples breaking ties).
+fn keep_best_of_each_lobe(
+    verdicts: &mut std::collections::HashMap<(usize, usize, usize), Verdict>,
+    hypotheses: &std::collections::BTreeMap<(usize, usize), Vec<PairHypothesis>>,
+) {
+    let better = |x: &Verdict, y: &Verdict| x.chance < y.chance || (x.chance == y.chance && x.triples > y.triples);
+    let keys: Vec<(usize, usize, usize)> = verdicts.keys().copied().collect();
+    let beaten: Vec<(usize, usize, usize)> = keys
+        .iter()
+        .copied()
+        .filter(|&(a, b, k)| {
+            let (h, v) = (&hypotheses[&(a, b)][k], &verdicts[&(a, b, k)]);
+            keys.iter().any(|&(x, y, j)| {
+                (x, y) == (a, b)
+                    && j != k
+                    && (hypotheses[&(a, b)][j].offset - h.offset).abs() <= SAME_LOBE
+                    && (better(&verdicts[&(a, b, j)], v) || (verdicts[&(a, b, j)] == *v && j < k))
+            })
+        })
+        .collect();
+    for k in beaten {
+        verdicts.remove(&k);
+    }
+}
+
+/// The most second looks one round takes (each costs about three offsets of a pair's scan).
+const SECOND_LOOKS: usize = 48;
+
+/// The (pair, predicted o_b − o_a) worth a second look: pairs between placed cameras, one of them
+/// not yet verified, that have no hypothesis at the solved offsets; and, for each uncalibrated
+/// camera c not placed, every offset its hypotheses with a placed camera a give it — then c's pair
+/// with each other placed camera b, and (a, b), are looked at where that offset puts them, so that
+/// the triple (a, b, c) can be tested. Highest lobes first, at most [`SECOND_LOOKS`].
+fn second_looks(
+    n: usize,
+    pairs: &[(usize, usize)],
+    solved: &solve::Solved,
+    hypotheses: &std::collections::BTreeMap<(usize, usize), Vec<PairHypothesis>>,
+    placeable: &dyn Fn(usize) -> bool,
+) -> Vec<(usize, usize, f64)> {
+    let key = |x: usize, y: usize| (x.min(y), x.max(y));
+    let lacks = |a: usize, b: usize, predicted: f64| {
+        hypotheses.get(&(a, b)).is_none_or(|hs| hs.iter().all(|h| (h.offset - predicted).abs() > 1.5))
+    };
+    let o = &solved.offsets;
+    let mut wanted: Vec<(usize, usize, usize, f64)> = Vec::new(); // (rank, a, b, predicted)
+    let mut want = |rank: usize, a: usize, b: usize, predicted: f64| {
+        if pairs.contains(&(a, b)) && lacks(a, b, predicted) {
+            wanted.push((rank, a, b, predicted));
+        }
+    };
+    for &(a, b) in pairs {
+        if let (Some(oa), Some(ob)) = (o[a], o[b]) {
+            if (placeable(a) || placeable(b)) && (!solved.verified[a] || !solved.verified[b]) {
+                want(0, a, b, ob - oa);
+            }
+        }
+    }
+    for c in (0..n).filter(|&c| o[c].is_none() && placeable(c)) {
+        for a in (0..n).filter(|&a| o[a].is_some()) {
+            let Some(hs) = hypotheses.get(&key(a, c)) else { continue };
+            for (rank, h) in hs.iter().enumerate() {
+                // o_c − o_a, whichever way round the pair is stored
+                let oc = o[a].unwrap() + if a < c { h.offset } else { -h.offset };
+                for b in (0..n).filter(|&b| b != a && o[b].is_some()) {
+                    let (x, y) = key(b, c);
+                    want(rank + 1, x, y, if x == b { oc - o[b].unwrap() } else { o[b].unwrap() - oc });
+                    let (x, y) = key(a, b);
+                    want(rank + 1, x, y, o[y].unwrap() - o[x].unwrap());
+                }
+            }
+        }
+    }
+    wanted.sort_by(|x, y| x.0.cmp(&y.0).then((x.1, x.2).cmp(&(y.1, y.2))).then(x.3.total_cmp(&y.3)));
+    let mut out: Vec<(usize, usize, f64)> = Vec::new();
+    for (_, a, b, p) in wanted {
+        if out.len() < SECOND_LOOKS && !out.iter().any(|x| (x.0, x.1) == (a, b) && (x.2 - p).abs() <= 1.5) {
+            out.push((a, b, p));
+        }
+    }
+    out
 }
 
 /// The offsets a person set: each replaces the automatic one (confidence 1), relative to its

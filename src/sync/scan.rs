@@ -5,6 +5,7 @@
 //! keypoints of candidate tracklet pairs (8-point in RANSAC), scored by how many other pairs it explains.
 
 use super::evidence::{matches, pair_evidence, pair_residual, span_in_a, CameraView, EvidenceParams, PairLines};
+use super::transfer::PairHypothesis;
 use super::SyncParams;
 use crate::geometry::{ransac_fundamental, sampson_distance};
 use nalgebra::{Matrix3, Vector2};
@@ -24,7 +25,14 @@ pub struct PairScan {
     /// Standard error of the offset in frames, where measured (uncalibrated pairs: from placing
     /// it again on each half of the people the two cameras share).
     pub precision: Option<f64>,
+    /// Uncalibrated pairs: the highest lobes of the curve (the reliable peak first when there is
+    /// one), each placed with its F and people — for camera triples to choose among
+    /// ([`super::transfer`]): in crowds the true offset is often the second or third peak.
+    pub alternatives: Vec<PairHypothesis>,
 }
+
+/// How many lobes of an uncalibrated pair's curve are kept as hypotheses.
+const ALTERNATIVES: usize = 3;
 
 /// Baseline-subtracted peak of a score curve and its runner-up outside the peak's lobe; `Ok` when
 /// reliable (index of the peak), `Err` otherwise. Both carry (height, runner-up).
@@ -46,6 +54,34 @@ fn peak(raw: &[(i64, f64)], p: &SyncParams) -> (Result<usize, ()>, f64, f64) {
     let runner = s.iter().enumerate().filter(|(i, _)| *i < lo || *i > hi).map(|(_, v)| *v).fold(0.0, f64::max);
     let ok = s0 >= p.min_score && s0 >= p.peak_ratio * runner;
     (if ok { Ok(best) } else { Err(()) }, s0, runner)
+}
+
+/// The indices of the `count` highest lobes of a curve above its median, highest first (each
+/// lobe: the run above half its peak, and three samples beyond, as in [`peak`]).
+fn lobes(raw: &[(i64, f64)], count: usize) -> Vec<usize> {
+    let mut sorted: Vec<f64> = raw.iter().map(|x| x.1).collect();
+    sorted.sort_by(f64::total_cmp);
+    let baseline = sorted[sorted.len() / 2];
+    let mut s: Vec<f64> = raw.iter().map(|x| (x.1 - baseline).max(0.0)).collect();
+    let mut found = Vec::new();
+    while found.len() < count {
+        let Some((best, &s0)) = s.iter().enumerate().max_by(|x, y| x.1.total_cmp(y.1)) else { break };
+        if s0 <= 0.0 {
+            break;
+        }
+        let (mut lo, mut hi) = (best, best);
+        while lo > 0 && s[lo - 1] > 0.5 * s0 {
+            lo -= 1;
+        }
+        while hi + 1 < s.len() && s[hi + 1] > 0.5 * s0 {
+            hi += 1;
+        }
+        for v in &mut s[lo.saturating_sub(3)..=(hi + 3).min(raw.len() - 1)] {
+            *v = 0.0;
+        }
+        found.push(best);
+    }
+    found
 }
 
 /// The fine search: the offset (±6 frames of `w_best`) minimising the matched pairs' residual.
@@ -115,7 +151,7 @@ pub fn scan_pair(
         .collect();
     let (found, score, runner_up) = peak(&raw, p);
     let offset = found.ok().map(|best| fine(a, b, raw[best].0, &coarse, cache.as_ref(), p));
-    PairScan { offset, score, runner_up, fundamental: None, curve: raw, precision: None }
+    PairScan { offset, score, runner_up, fundamental: None, curve: raw, precision: None, alternatives: Vec::new() }
 }
 
 /// Keypoint correspondences of two tracklets with camera b `w` frames behind, every `stride` frames.
@@ -429,6 +465,18 @@ impl<'a, 'v> KeypointPair<'a, 'v> {
         }
     }
 
+    /// A coarse hypothesis (offset `w`, its F and people) placed to a fraction of a frame (walking
+    /// up to `reach` frames downhill), its people chosen again there and placed once more, with
+    /// the offset's standard error.
+    fn settle(&self, w: i64, f: &Matrix3<f64>, people: &[(usize, usize)], reach: i64) -> Option<PairHypothesis> {
+        let (offset, f) = self.place(w, f, people, reach)?;
+        // the people explained at the coarse offset were chosen a few frames off: choose them
+        // again at the placed offset, under the placed F, and place once more from those
+        let (offset, f, people) = self.replace(offset, f, people.to_vec());
+        let precision = self.precision(offset, &f, &people);
+        Some(PairHypothesis { offset, f, people, precision })
+    }
+
     /// Standard error of an offset placed from `people`: placed again from each half of them (every
     /// other pair), the two agree to within about twice it. A floor of 0.15 frame: two estimates
     /// can agree by luck.
@@ -458,71 +506,51 @@ pub fn scan_pair_uncalibrated(
         (centre - 2 * window..=centre + 2 * window).step_by(2).map(|w| (w, pair.hypothesis_at(w))).collect();
     let curve: Vec<(i64, f64)> = found.iter().map(|x| (x.0, x.1 .0)).collect();
     let (peak_at, score, runner_up) = peak(&curve, p);
-    let none = |curve| PairScan { offset: None, score, runner_up, fundamental: None, curve, precision: None };
-    let Ok(best) = peak_at else { return none(curve) };
-    let (w_best, (_, hypothesis)) = &found[best];
-    let Some((f, people)) = hypothesis else { return none(curve) };
-    let Some((offset, f)) = pair.place(*w_best, f, people, 24) else { return none(curve) };
-    // the people explained at the coarse peak were chosen at an offset a few frames off: choose
-    // them again at the placed offset, under the placed F, and place once more from those
-    let (offset, f, people) = pair.replace(offset, f, people.clone());
-    let precision = Some(pair.precision(offset, &f, &people));
-    PairScan { offset: Some(offset), score, runner_up, fundamental: Some(f), curve, precision }
+    let settled = |k: usize, reach: i64| {
+        let (w, (_, hypothesis)) = &found[k];
+        let (f, people) = hypothesis.as_ref()?;
+        pair.settle(*w, f, people, reach)
+    };
+    let mut alternatives: Vec<PairHypothesis> = Vec::new();
+    let mut offset = None;
+    if let Ok(best) = peak_at {
+        if let Some(h) = settled(best, 24) {
+            offset = Some(h.offset);
+            alternatives.push(h);
+        }
+    }
+    for k in lobes(&curve, ALTERNATIVES) {
+        if alternatives.len() >= ALTERNATIVES || peak_at == Ok(k) {
+            continue;
+        }
+        if let Some(h) = settled(k, 6) {
+            alternatives.push(h);
+        }
+    }
+    let (fundamental, precision) = match offset {
+        Some(_) => (Some(alternatives[0].f), Some(alternatives[0].precision)),
+        None => (None, None),
+    };
+    PairScan { offset, score, runner_up, fundamental, curve, precision, alternatives }
 }
 
-/// A pair offset found by [`confirm_uncalibrated`].
-pub struct Confirmed {
-    pub offset: f64,
-    pub f: Matrix3<f64>,
-    /// The coarse score there.
-    pub score: f64,
-    /// The chance that a wrong prediction would have scored as high.
-    pub chance: f64,
-    /// Standard error of the offset (frames).
-    pub precision: f64,
-}
-
-/// A second look at an uncalibrated pair whose own scan gave no clear peak, at the offset that the
-/// other cameras predict for it (to within `slack` frames). Without the search over the whole
-/// window there is no look-elsewhere effect to guard against: the prediction is confirmed when the
-/// pair's score there stands in the top tenth of its curve (the top twentieth when the prediction
-/// is loose, `slack` > 1) and F, refitted there, places the offset within the slack of the prediction. Returns the placed offset, F, the score there and the
-/// chance that an offset picked at random would have scored as high (the curve's share above it,
-/// times the offsets tried).
-#[allow(clippy::too_many_arguments)]
-pub fn confirm_uncalibrated(
+/// A second look at an uncalibrated pair at an offset that other cameras predict for it (to within
+/// `slack` frames): the best F hypothesis there, placed to a fraction of a frame. No search over
+/// the window, so a peak too weak to stand out of the pair's own curve is found; nothing here
+/// says it is right — a camera triple's transfer must verify it before it is used.
+pub fn hypothesis_near(
     a: &CameraView,
     b: &CameraView,
     predicted: f64,
     slack: i64,
     tau: f64,
-    peak_ratio: f64,
-    curve: &[(i64, f64)],
     allowed: Option<&[Vec<bool>]>,
-) -> Option<Confirmed> {
-    if curve.is_empty() {
-        return None;
-    }
+) -> Option<PairHypothesis> {
     let pair = KeypointPair::new(a, b, tau, allowed);
     let w0 = predicted.round() as i64;
-    let (w, (score, hypothesis)) =
+    let (w, (_, hypothesis)) =
         ((w0 - slack)..=(w0 + slack)).map(|w| (w, pair.hypothesis_at(w))).max_by(|x, y| x.1 .0.total_cmp(&y.1 .0))?;
-    let above = curve.iter().filter(|x| x.1 >= score).count() as f64 / curve.len() as f64;
-    if above > if slack > 1 { 0.05 } else { 0.1 } {
-        return None;
-    }
-    // the pair's own evidence must not point clearly elsewhere: a peak that its scan would have
-    // taken over this one (by the detection's own ratio) contradicts the prediction
-    let mut sorted: Vec<f64> = curve.iter().map(|x| x.1).collect();
-    sorted.sort_by(f64::total_cmp);
-    let baseline = sorted[sorted.len() / 2];
-    let elsewhere = curve.iter().filter(|x| (x.0 - w).abs() > 6).map(|x| x.1).fold(baseline, f64::max);
-    if elsewhere - baseline > peak_ratio * (score - baseline) {
-        return None;
-    }
     let (f, people) = hypothesis?;
-    let (offset, f) = pair.place(w, &f, &people, slack + 2)?;
-    let chance = (above * (2 * slack + 1) as f64).min(1.0);
-    let precision = pair.precision(offset, &f, &people);
-    ((offset - predicted).abs() <= slack as f64).then_some(Confirmed { offset, f, score, chance, precision })
+    let h = pair.settle(w, &f, &people, slack + 2)?;
+    ((h.offset - predicted).abs() <= slack as f64 + 0.5).then_some(h)
 }
