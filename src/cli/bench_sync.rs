@@ -93,6 +93,20 @@ pub fn sync(
             });
             mine.push(Cam { seed, calibrated, name: name.clone(), error, confidence: r.confidence[name] });
         }
+        if std::env::var_os("TROUPE_DEBUG_SYNC").is_some() {
+            for c in &mine {
+                eprintln!("  {} error {:?} confidence {:.4}", c.name, c.error, c.confidence);
+            }
+            for pr in &r.pairs {
+                let (a, b) =
+                    (names.iter().position(|n| *n == pr.cameras[0]), names.iter().position(|n| *n == pr.cameras[1]));
+                let truth = (synth.offsets[b.unwrap()] - synth.offsets[a.unwrap()]) as f64;
+                eprintln!(
+                    "  pair {}-{}: truth {truth:+.0} offset {:?} used {} triples {} confirmed {}",
+                    pr.cameras[0], pr.cameras[1], pr.offset, pr.used, pr.triples, pr.confirmed
+                );
+            }
+        }
         let synced = mine.iter().filter(|c| c.error.is_some()).count();
         let within = mine.iter().filter(|c| c.error.is_some_and(|e| e <= 1.0)).count();
         if within == cams {

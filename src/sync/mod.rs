@@ -304,26 +304,26 @@ pub fn synchronise(
     // an uncalibrated pair that a third camera can check is used only as the triples verify it
     // (each verified hypothesis of it an estimate); one no triple can reach keeps its own peak
     let key = |x: usize, y: usize| (x.min(y), x.max(y));
-    let testable = |hypotheses: &std::collections::BTreeMap<(usize, usize), Vec<PairHypothesis>>, a: usize, b: usize| {
-        (0..n).any(|c| {
-            c != a && c != b && hypotheses.contains_key(&key(a, c)) && hypotheses.contains_key(&key(b, c))
-        })
+    let testable = |hypotheses: &std::collections::BTreeMap<(usize, usize), Vec<PairHypothesis>>,
+                    a: usize,
+                    b: usize| {
+        (0..n).any(|c| c != a && c != b && hypotheses.contains_key(&key(a, c)) && hypotheses.contains_key(&key(b, c)))
     };
     fixed_estimates.retain(|e| !(hypotheses.contains_key(&(e.a, e.b)) && testable(&hypotheses, e.a, e.b)));
     let radius: Vec<f64> = (0..n).map(|c| 2.0 * keypoint_tau(c)).collect();
-    let with_triples = |fixed: &[PairOffset],
-                        hypotheses: &std::collections::BTreeMap<(usize, usize), Vec<PairHypothesis>>| {
-        let mut verdicts = verify_triples(&views, hypotheses, &radius);
-        keep_best_of_each_lobe(&mut verdicts, hypotheses);
-        let mut estimates = fixed.to_vec();
-        for (&(a, b, k), v) in &verdicts {
-            let h = &hypotheses[&(a, b)][k];
-            let reliability = (1.0 - v.chance).clamp(0.0, 0.95);
-            estimates.push(PairOffset { a, b, offset: h.offset, weight: 1.0 / h.precision.powi(2), reliability });
-        }
-        estimates.sort_by(|x, y| (x.a, x.b).cmp(&(y.a, y.b)).then(x.offset.total_cmp(&y.offset)));
-        (estimates, verdicts)
-    };
+    let with_triples =
+        |fixed: &[PairOffset], hypotheses: &std::collections::BTreeMap<(usize, usize), Vec<PairHypothesis>>| {
+            let mut verdicts = verify_triples(&views, hypotheses, &radius);
+            keep_best_of_each_lobe(&mut verdicts, hypotheses);
+            let mut estimates = fixed.to_vec();
+            for (&(a, b, k), v) in &verdicts {
+                let h = &hypotheses[&(a, b)][k];
+                let reliability = (1.0 - v.chance).clamp(0.0, 0.95);
+                estimates.push(PairOffset { a, b, offset: h.offset, weight: 1.0 / h.precision.powi(2), reliability });
+            }
+            estimates.sort_by(|x, y| (x.a, x.b).cmp(&(y.a, y.b)).then(x.offset.total_cmp(&y.offset)));
+            (estimates, verdicts)
+        };
     job.progress(0.9, "checking uncalibrated offsets across camera triples");
     let (estimates, mut verdicts) = with_triples(&fixed_estimates, &hypotheses);
     let mut solved = solve_offsets(n, &estimates, 1.0);
@@ -423,6 +423,10 @@ pub fn synchronise(
             "no detections".to_string()
         } else if !usable(c) {
             "uncalibrated and moving: F changes every frame and cannot be estimated".to_string()
+        } else if !scene.cameras[c].calibrated && hypotheses.keys().any(|&(a, b)| a == c || b == c) {
+            "no camera triple verified an offset of its pairs: transferred into a third camera, the people its \
+             pairs match did not land where the offsets put them (too few shared people, or no clear offset)"
+                .to_string()
         } else if reports.iter().any(|r| r.cameras.contains(&names[c]) && r.offset.is_some()) {
             "its camera pairs disagree with the offsets the other cameras agree on".to_string()
         } else {

@@ -474,7 +474,7 @@ impl<'a, 'v> KeypointPair<'a, 'v> {
         // again at the placed offset, under the placed F, and place once more from those
         let (offset, f, people) = self.replace(offset, f, people.to_vec());
         let precision = self.precision(offset, &f, &people);
-        Some(PairHypothesis { offset, f, people, precision })
+        Some(PairHypothesis { offset, f, precision })
     }
 
     /// Standard error of an offset placed from `people`: placed again from each half of them (every

@@ -1,24 +1,25 @@
 //! Epipolar transfer across a camera triple: the independent check of uncalibrated offsets that
 //! the pairs' own curves cannot give. A pair's offset and its F are estimated from the same
 //! keypoints, so a wrong offset can come with an F that "explains" it; a third camera cannot be
-//! fooled that way. For the people that pair (x, y) matched, each joint seen in x and y is
-//! transferred into z — the intersection of its epipolar lines F_xz·x and F_yz·y (Hartley &
-//! Zisserman §15.3) — and must land on a joint of a detection there. A person agrees when most of
-//! their sampled frames do. Chance agreement is measured on the same triple, not assumed: the same
-//! transfer against z's frames shifted by whole seconds (people have walked away by then; someone
-//! standing still agrees at every shift and so raises the chance rate, as they should). The triple
-//! is verified when the agreeing people are too many for that rate (a binomial tail).
+//! fooled that way. The detections that F_xy matches between cameras x and y at the hypothesised
+//! offset have each joint transferred into z — the intersection of its epipolar lines F_xz·x and
+//! F_yz·y (Hartley & Zisserman §15.3) — which must land on a joint of a detection there at the
+//! hypothesised time. A unit (a pair of tracklets, one person seen together for a while) agrees
+//! when most of its sampled frames do. Chance agreement is measured on the same triple, not
+//! assumed: the same transfer against z's frames shifted by a second or more (people have walked
+//! away by then; someone standing still agrees at every shift and so raises the chance rate, as
+//! they should). Each of the three directions tests one pair's offset; a combination of three
+//! hypotheses is verified when, in every direction with units enough to say, the agreeing units
+//! are too many for that rate (a binomial tail, corrected for the combinations tried).
 
 use super::evidence::{partner_frame, CameraView};
 use nalgebra::{Matrix3, Vector2, Vector3};
 
-/// One hypothesis of a camera pair: o_y − o_x, its F (x_yᵀ F x_x = 0) and the tracklet pairs it
-/// matched (tracklet indices of x and y).
+/// One hypothesis of a camera pair: o_y − o_x and its F (x_yᵀ F x_x = 0).
 #[derive(Debug, Clone)]
 pub struct PairHypothesis {
     pub offset: f64,
     pub f: Matrix3<f64>,
-    pub people: Vec<(usize, usize)>,
     /// Standard error of the offset (frames).
     pub precision: f64,
 }
@@ -33,11 +34,10 @@ pub struct TransferCounts {
 }
 
 impl TransferCounts {
-    fn add(&mut self, o: TransferCounts) {
-        self.tested += o.tested;
-        self.agreeing += o.agreeing;
-        self.null_tested += o.null_tested;
-        self.null_agreeing += o.null_agreeing;
+    /// Enough people tested, at the hypothesis and at the shifts, for the tail to say anything
+    /// (three agreeing out of three is p₀³: with fewer, no rate of chance could make it small).
+    pub fn testable(&self) -> bool {
+        self.tested >= 5 && self.null_tested >= 10
     }
 
     /// The chance that people agreeing at the chance rate would agree this often: the binomial
@@ -61,20 +61,12 @@ fn binomial_tail(n: u32, k: u32, p: f64) -> f64 {
         let lg = |m: u32| (1..=m).map(|v| (v as f64).ln()).sum::<f64>();
         lg(n) - lg(i) - lg(n - i)
     };
-    (k..=n)
-        .map(|i| (ln_choose(n, i) + i as f64 * p.ln() + (n - i) as f64 * (1.0 - p).ln()).exp())
-        .sum::<f64>()
-        .min(1.0)
+    (k..=n).map(|i| (ln_choose(n, i) + i as f64 * p.ln() + (n - i) as f64 * (1.0 - p).ln()).exp()).sum::<f64>().min(1.0)
 }
 
 /// Shifts of z's frames (reference frames) at which the chance agreement is measured: a second and
 /// more, where a walking person is a metre or more away from where they were.
 const NULL_SHIFTS: [i64; 4] = [-45, -30, 30, 45];
-
-/// The detection of tracklet `t` at frame `f` of a view.
-fn detection_of(v: &CameraView, f: usize, t: usize) -> Option<usize> {
-    v.tracklet_of.get(f)?.iter().position(|&k| k == t)
-}
 
 /// Does one frame's transfer land on a detection of z? `None` when it cannot be tested (fewer
 /// than four joints with well-conditioned line pairs, or z has no such frame).
@@ -85,8 +77,9 @@ fn frame_agrees(
     f_xz: &Matrix3<f64>,
     f_yz: &Matrix3<f64>,
     radius: f64,
+    extent: &Extent,
 ) -> Option<bool> {
-    let mut transferred: Vec<(usize, Vector2<f64>)> = Vec::new();
+    let mut transferred: Vec<(usize, Vector2<f64>, f64)> = Vec::new();
     for (j, (a, b)) in px.iter().zip(py).enumerate() {
         let (Some(a), Some(b)) = (a, b) else { continue };
         let l1 = f_xz * Vector3::new(a.x, a.y, 1.0);
@@ -101,9 +94,14 @@ fn frame_agrees(
         if p.z.abs() < 1e-12 {
             continue;
         }
-        transferred.push((j, Vector2::new(p.x / p.z, p.y / p.z)));
+        transferred.push((j, Vector2::new(p.x / p.z, p.y / p.z), radius));
     }
     if transferred.len() < 4 {
+        return None;
+    }
+    // where z cannot see, its detections say nothing
+    let centre = transferred.iter().fold(Vector2::zeros(), |s, t| s + t.1) / transferred.len() as f64;
+    if centre.x < extent.0.x || centre.y < extent.0.y || centre.x > extent.1.x || centre.y > extent.1.y {
         return None;
     }
     let best = z
@@ -111,7 +109,7 @@ fn frame_agrees(
         .map(|det| {
             transferred
                 .iter()
-                .filter(|(j, p)| det.get(*j).copied().flatten().is_some_and(|q| (q - p).norm() <= radius))
+                .filter(|(j, p, r)| det.get(*j).copied().flatten().is_some_and(|q| (q - p).norm() <= *r))
                 .count()
         })
         .max()
@@ -119,62 +117,134 @@ fn frame_agrees(
     Some(2 * best >= transferred.len())
 }
 
-/// The people of pair (x, y) transferred into z, at the hypothesis (`shift` 0) or shifted.
+/// The part of a view's image its people ever occupy (every keypoint's bounding box): JSON-only
+/// footage has no image size, and outside it a view has nobody to agree with.
+fn extent(v: &CameraView) -> Extent {
+    let (mut lo, mut hi) = (Vector2::repeat(f64::INFINITY), Vector2::repeat(f64::NEG_INFINITY));
+    for p in v.points.iter().flatten().flatten().flatten() {
+        lo = lo.inf(p);
+        hi = hi.sup(p);
+    }
+    (lo, hi)
+}
+
+type Extent = (Vector2<f64>, Vector2<f64>);
+
+/// A detection pair of cameras x and y that F_xy matches at the hypothesis' offset: the frame
+/// and detection in each, and the pair of tracklets it belongs to (the unit that is counted: one
+/// person seen together for a while).
+struct Matched {
+    unit: (usize, usize),
+    fx: usize,
+    dx: usize,
+    fy: usize,
+    dy: usize,
+}
+
+/// Every second frame of x, each detection matched to the one of y whose keypoints lie nearest
+/// F_xy's epipolar lines of its own (median over ≥ 6 shared joints, under `tau` px, and clearly
+/// nearer than any other detection of y: a crowd on one epipolar band matches nobody). Not only
+/// the people that proposed the hypothesis: every detection pair F_xy explains is tested, and a
+/// wrong F explains the wrong pairs.
+fn matched_pairs(x: &CameraView, y: &CameraView, w_xy: i64, f_xy: &Matrix3<f64>, tau: f64) -> Vec<Matched> {
+    let mut out = Vec::new();
+    for fx in (0..x.points.len()).step_by(2) {
+        let Some(fy) = partner_frame(x, y, fx, w_xy) else { continue };
+        for (dx, px) in x.points[fx].iter().enumerate() {
+            let tx = x.tracklet_of[fx].get(dx).copied().unwrap_or(usize::MAX);
+            if tx == usize::MAX {
+                continue;
+            }
+            let lines: Vec<Option<Vector3<f64>>> = px
+                .iter()
+                .map(|p| {
+                    p.map(|p| {
+                        let l = f_xy * Vector3::new(p.x, p.y, 1.0);
+                        l / l.xy().norm().max(1e-12)
+                    })
+                })
+                .collect();
+            let mut ranked: Vec<(f64, usize)> = y.points[fy]
+                .iter()
+                .enumerate()
+                .filter_map(|(dy, py)| {
+                    let mut d: Vec<f64> = lines
+                        .iter()
+                        .zip(py)
+                        .filter_map(|(l, q)| {
+                            let (l, q) = (l.as_ref()?, q.as_ref()?);
+                            Some((l.x * q.x + l.y * q.y + l.z).abs())
+                        })
+                        .collect();
+                    if d.len() < 6 {
+                        return None;
+                    }
+                    d.sort_by(f64::total_cmp);
+                    Some((d[d.len() / 2], dy))
+                })
+                .collect();
+            ranked.sort_by(|p, q| p.0.total_cmp(&q.0));
+            let Some(&(best, dy)) = ranked.first() else { continue };
+            if best > tau || ranked.get(1).is_some_and(|r| r.0 < 1.5 * best) {
+                continue;
+            }
+            let ty = y.tracklet_of[fy].get(dy).copied().unwrap_or(usize::MAX);
+            if ty != usize::MAX {
+                out.push(Matched { unit: (tx, ty), fx, dx, fy, dy });
+            }
+        }
+    }
+    out
+}
+
+/// The matched pairs transferred into z at its frames `o_xz` (+ `shift`) behind x's: per unit
+/// (tracklet pair) tested in ≥ 2 frames, whether most of them landed on a detection of z.
 #[allow(clippy::too_many_arguments)]
-fn transfer_people(
+fn transfer_matched(
     x: &CameraView,
     y: &CameraView,
     z: &CameraView,
-    h_xy: &PairHypothesis,
+    matched: &[Matched],
     o_xz: f64,
     f_xz: &Matrix3<f64>,
     f_yz: &Matrix3<f64>,
     radius: f64,
+    extent: &Extent,
     shift: i64,
 ) -> (u32, u32) {
-    let (w_xy, w_xz) = (h_xy.offset.round() as i64, o_xz.round() as i64 + shift);
-    let (mut tested, mut agreeing) = (0, 0);
-    for &(tx, ty) in &h_xy.people {
-        let (f0, f1) = x.spans[tx];
-        let (mut frames, mut good) = (0u32, 0u32);
-        for fx in (f0..=f1).step_by(3) {
-            let (Some(fy), Some(fz)) = (partner_frame(x, y, fx, w_xy), partner_frame(x, z, fx, w_xz)) else {
-                continue;
-            };
-            let (Some(dx), Some(dy)) = (detection_of(x, fx, tx), detection_of(y, fy, ty)) else { continue };
-            match frame_agrees(&x.points[fx][dx], &y.points[fy][dy], &z.points[fz], f_xz, f_yz, radius) {
-                Some(true) => {
-                    frames += 1;
-                    good += 1;
-                }
-                Some(false) => frames += 1,
-                None => {}
-            }
-        }
-        if frames >= 3 {
-            tested += 1;
-            agreeing += (2 * good >= frames) as u32;
+    let w_xz = o_xz.round() as i64 + shift;
+    let mut units: std::collections::HashMap<(usize, usize), (u32, u32)> = Default::default();
+    for m in matched {
+        let Some(fz) = partner_frame(x, z, m.fx, w_xz) else { continue };
+        let (px, py) = (&x.points[m.fx][m.dx], &y.points[m.fy][m.dy]);
+        if let Some(agrees) = frame_agrees(px, py, &z.points[fz], f_xz, f_yz, radius, extent) {
+            let u = units.entry(m.unit).or_default();
+            u.0 += 1;
+            u.1 += agrees as u32;
         }
     }
-    (tested, agreeing)
+    units.values().filter(|u| u.0 >= 2).fold((0, 0), |(t, a), u| (t + 1, a + (2 * u.1 >= u.0) as u32))
 }
 
-/// One direction of a triple: the people of (x, y) into z, at the hypothesis and at the shifts.
+/// One direction of a triple: what F_xy matches between x and y, transferred into z, at the
+/// hypothesis and at the shifts.
 #[allow(clippy::too_many_arguments)]
 fn direction(
     x: &CameraView,
     y: &CameraView,
     z: &CameraView,
-    h_xy: &PairHypothesis,
+    (o_xy, f_xy): (f64, &Matrix3<f64>),
     o_xz: f64,
     f_xz: &Matrix3<f64>,
     f_yz: &Matrix3<f64>,
     radius: f64,
 ) -> TransferCounts {
-    let (tested, agreeing) = transfer_people(x, y, z, h_xy, o_xz, f_xz, f_yz, radius, 0);
+    let extent = extent(z);
+    let matched = matched_pairs(x, y, o_xy.round() as i64, f_xy, 0.5 * radius);
+    let (tested, agreeing) = transfer_matched(x, y, z, &matched, o_xz, f_xz, f_yz, radius, &extent, 0);
     let mut c = TransferCounts { tested, agreeing, ..Default::default() };
     for s in NULL_SHIFTS {
-        let (t, a) = transfer_people(x, y, z, h_xy, o_xz, f_xz, f_yz, radius, s);
+        let (t, a) = transfer_matched(x, y, z, &matched, o_xz, f_xz, f_yz, radius, &extent, s);
         c.null_tested += t;
         c.null_agreeing += a;
     }
@@ -182,26 +252,28 @@ fn direction(
 }
 
 /// The transfer evidence of one triple of hypotheses for cameras a < b < c — pair (a, b), (a, c)
-/// and (b, c), each F mapping the first camera's points to lines in the second — in all three
-/// directions: (a, b)'s people into c, (a, c)'s into b, (b, c)'s into a. `radius` (px): how far a
-/// transferred joint may land from the detected one.
+/// and (b, c), each F mapping the first camera's points to lines in the second — in three
+/// directions, each testing one pair's offset as the time of the camera transferred into (the
+/// chance rate shifts exactly that): (a, b)'s matches into c tests o_ac, (b, c)'s into a tests
+/// o_ab, (c, a)'s into b tests o_bc. `radius` (px): how far a transferred joint may land from the
+/// detected one.
 pub fn triple_evidence(
     views: [&CameraView; 3],
     ab: &PairHypothesis,
     ac: &PairHypothesis,
     bc: &PairHypothesis,
     radius: f64,
-) -> TransferCounts {
+) -> [TransferCounts; 3] {
     let [a, b, c] = views;
     let (f_ab, f_ac, f_bc) = (&ab.f, &ac.f, &bc.f);
-    let mut total = TransferCounts::default();
-    // (a, b) into c: a→c is F_ac, b→c is F_bc
-    total.add(direction(a, b, c, ab, ac.offset, f_ac, f_bc, radius));
-    // (a, c) into b: a→b is F_ab, c→b is F_bcᵀ
-    total.add(direction(a, c, b, ac, ab.offset, f_ab, &f_bc.transpose(), radius));
-    // (b, c) into a: b→a is F_abᵀ, c→a is F_acᵀ; b's frames run o_ab behind a's
-    total.add(direction(b, c, a, bc, -ab.offset, &f_ab.transpose(), &f_ac.transpose(), radius));
-    total
+    [
+        // (a, b) into c: a→c is F_ac, b→c is F_bc
+        direction(a, b, c, (ab.offset, f_ab), ac.offset, f_ac, f_bc, radius),
+        // (b, c) into a: b→a is F_abᵀ, c→a is F_acᵀ; a's frames run −o_ab behind b's
+        direction(b, c, a, (bc.offset, f_bc), -ab.offset, &f_ab.transpose(), &f_ac.transpose(), radius),
+        // (c, a) into b: c→b is F_bcᵀ, a→b is F_ab; (c, a)'s F is F_acᵀ
+        direction(c, a, b, (-ac.offset, &f_ac.transpose()), -bc.offset, &f_bc.transpose(), f_ab, radius),
+    ]
 }
 
 /// Three pairs' offsets closing a cycle to within this (frames) are tested together: each is
@@ -211,6 +283,9 @@ const TRIPLE_TOLERANCE: f64 = 2.0;
 /// The family-wise chance of verifying any wrong triple of a scene: each triple's binomial tail
 /// is multiplied by the number of triples tested (Bonferroni) before it is compared with this.
 pub const FALSE_ALARM: f64 = 0.01;
+
+/// Cameras a < b < c and the index of one hypothesis of (a, b), (b, c) and (a, c).
+type Combination = ([usize; 3], [usize; 3]);
 
 /// What the triples said of one hypothesis of one pair.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -234,7 +309,7 @@ pub fn verify_triples(
     let n = views.len();
     let none: Vec<PairHypothesis> = Vec::new();
     let of = |a: usize, b: usize| hypotheses.get(&(a, b)).unwrap_or(&none);
-    let mut combos: Vec<([usize; 3], [usize; 3])> = Vec::new();
+    let mut combos: Vec<Combination> = Vec::new();
     for a in 0..n {
         for b in (a + 1)..n {
             for c in (b + 1)..n {
@@ -251,23 +326,40 @@ pub fn verify_triples(
         }
     }
     let tested = combos.len().max(1) as f64;
-    let results: Vec<(([usize; 3], [usize; 3]), TransferCounts)> = combos
+    let results: Vec<(Combination, [TransferCounts; 3])> = combos
         .par_iter()
         .map(|&(cams, idx)| {
             let [a, b, c] = cams;
             let r = radius[a].max(radius[b]).max(radius[c]);
-            let e = triple_evidence([&views[a], &views[b], &views[c]], &of(a, b)[idx[0]], &of(a, c)[idx[2]], &of(b, c)[idx[1]], r);
+            let e = triple_evidence(
+                [&views[a], &views[b], &views[c]],
+                &of(a, b)[idx[0]],
+                &of(a, c)[idx[2]],
+                &of(b, c)[idx[1]],
+                r,
+            );
             ((cams, idx), e)
         })
         .collect();
     let debug = std::env::var_os("TROUPE_DEBUG_SYNC").is_some();
     let mut verdicts: std::collections::HashMap<(usize, usize, usize), Verdict> = Default::default();
     for (([a, b, c], [i, j, k]), e) in results {
-        let chance = (e.chance() * tested).min(1.0);
+        // every pair's offset must stand on its own direction: the combination is as doubtful as
+        // its most doubtful direction, of those with people enough to say (and two must)
+        let testable: Vec<&TransferCounts> = e.iter().filter(|d| d.testable()).collect();
+        let worst = testable.iter().map(|d| d.chance()).fold(0.0, f64::max);
+        let chance = if testable.len() >= 2 { (worst * tested).min(1.0) } else { 1.0 };
         if debug {
+            let said: Vec<String> = e
+                .iter()
+                .map(|d| format!("{}/{} (chance {}/{})", d.agreeing, d.tested, d.null_agreeing, d.null_tested))
+                .collect();
             eprintln!(
-                "triple {a}-{b}-{c}: o_ab {:+.2} o_bc {:+.2} o_ac {:+.2}: {}/{} people agree, chance rate {}/{} → {chance:.2e}",
-                of(a, b)[i].offset, of(b, c)[j].offset, of(a, c)[k].offset, e.agreeing, e.tested, e.null_agreeing, e.null_tested
+                "triple {a}-{b}-{c}: o_ab {:+.2} o_bc {:+.2} o_ac {:+.2}: agree {} → {chance:.2e}",
+                of(a, b)[i].offset,
+                of(b, c)[j].offset,
+                of(a, c)[k].offset,
+                said.join(", ")
             );
         }
         if chance >= FALSE_ALARM {
@@ -285,6 +377,98 @@ pub fn verify_triples(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geometry::{fundamental_from_poses, look_at, project_pose};
+    use crate::scene::{Camera, Distortion, Extrinsics};
+
+    fn cam(centre: Vector3<f64>) -> Camera {
+        Camera {
+            name: "c".into(),
+            width: 960,
+            height: 540,
+            fps: None,
+            k: Matrix3::new(800.0, 0.0, 480.0, 0.0, 800.0, 270.0, 0.0, 0.0, 1.0),
+            distortion: Distortion::none(),
+            extrinsics: Extrinsics::Static(look_at(centre, Vector3::new(0.0, 0.0, 1.0), 0.0)),
+            calibrated: false,
+        }
+    }
+
+    /// Person `k` at frame `t` of the shared clock: walking a circle of their own, ten joints.
+    fn joints(k: usize, t: f64) -> Vec<Vector3<f64>> {
+        let phase = k as f64 * 1.3 + 0.05 * t;
+        let at = Vector3::new(1.5 * k as f64 - 3.0, 0.0, 0.0) + 1.2 * Vector3::new(phase.cos(), phase.sin(), 0.0);
+        (0..10)
+            .map(|j| at + Vector3::new(0.1 * ((j % 3) as f64 - 1.0), 0.05 * (j % 2) as f64, 0.18 * j as f64))
+            .collect()
+    }
+
+    /// Each camera's keypoints when camera `c` runs `lag[c]` frames behind the shared clock, one
+    /// tracklet per person, whole take.
+    struct Footage {
+        points: crate::geometry::UndistortedTrack,
+        tracklet_of: Vec<Vec<usize>>,
+        spans: Vec<(usize, usize)>,
+    }
+
+    fn footage(c: &Camera, lag: i64, people: usize, frames: usize) -> Footage {
+        let points = (0..frames)
+            .map(|f| {
+                (0..people)
+                    .map(|k| joints(k, f as f64 + lag as f64).iter().map(|x| project_pose(c, c.pose(0), *x)).collect())
+                    .collect()
+            })
+            .collect();
+        Footage { points, tracklet_of: vec![(0..people).collect(); frames], spans: vec![(0, frames - 1); people] }
+    }
+
+    #[test]
+    fn the_right_offsets_are_verified_by_transfer_and_a_wrong_one_is_not() {
+        let cams =
+            [cam(Vector3::new(0.0, -9.0, 3.0)), cam(Vector3::new(8.0, 4.0, 3.0)), cam(Vector3::new(-8.0, 5.0, 2.5))];
+        // camera c's frame f shows the shared instant f + lag[c]; its frame f − (o_c − o_a) is camera
+        // a's frame f (the pair convention): o_c = lag[c]
+        let lag = [0i64, 7, -12];
+        let feet: Vec<Footage> = (0..3).map(|c| footage(&cams[c], lag[c], 5, 150)).collect();
+        let views: Vec<CameraView> = (0..3)
+            .map(|c| CameraView {
+                camera: &cams[c],
+                points: &feet[c].points,
+                tracklet_of: &feet[c].tracklet_of,
+                spans: &feet[c].spans,
+                rate: 1.0,
+            })
+            .collect();
+        let hypothesis = |a: usize, b: usize, offset: f64| PairHypothesis {
+            offset,
+            f: fundamental_from_poses(&cams[a].k, cams[a].pose(0), &cams[b].k, cams[b].pose(0)),
+            precision: 0.2,
+        };
+        let o = |c: usize| lag[c] as f64;
+        let truth = |a, b| hypothesis(a, b, o(b) - o(a));
+        let mut hypotheses = std::collections::BTreeMap::new();
+        hypotheses.insert((0, 1), vec![truth(0, 1)]);
+        hypotheses.insert((1, 2), vec![truth(1, 2)]);
+        hypotheses.insert((0, 2), vec![truth(0, 2)]);
+        // every person agrees, in each of the three directions
+        let [ab, bc, ac] = [&hypotheses[&(0, 1)][0], &hypotheses[&(1, 2)][0], &hypotheses[&(0, 2)][0]];
+        for e in triple_evidence([&views[0], &views[1], &views[2]], ab, ac, bc, 16.0) {
+            assert!(e.tested == 5 && e.agreeing == 5, "{e:?}");
+            assert!(e.null_agreeing * 5 < e.null_tested, "people 1–1.5 s later are elsewhere: {e:?}");
+        }
+        let verdicts = verify_triples(&views, &hypotheses, &[16.0; 3]);
+        for key in [(0, 1, 0), (1, 2, 0), (0, 2, 0)] {
+            assert!(verdicts.get(&key).is_some_and(|v| v.triples == 1 && v.chance < 1e-6), "{key:?}: {verdicts:?}");
+        }
+        // a pair 20 frames off whose cycle still closes (the third pair made to agree with it), with
+        // its F right: the people it matches were elsewhere 20 frames later, the transfer says so
+        let wrong = [hypothesis(0, 1, o(1) - o(0) + 20.0), truth(1, 2), hypothesis(0, 2, o(2) - o(0) + 20.0)];
+        let mut hypotheses = std::collections::BTreeMap::new();
+        for (key, h) in [(0, 1), (1, 2), (0, 2)].into_iter().zip(wrong) {
+            hypotheses.insert(key, vec![h]);
+        }
+        let verdicts = verify_triples(&views, &hypotheses, &[16.0; 3]);
+        assert!(verdicts.is_empty(), "{verdicts:?}");
+    }
 
     #[test]
     fn the_binomial_tail_is_a_probability_that_falls_with_more_agreement() {
