@@ -157,7 +157,8 @@ fn cameras_sync_cannot_align_are_marked_unknown() {
 }
 
 /// Without calibration, F is estimated from the keypoints jointly with the offset; an offset is
-/// reported only when a cycle of cameras confirms it.
+/// reported only when camera triples verify it (epipolar transfer) and cycles tie the camera in;
+/// clustering then uses the estimated F.
 #[test]
 fn uncalibrated_cameras_are_synchronised_from_keypoints() {
     let uncalibrated = |p: &SynthParams, dir: &std::path::Path| {
@@ -182,6 +183,14 @@ fn uncalibrated_cameras_are_synchronised_from_keypoints() {
     assert!(sync.unknown.is_empty() && sync.max_error <= 1.0, "{sync:?}");
     let estimated = json["fundamental"].as_object().unwrap().values().filter(|f| f.is_array()).count();
     assert!(estimated >= 4, "the estimated F of the aligned pairs is reported: {}", json["fundamental"]);
+    let verified = json["pairs"].as_array().unwrap().iter().filter(|r| r["triples"].as_u64() > Some(0)).count();
+    assert!(verified >= 4, "the pairs used were verified by camera triples: {}", json["pairs"]);
+    // and clustering takes sync's estimated geometry: the views are associated as if calibrated
+    let s = troupe::ingest::open_scene(dir.path()).unwrap();
+    let out = dir.path().join("troupe");
+    run_all(&s, &out, &[Stage::Cluster]);
+    let a = troupe::eval::evaluate(&s, &out).unwrap().association.unwrap();
+    assert!(a.ari >= 0.85 && a.clusters <= a.people + 3, "uncalibrated association: {a:?}");
     // three cameras, one of which no pair places clearly: a single cycle cannot be closed, and
     // the answer is "unsynchronised, because …" — never an offset made up from one pair
     let dir = tempfile::tempdir().unwrap();

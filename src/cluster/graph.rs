@@ -6,7 +6,7 @@
 use crate::geometry::{undistort_track, UndistortedTrack};
 use crate::io::truth_csv::Tracklet;
 use crate::scene::Scene;
-use crate::sync::{pair_evidence, CameraView, EvidenceParams};
+use crate::sync::{pair_evidence, CameraView, EvidenceParams, PairLines};
 use rayon::prelude::*;
 use std::collections::HashMap;
 
@@ -18,11 +18,23 @@ pub struct GraphParams {
     pub joint_frac: f64,
     /// Weight of a disagreeing frame against an agreeing one.
     pub disagree_weight: f64,
+    /// The epipolar geometry sync estimated from the keypoints for camera pairs (a < b) that are
+    /// not both calibrated (`sync.json`'s `fundamental`): with it, uncalibrated synced cameras
+    /// take part like calibrated ones. (Not serialised: it is sync's output, which the stage's
+    /// inputs already name.)
+    #[serde(skip)]
+    pub fundamental: std::collections::BTreeMap<(usize, usize), nalgebra::Matrix3<f64>>,
 }
 
 impl Default for GraphParams {
     fn default() -> Self {
-        GraphParams { tau_px: 8.0, min_joints: 5, joint_frac: 0.7, disagree_weight: 2.0 }
+        GraphParams {
+            tau_px: 8.0,
+            min_joints: 5,
+            joint_frac: 0.7,
+            disagree_weight: 2.0,
+            fundamental: Default::default(),
+        }
     }
 }
 
@@ -55,16 +67,25 @@ pub fn multiview_edges(scene: &Scene, tracklets: &[Tracklet], p: &GraphParams) -
     let pairs: Vec<(usize, usize)> = (0..n)
         .flat_map(|a| ((a + 1)..n).map(move |b| (a, b)))
         .filter(|&(a, b)| scene.timeline.offsets[a].is_some() && scene.timeline.offsets[b].is_some())
-        .filter(|&(a, b)| scene.cameras[a].calibrated && scene.cameras[b].calibrated)
+        .filter(|&(a, b)| {
+            (scene.cameras[a].calibrated && scene.cameras[b].calibrated) || p.fundamental.contains_key(&(a, b))
+        })
         .collect();
+    // (an uncalibrated camera without footage has no known size: its pixels are taken at 960 wide)
+    let width = |c: usize| if scene.cameras[c].width > 0 { scene.cameras[c].width as f64 } else { 960.0 };
     let parts: Vec<Vec<((usize, usize), f64)>> = pairs
         .par_iter()
         .map(|&(a, b)| {
             let w = (scene.timeline.offsets[b].unwrap() - scene.timeline.offsets[a].unwrap()).round() as i64;
-            let tau = p.tau_px * scene.cameras[a].width.max(scene.cameras[b].width) as f64 / 960.0;
+            let tau = p.tau_px * width(a).max(width(b)) / 960.0;
             let ep =
                 EvidenceParams { tau, min_joints: p.min_joints, joint_frac: p.joint_frac, stride: 1, allowed: None };
-            pair_evidence(&views[a], &views[b], w, &ep, None, true)
+            let estimated =
+                match (scene.cameras[a].calibrated && scene.cameras[b].calibrated, p.fundamental.get(&(a, b))) {
+                    (false, Some(f)) => Some(PairLines::with_fundamental(&views[a], &views[b], f)),
+                    _ => None,
+                };
+            pair_evidence(&views[a], &views[b], w, &ep, estimated.as_ref(), true)
                 .into_iter()
                 .map(|((ta, tb), (seen, agree))| {
                     let (lo, hi) = (ta.min(tb), ta.max(tb));

@@ -445,7 +445,7 @@ fn run_cluster(
             _ => {
                 let cp = cluster::ClusterParams {
                     appearance_joins: params.cluster.method == cluster::Method::Auto,
-                    ..cluster_params_for(&params.cluster, outputs.sync.as_ref())
+                    ..cluster_params_for(&params.cluster, outputs.sync.as_ref(), &names)
                 };
                 job.progress(0.0, "multi-view evidence");
                 edges = Some(cluster::multiview_edges(&synced, tracklets, &cp.graph));
@@ -532,8 +532,17 @@ fn run_cluster(
 /// The scene with the offsets sync found (cameras it could not align keep theirs unknown).
 /// Clustering's epipolar agreement is at least as loose as the one sync needed: a calibration too
 /// noisy for the default threshold would otherwise turn true cross-view pairs into disagreements.
-fn cluster_params_for(p: &ClusterParams, sync: Option<&SyncResult>) -> ClusterParams {
+/// The clustering parameters with what sync measured: its agreement threshold when looser, and
+/// the F it estimated for camera pairs that are not both calibrated.
+fn cluster_params_for(p: &ClusterParams, sync: Option<&SyncResult>, names: &[String]) -> ClusterParams {
     let mut q = p.clone();
+    for (a, na) in names.iter().enumerate() {
+        for (b, nb) in names.iter().enumerate().skip(a + 1) {
+            if let Some(Some(f)) = sync.and_then(|s| s.fundamental.get(&format!("{na}-{nb}"))) {
+                q.graph.fundamental.insert((a, b), nalgebra::Matrix3::from_row_slice(f));
+            }
+        }
+    }
     if let Some((tau, frac)) = sync.and_then(|s| s.agreement) {
         if tau > q.graph.tau_px {
             q.graph.tau_px = tau;
