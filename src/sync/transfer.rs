@@ -6,10 +6,10 @@
 //! F_yz·y (Hartley & Zisserman §15.3) — which must land on a joint of a detection there at the
 //! hypothesised time. A unit (a pair of tracklets, one person seen together for a while) agrees
 //! when most of its sampled frames do. Chance agreement is measured on the same triple, not
-//! assumed: the same transfer against z's frames shifted by a second or more (people have walked
+//! assumed: the same transfer against z's frames shifted by 0.5–1.5 s (people have walked
 //! away by then; someone standing still agrees at every shift and so raises the chance rate, as
 //! they should). Each of the three directions tests one pair's offset; a combination of three
-//! hypotheses is verified when, in every direction with units enough to say, the agreeing units
+//! hypotheses is verified when, in every direction (each with units enough to say), the agreeing units
 //! are too many for that rate (a binomial tail, corrected for the combinations tried).
 
 use super::evidence::{partner_frame, CameraView};
@@ -64,9 +64,10 @@ fn binomial_tail(n: u32, k: u32, p: f64) -> f64 {
     (k..=n).map(|i| (ln_choose(n, i) + i as f64 * p.ln() + (n - i) as f64 * (1.0 - p).ln()).exp()).sum::<f64>().min(1.0)
 }
 
-/// Shifts of z's frames (reference frames) at which the chance agreement is measured: a second and
-/// more, where a walking person is a metre or more away from where they were.
-const NULL_SHIFTS: [i64; 4] = [-45, -30, 30, 45];
+/// Shifts of z's frames (reference frames) at which the chance agreement is measured: half a
+/// second to a second and a half, where a walking person is most of a metre or more from where
+/// they were (the nearer shifts keep slow walkers from passing an offset half a second off).
+const NULL_SHIFTS: [i64; 6] = [-45, -30, -15, 15, 30, 45];
 
 /// Does one frame's transfer land on a detection of z? `None` when it cannot be tested (fewer
 /// than four joints with well-conditioned line pairs, or z has no such frame).
@@ -345,10 +346,9 @@ pub fn verify_triples(
     let mut verdicts: std::collections::HashMap<(usize, usize, usize), Verdict> = Default::default();
     for (([a, b, c], [i, j, k]), e) in results {
         // every pair's offset must stand on its own direction: the combination is as doubtful as
-        // its most doubtful direction, of those with people enough to say (and two must)
-        let testable: Vec<&TransferCounts> = e.iter().filter(|d| d.testable()).collect();
-        let worst = testable.iter().map(|d| d.chance()).fold(0.0, f64::max);
-        let chance = if testable.len() >= 2 { (worst * tested).min(1.0) } else { 1.0 };
+        // its most doubtful direction, and a direction without people enough to say is no evidence
+        let worst = e.iter().map(|d| if d.testable() { d.chance() } else { 1.0 }).fold(0.0, f64::max);
+        let chance = (worst * tested).min(1.0);
         if debug {
             let said: Vec<String> = e
                 .iter()
