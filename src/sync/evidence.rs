@@ -250,13 +250,14 @@ pub fn pair_residual(
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use super::*;
     use crate::geometry::{look_at, project_pose};
     use crate::scene::{Distortion, Extrinsics};
     use nalgebra::Vector2;
 
-    fn cam(centre: Vector3<f64>) -> Camera {
+    /// A static 960 × 540 camera at `centre` looking at the origin (f = 800 px).
+    pub(in crate::sync) fn cam(centre: Vector3<f64>) -> Camera {
         Camera {
             name: "c".into(),
             width: 960,

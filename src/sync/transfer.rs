@@ -377,21 +377,9 @@ pub fn verify_triples(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::{fundamental_from_poses, look_at, project_pose};
-    use crate::scene::{Camera, Distortion, Extrinsics};
-
-    fn cam(centre: Vector3<f64>) -> Camera {
-        Camera {
-            name: "c".into(),
-            width: 960,
-            height: 540,
-            fps: None,
-            k: Matrix3::new(800.0, 0.0, 480.0, 0.0, 800.0, 270.0, 0.0, 0.0, 1.0),
-            distortion: Distortion::none(),
-            extrinsics: Extrinsics::Static(look_at(centre, Vector3::new(0.0, 0.0, 1.0), 0.0)),
-            calibrated: false,
-        }
-    }
+    use crate::geometry::{fundamental_from_poses, project_pose};
+    use crate::scene::Camera;
+    use crate::sync::evidence::tests::cam;
 
     /// Person `k` at frame `t` of the shared clock: walking a circle of their own, ten joints.
     fn joints(k: usize, t: f64) -> Vec<Vector3<f64>> {
