@@ -328,7 +328,11 @@ fn run_reconstruct(
             100.0 * k as f64 / rows.len().max(1) as f64
         };
         let (inferred, single) = (share(0), share(1));
-        if stats.is_empty() {
+        if stats.is_empty() && scene.cameras.iter().filter(|c| c.calibrated).count() < 2 {
+            "fewer than two calibrated cameras: no skeletons (3D needs a calibration; calibrating from the \
+             people themselves is not implemented yet)"
+                .to_string()
+        } else if stats.is_empty() {
             "no person is seen by two synced cameras at once: no skeletons".to_string()
         } else {
             format!(
