@@ -681,3 +681,23 @@ fn the_review_queue_answers_with_one_key_each_and_every_answer_is_in_the_log() {
     let log = troupe::cluster::edits::read_edit_log(&dir.path().join("troupe/edits.jsonl")).unwrap();
     assert_eq!(session(&h).review.edit_log(), &log[..]);
 }
+
+/// A JSON-only uncalibrated scene records no image size: the views take the size its keypoints
+/// span, so that its detections are drawn inside them (they were drawn off-screen at 1 × 1 px).
+#[test]
+fn a_json_only_uncalibrated_camera_is_drawn_at_the_size_its_keypoints_span() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = troupe::synth::SynthParams { seed: 3, people: 3, cameras: 2, frames: 30, ..Default::default() };
+    troupe::synth::write_scene(&troupe::synth::generate(&p), dir.path()).unwrap();
+    std::fs::remove_dir_all(dir.path().join("calibration")).unwrap();
+    let mut h = harness(dir.path());
+    h.run_steps(3); // (no footage: no frames to wait for)
+    let s = session(&h);
+    for c in 0..2 {
+        assert_eq!((s.scene.cameras[c].width, s.scene.cameras[c].height), (0, 0), "no size recorded");
+        let (w, h) = s.picture[c];
+        let keypoints = s.scene.poses[c].frames.iter().flatten().flat_map(|d| &d.keypoints).filter(|k| k.c > 0.0);
+        let (mx, my) = keypoints.fold((0.0f32, 0.0f32), |m, k| (m.0.max(k.x), m.1.max(k.y)));
+        assert!(mx > 100.0 && my > 100.0 && w >= mx && h >= my && w <= mx + 1.0 && h <= my + 1.0, "{:?}", s.picture[c]);
+    }
+}

@@ -214,7 +214,7 @@ fn preview_view(ui: &mut egui::Ui, s: &mut Session, rect: Rect) {
         return;
     };
     let cam = &s.scene.cameras[c];
-    let (w, h) = (cam.width.max(1) as f32, cam.height.max(1) as f32);
+    let (w, h) = s.picture[c];
     let scale = (rect.width() / w).min(rect.height() / h);
     let pic = Rect::from_center_size(rect.center(), Vec2::new(w * scale, h * scale));
     if let Some((tex, _)) = &s.textures[c] {

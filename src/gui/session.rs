@@ -95,6 +95,9 @@ pub struct Session {
     pub feeds: Vec<Option<Feed>>,
     /// Per camera: the texture on screen and the camera frame it shows.
     pub textures: Vec<Option<(egui::TextureHandle, usize)>>,
+    /// Per camera, the size of the picture its detections are drawn in: its image's, or — for a
+    /// JSON-only uncalibrated camera, whose size nothing records — what its keypoints span.
+    pub picture: Vec<(f32, f32)>,
     pub feed_errors: Vec<Option<String>>,
     pub play: Playback,
     pub view: ViewOptions,
@@ -119,6 +122,19 @@ pub struct Session {
     /// looked at: a `troupe run` in a terminal that replaces them is noticed within a second.
     outputs_seen: (Option<std::time::SystemTime>, std::time::Instant),
     repaint: egui::Context,
+}
+
+/// A camera's picture size (see `Session::picture`).
+fn picture_size(scene: &Scene, c: usize) -> (f32, f32) {
+    let cam = &scene.cameras[c];
+    if cam.width > 0 && cam.height > 0 {
+        return (cam.width as f32, cam.height as f32);
+    }
+    let (mut w, mut h) = (1.0f32, 1.0f32);
+    for k in scene.poses[c].frames.iter().flatten().flat_map(|d| &d.keypoints).filter(|k| k.c > 0.0) {
+        (w, h) = (w.max(k.x), h.max(k.y));
+    }
+    (w.ceil(), h.ceil())
 }
 
 impl Session {
@@ -146,6 +162,7 @@ impl Session {
             params,
             feeds,
             textures: vec![None; n],
+            picture: (0..n).map(|c| picture_size(&scene, c)).collect(),
             feed_errors: vec![None; n],
             play: Playback { t: start, playing: false, speed: 1.0, first, last },
             view: ViewOptions {

@@ -62,7 +62,7 @@ fn camera_view(ui: &mut egui::Ui, s: &mut Session, c: usize, cell: Rect) {
         super::viewport3d::load_skeletons(s);
     }
     let cam = &s.scene.cameras[c];
-    let (w, h) = (cam.width.max(1) as f32, cam.height.max(1) as f32);
+    let (w, h) = s.picture[c];
     let scale = (cell.width() / w).min(cell.height() / h);
     let pic = Rect::from_center_size(cell.center(), Vec2::new(w * scale, h * scale));
     let frame = s.camera_frame(c);
