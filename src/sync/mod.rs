@@ -276,10 +276,8 @@ pub fn synchronise(
     let mut fixed_estimates = Vec::new();
     let mut reports = Vec::new();
     let mut estimated_f: std::collections::HashMap<(usize, usize), nalgebra::Matrix3<f64>> = Default::default();
-    let mut curves: std::collections::HashMap<(usize, usize), Vec<(i64, f64)>> = Default::default();
     let mut hypotheses: std::collections::BTreeMap<(usize, usize), Vec<PairHypothesis>> = Default::default();
     for (a, b, scan) in scans.into_iter().flatten() {
-        curves.insert((a, b), scan.curve);
         if let Some(f) = scan.fundamental {
             estimated_f.insert((a, b), f);
         }
@@ -311,9 +309,12 @@ pub fn synchronise(
     };
     fixed_estimates.retain(|e| !(hypotheses.contains_key(&(e.a, e.b)) && testable(&hypotheses, e.a, e.b)));
     let radius: Vec<f64> = (0..n).map(|c| 2.0 * keypoint_tau(c)).collect();
+    let mut transferred = Default::default();
     let with_triples =
-        |fixed: &[PairOffset], hypotheses: &std::collections::BTreeMap<(usize, usize), Vec<PairHypothesis>>| {
-            let mut verdicts = verify_triples(&views, hypotheses, &radius);
+        |fixed: &[PairOffset],
+         hypotheses: &std::collections::BTreeMap<(usize, usize), Vec<PairHypothesis>>,
+         done: &mut std::collections::HashMap<transfer::Combination, [TransferCounts; 3]>| {
+            let mut verdicts = verify_triples(&views, hypotheses, &radius, done);
             keep_best_of_each_lobe(&mut verdicts, hypotheses);
             let mut estimates = fixed.to_vec();
             for (&(a, b, k), v) in &verdicts {
@@ -325,7 +326,7 @@ pub fn synchronise(
             (estimates, verdicts)
         };
     job.progress(0.9, "checking uncalibrated offsets across camera triples");
-    let (estimates, mut verdicts) = with_triples(&fixed_estimates, &hypotheses);
+    let (estimates, mut verdicts) = with_triples(&fixed_estimates, &hypotheses, &mut transferred);
     let mut solved = solve_offsets(n, &estimates, 1.0);
     // a second look where the triples could not yet decide: pairs are tested at the offsets that
     // the solution (and, for a camera not yet placed, each of its own pairs' hypotheses) predicts
@@ -358,7 +359,7 @@ pub fn synchronise(
             }
         }
         fixed_estimates.retain(|e| !(hypotheses.contains_key(&(e.a, e.b)) && testable(&hypotheses, e.a, e.b)));
-        let (estimates, v) = with_triples(&fixed_estimates, &hypotheses);
+        let (estimates, v) = with_triples(&fixed_estimates, &hypotheses, &mut transferred);
         verdicts = v;
         solved = solve_offsets(n, &estimates, 1.0);
     }

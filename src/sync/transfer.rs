@@ -286,7 +286,7 @@ const TRIPLE_TOLERANCE: f64 = 2.0;
 pub const FALSE_ALARM: f64 = 0.01;
 
 /// Cameras a < b < c and the index of one hypothesis of (a, b), (b, c) and (a, c).
-type Combination = ([usize; 3], [usize; 3]);
+pub type Combination = ([usize; 3], [usize; 3]);
 
 /// What the triples said of one hypothesis of one pair.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -300,11 +300,14 @@ pub struct Verdict {
 /// Every camera triple a < b < c whose three pairs have hypotheses: each combination of one
 /// hypothesis per pair that closes its cycle (o_ab + o_bc ≈ o_ac) is tested by transfer; the
 /// hypotheses of the combinations that pass get a [`Verdict`], keyed by (a, b, index). `radius`:
-/// per camera, how far (px) a transferred joint may land from a detected one.
+/// per camera, how far (px) a transferred joint may land from a detected one. `done`: the evidence
+/// of combinations tested before (hypotheses are only ever added, so their indices stay): a later
+/// round transfers only the new ones.
 pub fn verify_triples(
     views: &[CameraView],
     hypotheses: &std::collections::BTreeMap<(usize, usize), Vec<PairHypothesis>>,
     radius: &[f64],
+    done: &mut std::collections::HashMap<Combination, [TransferCounts; 3]>,
 ) -> std::collections::HashMap<(usize, usize, usize), Verdict> {
     use rayon::prelude::*;
     let n = views.len();
@@ -327,8 +330,9 @@ pub fn verify_triples(
         }
     }
     let tested = combos.len().max(1) as f64;
-    let results: Vec<(Combination, [TransferCounts; 3])> = combos
+    let fresh: Vec<(Combination, [TransferCounts; 3])> = combos
         .par_iter()
+        .filter(|combo| !done.contains_key(*combo))
         .map(|&(cams, idx)| {
             let [a, b, c] = cams;
             let r = radius[a].max(radius[b]).max(radius[c]);
@@ -342,6 +346,8 @@ pub fn verify_triples(
             ((cams, idx), e)
         })
         .collect();
+    done.extend(fresh);
+    let results: Vec<(Combination, [TransferCounts; 3])> = combos.iter().map(|combo| (*combo, done[combo])).collect();
     let debug = std::env::var_os("TROUPE_DEBUG_SYNC").is_some();
     let mut verdicts: std::collections::HashMap<(usize, usize, usize), Verdict> = Default::default();
     for (([a, b, c], [i, j, k]), e) in results {
@@ -443,7 +449,7 @@ mod tests {
             assert!(e.tested == 5 && e.agreeing == 5, "{e:?}");
             assert!(e.null_agreeing * 5 < e.null_tested, "people 1–1.5 s later are elsewhere: {e:?}");
         }
-        let verdicts = verify_triples(&views, &hypotheses, &[16.0; 3]);
+        let verdicts = verify_triples(&views, &hypotheses, &[16.0; 3], &mut Default::default());
         for key in [(0, 1, 0), (1, 2, 0), (0, 2, 0)] {
             assert!(verdicts.get(&key).is_some_and(|v| v.triples == 1 && v.chance < 1e-6), "{key:?}: {verdicts:?}");
         }
@@ -454,7 +460,7 @@ mod tests {
         for (key, h) in [(0, 1), (1, 2), (0, 2)].into_iter().zip(wrong) {
             hypotheses.insert(key, vec![h]);
         }
-        let verdicts = verify_triples(&views, &hypotheses, &[16.0; 3]);
+        let verdicts = verify_triples(&views, &hypotheses, &[16.0; 3], &mut Default::default());
         assert!(verdicts.is_empty(), "{verdicts:?}");
     }
 
