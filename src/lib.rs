@@ -28,6 +28,7 @@ pub mod queue;
 pub mod recon3d;
 pub mod review;
 pub mod scene;
+pub mod selfcal;
 pub mod shard;
 pub mod store;
 pub mod sync;

@@ -34,6 +34,11 @@ pub struct BenchArgs {
     /// reliability table (share within 1 frame per confidence bin).
     #[arg(long, value_name = "N")]
     sync: Option<usize>,
+    /// Only self-calibration over N fresh random uncalibrated scenes (6–10 cameras, 8–14 people,
+    /// offsets up to 60 frames): cameras placed, reprojection of the true joints, camera centres,
+    /// metric scale and focal lengths against the generator's cameras.
+    #[arg(long, value_name = "N")]
+    selfcal: Option<usize>,
     /// Only the appearance path over N fresh random scenes with descriptors made from the truth
     /// and degraded in steps: the oracle curve (cluster quality against cross-view 1-NN), beside
     /// k-means told the number of people and geometry.
@@ -188,6 +193,9 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
     }
     if let Some(n) = a.away {
         return super::bench_away::away(n, a.seed, noise()?, a.frames.unwrap_or(3600));
+    }
+    if let Some(n) = a.selfcal {
+        return super::bench_selfcal::selfcal(n, a.seed, noise()?);
     }
     if let Some(n) = a.sync {
         let calibration = match a.calibration.as_str() {

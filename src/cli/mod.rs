@@ -8,6 +8,7 @@ mod bench_cut;
 mod bench_gui;
 mod bench_recon3d;
 mod bench_review;
+mod bench_selfcal;
 mod bench_shard;
 mod bench_skeletons;
 mod bench_sync;

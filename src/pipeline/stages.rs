@@ -540,12 +540,8 @@ fn run_cluster(
 /// the F it estimated for camera pairs that are not both calibrated.
 fn cluster_params_for(p: &ClusterParams, sync: Option<&SyncResult>, names: &[String]) -> ClusterParams {
     let mut q = p.clone();
-    for (a, na) in names.iter().enumerate() {
-        for (b, nb) in names.iter().enumerate().skip(a + 1) {
-            if let Some(Some(f)) = sync.and_then(|s| s.fundamental.get(&format!("{na}-{nb}"))) {
-                q.graph.fundamental.insert((a, b), nalgebra::Matrix3::from_row_slice(f));
-            }
-        }
+    if let Some(s) = sync {
+        q.graph.fundamental.extend(s.fundamentals(names));
     }
     if let Some((tau, frac)) = sync.and_then(|s| s.agreement) {
         if tau > q.graph.tau_px {

@@ -121,13 +121,32 @@ impl SyncResult {
     /// The multi-view tracklet matches as pairs of indices into `tracklets` (`names`: the scene's
     /// camera names; matches naming a camera or tracklet not there are left out).
     pub fn tracklet_links(&self, names: &[String], tracklets: &[Tracklet]) -> Vec<(usize, usize)> {
+        self.weighted_links(names, tracklets).into_iter().map(|(a, b, _)| (a, b)).collect()
+    }
+
+    /// [`Self::tracklet_links`] with the frames each pair agreed in.
+    pub fn weighted_links(&self, names: &[String], tracklets: &[Tracklet]) -> Vec<(usize, usize, u32)> {
         let index: std::collections::HashMap<(usize, usize), usize> =
             tracklets.iter().enumerate().map(|(k, t)| ((t.camera, t.id), k)).collect();
         let find = |camera: &str, id: usize| index.get(&(names.iter().position(|n| n == camera)?, id)).copied();
         self.matches
             .iter()
-            .filter_map(|m| Some((find(&m.camera_a, m.tracklet_a)?, find(&m.camera_b, m.tracklet_b)?)))
+            .filter_map(|m| Some((find(&m.camera_a, m.tracklet_a)?, find(&m.camera_b, m.tracklet_b)?, m.frames)))
             .collect()
+    }
+
+    /// The pairs' F by camera indices (`names`: the scene's camera names), x_bᵀ F x_a = 0 for the
+    /// pair (a, b), a < b; pairs without one (moving cameras, no estimate) are left out.
+    pub fn fundamentals(&self, names: &[String]) -> std::collections::BTreeMap<(usize, usize), nalgebra::Matrix3<f64>> {
+        let mut out = std::collections::BTreeMap::new();
+        for (a, na) in names.iter().enumerate() {
+            for (b, nb) in names.iter().enumerate().skip(a + 1) {
+                if let Some(Some(f)) = self.fundamental.get(&format!("{na}-{nb}")) {
+                    out.insert((a, b), nalgebra::Matrix3::from_row_slice(f));
+                }
+            }
+        }
+        out
     }
 }
 

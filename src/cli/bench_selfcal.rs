@@ -1,0 +1,184 @@
+//! `troupe bench --selfcal N`: self-calibration over a fresh random matrix of the sync issue's
+//! scenes (6–10 cameras, 8–14 people and up to two bystanders, offsets up to 60 frames,
+//! detections that err as OpenPose does), every scene stripped of its calibration as a user's
+//! JSON-only folder would be, then run through tracklets and sync as `troupe run` runs them. Per
+//! scene, against the generator's cameras: how many cameras were placed; the reprojection of the
+//! true 3D joints through the estimated cameras (the truth carried into the estimate's frame by
+//! the similarity that best maps the estimated camera centres onto the true ones); the camera
+//! centres' error after that similarity, as a share of the scene's size (the largest distance
+//! between two cameras); the metric scale the people's stature gave (that similarity's scale, 1
+//! when right); the focal lengths' error.
+
+use std::sync::{atomic::AtomicBool, mpsc::channel, Arc};
+use troupe::geometry::{project_pose, similarity_fit};
+use troupe::job::Job;
+use troupe::synth::{generate, pose_joints, write_scene, NoiseModel, Rng, SynthParams};
+
+struct Row {
+    reprojection_px: f64,
+    centre_pct: f64,
+    scale_error_pct: f64,
+    focal_pct: f64,
+    placed_share: f64,
+}
+
+pub fn selfcal(n: usize, seed: Option<u64>, noise: NoiseModel) -> anyhow::Result<()> {
+    let first = super::bench::first_seed(seed);
+    let mut pick = Rng::new(first);
+    println!(
+        "{:>9} {:>4} {:>6} {:>7} {:>7} {:>9} {:>9} {:>8} {:>8} {:>8} {:>7}",
+        "seed", "cams", "people", "synced", "placed", "reproj px", "centre %", "scale %", "focal %", "fit px", "s"
+    );
+    let mut rows = Vec::new();
+    for i in 0..n {
+        let seed = first * 1000 + i as u64;
+        let mut span = |lo: usize, hi: usize| lo + pick.below(hi - lo + 1);
+        let cams = span(6, 10);
+        let people = span(8, 14);
+        let bystanders = span(0, 2);
+        let p = SynthParams {
+            seed,
+            people,
+            bystanders,
+            cameras: cams,
+            frames: 300,
+            max_offset: 60,
+            noise: noise.clone(),
+            ..Default::default()
+        };
+        let synth = generate(&p);
+        let dir = tempfile::tempdir()?;
+        write_scene(&synth, dir.path())?;
+        std::fs::remove_dir_all(dir.path().join("calibration"))?;
+        let mut scene = troupe::ingest::open_scene(dir.path())?;
+        let (tx, _rx) = channel();
+        let o = troupe::pipeline::run(
+            &scene,
+            &dir.path().join("troupe"),
+            &[troupe::pipeline::Stage::Sync],
+            &Default::default(),
+            &tx,
+            Arc::new(AtomicBool::new(false)),
+        )?;
+        let (tracklets, sync) = (o.tracklets.unwrap_or_default(), o.sync.expect("sync ran"));
+        let names: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();
+        for (c, name) in names.iter().enumerate() {
+            scene.timeline.offsets[c] = sync.offsets.get(name).copied().flatten();
+        }
+        let synced = scene.timeline.offsets.iter().filter(|o| o.is_some()).count();
+        let t = std::time::Instant::now();
+        let links = sync.weighted_links(&names, &tracklets);
+        let result = troupe::selfcal::self_calibrate(&scene, &tracklets, &links, &Default::default(), &Job::default())
+            .expect("not cancelled");
+        let seconds = t.elapsed().as_secs_f64();
+        let placed: Vec<usize> = (0..cams).filter(|&c| result.cameras[c].calibrated).collect();
+        let row = evaluate(&synth, &result.cameras, &placed);
+        let show = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.2}"));
+        println!(
+            "{seed:>9} {cams:>4} {:>6} {synced:>5}/{cams:<2} {:>4}/{cams:<2} {:>9} {:>9} {:>8} {:>8} {:>8.2} {seconds:>7.1}",
+            format!("{people}+{bystanders}"),
+            placed.len(),
+            show(row.as_ref().map(|r| r.reprojection_px)),
+            show(row.as_ref().map(|r| r.centre_pct)),
+            show(row.as_ref().map(|r| r.scale_error_pct)),
+            show(row.as_ref().map(|r| r.focal_pct)),
+            result.report.reprojection_px,
+        );
+        if std::env::var_os("TROUPE_DEBUG_SELFCAL").is_some() {
+            eprintln!("  {:?}", result.report.left_out);
+            for m in &result.report.messages {
+                eprintln!("  {m}");
+            }
+        }
+        rows.push(row.unwrap_or(Row {
+            reprojection_px: f64::INFINITY,
+            centre_pct: f64::INFINITY,
+            scale_error_pct: f64::INFINITY,
+            focal_pct: f64::INFINITY,
+            placed_share: placed.len() as f64 / cams as f64,
+        }));
+    }
+    println!("\n{n} scenes (first seed {first}); median and worst over the scenes");
+    let col = |f: &dyn Fn(&Row) -> f64| rows.iter().map(f).collect::<Vec<f64>>();
+    super::bench::print_median_worst("cameras placed (share of all)", col(&|r| r.placed_share), true);
+    super::bench::print_median_worst(
+        "reprojection of the true joints (px, median)",
+        col(&|r| r.reprojection_px),
+        false,
+    );
+    super::bench::print_median_worst("camera centres (% of scene size, worst cam)", col(&|r| r.centre_pct), false);
+    super::bench::print_median_worst("metric scale error (%, |s − 1|)", col(&|r| r.scale_error_pct.abs()), false);
+    super::bench::print_median_worst("focal length error (%, median cam)", col(&|r| r.focal_pct), false);
+    Ok(())
+}
+
+/// The figures of one scene; `None` with fewer than three placed cameras (no similarity to fit).
+fn evaluate(synth: &troupe::synth::SynthScene, est: &[troupe::scene::Camera], placed: &[usize]) -> Option<Row> {
+    let truth = &synth.cameras;
+    let src: Vec<_> = placed.iter().map(|&c| est[c].pose(0).centre()).collect();
+    let dst: Vec<_> = placed.iter().map(|&c| truth[c].pose(0).centre()).collect();
+    let (s, r, t) = similarity_fit(&src, &dst)?;
+    let mut size: f64 = 0.0;
+    for a in truth {
+        for b in truth {
+            size = size.max((a.pose(0).centre() - b.pose(0).centre()).norm());
+        }
+    }
+    if std::env::var_os("TROUPE_DEBUG_SELFCAL").is_some() {
+        for (k, &c) in placed.iter().enumerate() {
+            eprintln!(
+                "  {}: focal {:.0} vs {:.0}, centre off {:.2} m, k1 {:.3} vs {:.3}, pp {:.0},{:.0} vs {:.0},{:.0}",
+                truth[c].name,
+                est[c].k[(0, 0)],
+                truth[c].k[(0, 0)],
+                (s * (r * src[k]) + t - dst[k]).norm(),
+                est[c].distortion.coeffs[0],
+                truth[c].distortion.coeffs[0],
+                est[c].k[(0, 2)],
+                est[c].k[(1, 2)],
+                truth[c].k[(0, 2)],
+                truth[c].k[(1, 2)]
+            );
+        }
+    }
+    let centre_pct = src.iter().zip(&dst).map(|(a, b)| 100.0 * (s * (r * a) + t - b).norm() / size).fold(0.0, f64::max);
+    // the true joints, every 5th reference frame, through both cameras
+    let layout = synth.params.layout;
+    let (lo, hi) = synth.reference_range();
+    let mut errors = Vec::new();
+    for person in &synth.people {
+        for f in (lo..=hi).step_by(5) {
+            let time = synth.reference_time(f);
+            if !person.present(time) {
+                continue;
+            }
+            for x in pose_joints(&person.body, &person.at(time)).for_layout(layout) {
+                let x_est = r.transpose() * (x - t) / s;
+                for &c in placed {
+                    let (tc, ec) = (&truth[c], &est[c]);
+                    let Some(p) = project_pose(tc, tc.pose(0), x) else { continue };
+                    if p.x < 0.0 || p.y < 0.0 || p.x > tc.width as f64 || p.y > tc.height as f64 {
+                        continue;
+                    }
+                    if let Some(q) = project_pose(ec, ec.pose(0), x_est) {
+                        errors.push((p - q).norm());
+                    } else {
+                        errors.push(f64::INFINITY);
+                    }
+                }
+            }
+        }
+    }
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+    };
+    let focal = placed.iter().map(|&c| 100.0 * (est[c].k[(0, 0)] / truth[c].k[(0, 0)] - 1.0).abs()).collect();
+    Some(Row {
+        reprojection_px: median(errors),
+        centre_pct,
+        scale_error_pct: 100.0 * (s - 1.0),
+        focal_pct: median(focal),
+        placed_share: placed.len() as f64 / truth.len() as f64,
+    })
+}

@@ -1,0 +1,158 @@
+//! A reconstruction from pixels alone is known up to a similarity: its scale, where up is and
+//! where the origin sits come from the people. **Scale**: limb lengths are a stable fraction of
+//! stature — thigh 0.245 H, shank 0.246 H, upper arm 0.186 H, forearm 0.146 H (Winter,
+//! *Biomechanics and Motor Control of Human Movement*, 4th ed., Fig. 4.1) — and the people's
+//! median stature is taken to be `assumed_height_m` (1.70 m by default: the mean adult stature
+//! of most populations lies within ±5 % of it, so the scale is as uncertain). **Up**: the mean
+//! direction from the ankles to the shoulders (people stand and walk upright). **Floor**: the
+//! ankles' low quantile, less the ankle's height above the sole (0.039 H, Winter). **Origin**:
+//! the people's median ground position; the first camera on the −y axis.
+
+use super::points::Points;
+use crate::scene::Layout;
+use nalgebra::{Matrix3, Vector3};
+
+/// Segments as (joint, joint, fraction of stature), both sides.
+const SEGMENTS: [(&str, &str, f64); 8] = [
+    ("LHip", "LKnee", 0.245),
+    ("RHip", "RKnee", 0.245),
+    ("LKnee", "LAnkle", 0.246),
+    ("RKnee", "RAnkle", 0.246),
+    ("LShoulder", "LElbow", 0.186),
+    ("RShoulder", "RElbow", 0.186),
+    ("LElbow", "LWrist", 0.146),
+    ("RElbow", "RWrist", 0.146),
+];
+
+/// The ankle joint centre above the sole, as a fraction of stature (Winter).
+const ANKLE_HEIGHT: f64 = 0.039;
+
+/// The similarity x_world = s · R · x + t, and what it was measured from.
+#[derive(Debug, Clone)]
+pub struct Gauge {
+    pub s: f64,
+    pub r: Matrix3<f64>,
+    pub t: Vector3<f64>,
+    /// Median stature of the people in reconstruction units, and how many people it is over.
+    pub stature_units: f64,
+    pub people: usize,
+}
+
+/// `xs[i]`: the triangulated point of `points.points[i]`, if any. `None` when the people give no
+/// limb to measure.
+pub fn measure(
+    points: &Points,
+    xs: &[Option<Vector3<f64>>],
+    layout: Layout,
+    first_camera_centre: Vector3<f64>,
+    assumed_height_m: f64,
+) -> Option<Gauge> {
+    // per instant, its joints
+    let joints = layout.joint_count();
+    let mut at: Vec<Vec<Option<Vector3<f64>>>> = vec![vec![None; joints]; points.instants.len()];
+    for (p, x) in points.points.iter().zip(xs) {
+        if let Some(x) = x {
+            at[p.instant][p.joint] = Some(*x);
+        }
+    }
+    let idx = |name: &str| layout.joint_index(name);
+    // statures per group: each segment's median length over the group's instants
+    let groups = points.instants.iter().map(|i| i.group).max().map_or(0, |g| g + 1);
+    let mut lengths: Vec<Vec<Vec<f64>>> = vec![vec![Vec::new(); SEGMENTS.len()]; groups];
+    for (inst, j) in points.instants.iter().zip(&at) {
+        for (s, (a, b, _)) in SEGMENTS.iter().enumerate() {
+            if let (Some(a), Some(b)) = (idx(a).and_then(|i| j[i]), idx(b).and_then(|i| j[i])) {
+                lengths[inst.group][s].push((a - b).norm());
+            }
+        }
+    }
+    let mut statures: Vec<f64> = lengths
+        .iter_mut()
+        .filter_map(|segs| {
+            let (mut sum, mut frac) = (0.0, 0.0);
+            for (s, v) in segs.iter_mut().enumerate() {
+                // a segment seen in a handful of instants says little
+                if v.len() >= 5 {
+                    sum += median(v);
+                    frac += SEGMENTS[s].2;
+                }
+            }
+            (frac >= 0.4).then(|| sum / frac)
+        })
+        .collect();
+    if statures.is_empty() {
+        return None;
+    }
+    let people = statures.len();
+    let stature_units = median(&mut statures);
+    let s = assumed_height_m / stature_units;
+    // up: ankles → shoulders, averaged over the instants that have both
+    let mid = |j: &[Option<Vector3<f64>>], a: &str, b: &str| -> Option<Vector3<f64>> {
+        Some((j[idx(a)?]? + j[idx(b)?]?) / 2.0)
+    };
+    let mut up = Vector3::zeros();
+    for j in &at {
+        if let (Some(hi), Some(lo)) = (mid(j, "LShoulder", "RShoulder"), mid(j, "LAnkle", "RAnkle")) {
+            if let Some(d) = (hi - lo).try_normalize(1e-12) {
+                up += d;
+            }
+        }
+    }
+    let up = up.try_normalize(1e-12)?;
+    // the rotation taking `up` to +z and the first camera to −y
+    let toward = first_camera_centre - up * up.dot(&first_camera_centre);
+    let mut ground: Vec<Vector3<f64>> = at.iter().filter_map(|j| mid(j, "LHip", "RHip")).collect();
+    let centre_of = |v: &mut Vec<Vector3<f64>>| -> Option<Vector3<f64>> {
+        if v.is_empty() {
+            return None;
+        }
+        let mut c = Vector3::zeros();
+        for a in 0..3 {
+            let mut vals: Vec<f64> = v.iter().map(|p| p[a]).collect();
+            c[a] = median(&mut vals);
+        }
+        Some(c)
+    };
+    let centre = centre_of(&mut ground)?;
+    let minus_y =
+        (toward - (centre - up * up.dot(&centre))).try_normalize(1e-12).unwrap_or_else(|| any_perpendicular(&up));
+    let y = -minus_y;
+    let x = y.cross(&up);
+    let r = Matrix3::from_rows(&[x.transpose(), y.transpose(), up.transpose()]);
+    // floor: the lower ankle's 10th percentile along up, less the ankle height
+    let mut low: Vec<f64> = at
+        .iter()
+        .filter_map(|j| {
+            let l = idx("LAnkle").and_then(|i| j[i]).map(|p| up.dot(&p));
+            let r = idx("RAnkle").and_then(|i| j[i]).map(|p| up.dot(&p));
+            match (l, r) {
+                (Some(a), Some(b)) => Some(a.min(b)),
+                (a, b) => a.or(b),
+            }
+        })
+        .collect();
+    let floor = if low.is_empty() {
+        up.dot(&centre) - 0.53 * stature_units
+    } else {
+        low.sort_by(f64::total_cmp);
+        low[low.len() / 10] - ANKLE_HEIGHT * stature_units
+    };
+    // x_world = s R (x − o), o: the centre on the floor
+    let o = centre - up * (up.dot(&centre) - floor);
+    Some(Gauge { s, r, t: -(s * (r * o)), stature_units, people })
+}
+
+fn any_perpendicular(v: &Vector3<f64>) -> Vector3<f64> {
+    let a = if v.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+    v.cross(&a).normalize()
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
