@@ -56,6 +56,8 @@ pub struct EvalReport {
     pub skeletons_protocol: std::result::Result<ProtocolPcp, String>,
     pub descriptors: std::result::Result<Vec<DescriptorMetrics>, String>,
     pub cut: std::result::Result<Vec<CutMetrics>, String>,
+    /// Set when the skeletons came from a self-calibration: the similarity they were scored after.
+    pub skeletons_alignment: Option<skeleton::Alignment>,
 }
 
 /// Where the descriptor artifacts are (`index.csv` lists camera,frame,detection per row).
@@ -103,38 +105,61 @@ pub fn evaluate(scene: &Scene, out: &Path) -> Result<EvalReport> {
         (Ok(g), true) => Ok(sync_metrics(&names, &read_offsets(&out.join("sync.json"))?, g)),
         (Ok(_), false) => Err(missing(out, "sync.json")),
     };
-    let (skeletons, skeletons_protocol) = skeleton_sections(scene, out, &gt, &truth_rows, &gt_offsets)?;
+    let (skeletons, skeletons_protocol, skeletons_alignment) =
+        skeleton_sections(scene, out, &gt, &truth_rows, &gt_offsets)?;
     let (descriptors, cut) = match &truth_rows {
         Ok(rows) => (descriptor_section(out, &names, &truth)?, cut_section(scene, out, &names, rows)?),
         Err(e) => (Err(e.clone()), Err(e.clone())),
     };
-    Ok(EvalReport { association, tracklets, sync, skeletons, skeletons_protocol, descriptors, cut })
+    Ok(EvalReport {
+        association,
+        tracklets,
+        sync,
+        skeletons,
+        skeletons_protocol,
+        descriptors,
+        cut,
+        skeletons_alignment,
+    })
 }
 
 type Section<T> = std::result::Result<T, String>;
 
+type SkeletonSections = (Section<Vec<PersonAccuracy>>, Section<ProtocolPcp>, Option<skeleton::Alignment>);
+
 /// MPJPE / per-joint PCP, and PCP in the benchmark protocol over the frames where each true person
-/// is detected in some camera (their presence).
+/// is detected in some camera (their presence). Skeletons from a self-calibration (the scene has
+/// no calibration, the output a `selfcal.json`) are scored after their similarity to the truth.
 fn skeleton_sections(
     scene: &Scene,
     out: &Path,
     gt: &Path,
     truth_rows: &Section<Vec<crate::io::truth_csv::IdentityRow>>,
     gt_offsets: &Section<BTreeMap<String, Option<f64>>>,
-) -> Result<(Section<Vec<PersonAccuracy>>, Section<ProtocolPcp>)> {
+) -> Result<SkeletonSections> {
     let Some(layout) = scene.layout else {
-        return Ok((Err("the scene has no layout".into()), Err("the scene has no layout".into())));
+        return Ok((Err("the scene has no layout".into()), Err("the scene has no layout".into()), None));
     };
     if !gt.join("skeletons3d.csv").exists() {
         let m = missing(gt, "skeletons3d.csv");
-        return Ok((Err(m.clone()), Err(m)));
+        return Ok((Err(m.clone()), Err(m), None));
     }
     if !out.join("skeletons3d.csv").exists() {
         let m = missing(out, "skeletons3d.csv");
-        return Ok((Err(m.clone()), Err(m)));
+        return Ok((Err(m.clone()), Err(m), None));
     }
-    let pred = read_skeletons(&out.join("skeletons3d.csv"))?;
+    let mut pred = read_skeletons(&out.join("skeletons3d.csv"))?;
     let truth = read_skeletons(&gt.join("skeletons3d.csv"))?;
+    let self_calibrated =
+        scene.cameras.iter().filter(|c| c.calibrated).count() < 2 && out.join(crate::pipeline::SELFCAL_REPORT).exists();
+    let mut alignment = None;
+    if self_calibrated {
+        let names: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();
+        if let (Ok(t), true) = (truth_rows, out.join("identities.csv").exists()) {
+            let ids = read_identities(&out.join("identities.csv"), &names)?;
+            alignment = skeleton::align_to_truth(&mut pred, &truth, &ids, t);
+        }
+    }
     let accuracy = Ok(skeleton_accuracy(&pred, &truth, layout));
     let protocol = match (truth_rows, gt_offsets) {
         (Ok(rows), Ok(off)) => {
@@ -154,7 +179,7 @@ fn skeleton_sections(
         }
         (Err(e), _) | (_, Err(e)) => Err(e.clone()),
     };
-    Ok((accuracy, protocol))
+    Ok((accuracy, protocol, alignment))
 }
 
 fn descriptor_section(
@@ -324,7 +349,7 @@ impl Serialize for EvalReport {
                 Err(e) => serde_json::json!({ "error": e }),
             }
         }
-        let mut m = ser.serialize_map(Some(7))?;
+        let mut m = ser.serialize_map(Some(8))?;
         m.serialize_entry("association", &section(&self.association))?;
         m.serialize_entry("tracklets", &section(&self.tracklets))?;
         m.serialize_entry("sync", &section(&self.sync))?;
@@ -332,6 +357,7 @@ impl Serialize for EvalReport {
         m.serialize_entry("skeletons_protocol", &section(&self.skeletons_protocol))?;
         m.serialize_entry("descriptors", &section(&self.descriptors))?;
         m.serialize_entry("cut", &section(&self.cut))?;
+        m.serialize_entry("skeletons_alignment", &self.skeletons_alignment)?;
         m.end()
     }
 }
@@ -375,13 +401,21 @@ impl EvalReport {
             Ok(v) if !v.is_empty() => {
                 let mpjpe = v.iter().map(|p| p.mpjpe).sum::<f64>() / v.len() as f64;
                 let pcp = v.iter().map(|p| p.pcp).sum::<f64>() / v.len() as f64;
-                let _ = writeln!(
+                let _ = write!(
                     s,
                     "3D            MPJPE {:.1} mm   PCP {:.1} %   ({} people matched)",
                     1000.0 * mpjpe,
                     pcp,
                     v.len()
                 );
+                if let Some(a) = &self.skeletons_alignment {
+                    let _ = write!(
+                        s,
+                        "   self-calibrated: scored after a similarity to the truth (scale ×{:.3}, {} joint pairs)",
+                        a.scale, a.pairs
+                    );
+                }
+                s.push('\n');
             }
             Ok(_) => {
                 let _ = writeln!(s, "3D            no reconstructed person matches a true one");

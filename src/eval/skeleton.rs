@@ -284,3 +284,65 @@ mod tests {
         assert!((r.average - 80.0).abs() < 1e-9, "{}", r.average);
     }
 }
+
+/// How a self-calibrated reconstruction was carried into the truth's frame before scoring.
+#[derive(Debug, Clone, Serialize)]
+pub struct Alignment {
+    /// The similarity's scale: 1 when the metric scale from the people's stature was right.
+    pub scale: f64,
+    /// Joint pairs the similarity was fitted to (after the worst were left out).
+    pub pairs: usize,
+}
+
+/// A reconstruction from a self-calibration is known up to a similarity (its origin, heading and
+/// the scale from an assumed stature): it is scored after the similarity that best maps its
+/// joints onto the true ones (Umeyama), each predicted person paired with the true person most
+/// of their detections are, fitted again without the pairs more than three times the median
+/// error off (wrong identities, swapped limbs). `None` when fewer than three pairs exist.
+pub fn align_to_truth(
+    pred: &mut [SkeletonRow],
+    truth: &[SkeletonRow],
+    pred_ids: &[crate::io::truth_csv::IdentityRow],
+    truth_ids: &[crate::io::truth_csv::IdentityRow],
+) -> Option<Alignment> {
+    let who: HashMap<(usize, usize, usize), i64> =
+        truth_ids.iter().map(|r| ((r.camera, r.frame, r.detection), r.person)).collect();
+    let mut votes: HashMap<i64, HashMap<i64, usize>> = HashMap::new();
+    for r in pred_ids.iter().filter(|r| r.person >= 0) {
+        if let Some(&t) = who.get(&(r.camera, r.frame, r.detection)).filter(|t| **t >= 0) {
+            *votes.entry(r.person).or_default().entry(t).or_default() += 1;
+        }
+    }
+    let majority: HashMap<i64, i64> = votes
+        .into_iter()
+        .filter_map(|(p, v)| v.into_iter().max_by_key(|&(t, n)| (n, -t)).map(|(t, _)| (p, t)))
+        .collect();
+    let at: HashMap<(i64, i64, &str), [f64; 3]> =
+        truth.iter().map(|r| ((r.person, r.frame, r.joint.as_str()), r.xyz)).collect();
+    let mut pairs: Vec<(P3, P3)> = pred
+        .iter()
+        .filter_map(|r| {
+            let t = at.get(&(*majority.get(&r.person)?, r.frame, r.joint.as_str()))?;
+            Some((P3::from(r.xyz), P3::from(*t)))
+        })
+        .collect();
+    // a few tens of thousands of pairs fix seven parameters as well as all of them
+    let step = pairs.len().div_ceil(40_000).max(1);
+    pairs = pairs.into_iter().step_by(step).collect();
+    let fit = |pairs: &[(P3, P3)]| {
+        let (src, dst): (Vec<P3>, Vec<P3>) = pairs.iter().copied().unzip();
+        crate::geometry::similarity_fit(&src, &dst)
+    };
+    let (s, r, t) = fit(&pairs)?;
+    let mut errors: Vec<f64> = pairs.iter().map(|(a, b)| (s * (r * a) + t - b).norm()).collect();
+    let mut sorted = errors.clone();
+    sorted.sort_by(f64::total_cmp);
+    let limit = 3.0 * sorted[sorted.len() / 2];
+    let kept: Vec<(P3, P3)> = pairs.iter().zip(&mut errors).filter(|(_, e)| **e <= limit).map(|(p, _)| *p).collect();
+    let (s, r, t) = fit(&kept).unwrap_or((s, r, t));
+    for row in pred.iter_mut() {
+        let x = s * (r * P3::from(row.xyz)) + t;
+        row.xyz = [x.x, x.y, x.z];
+    }
+    Some(Alignment { scale: s, pairs: kept.len() })
+}

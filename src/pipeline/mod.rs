@@ -8,7 +8,7 @@ mod stages;
 
 pub use fingerprint::scene_fingerprint;
 pub use options::{read_run_options, write_run_options, RunOptions, RUN_OPTIONS};
-pub use stages::{adopt, stage_params, write_descriptors, Adopted, Params, StageOutputs};
+pub use stages::{adopt, stage_params, write_descriptors, Adopted, Params, StageOutputs, SELFCAL_REPORT, SELFCAL_TOML};
 
 use crate::job::{Cancelled, Job};
 use crate::scene::Scene;
@@ -25,6 +25,8 @@ pub enum Stage {
     /// Appearance descriptors (scenes with footage).
     Describe,
     Sync,
+    /// Self-calibration from the people, for footage without a calibration.
+    Calibrate,
     /// Self-supervised adaptation of the descriptors (scenes with footage).
     Adapt,
     Cluster,
@@ -33,14 +35,22 @@ pub enum Stage {
 }
 
 impl Stage {
-    pub const ALL: [Stage; 6] =
-        [Stage::Tracklets, Stage::Describe, Stage::Sync, Stage::Adapt, Stage::Cluster, Stage::Reconstruct];
+    pub const ALL: [Stage; 7] = [
+        Stage::Tracklets,
+        Stage::Describe,
+        Stage::Sync,
+        Stage::Calibrate,
+        Stage::Adapt,
+        Stage::Cluster,
+        Stage::Reconstruct,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
             Stage::Tracklets => "tracklets",
             Stage::Describe => "describe",
             Stage::Sync => "sync",
+            Stage::Calibrate => "calibrate",
             Stage::Adapt => "adapt",
             Stage::Cluster => "cluster",
             Stage::Reconstruct => "reconstruct",
@@ -56,9 +66,10 @@ impl Stage {
         match self {
             Stage::Tracklets | Stage::Describe => &[],
             Stage::Sync => &[Stage::Tracklets, Stage::Describe],
+            Stage::Calibrate => &[Stage::Tracklets, Stage::Sync],
             Stage::Adapt => &[Stage::Tracklets, Stage::Describe, Stage::Sync],
-            Stage::Cluster => &[Stage::Tracklets, Stage::Describe, Stage::Sync, Stage::Adapt],
-            Stage::Reconstruct => &[Stage::Sync, Stage::Cluster],
+            Stage::Cluster => &[Stage::Tracklets, Stage::Describe, Stage::Sync, Stage::Calibrate, Stage::Adapt],
+            Stage::Reconstruct => &[Stage::Sync, Stage::Calibrate, Stage::Cluster],
         }
     }
 }
@@ -181,7 +192,9 @@ pub fn status(scene: &Scene, out: &Path, params: &Params) -> Result<Vec<(Stage, 
         let p = stages::stage_params(stage, &store, params)
             .map_err(|e| PipelineError::Stage { stage: stage.name(), message: e.to_string() })?;
         let key = stages::stage_key(stage, &fingerprint, &p, &outputs);
-        let state = if no_footage && matches!(stage, Stage::Describe | Stage::Adapt) {
+        let state = if no_footage && matches!(stage, Stage::Describe | Stage::Adapt)
+            || stage == Stage::Calibrate && !stages::needs_self_calibration(scene)
+        {
             StageState::NotApplicable
         } else if store.is_fresh(stage.name(), &key) {
             StageState::Done

@@ -22,6 +22,7 @@ pub struct Params {
     pub adapt: crate::adapt::AdaptParams,
     /// An ONNX ReID backbone for the describe stage (default: the built-in descriptor).
     pub reid: Option<crate::descriptor::reid::ReidCard>,
+    pub selfcal: crate::selfcal::SelfCalParams,
 }
 
 /// What the stages produced (or loaded from an up-to-date artifact), for the stages after them.
@@ -29,6 +30,8 @@ pub struct Params {
 pub struct StageOutputs {
     pub tracklets: Option<Vec<Tracklet>>,
     pub sync: Option<SyncResult>,
+    /// The scene's cameras with the self-calibrated ones, when the calibrate stage made any.
+    pub cameras: Option<Vec<crate::scene::Camera>>,
     pub descriptors: Option<crate::descriptor::Descriptors>,
     pub identities: Option<Vec<crate::io::truth_csv::IdentityRow>>,
     /// Cache keys of the finished stages (downstream keys include them).
@@ -61,6 +64,7 @@ pub fn stage_params(stage: Stage, store: &Store, params: &Params) -> Result<serd
             None => json(&params.adapt),
         },
         Stage::Reconstruct => json(&params.reconstruct),
+        Stage::Calibrate => json(&params.selfcal),
         Stage::Describe => match &params.reid {
             Some(card) => {
                 let hash = crate::onnx::file_hash(&card.model)
@@ -107,6 +111,7 @@ pub fn run_stage(
         Stage::Tracklets => run_tracklets(scene, store, params, fingerprint, outputs, job),
         Stage::Describe => run_describe(scene, store, params, fingerprint, outputs, job),
         Stage::Sync => run_sync(scene, store, params, fingerprint, outputs, job),
+        Stage::Calibrate => run_calibrate(scene, store, params, fingerprint, outputs, job),
         Stage::Adapt => run_adapt(scene, store, params, fingerprint, outputs, job),
         Stage::Cluster => run_cluster(scene, store, params, fingerprint, outputs, job),
         Stage::Reconstruct => run_reconstruct(scene, store, params, fingerprint, outputs, job),
@@ -288,7 +293,7 @@ fn run_reconstruct(
         "skeletons up to date".to_string()
     } else {
         let ids = outputs.identities.as_deref().unwrap_or_default();
-        let synced = with_sync_offsets(scene, outputs.sync.as_ref());
+        let synced = synced_scene(scene, outputs);
         job.progress(0.0, "triangulating");
         let init = crate::recon3d::triangulate_people(&synced, ids, &params.reconstruct);
         job.check()?;
@@ -328,9 +333,9 @@ fn run_reconstruct(
             100.0 * k as f64 / rows.len().max(1) as f64
         };
         let (inferred, single) = (share(0), share(1));
-        if stats.is_empty() && scene.cameras.iter().filter(|c| c.calibrated).count() < 2 {
-            "fewer than two calibrated cameras: no skeletons (3D needs a calibration; calibrating from the \
-             people themselves is not implemented yet)"
+        if stats.is_empty() && synced.cameras.iter().filter(|c| c.calibrated).count() < 2 {
+            "fewer than two calibrated cameras: no skeletons (3D needs a calibration, and calibrating from \
+             the people placed fewer than two cameras: selfcal.json says why)"
                 .to_string()
         } else if stats.is_empty() {
             "no person is seen by two synced cameras at once: no skeletons".to_string()
@@ -398,6 +403,100 @@ fn run_sync(
     Ok((fresh, summary))
 }
 
+/// Whether the scene needs its cameras calibrated from the people: fewer than two are calibrated.
+pub(super) fn needs_self_calibration(scene: &Scene) -> bool {
+    scene.layout.is_some() && scene.cameras.len() >= 2 && scene.cameras.iter().filter(|c| c.calibrated).count() < 2
+}
+
+/// The file the self-calibration is written to (Pose2Sim's format), and its report.
+pub const SELFCAL_TOML: &str = "calibration_selfcal.toml";
+pub const SELFCAL_REPORT: &str = "selfcal.json";
+
+/// The calibrate stage: for footage without a calibration, the cameras from the people once
+/// sync has placed them in time (a Pose2Sim TOML the user can keep, and what it assumed).
+fn run_calibrate(
+    scene: &Scene,
+    store: &mut Store,
+    params: &Params,
+    fingerprint: &str,
+    outputs: &mut StageOutputs,
+    job: &Job,
+) -> Result<(bool, String), StageError> {
+    let stage = Stage::Calibrate;
+    let p = stage_params(stage, store, params)?;
+    let key = stage_key(stage, fingerprint, &p, outputs);
+    outputs.keys.insert(stage.name(), key.clone());
+    if !needs_self_calibration(scene) {
+        return Ok((true, "calibration given: nothing to calibrate".into()));
+    }
+    let fresh = store.is_fresh(stage.name(), &key);
+    let report: crate::selfcal::SelfCalReport = if fresh {
+        let bytes = store.read_file(SELFCAL_REPORT)?;
+        let report = serde_json::from_slice(&bytes)
+            .map_err(|e| StageError::Input(format!("{}: {e}", store.path(SELFCAL_REPORT).display())))?;
+        if store.path(SELFCAL_TOML).is_file() {
+            let found = crate::io::calib_toml::read_calibration_toml(&store.path(SELFCAL_TOML))
+                .map_err(|e| StageError::Input(e.to_string()))?;
+            let mut cameras = scene.cameras.clone();
+            for cam in found {
+                if let Some(c) = scene.camera_index(&cam.name) {
+                    cameras[c] = crate::scene::Camera { fps: scene.cameras[c].fps, ..cam };
+                }
+            }
+            outputs.cameras = Some(cameras);
+        }
+        report
+    } else {
+        let synced = synced_scene(scene, outputs);
+        let tracklets = outputs.tracklets.as_deref().unwrap_or_default();
+        let names: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();
+        let links = outputs.sync.as_ref().map_or(Vec::new(), |s| s.weighted_links(&names, tracklets));
+        let result = crate::selfcal::self_calibrate(&synced, tracklets, &links, &params.selfcal, job)?;
+        let placed: Vec<crate::scene::Camera> = result
+            .cameras
+            .iter()
+            .zip(&scene.cameras)
+            .filter(|(c, given)| c.calibrated && !given.calibrated)
+            .map(|(c, _)| c.clone())
+            .collect();
+        let mut files = vec![SELFCAL_REPORT.to_string()];
+        if placed.len() >= 2 {
+            store.write_file(SELFCAL_TOML, crate::io::calib_toml::calibration_toml(&placed).as_bytes())?;
+            files.push(SELFCAL_TOML.to_string());
+            outputs.cameras = Some(result.cameras.clone());
+        } else if let Err(e) = std::fs::remove_file(store.path(SELFCAL_TOML)) {
+            // an earlier run's calibration must not be read back as this one's
+            if e.kind() != std::io::ErrorKind::NotFound {
+                return Err(StageError::Input(format!("{}: {e}", store.path(SELFCAL_TOML).display())));
+            }
+        }
+        let text = serde_json::to_string_pretty(&result.report).expect("report serialises") + "\n";
+        store.write_file(SELFCAL_REPORT, text.as_bytes())?;
+        store.record(stage.name(), ArtifactRecord::new(files, key.clone(), p))?;
+        result.report
+    };
+    let placed = report.cameras.len();
+    let mut summary = if placed >= 2 {
+        format!(
+            "{placed}/{} cameras calibrated from the people: reprojection {:.1} px median over {} points, scale \
+             from a median stature of {:.2} m ({SELFCAL_TOML}: copy it into the scene's calibration/ to keep it)",
+            scene.cameras.len(),
+            report.reprojection_px,
+            report.points,
+            report.assumed_height_m
+        )
+    } else {
+        format!("no calibration from the people ({SELFCAL_REPORT} says why)")
+    };
+    for (name, why) in &report.left_out {
+        summary += &format!("\n           {name}: not calibrated — {why}");
+    }
+    for m in &report.messages {
+        summary += &format!("\n           {m}");
+    }
+    Ok((fresh, summary))
+}
+
 /// The cluster stage: who every detection is (the human edits as constraints), the MOT files and
 /// the joins across gaps.
 fn run_cluster(
@@ -424,7 +523,7 @@ fn run_cluster(
         read_identities(&store.path("identities.csv"), &names).map_err(|e| StageError::Input(e.to_string()))?
     } else {
         let tracklets = outputs.tracklets.as_deref().unwrap_or_default();
-        let synced = with_sync_offsets(scene, outputs.sync.as_ref());
+        let synced = synced_scene(scene, outputs);
         let described = outputs.descriptors.as_ref().filter(|d| !d.index.is_empty());
         let method = params.cluster.method.for_scene(&synced, described.is_some());
         if method == cluster::Method::Rcc && described.is_none() {
@@ -557,6 +656,15 @@ fn sync_params(store: &Store, params: &Params) -> Result<sync::SyncParams, Stage
     let log = cluster::edits::read_edit_log(&store.path(cluster::edits::EDIT_LOG))
         .map_err(|e| StageError::Input(e.to_string()))?;
     Ok(sync::SyncParams { hand: cluster::edits::hand_offsets(&log), ..params.sync.clone() })
+}
+
+/// The scene as the stages after sync see it: sync's offsets, and the self-calibrated cameras.
+fn synced_scene(scene: &Scene, outputs: &StageOutputs) -> Scene {
+    let mut s = with_sync_offsets(scene, outputs.sync.as_ref());
+    if let Some(cameras) = &outputs.cameras {
+        s.cameras = cameras.clone();
+    }
+    s
 }
 
 fn with_sync_offsets(scene: &Scene, sync: Option<&SyncResult>) -> Scene {
