@@ -202,6 +202,61 @@ fn uncalibrated_cameras_are_synchronised_from_keypoints() {
     }
 }
 
+/// Footage without a calibration gets one from its people once synced: the cameras come back
+/// where the generator put them (up to a similarity), a Pose2Sim TOML the user can keep is
+/// written, and the scene gets 3D skeletons — scored after the similarity to the truth, with the
+/// metric scale the people's stature gave.
+#[test]
+fn uncalibrated_cameras_are_calibrated_from_the_people() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = SynthParams {
+        seed: 31,
+        people: 8,
+        bystanders: 1,
+        cameras: 6,
+        frames: 200,
+        max_offset: 30,
+        ..Default::default()
+    };
+    let synth = generate(&p);
+    write_scene(&synth, dir.path()).unwrap();
+    let s = without_calibration(dir.path());
+    let out = dir.path().join("troupe");
+    run_all(&s, &out, &[Stage::Reconstruct]);
+    let report: troupe::selfcal::SelfCalReport =
+        serde_json::from_slice(&std::fs::read(out.join(troupe::pipeline::SELFCAL_REPORT)).unwrap()).unwrap();
+    assert!(report.cameras.len() >= 5 && report.reprojection_px < 3.0, "{report:?}");
+    // every camera is either calibrated or named with the reason
+    for cam in &s.cameras {
+        assert!(
+            report.cameras.contains_key(&cam.name) || report.left_out.get(&cam.name).is_some_and(|w| !w.is_empty())
+        );
+    }
+    let cams = troupe::io::calib_toml::read_calibration_toml(&out.join(troupe::pipeline::SELFCAL_TOML)).unwrap();
+    assert_eq!(cams.len(), report.cameras.len());
+    let truth: Vec<&troupe::scene::Camera> =
+        cams.iter().map(|c| synth.cameras.iter().find(|t| t.name == c.name).unwrap()).collect();
+    let src: Vec<_> = cams.iter().map(|c| c.pose(0).centre()).collect();
+    let dst: Vec<_> = truth.iter().map(|c| c.pose(0).centre()).collect();
+    let (scale, r, t) = troupe::geometry::similarity_fit(&src, &dst).unwrap();
+    let size = dst.iter().flat_map(|a| dst.iter().map(move |b| (a - b).norm())).fold(0.0, f64::max);
+    for ((c, a), b) in cams.iter().zip(&src).zip(&dst) {
+        let off = (scale * (r * a) + t - b).norm() / size;
+        assert!(off < 0.03, "{}: centre {:.1} % of the scene off", c.name, 100.0 * off);
+    }
+    for (c, tc) in cams.iter().zip(&truth) {
+        let rel = (c.k[(0, 0)] / tc.k[(0, 0)] - 1.0).abs();
+        assert!(rel < 0.03, "{}: focal {} vs {}", c.name, c.k[(0, 0)], tc.k[(0, 0)]);
+    }
+    // metric from the people's stature (1.70 m assumed; these people are 1.55–1.95 m)
+    assert!((scale - 1.0).abs() < 0.12, "scale {scale}");
+    let e = troupe::eval::evaluate(&s, &out).unwrap();
+    let skeletons = e.skeletons.unwrap();
+    assert!(e.skeletons_alignment.is_some() && skeletons.len() >= 7, "{skeletons:?}");
+    let mpjpe = skeletons.iter().map(|p| p.mpjpe).sum::<f64>() / skeletons.len() as f64;
+    assert!(mpjpe < 0.08, "MPJPE {mpjpe} m after the similarity");
+}
+
 /// Cameras at different rates, and offsets beyond the ±2W window that the footage's creation times
 /// bring back within reach.
 #[test]

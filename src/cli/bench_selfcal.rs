@@ -7,11 +7,11 @@
 //! the similarity that best maps the estimated camera centres onto the true ones); the camera
 //! centres' error after that similarity, as a share of the scene's size (the largest distance
 //! between two cameras); the metric scale the people's stature gave (that similarity's scale, 1
-//! when right); the focal lengths' error.
+//! when right); the focal lengths' error; and the association and 3D of the whole run, beside the
+//! same scene run with its true calibration (3D scored after the similarity to the truth).
 
 use std::sync::{atomic::AtomicBool, mpsc::channel, Arc};
 use troupe::geometry::{project_pose, similarity_fit};
-use troupe::job::Job;
 use troupe::synth::{generate, pose_joints, write_scene, NoiseModel, Rng, SynthParams};
 
 struct Row {
@@ -20,14 +20,31 @@ struct Row {
     scale_error_pct: f64,
     focal_pct: f64,
     placed_share: f64,
+    ari: f64,
+    ari_calibrated: f64,
+    mpjpe_mm: f64,
+    mpjpe_calibrated_mm: f64,
 }
 
 pub fn selfcal(n: usize, seed: Option<u64>, noise: NoiseModel) -> anyhow::Result<()> {
     let first = super::bench::first_seed(seed);
     let mut pick = Rng::new(first);
     println!(
-        "{:>9} {:>4} {:>6} {:>7} {:>7} {:>9} {:>9} {:>8} {:>8} {:>8} {:>7}",
-        "seed", "cams", "people", "synced", "placed", "reproj px", "centre %", "scale %", "focal %", "fit px", "s"
+        "{:>9} {:>4} {:>6} {:>7} {:>7} {:>9} {:>9} {:>8} {:>8} {:>7} {:>7} {:>8} {:>8} {:>7}",
+        "seed",
+        "cams",
+        "people",
+        "synced",
+        "placed",
+        "reproj px",
+        "centre %",
+        "scale %",
+        "focal %",
+        "ARI",
+        "(calib)",
+        "MPJPE mm",
+        "(calib)",
+        "run s"
     );
     let mut rows = Vec::new();
     for i in 0..n {
@@ -47,56 +64,58 @@ pub fn selfcal(n: usize, seed: Option<u64>, noise: NoiseModel) -> anyhow::Result
             ..Default::default()
         };
         let synth = generate(&p);
-        let dir = tempfile::tempdir()?;
-        write_scene(&synth, dir.path())?;
-        std::fs::remove_dir_all(dir.path().join("calibration"))?;
-        let mut scene = troupe::ingest::open_scene(dir.path())?;
-        let (tx, _rx) = channel();
-        let o = troupe::pipeline::run(
-            &scene,
-            &dir.path().join("troupe"),
-            &[troupe::pipeline::Stage::Sync],
-            &Default::default(),
-            &tx,
-            Arc::new(AtomicBool::new(false)),
-        )?;
-        let (tracklets, sync) = (o.tracklets.unwrap_or_default(), o.sync.expect("sync ran"));
-        let names: Vec<String> = scene.cameras.iter().map(|c| c.name.clone()).collect();
-        for (c, name) in names.iter().enumerate() {
-            scene.timeline.offsets[c] = sync.offsets.get(name).copied().flatten();
-        }
-        let synced = scene.timeline.offsets.iter().filter(|o| o.is_some()).count();
+        // the same scene with its calibration, for the baseline, and without
+        let (with, without) = (tempfile::tempdir()?, tempfile::tempdir()?);
+        write_scene(&synth, with.path())?;
+        write_scene(&synth, without.path())?;
+        std::fs::remove_dir_all(without.path().join("calibration"))?;
         let t = std::time::Instant::now();
-        let links = sync.weighted_links(&names, &tracklets);
-        let result = troupe::selfcal::self_calibrate(&scene, &tracklets, &links, &Default::default(), &Job::default())
-            .expect("not cancelled");
+        let (scene, outputs) = run_everything(without.path())?;
         let seconds = t.elapsed().as_secs_f64();
-        let placed: Vec<usize> = (0..cams).filter(|&c| result.cameras[c].calibrated).collect();
-        let row = evaluate(&synth, &result.cameras, &placed);
+        let synced = scene
+            .cameras
+            .iter()
+            .filter(|c| outputs.sync.as_ref().is_some_and(|s| s.offsets.get(&c.name).copied().flatten().is_some()))
+            .count();
+        let est = outputs.cameras.clone().unwrap_or_else(|| scene.cameras.clone());
+        let placed: Vec<usize> = (0..cams).filter(|&c| est[c].calibrated).collect();
+        let row = evaluate(&synth, &est, &placed);
+        let scored = troupe::eval::evaluate(&scene, &without.path().join("troupe"))?;
+        let (calibrated_scene, _) = run_everything(with.path())?;
+        let baseline = troupe::eval::evaluate(&calibrated_scene, &with.path().join("troupe"))?;
+        let ari = |e: &troupe::eval::EvalReport| e.association.as_ref().map_or(f64::NAN, |a| a.ari);
+        let mpjpe = |e: &troupe::eval::EvalReport| match &e.skeletons {
+            Ok(v) if !v.is_empty() => 1000.0 * v.iter().map(|p| p.mpjpe).sum::<f64>() / v.len() as f64,
+            _ => f64::INFINITY,
+        };
         let show = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.2}"));
         println!(
-            "{seed:>9} {cams:>4} {:>6} {synced:>5}/{cams:<2} {:>4}/{cams:<2} {:>9} {:>9} {:>8} {:>8} {:>8.2} {seconds:>7.1}",
+            "{seed:>9} {cams:>4} {:>6} {synced:>5}/{cams:<2} {:>4}/{cams:<2} {:>9} {:>9} {:>8} {:>8} {:>7.3} {:>7.3} {:>8.1} {:>8.1} {seconds:>7.1}",
             format!("{people}+{bystanders}"),
             placed.len(),
             show(row.as_ref().map(|r| r.reprojection_px)),
             show(row.as_ref().map(|r| r.centre_pct)),
             show(row.as_ref().map(|r| r.scale_error_pct)),
             show(row.as_ref().map(|r| r.focal_pct)),
-            result.report.reprojection_px,
+            ari(&scored),
+            ari(&baseline),
+            mpjpe(&scored),
+            mpjpe(&baseline),
         );
-        if std::env::var_os("TROUPE_DEBUG_SELFCAL").is_some() {
-            eprintln!("  {:?}", result.report.left_out);
-            for m in &result.report.messages {
-                eprintln!("  {m}");
-            }
-        }
-        rows.push(row.unwrap_or(Row {
+        let mut r = row.unwrap_or(Row {
             reprojection_px: f64::INFINITY,
             centre_pct: f64::INFINITY,
             scale_error_pct: f64::INFINITY,
             focal_pct: f64::INFINITY,
             placed_share: placed.len() as f64 / cams as f64,
-        }));
+            ari: 0.0,
+            ari_calibrated: 0.0,
+            mpjpe_mm: f64::INFINITY,
+            mpjpe_calibrated_mm: f64::INFINITY,
+        });
+        (r.ari, r.ari_calibrated, r.mpjpe_mm, r.mpjpe_calibrated_mm) =
+            (ari(&scored), ari(&baseline), mpjpe(&scored), mpjpe(&baseline));
+        rows.push(r);
     }
     println!("\n{n} scenes (first seed {first}); median and worst over the scenes");
     let col = |f: &dyn Fn(&Row) -> f64| rows.iter().map(f).collect::<Vec<f64>>();
@@ -109,7 +128,26 @@ pub fn selfcal(n: usize, seed: Option<u64>, noise: NoiseModel) -> anyhow::Result
     super::bench::print_median_worst("camera centres (% of scene size, worst cam)", col(&|r| r.centre_pct), false);
     super::bench::print_median_worst("metric scale error (%, |s − 1|)", col(&|r| r.scale_error_pct.abs()), false);
     super::bench::print_median_worst("focal length error (%, median cam)", col(&|r| r.focal_pct), false);
+    super::bench::print_median_worst("association ARI, self-calibrated", col(&|r| r.ari), true);
+    super::bench::print_median_worst("association ARI, the true calibration", col(&|r| r.ari_calibrated), true);
+    super::bench::print_median_worst("MPJPE mm, self-calibrated (after similarity)", col(&|r| r.mpjpe_mm), false);
+    super::bench::print_median_worst("MPJPE mm, the true calibration", col(&|r| r.mpjpe_calibrated_mm), false);
     Ok(())
+}
+
+/// The scene in `dir` run through every stage as `troupe run` runs it.
+fn run_everything(dir: &std::path::Path) -> anyhow::Result<(troupe::scene::Scene, troupe::pipeline::StageOutputs)> {
+    let scene = troupe::ingest::open_scene(dir)?;
+    let (tx, _rx) = channel();
+    let o = troupe::pipeline::run(
+        &scene,
+        &dir.join("troupe"),
+        &troupe::pipeline::Stage::ALL,
+        &Default::default(),
+        &tx,
+        Arc::new(AtomicBool::new(false)),
+    )?;
+    Ok((scene, o))
 }
 
 /// The figures of one scene; `None` with fewer than three placed cameras (no similarity to fit).
@@ -180,5 +218,9 @@ fn evaluate(synth: &troupe::synth::SynthScene, est: &[troupe::scene::Camera], pl
         scale_error_pct: 100.0 * (s - 1.0),
         focal_pct: median(focal),
         placed_share: placed.len() as f64 / truth.len() as f64,
+        ari: f64::NAN,
+        ari_calibrated: f64::NAN,
+        mpjpe_mm: f64::NAN,
+        mpjpe_calibrated_mm: f64::NAN,
     })
 }

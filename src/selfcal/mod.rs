@@ -112,7 +112,7 @@ pub fn self_calibrate(
     let sizes: Vec<(u32, u32, bool)> = (0..n).map(|c| image_size(scene, c)).collect();
     let principal: Vec<Vector2<f64>> = sizes.iter().map(|s| Vector2::new(s.0 as f64 / 2.0, s.1 as f64 / 2.0)).collect();
     let scale: Vec<f64> = sizes.iter().map(|s| s.0.max(s.1).max(1) as f64).collect();
-    let mut cams: Vec<CamModel> =
+    let cams: Vec<CamModel> =
         (0..n).map(|c| init::model(Matrix3::identity(), Vector3::zeros(), scale[c], principal[c])).collect();
     job.check()?;
     // observations and, per point, its observations
@@ -122,91 +122,42 @@ pub fn self_calibrate(
             obs.push(Obs { cam: c, point: j, px });
         }
     }
-    let Some((a, b)) = best_pair(&pts, n) else {
+    let pairs = best_pairs(&pts, n, STARTS);
+    if pairs.is_empty() {
         for cam in &scene.cameras {
             report.left_out.insert(cam.name.clone(), "no person matched in two cameras at once".into());
         }
         return Ok(SelfCalibration { cameras, report });
-    };
-    let mut free = Freedom {
-        pose_fixed: (0..n).map(|c| c == a).collect(),
-        active: vec![false; n],
-        intrinsics: false,
-        distortion_sigma: 0.2,
-        iterations: 12,
-    };
+    }
     let synced: Vec<bool> = (0..n).map(|c| scene.timeline.offsets[c].is_some()).collect();
-    // the first three cameras, at the field of view that fits them best
-    job.progress(0.1, "the first cameras from their essential matrix and the field of view");
-    let Some((mut xs, mut registered)) = first_triple(&mut cams, (a, b), &pts, &obs, &scale, &free, &synced) else {
+    // a start can end in a local minimum that fits the keypoints a little worse: each of the
+    // best-matched pairs starts one, and the fit that leaves the smallest residual wins (among
+    // those that place nearly as many cameras as the best)
+    let mut attempts = Vec::new();
+    for (i, &pair) in pairs.iter().enumerate() {
+        job.progress(0.8 * i as f64 / pairs.len() as f64, &format!("start {} of {}", i + 1, pairs.len()));
+        if let Some(a) = attempt(&cams, pair, &pts, &obs, &scale, &synced, job)? {
+            attempts.push(a);
+        }
+    }
+    let most = attempts.iter().map(|a| a.placed().len()).max().unwrap_or(0);
+    let Some(best) =
+        attempts.into_iter().filter(|a| a.placed().len() + 1 >= most).min_by(|x, y| x.sigma.total_cmp(&y.sigma))
+    else {
         for cam in &scene.cameras {
             report.left_out.insert(cam.name.clone(), "no three cameras could be placed together".into());
         }
         return Ok(SelfCalibration { cameras, report });
     };
-    free.active = registered.clone();
-    free.intrinsics = true;
-    bundle::adjust(&mut cams, &mut xs, &obs, &index_by_point(&obs, &registered, pts.points.len()), &free);
-    // every other camera by PnP against what is triangulated (a camera that fails is not retried)
-    let grid: Vec<f64> = focal_grid().collect();
-    let mut allowed = synced.clone();
-    loop {
-        job.check()?;
-        let placed = registered.iter().filter(|r| **r).count();
-        job.progress(0.1 + 0.6 * placed as f64 / n as f64, &format!("{placed}/{n} cameras placed"));
-        let next: Vec<bool> = (0..n).map(|c| allowed[c] && !registered[c]).collect();
-        let Some((c, inliers, pose)) = place_next(&next, &pts, &xs, &cams, &scale, &grid, 7) else {
-            break;
-        };
-        let Some((f, r, t)) = pose else {
-            let seen =
-                pts.points.iter().zip(&xs).filter(|(pt, x)| x.is_some() && pt.views.iter().any(|v| v.0 == c)).count();
-            report.left_out.insert(
-                scene.cameras[c].name.clone(),
-                format!(
-                    "too few joints shared with the cameras placed so far ({inliers} of {seen} agree with one pose)"
-                ),
-            );
-            allowed[c] = false;
-            continue;
-        };
-        (cams[c].f, cams[c].r, cams[c].t) = (f, r, t);
-        registered[c] = true;
-        free.active = registered.clone();
-        triangulate_new(&cams, &registered, &pts, &mut xs);
-        bundle::adjust(&mut cams, &mut xs, &obs, &index_by_point(&obs, &registered, pts.points.len()), &free);
+    for (c, why) in &best.left_out {
+        report.left_out.insert(scene.cameras[*c].name.clone(), why.clone());
     }
-    let placed: Vec<usize> = (0..n).filter(|&c| registered[c]).collect();
+    let placed = best.placed();
     if placed.len() < 2 {
         report.messages.push("fewer than two cameras could be placed".into());
         return Ok(SelfCalibration { cameras, report });
     }
-    // all together, intrinsics too; then without the observations the fit calls outliers
-    job.progress(0.75, "bundle adjustment");
-    free.intrinsics = true;
-    free.iterations = 60;
-    let mut by_point = index_by_point(&obs, &registered, pts.points.len());
-    bundle::adjust(&mut cams, &mut xs, &obs, &by_point, &free);
-    job.check()?;
-    for _ in 0..2 {
-        let sigma = bundle::robust_sigma(&cams, &xs, &obs);
-        let keep = |o: &Obs, x: &Vector3<f64>| cams[o.cam].project(x).is_some_and(|q| (q - o.px).norm() <= 3.0 * sigma);
-        by_point = by_point
-            .iter()
-            .enumerate()
-            .map(|(j, list)| match xs[j] {
-                Some(x) => list.iter().copied().filter(|&k| keep(&obs[k], &x)).collect(),
-                None => Vec::new(),
-            })
-            .collect();
-        for (j, list) in by_point.iter().enumerate() {
-            if list.len() < 2 {
-                xs[j] = None;
-            }
-        }
-        bundle::adjust(&mut cams, &mut xs, &obs, &by_point, &free);
-        job.check()?;
-    }
+    let Attempt { cams, xs, registered, by_point, first: a, .. } = best;
     // metric scale, up and floor from the people
     let Some(g) = gauge::measure(&pts, &xs, layout, cams[a].centre(), p.assumed_height_m) else {
         report.messages.push("no limb seen well enough to measure the people: no metric scale".into());
@@ -265,6 +216,111 @@ pub fn self_calibrate(
 /// about 30° to 110°, in steps of about 12 %.
 fn focal_grid() -> impl Iterator<Item = f64> {
     (0..15).map(|i| 0.35 * (1.9f64 / 0.35).powf(i as f64 / 14.0))
+}
+
+/// How many of the best-matched pairs start a calibration.
+const STARTS: usize = 3;
+
+/// One calibration from one starting pair.
+struct Attempt {
+    cams: Vec<CamModel>,
+    xs: Positions,
+    registered: Vec<bool>,
+    by_point: Vec<Vec<usize>>,
+    /// The robust scale of the final residuals (px).
+    sigma: f64,
+    /// Cameras that could not be placed, and why.
+    left_out: BTreeMap<usize, String>,
+    /// The camera that fixes the gauge.
+    first: usize,
+}
+
+impl Attempt {
+    fn placed(&self) -> Vec<usize> {
+        (0..self.registered.len()).filter(|&c| self.registered[c]).collect()
+    }
+}
+
+/// From the pair (a, b): the first three cameras, every other camera by PnP against what is
+/// triangulated (a camera that fails is not retried), then all adjusted together, intrinsics
+/// too, and again without the observations the fit calls outliers (beyond 3 σ, σ measured).
+fn attempt(
+    cams0: &[CamModel],
+    (a, b): (usize, usize),
+    pts: &points::Points,
+    obs: &[Obs],
+    scale: &[f64],
+    synced: &[bool],
+    job: &Job,
+) -> Result<Option<Attempt>, Cancelled> {
+    let n = cams0.len();
+    let mut cams = cams0.to_vec();
+    let mut free = Freedom {
+        pose_fixed: (0..n).map(|c| c == a).collect(),
+        active: vec![false; n],
+        intrinsics: false,
+        distortion_sigma: 0.2,
+        iterations: 12,
+    };
+    let Some((mut xs, mut registered)) = first_triple(&mut cams, (a, b), pts, obs, scale, &free, synced) else {
+        return Ok(None);
+    };
+    job.check()?;
+    free.active = registered.clone();
+    free.intrinsics = true;
+    bundle::adjust(&mut cams, &mut xs, obs, &index_by_point(obs, &registered, pts.points.len()), &free);
+    let grid: Vec<f64> = focal_grid().collect();
+    let mut allowed = synced.to_vec();
+    let mut left_out = BTreeMap::new();
+    loop {
+        job.check()?;
+        let next: Vec<bool> = (0..n).map(|c| allowed[c] && !registered[c]).collect();
+        let Some((c, inliers, pose)) = place_next(&next, pts, &xs, &cams, scale, &grid, 7) else {
+            break;
+        };
+        let Some((f, r, t)) = pose else {
+            let seen =
+                pts.points.iter().zip(&xs).filter(|(pt, x)| x.is_some() && pt.views.iter().any(|v| v.0 == c)).count();
+            left_out.insert(
+                c,
+                format!(
+                    "too few joints shared with the cameras placed so far ({inliers} of {seen} agree with one pose)"
+                ),
+            );
+            allowed[c] = false;
+            continue;
+        };
+        (cams[c].f, cams[c].r, cams[c].t) = (f, r, t);
+        registered[c] = true;
+        free.active = registered.clone();
+        triangulate_new(&cams, &registered, pts, &mut xs);
+        bundle::adjust(&mut cams, &mut xs, obs, &index_by_point(obs, &registered, pts.points.len()), &free);
+    }
+    free.iterations = 60;
+    let mut by_point = index_by_point(obs, &registered, pts.points.len());
+    bundle::adjust(&mut cams, &mut xs, obs, &by_point, &free);
+    job.check()?;
+    let mut sigma = f64::INFINITY;
+    for _ in 0..2 {
+        let s = bundle::robust_sigma(&cams, &xs, obs);
+        let keep = |o: &Obs, x: &Vector3<f64>| cams[o.cam].project(x).is_some_and(|q| (q - o.px).norm() <= 3.0 * s);
+        by_point = by_point
+            .iter()
+            .enumerate()
+            .map(|(j, list)| match xs[j] {
+                Some(x) => list.iter().copied().filter(|&k| keep(&obs[k], &x)).collect(),
+                None => Vec::new(),
+            })
+            .collect();
+        for (j, list) in by_point.iter().enumerate() {
+            if list.len() < 2 {
+                xs[j] = None;
+            }
+        }
+        sigma = bundle::adjust(&mut cams, &mut xs, obs, &by_point, &free).sigma_px;
+        job.check()?;
+    }
+    Ok(Some(Attempt { cams, xs, registered, by_point, sigma, left_out, first: a }))
 }
 
 /// The first three cameras. Two views do not fix the focal length when the optical axes meet
@@ -374,8 +430,8 @@ fn place_next(
     Some((c, inliers, placed_at.filter(|p| p.0 >= 30).map(|(_, f, r, t)| (f, r, t))))
 }
 
-/// The pair of cameras that sees the most points together.
-fn best_pair(pts: &points::Points, n: usize) -> Option<(usize, usize)> {
+/// The `k` pairs of cameras that see the most points together (at least 50), most first.
+fn best_pairs(pts: &points::Points, n: usize, k: usize) -> Vec<(usize, usize)> {
     let mut count = vec![vec![0usize; n]; n];
     for pt in &pts.points {
         for (i, a) in pt.views.iter().enumerate() {
@@ -384,15 +440,13 @@ fn best_pair(pts: &points::Points, n: usize) -> Option<(usize, usize)> {
             }
         }
     }
-    let mut best = None;
-    for a in 0..n {
-        for b in (a + 1)..n {
-            if count[a][b] >= 50 && best.is_none_or(|(_, _, k)| count[a][b] > k) {
-                best = Some((a, b, count[a][b]));
-            }
-        }
-    }
-    best.map(|(a, b, _)| (a, b))
+    let mut pairs: Vec<(usize, usize, usize)> = (0..n)
+        .flat_map(|a| ((a + 1)..n).map(move |b| (a, b)))
+        .map(|(a, b)| (a, b, count[a][b]))
+        .filter(|p| p.2 >= 50)
+        .collect();
+    pairs.sort_by(|x, y| y.2.cmp(&x.2).then((x.0, x.1).cmp(&(y.0, y.1))));
+    pairs.into_iter().take(k).map(|(a, b, _)| (a, b)).collect()
 }
 
 /// Triangulates the points that have no position yet and two placed views.
