@@ -115,7 +115,7 @@ fn kill(child: &mut Child) {
     let _ = child.wait();
 }
 
-const STAGES: [&str; 6] = ["tracklets", "describe", "sync", "adapt", "cluster", "reconstruct"];
+const STAGES: [&str; 7] = ["tracklets", "describe", "sync", "calibrate", "adapt", "cluster", "reconstruct"];
 
 /// Runs `troupe run` to the end, returning when each stage's line arrived (from the start).
 fn timed_run(scene: &Path, out: &Path) -> Vec<Duration> {

@@ -14,7 +14,7 @@ pub struct RunArgs {
     /// Output folder (default: <scene>/troupe).
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Comma-separated stages to run (with what they need): tracklets, describe, sync, adapt, cluster, reconstruct. Default: all.
+    /// Comma-separated stages to run (with what they need): tracklets, describe, sync, calibrate, adapt, cluster, reconstruct. Default: all.
     #[arg(long, value_delimiter = ',')]
     stages: Vec<String>,
     /// The number of people, when known: k-means on the appearance descriptors (the paper's baseline)
@@ -67,7 +67,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
             .map(|s| {
                 Stage::parse(s).ok_or_else(|| {
                     anyhow::anyhow!(
-                        "unknown stage `{s}` (stages: tracklets, describe, sync, adapt, cluster, reconstruct)"
+                        "unknown stage `{s}` (stages: tracklets, describe, sync, calibrate, adapt, cluster, reconstruct)"
                     )
                 })
             })

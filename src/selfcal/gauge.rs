@@ -36,6 +36,11 @@ pub struct Gauge {
     /// Median stature of the people in reconstruction units, and how many people it is over.
     pub stature_units: f64,
     pub people: usize,
+    /// How much a person's limb varies in length over time: the median over people and limbs
+    /// of the robust relative spread (1.4826 × MAD / median). A body's limbs are rigid, so a
+    /// right reconstruction shows only the keypoints' noise here; one distorted by wrong cameras
+    /// stretches limbs as people move through it.
+    pub limb_spread: f64,
 }
 
 /// `xs[i]`: the triangulated point of `points.points[i]`, if any. `None` when the people give no
@@ -66,6 +71,18 @@ pub fn measure(
             }
         }
     }
+    let mut spreads: Vec<f64> = Vec::new();
+    for segs in &lengths {
+        for v in segs.iter().filter(|v| v.len() >= 5) {
+            let mut v = v.clone();
+            let m = median(&mut v);
+            let mut dev: Vec<f64> = v.iter().map(|x| (x - m).abs()).collect();
+            if m > 0.0 {
+                spreads.push(1.4826 * median(&mut dev) / m);
+            }
+        }
+    }
+    let limb_spread = if spreads.is_empty() { f64::NAN } else { median(&mut spreads) };
     let mut statures: Vec<f64> = lengths
         .iter_mut()
         .filter_map(|segs| {
@@ -139,7 +156,7 @@ pub fn measure(
     };
     // x_world = s R (x − o), o: the centre on the floor
     let o = centre - up * (up.dot(&centre) - floor);
-    Some(Gauge { s, r, t: -(s * (r * o)), stature_units, people })
+    Some(Gauge { s, r, t: -(s * (r * o)), stature_units, people, limb_spread })
 }
 
 fn any_perpendicular(v: &Vector3<f64>) -> Vector3<f64> {

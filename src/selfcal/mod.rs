@@ -66,6 +66,10 @@ pub struct SelfCalReport {
     pub assumed_height_m: f64,
     /// The people (matched-tracklet groups) whose limbs set the scale.
     pub people_measured: usize,
+    /// How much the people's limbs vary in length over time (median relative spread; see
+    /// [`gauge::Gauge::limb_spread`]).
+    #[serde(default)]
+    pub limb_spread: f64,
     pub messages: Vec<String>,
 }
 
@@ -164,6 +168,7 @@ pub fn self_calibrate(
         return Ok(SelfCalibration { cameras, report });
     };
     report.people_measured = g.people;
+    report.limb_spread = g.limb_spread;
     let mut errors: Vec<f64> = Vec::new();
     for &c in &placed {
         let m = &cams[c];
