@@ -86,7 +86,10 @@ fn manifest_time(out: &std::path::Path) -> Option<std::time::SystemTime> {
 }
 
 pub struct Session {
+    /// The scene as drawn: with the cameras the calibrate stage found when it has none of its own.
     pub scene: Arc<Scene>,
+    /// The scene as opened, which the pipeline runs on (its cache keys are the CLI's).
+    pub given: Arc<Scene>,
     pub root: PathBuf,
     pub out: PathBuf,
     pub review: Review,
@@ -124,6 +127,15 @@ pub struct Session {
     repaint: egui::Context,
 }
 
+/// The scene with the cameras `troupe run` calibrated from the people, when it has no calibration
+/// of its own (a self-calibration that cannot be read leaves it as it is).
+fn with_self_calibration(scene: &Scene, out: &Path) -> Scene {
+    match crate::pipeline::self_calibrated_cameras(scene, out) {
+        Ok(Some(cameras)) => Scene { cameras, ..scene.clone() },
+        _ => scene.clone(),
+    }
+}
+
 /// A camera's picture size (see `Session::picture`).
 fn picture_size(scene: &Scene, c: usize) -> (f32, f32) {
     let cam = &scene.cameras[c];
@@ -141,7 +153,8 @@ impl Session {
     pub fn new(loaded: Loaded, ctx: &egui::Context, make_proxies: bool) -> Session {
         let Loaded { scene, out, review, notes, params } = loaded;
         let root = scene.root.clone();
-        let scene = Arc::new(scene);
+        let given = Arc::new(scene);
+        let scene = Arc::new(with_self_calibration(&given, &out));
         let n = scene.cameras.len();
         let feeds = (0..n)
             .map(|c| {
@@ -155,6 +168,7 @@ impl Session {
         let start = common_start(&scene, &review).clamp(first, last);
         let mut s = Session {
             scene: scene.clone(),
+            given,
             root,
             out: out.clone(),
             review,
@@ -297,7 +311,10 @@ impl Session {
             if detected {
                 // the poses are new: the scene is opened again with them
                 match crate::ingest::open_scene_with_detections(&self.root, &self.out) {
-                    Ok(scene) => self.scene = Arc::new(scene),
+                    Ok(scene) => {
+                        self.given = Arc::new(scene);
+                        self.scene = self.given.clone();
+                    }
                     Err(e) => self.say(format!("cannot read the detected poses: {e}"), true),
                 }
             }
@@ -322,6 +339,9 @@ impl Session {
     /// Re-reads tracklets, identities and sync after a run; the edit log replays on top.
     pub fn reload_artifacts(&mut self) {
         self.outputs_seen = (manifest_time(&self.out), std::time::Instant::now());
+        // a run may have calibrated the cameras from the people
+        self.scene = Arc::new(with_self_calibration(&self.given, &self.out));
+        self.picture = (0..self.scene.cameras.len()).map(|c| picture_size(&self.scene, c)).collect();
         match crate::review::open_review(&self.scene, &self.out) {
             Ok((review, notes)) => {
                 self.review = review;
@@ -345,7 +365,7 @@ impl Session {
     }
 
     pub fn refresh_status(&mut self) {
-        match crate::pipeline::status(&self.scene, &self.out, &self.params) {
+        match crate::pipeline::status(&self.given, &self.out, &self.params) {
             Ok(s) => self.stage_status = s,
             Err(e) => self.say(e.to_string(), true),
         }
@@ -379,7 +399,7 @@ impl Session {
             None
         };
         self.pipeline = Some(PipelineRun::start(
-            self.scene.clone(),
+            self.given.clone(),
             self.out.clone(),
             stages,
             self.params.clone(),

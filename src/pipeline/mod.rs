@@ -8,7 +8,10 @@ mod stages;
 
 pub use fingerprint::scene_fingerprint;
 pub use options::{read_run_options, write_run_options, RunOptions, RUN_OPTIONS};
-pub use stages::{adopt, stage_params, write_descriptors, Adopted, Params, StageOutputs, SELFCAL_REPORT, SELFCAL_TOML};
+pub use stages::{
+    adopt, self_calibrated_cameras, stage_params, write_descriptors, Adopted, Params, StageOutputs, SELFCAL_REPORT,
+    SELFCAL_TOML,
+};
 
 use crate::job::{Cancelled, Job};
 use crate::scene::Scene;

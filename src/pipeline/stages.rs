@@ -408,6 +408,25 @@ pub(super) fn needs_self_calibration(scene: &Scene) -> bool {
     scene.layout.is_some() && scene.cameras.len() >= 2 && scene.cameras.iter().filter(|c| c.calibrated).count() < 2
 }
 
+/// The scene's cameras with those the calibrate stage wrote to `out` (none when the scene is
+/// calibrated or there is no self-calibration).
+pub fn self_calibrated_cameras(
+    scene: &Scene,
+    out: &std::path::Path,
+) -> Result<Option<Vec<crate::scene::Camera>>, crate::io::FormatError> {
+    let path = out.join(SELFCAL_TOML);
+    if !needs_self_calibration(scene) || !path.is_file() {
+        return Ok(None);
+    }
+    let mut cameras = scene.cameras.clone();
+    for cam in crate::io::calib_toml::read_calibration_toml(&path)? {
+        if let Some(c) = scene.camera_index(&cam.name) {
+            cameras[c] = crate::scene::Camera { fps: scene.cameras[c].fps, ..cam };
+        }
+    }
+    Ok(Some(cameras))
+}
+
 /// The file the self-calibration is written to (Pose2Sim's format), and its report.
 pub const SELFCAL_TOML: &str = "calibration_selfcal.toml";
 pub const SELFCAL_REPORT: &str = "selfcal.json";
@@ -434,17 +453,7 @@ fn run_calibrate(
         let bytes = store.read_file(SELFCAL_REPORT)?;
         let report = serde_json::from_slice(&bytes)
             .map_err(|e| StageError::Input(format!("{}: {e}", store.path(SELFCAL_REPORT).display())))?;
-        if store.path(SELFCAL_TOML).is_file() {
-            let found = crate::io::calib_toml::read_calibration_toml(&store.path(SELFCAL_TOML))
-                .map_err(|e| StageError::Input(e.to_string()))?;
-            let mut cameras = scene.cameras.clone();
-            for cam in found {
-                if let Some(c) = scene.camera_index(&cam.name) {
-                    cameras[c] = crate::scene::Camera { fps: scene.cameras[c].fps, ..cam };
-                }
-            }
-            outputs.cameras = Some(cameras);
-        }
+        outputs.cameras = self_calibrated_cameras(scene, store.dir()).map_err(|e| StageError::Input(e.to_string()))?;
         report
     } else {
         let synced = synced_scene(scene, outputs);
