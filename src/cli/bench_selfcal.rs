@@ -19,7 +19,9 @@ struct Row {
     centre_pct: f64,
     scale_error_pct: f64,
     focal_pct: f64,
-    placed_share: f64,
+    /// Cameras sync placed, and the share of them self-calibration placed.
+    synced: usize,
+    placed_of_synced: f64,
     ari: f64,
     ari_calibrated: f64,
     mpjpe_mm: f64,
@@ -107,7 +109,8 @@ pub fn selfcal(n: usize, seed: Option<u64>, noise: NoiseModel) -> anyhow::Result
             centre_pct: f64::INFINITY,
             scale_error_pct: f64::INFINITY,
             focal_pct: f64::INFINITY,
-            placed_share: placed.len() as f64 / cams as f64,
+            synced: 0,
+            placed_of_synced: 0.0,
             ari: 0.0,
             ari_calibrated: 0.0,
             mpjpe_mm: f64::INFINITY,
@@ -115,11 +118,17 @@ pub fn selfcal(n: usize, seed: Option<u64>, noise: NoiseModel) -> anyhow::Result
         });
         (r.ari, r.ari_calibrated, r.mpjpe_mm, r.mpjpe_calibrated_mm) =
             (ari(&scored), ari(&baseline), mpjpe(&scored), mpjpe(&baseline));
+        r.synced = synced;
+        r.placed_of_synced = if synced > 0 { placed.len() as f64 / synced as f64 } else { 0.0 };
         rows.push(r);
     }
     println!("\n{n} scenes (first seed {first}); median and worst over the scenes");
     let col = |f: &dyn Fn(&Row) -> f64| rows.iter().map(f).collect::<Vec<f64>>();
-    super::bench::print_median_worst("cameras placed (share of all)", col(&|r| r.placed_share), true);
+    super::bench::print_median_worst("cameras placed (share of the synchronised)", col(&|r| r.placed_of_synced), true);
+    // the calibration itself, where sync gave it three cameras or more to work with
+    let calibrated: Vec<&Row> = rows.iter().filter(|r| r.synced >= 3).collect();
+    println!("calibration figures over the {} scenes sync placed three cameras or more of:", calibrated.len());
+    let col = |f: &dyn Fn(&Row) -> f64| calibrated.iter().map(|r| f(r)).collect::<Vec<f64>>();
     super::bench::print_median_worst(
         "reprojection of the true joints (px, median)",
         col(&|r| r.reprojection_px),
@@ -128,6 +137,8 @@ pub fn selfcal(n: usize, seed: Option<u64>, noise: NoiseModel) -> anyhow::Result
     super::bench::print_median_worst("camera centres (% of scene size, worst cam)", col(&|r| r.centre_pct), false);
     super::bench::print_median_worst("metric scale error (%, |s − 1|)", col(&|r| r.scale_error_pct.abs()), false);
     super::bench::print_median_worst("focal length error (%, median cam)", col(&|r| r.focal_pct), false);
+    println!("the whole run, over all {n} scenes:");
+    let col = |f: &dyn Fn(&Row) -> f64| rows.iter().map(f).collect::<Vec<f64>>();
     super::bench::print_median_worst("association ARI, self-calibrated", col(&|r| r.ari), true);
     super::bench::print_median_worst("association ARI, the true calibration", col(&|r| r.ari_calibrated), true);
     super::bench::print_median_worst("MPJPE mm, self-calibrated (after similarity)", col(&|r| r.mpjpe_mm), false);
@@ -217,7 +228,8 @@ fn evaluate(synth: &troupe::synth::SynthScene, est: &[troupe::scene::Camera], pl
         centre_pct,
         scale_error_pct: 100.0 * (s - 1.0),
         focal_pct: median(focal),
-        placed_share: placed.len() as f64 / truth.len() as f64,
+        synced: 0,
+        placed_of_synced: 0.0,
         ari: f64::NAN,
         ari_calibrated: f64::NAN,
         mpjpe_mm: f64::NAN,

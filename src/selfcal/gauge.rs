@@ -173,3 +173,68 @@ fn median(v: &mut [f64]) -> f64 {
         0.5 * (v[n / 2 - 1] + v[n / 2])
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::selfcal::points::{Instant, Point};
+    use crate::synth::{pose_joints, Body, PoseState};
+
+    #[test]
+    fn scale_up_and_floor_come_back_from_the_people_of_a_similar_copy() {
+        let layout = Layout::Coco17;
+        // people of 1.70 m (the assumption), walking about; the reconstruction is the world
+        // rotated, shifted and shrunk to 0.4
+        let (r0, t0, k0) =
+            (crate::geometry::rodrigues_to_matrix(Vector3::new(0.7, -0.4, 1.9)), Vector3::new(3.0, -1.0, 8.0), 0.4);
+        let mut pts = Points::default();
+        let mut xs = Vec::new();
+        for g in 0..5 {
+            let h = 1.70;
+            let body = Body {
+                height: h,
+                thigh: 0.245 * h,
+                shin: 0.246 * h,
+                upper_arm: 0.186 * h,
+                forearm: 0.146 * h,
+                shoulder_half: 0.105 * h,
+                hip_half: 0.058 * h,
+                girth: 0.16,
+            };
+            for k in 0..20 {
+                let s = PoseState {
+                    x: g as f64 - 2.0 + 0.1 * k as f64,
+                    y: (k as f64 * 0.3).sin(),
+                    heading: 0.3 * g as f64 + 0.05 * k as f64,
+                    speed: 1.2,
+                    phase: 0.7 * k as f64,
+                };
+                let instant = pts.instants.len();
+                pts.instants.push(Instant { group: g, reference_frame: k as f64 });
+                for (j, x) in pose_joints(&body, &s).for_layout(layout).into_iter().enumerate() {
+                    pts.points.push(Point { views: Vec::new(), instant, joint: j });
+                    xs.push(Some(k0 * (r0 * x + t0)));
+                }
+            }
+        }
+        let camera = k0 * (r0 * Vector3::new(0.0, -7.0, 1.6) + t0);
+        let g = measure(&pts, &xs, layout, camera, 1.70).expect("a gauge");
+        assert!((g.s * k0 - 1.0).abs() < 0.02, "scale {} (want {})", g.s, 1.0 / k0);
+        let up = g.r * r0 * Vector3::z();
+        assert!(up.z > 0.995, "up {up}");
+        // the ankles stand just above the floor (their centre 0.039 H above the sole)
+        let ankle = layout.joint_index("LAnkle").unwrap();
+        let lowest = pts
+            .points
+            .iter()
+            .zip(&xs)
+            .filter(|(p, _)| p.joint == ankle)
+            .map(|(_, x)| (g.s * (g.r * x.unwrap()) + g.t).z)
+            .fold(f64::INFINITY, f64::min);
+        assert!((0.0..0.12).contains(&lowest), "lowest ankle at {lowest} m");
+        assert!(g.limb_spread < 0.01, "rigid limbs spread {}", g.limb_spread);
+        // the first camera on the −y axis
+        let c = g.s * (g.r * camera) + g.t;
+        assert!(c.y < 0.0 && c.x.abs() < 1e-6 * c.y.abs().max(1.0), "camera at {c}");
+    }
+}

@@ -204,3 +204,23 @@ fn groups(tracklets: &[Tracklet], links: &[(usize, usize, u32)]) -> Vec<Vec<usiz
         })
         .collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tracklet(camera: usize, id: usize, frames: std::ops::Range<usize>) -> Tracklet {
+        Tracklet { camera, id, members: frames.map(|f| (f, 0)).collect() }
+    }
+
+    #[test]
+    fn a_match_that_would_put_one_camera_twice_at_once_into_a_person_is_refused() {
+        // t0 and t2 are two people camera 0 sees at the same time; camera 1's t1 matches t0
+        // strongly and t2 weakly (a wrong match): chaining would make them one person
+        let ts = vec![tracklet(0, 0, 0..10), tracklet(1, 0, 0..10), tracklet(0, 1, 5..15), tracklet(2, 0, 8..20)];
+        let g = groups(&ts, &[(1, 2, 3), (0, 1, 9), (2, 3, 6)]);
+        assert!(g.contains(&vec![0, 1]), "{g:?}");
+        assert!(g.contains(&vec![2, 3]), "{g:?}");
+        assert_eq!(g.len(), 2);
+    }
+}
