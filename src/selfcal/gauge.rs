@@ -8,6 +8,7 @@
 //! ankles' low quantile, less the ankle's height above the sole (0.039 H, Winter). **Origin**:
 //! the people's median ground position; the first camera on the −y axis.
 
+use super::median;
 use super::points::Points;
 use crate::scene::Layout;
 use nalgebra::{Matrix3, Vector3};
@@ -162,16 +163,6 @@ pub fn measure(
 fn any_perpendicular(v: &Vector3<f64>) -> Vector3<f64> {
     let a = if v.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
     v.cross(&a).normalize()
-}
-
-fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
 }
 
 #[cfg(test)]

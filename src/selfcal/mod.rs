@@ -95,8 +95,7 @@ const COMMON_SIZES: [(u32, u32); 9] = [
 
 /// Self-calibrates the synchronised cameras of `scene` (its timeline holds sync's offsets).
 /// `links`: sync's tracklet matches (indices into `tracklets`, and the frames they agreed in).
-/// Cameras that cannot be placed keep their given state and are named
-/// in the report.
+/// Cameras that cannot be placed keep their given state and are named in the report.
 pub fn self_calibrate(
     scene: &Scene,
     tracklets: &[Tracklet],
@@ -390,11 +389,13 @@ fn first_triple(
     Some((xs, registered))
 }
 
+/// A camera's placement: focal length (px), R, t.
+type Placement = (f64, Matrix3<f64>, Vector3<f64>);
+
 /// The candidate camera (not placed yet, allowed) that sees the most triangulated points, the joints that agree with its
 /// best pose by PnP at each of the focal multiples given (of its image's larger side), and that
 /// pose (focal length, R, t) — `None` when fewer than 30 agree: six determine a pose exactly, so
 /// fewer is a guess. `None` overall when no allowed camera is left.
-#[allow(clippy::type_complexity)]
 fn place_next(
     candidates: &[bool],
     pts: &points::Points,
@@ -403,7 +404,7 @@ fn place_next(
     scale: &[f64],
     multiples: &[f64],
     seed: u64,
-) -> Option<(usize, usize, Option<(f64, Matrix3<f64>, Vector3<f64>)>)> {
+) -> Option<(usize, usize, Option<Placement>)> {
     let n = cams.len();
     let mut best: Option<(usize, usize)> = None;
     for c in (0..n).filter(|&c| candidates[c]) {
@@ -518,10 +519,12 @@ fn image_size(scene: &Scene, c: usize) -> (u32, u32, bool) {
     }
 }
 
+/// The median (of an even count, the mean of the middle two; NaN of none).
 fn median(v: &mut [f64]) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
     v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
+    match v.len() {
+        0 => f64::NAN,
+        n if n % 2 == 1 => v[n / 2],
+        n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
+    }
 }
