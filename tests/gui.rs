@@ -397,7 +397,14 @@ fn run_all_then_recluster_with_my_edits_in_the_background() {
     wait_for_pipeline(&mut h, Duration::from_secs(300));
     let s = session(&h);
     assert!(s.stage_errors.is_empty(), "{:?}", s.stage_errors);
-    assert!(s.stage_status.iter().all(|(_, st)| *st == troupe::pipeline::StageState::Done), "{:?}", s.stage_status);
+    // every stage done; calibrating from the people does not apply to a calibrated scene
+    let applies = |stage: &troupe::pipeline::Stage| *stage != troupe::pipeline::Stage::Calibrate;
+    assert!(
+        s.stage_status.iter().all(|(stage, st)| *st == troupe::pipeline::StageState::Done
+            || !applies(stage) && *st == troupe::pipeline::StageState::NotApplicable),
+        "{:?}",
+        s.stage_status
+    );
     let people = s.review.people();
     assert!(people.len() >= 2, "{} people", people.len());
     // split one tracklet off the largest person, then re-cluster: the clustering itself now keeps it apart
