@@ -226,6 +226,8 @@ fn uncalibrated_cameras_are_calibrated_from_the_people() {
     let report: troupe::selfcal::SelfCalReport =
         serde_json::from_slice(&std::fs::read(out.join(troupe::pipeline::SELFCAL_REPORT)).unwrap()).unwrap();
     assert!(report.cameras.len() >= 5 && report.reprojection_px < 3.0, "{report:?}");
+    // independent starts reached the same cameras: nothing to be unsure about
+    assert!(report.starts_agreeing >= 2 && !report.messages.iter().any(|m| m.contains("unsure")), "{report:?}");
     // every camera is either calibrated or named with the reason
     for cam in &s.cameras {
         assert!(

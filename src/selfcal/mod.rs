@@ -70,6 +70,12 @@ pub struct SelfCalReport {
     /// [`gauge::Gauge::limb_spread`]).
     #[serde(default)]
     pub limb_spread: f64,
+    /// Starts tried (from the best-matched pairs), and how many reached the chosen cameras
+    /// (itself included): 1 of several is reported as unsure in `messages`.
+    #[serde(default)]
+    pub starts: usize,
+    #[serde(default)]
+    pub starts_agreeing: usize,
     pub messages: Vec<String>,
 }
 
@@ -125,7 +131,7 @@ pub fn self_calibrate(
             obs.push(Obs { cam: c, point: j, px });
         }
     }
-    let pairs = best_pairs(&pts, n, STARTS);
+    let pairs = best_pairs(&pts, n, MAX_STARTS);
     if pairs.is_empty() {
         for cam in &scene.cameras {
             report.left_out.insert(cam.name.clone(), "no person matched in two cameras at once".into());
@@ -135,18 +141,34 @@ pub fn self_calibrate(
     let synced: Vec<bool> = (0..n).map(|c| scene.timeline.offsets[c].is_some()).collect();
     // a start can end in a local minimum that fits the keypoints a little worse: each of the
     // best-matched pairs starts one, and the fit that leaves the smallest residual wins (among
-    // those that place nearly as many cameras as the best)
-    let mut attempts = Vec::new();
+    // those that place nearly as many cameras as the best); independent starts that reach the
+    // same cameras confirm them, so while no other start agrees with the best, more are tried
+    let mut attempts: Vec<Attempt> = Vec::new();
+    let mut chosen = None;
     for (i, &pair) in pairs.iter().enumerate() {
-        job.progress(0.8 * i as f64 / pairs.len() as f64, &format!("start {} of {}", i + 1, pairs.len()));
+        if i >= STARTS && chosen.is_some_and(|c| agreeing(&attempts, c) >= 2) {
+            break;
+        }
+        job.progress(0.8 * i as f64 / pairs.len() as f64, &format!("start {} (pair {}–{})", i + 1, pair.0, pair.1));
         if let Some(a) = attempt(&cams, pair, &pts, &obs, &scale, &synced, job)? {
             attempts.push(a);
         }
+        let most = attempts.iter().map(|a| a.placed().len()).max().unwrap_or(0);
+        chosen = (0..attempts.len())
+            .filter(|&i| attempts[i].placed().len() + 1 >= most)
+            .min_by(|&x, &y| attempts[x].sigma.total_cmp(&attempts[y].sigma));
     }
-    let most = attempts.iter().map(|a| a.placed().len()).max().unwrap_or(0);
-    let Some(best) =
-        attempts.into_iter().filter(|a| a.placed().len() + 1 >= most).min_by(|x, y| x.sigma.total_cmp(&y.sigma))
-    else {
+    if let Some(i) = chosen {
+        report.starts = attempts.len();
+        report.starts_agreeing = agreeing(&attempts, i);
+        if attempts.len() > 1 && report.starts_agreeing < 2 {
+            report.messages.push(format!(
+                "unsure: none of the other {} starts reached these cameras (they may be a local minimum)",
+                attempts.len() - 1
+            ));
+        }
+    }
+    let Some(best) = chosen.map(|i| attempts.swap_remove(i)) else {
         for cam in &scene.cameras {
             report.left_out.insert(cam.name.clone(), "no three cameras could be placed together".into());
         }
@@ -222,8 +244,15 @@ fn focal_grid() -> impl Iterator<Item = f64> {
     (0..15).map(|i| 0.35 * (1.9f64 / 0.35).powf(i as f64 / 14.0))
 }
 
-/// How many of the best-matched pairs start a calibration.
+/// How many of the best-matched pairs start a calibration, and how many at most while no other
+/// start reaches the best one's cameras.
 const STARTS: usize = 3;
+const MAX_STARTS: usize = 6;
+
+/// How many attempts (itself included) reached the cameras of attempt `i`.
+fn agreeing(attempts: &[Attempt], i: usize) -> usize {
+    attempts.iter().filter(|b| same_cameras(&attempts[i], b)).count()
+}
 
 /// One calibration from one starting pair.
 struct Attempt {
@@ -325,6 +354,22 @@ fn attempt(
         job.check()?;
     }
     Ok(Some(Attempt { cams, xs, registered, by_point, sigma, left_out, first: a }))
+}
+
+/// Two starts reached the same cameras: over the cameras both placed (at least three), after the
+/// similarity that best maps one set of centres onto the other, every centre lies within 2 % of
+/// the set's extent (the accuracy the calibration reaches is ten times better; a wrong minimum is
+/// off by tens of percent).
+fn same_cameras(x: &Attempt, y: &Attempt) -> bool {
+    let both: Vec<usize> = (0..x.registered.len()).filter(|&c| x.registered[c] && y.registered[c]).collect();
+    if both.len() < 3 {
+        return false;
+    }
+    let a: Vec<Vector3<f64>> = both.iter().map(|&c| x.cams[c].centre()).collect();
+    let b: Vec<Vector3<f64>> = both.iter().map(|&c| y.cams[c].centre()).collect();
+    let Some((s, r, t)) = crate::geometry::similarity_fit(&a, &b) else { return false };
+    let extent = b.iter().flat_map(|p| b.iter().map(move |q| (p - q).norm())).fold(0.0, f64::max);
+    a.iter().zip(&b).all(|(p, q)| (s * (r * p) + t - q).norm() <= 0.02 * extent)
 }
 
 /// The first three cameras. Two views do not fix the focal length when the optical axes meet
@@ -526,5 +571,43 @@ fn median(v: &mut [f64]) -> f64 {
         0 => f64::NAN,
         n if n % 2 == 1 => v[n / 2],
         n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::{look_at, rodrigues_to_matrix};
+
+    fn attempt_with(centres: &[Vector3<f64>]) -> Attempt {
+        let cams = centres
+            .iter()
+            .map(|c| {
+                let p = look_at(*c, Vector3::new(0.0, 0.0, 1.0), 0.0);
+                CamModel { r: p.r, t: p.t, f: 600.0, c: Vector2::new(480.0, 270.0), k: [0.0; 2] }
+            })
+            .collect();
+        Attempt {
+            cams,
+            xs: Vec::new(),
+            registered: vec![true; centres.len()],
+            by_point: Vec::new(),
+            sigma: 1.0,
+            left_out: BTreeMap::new(),
+            first: 0,
+        }
+    }
+
+    #[test]
+    fn starts_agree_up_to_a_similarity_and_not_when_a_camera_moved() {
+        let ring: Vec<Vector3<f64>> =
+            (0..5).map(|i| Vector3::new(6.0 * (1.3 * i as f64).cos(), 6.0 * (1.3 * i as f64).sin(), 1.6)).collect();
+        let r = rodrigues_to_matrix(Vector3::new(0.4, 1.1, -0.3));
+        let moved: Vec<Vector3<f64>> = ring.iter().map(|c| 0.3 * (r * c) + Vector3::new(1.0, 2.0, -3.0)).collect();
+        assert!(same_cameras(&attempt_with(&ring), &attempt_with(&moved)));
+        let mut wrong = moved.clone();
+        wrong[2] += Vector3::new(0.4, 0.0, 0.0); // 10 % of that rig's extent
+        assert!(!same_cameras(&attempt_with(&ring), &attempt_with(&wrong)));
+        assert_eq!(agreeing(&[attempt_with(&ring), attempt_with(&moved), attempt_with(&wrong)], 0), 2);
     }
 }
