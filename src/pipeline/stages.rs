@@ -641,7 +641,6 @@ fn run_cluster(
     Ok((fresh, summary))
 }
 
-/// The scene with the offsets sync found (cameras it could not align keep theirs unknown).
 /// Clustering's epipolar agreement is at least as loose as the one sync needed: a calibration too
 /// noisy for the default threshold would otherwise turn true cross-view pairs into disagreements.
 /// The clustering parameters with what sync measured: its agreement threshold when looser, and
@@ -667,23 +666,19 @@ fn sync_params(store: &Store, params: &Params) -> Result<sync::SyncParams, Stage
     Ok(sync::SyncParams { hand: cluster::edits::hand_offsets(&log), ..params.sync.clone() })
 }
 
-/// The scene as the stages after sync see it: sync's offsets, and the self-calibrated cameras.
+/// The scene as the stages after sync see it: the offsets sync found (cameras it could not align
+/// keep theirs unknown), and the self-calibrated cameras.
 fn synced_scene(scene: &Scene, outputs: &StageOutputs) -> Scene {
-    let mut s = with_sync_offsets(scene, outputs.sync.as_ref());
-    if let Some(cameras) = &outputs.cameras {
-        s.cameras = cameras.clone();
-    }
-    s
-}
-
-fn with_sync_offsets(scene: &Scene, sync: Option<&SyncResult>) -> Scene {
     let mut s = scene.clone();
-    if let Some(r) = sync {
+    if let Some(r) = &outputs.sync {
         for (c, cam) in scene.cameras.iter().enumerate() {
             if let Some(o) = r.offsets.get(&cam.name) {
                 s.timeline.offsets[c] = *o;
             }
         }
+    }
+    if let Some(cameras) = &outputs.cameras {
+        s.cameras = cameras.clone();
     }
     s
 }
