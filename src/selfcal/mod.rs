@@ -132,13 +132,19 @@ pub fn self_calibrate(
         }
     }
     let pairs = best_pairs(&pts, n, MAX_STARTS);
+    let synced: Vec<bool> = (0..n).map(|c| scene.timeline.offsets[c].is_some()).collect();
     if pairs.is_empty() {
+        // say which is missing: time (sync placed too few cameras) or shared people
+        let why = if synced.iter().filter(|s| **s).count() < 2 {
+            "sync placed fewer than two cameras in time: nothing to match people across (sync.json says why)"
+        } else {
+            "no person matched in two synchronised cameras at once"
+        };
         for cam in &scene.cameras {
-            report.left_out.insert(cam.name.clone(), "no person matched in two cameras at once".into());
+            report.left_out.insert(cam.name.clone(), why.into());
         }
         return Ok(SelfCalibration { cameras, report });
     }
-    let synced: Vec<bool> = (0..n).map(|c| scene.timeline.offsets[c].is_some()).collect();
     // a start can end in a local minimum that fits the keypoints a little worse: each of the
     // best-matched pairs starts one, and the fit that leaves the smallest residual wins (among
     // those that place nearly as many cameras as the best); independent starts that reach the
