@@ -52,6 +52,9 @@ def main():
     ap.add_argument("--seed", type=int, default=None, help="first seed (default: from the clock)")
     ap.add_argument("--pose2sim-python", required=True, help="a Python with pose2sim==0.10.49 installed")
     ap.add_argument("--troupe", default=os.environ.get("TROUPE", "troupe"))
+    ap.add_argument("--cams", type=int, default=None, help="every scene with this many cameras (default 4–8)")
+    ap.add_argument("--frames", type=int, default=None, help="every scene this long (default 150 or 300)")
+    ap.add_argument("--people", default="2-8", help="actors per scene, a range LO-HI (default 2-8)")
     ap.add_argument("--keep", default=None, help="keep the scenes and both outputs under this folder")
     a = ap.parse_args()
     first = a.seed if a.seed is not None else int(time.time()) % 1_000_000
@@ -64,8 +67,10 @@ def main():
           f"{'MPJPE':>6} | {'P2S s':>7} {'limbs':>6} {'PCP':>6} {'MPJPE':>6} | {'speed-up':>8}")
     for i in range(a.scenes):
         seed = first * 100 + i
-        cams, people = rng.randint(4, 8), rng.randint(2, 8)
+        lo, hi = (int(v) for v in a.people.split("-"))
+        cams, people = rng.randint(4, 8), rng.randint(lo, hi)
         frames, occ = rng.choice([150, 300]), rng.randint(0, 2)
+        cams, frames = a.cams or cams, a.frames or frames
         scene = os.path.join(base, f"scene_{seed}")
         run([a.troupe, "synth", scene, "--force", "--seed", str(seed), "--people", str(people), "--bystanders", "1",
              "--cams", str(cams), "--frames", str(frames), "--occluders", str(occ), "--layout", "body25"])

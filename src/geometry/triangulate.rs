@@ -37,15 +37,43 @@ fn dlt_normalised(usable: &[(Vector2<f64>, &View)]) -> Option<Vector3<f64>> {
         }
     }
     // null vector of A = eigenvector of AᵀA with the smallest eigenvalue
-    let eig = ata.symmetric_eigen();
-    let (imin, _) = eig.eigenvalues.iter().enumerate().min_by(|x, y| x.1.total_cmp(y.1))?;
-    let h = eig.eigenvectors.column(imin);
+    let h = smallest_eigenvector(&ata)?;
     if h[3].abs() < 1e-12 {
         return None;
     }
     let x = Vector3::new(h[0] / h[3], h[1] / h[3], h[2] / h[3]);
     let in_front = usable.iter().all(|(_, v)| (v.pose.r * x + v.pose.t).z > 0.0);
     (in_front && x.iter().all(|c| c.is_finite())).then_some(x)
+}
+
+/// The unit eigenvector of a symmetric positive semi-definite 4×4 matrix with the smallest
+/// eigenvalue, by inverse iteration from (0, 0, 0, 1) — a point not at infinity has a component
+/// there — until it stops changing; a full eigendecomposition where that does not converge. (The
+/// triangulation's hot path: RANSAC solves this for every pair of views of every joint.)
+fn smallest_eigenvector(m: &Matrix4<f64>) -> Option<Vector4<f64>> {
+    let shift = 1e-15 * m.trace().abs().max(1e-300);
+    if let Some(chol) = (m + Matrix4::identity() * shift).cholesky() {
+        let mut v = Vector4::new(0.0, 0.0, 0.0, 1.0);
+        for _ in 0..30 {
+            let mut next = chol.solve(&v);
+            let norm = next.norm();
+            if !(norm.is_finite() && norm > 0.0) {
+                break;
+            }
+            next /= norm;
+            if next.dot(&v) < 0.0 {
+                next = -next;
+            }
+            let change = (next - v).norm();
+            v = next;
+            if change < 1e-14 {
+                return Some(v);
+            }
+        }
+    }
+    let eig = m.symmetric_eigen();
+    let (imin, _) = eig.eigenvalues.iter().enumerate().min_by(|x, y| x.1.total_cmp(y.1))?;
+    Some(eig.eigenvectors.column(imin).into_owned())
 }
 
 /// The paper's per-frame RANSAC triangulation: every pair of views proposes a point, the one that
@@ -124,6 +152,28 @@ mod tests {
             distortion: Distortion { coeffs: [-0.1, 0.02, 0.001, 0.0, 0.0], fisheye: false },
             extrinsics: Extrinsics::Static(crate::geometry::look_at(centre, Vector3::zeros(), 0.0)),
             calibrated: true,
+        }
+    }
+
+    #[test]
+    fn the_smallest_eigenvector_matches_a_full_decomposition() {
+        let mut rng = crate::synth::Rng::new(7);
+        let mut random = || Vector4::new(rng.normal(), rng.normal(), rng.normal(), rng.normal());
+        for case in 0..200 {
+            // AᵀA of 4–12 rows orthogonal to a point x (its null vector), some with noise
+            let x = (random() + Vector4::new(0.0, 0.0, 2.0, 1.0)).normalize();
+            let mut m = Matrix4::zeros();
+            for _ in 0..(4 + case % 9) {
+                let mut row = random();
+                row -= x * row.dot(&x);
+                row += random() * (1e-3 * (case % 4) as f64);
+                m += row * row.transpose();
+            }
+            let got = smallest_eigenvector(&m).expect("a vector");
+            let eig = m.symmetric_eigen();
+            let (imin, _) = eig.eigenvalues.iter().enumerate().min_by(|a, b| a.1.total_cmp(b.1)).unwrap();
+            let want = eig.eigenvectors.column(imin).into_owned();
+            assert!((got - want).norm().min((got + want).norm()) < 1e-8, "case {case}: {got} vs {want}");
         }
     }
 

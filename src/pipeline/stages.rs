@@ -295,13 +295,16 @@ fn run_reconstruct(
         let ids = outputs.identities.as_deref().unwrap_or_default();
         let synced = synced_scene(scene, outputs);
         job.progress(0.0, "triangulating");
+        let started = std::time::Instant::now();
         let init = crate::recon3d::triangulate_people(&synced, ids, &params.reconstruct);
         job.check()?;
         job.progress(
             0.3,
             if params.reconstruct.baseline_only { "per-frame refinement" } else { "spatiotemporal solve" },
         );
+        let t_tri = started.elapsed().as_secs_f64();
         let skeletons = crate::recon3d::solve_people(&synced, ids, &init, &params.reconstruct);
+        let t_solve = started.elapsed().as_secs_f64();
         job.check()?;
         let rows = crate::recon3d::skeleton_rows(&skeletons, layout);
         store.write_file("skeletons3d.csv", crate::io::truth_csv::skeletons_csv(&rows).as_bytes())?;
@@ -327,6 +330,10 @@ fn run_reconstruct(
             serde_json::to_string_pretty(&stats).expect("stats serialise").as_bytes(),
         )?;
         store.record(stage.name(), ArtifactRecord::new(files, key.clone(), p))?;
+        if std::env::var_os("TROUPE_DEBUG").is_some() {
+            let t_write = started.elapsed().as_secs_f64() - t_solve;
+            eprintln!("reconstruct: triangulate {t_tri:.3} s, solve {:.3} s, write {t_write:.3} s", t_solve - t_tri);
+        }
         let n = stats.len().max(1) as f64;
         let share = |views: u32| {
             let k = rows.iter().filter(|r| r.support.is_some_and(|s| s.0 == views)).count();

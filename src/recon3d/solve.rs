@@ -9,7 +9,8 @@
 //! Cholesky: the Jacobian is block-banded in time (a residual touches at most four joints and one
 //! limb length), so the normal matrix has a fixed sparsity pattern whose symbolic analysis (AMD
 //! ordering) is done once per person and reused by every iteration and by the re-solve after
-//! outliers are removed. The robust term uses IRLS weights ρ'(r²) (Gauss–Newton for the robust
+//! outliers are removed. The values are gathered straight into the AMD-permuted matrix and the
+//! factor's storage is kept, so a step permutes and allocates nothing. The robust term uses IRLS weights ρ'(r²) (Gauss–Newton for the robust
 //! cost, as Ceres and scipy do without the second-order correction), and steps are accepted on the
 //! true robust cost, evaluated without Jacobians. A factorisation is the expensive part, so the
 //! solve stops when the quadratic model promises less than the tolerance, and a step that
@@ -21,7 +22,11 @@ use crate::geometry::project_with_jacobian;
 use crate::scene::{Camera, Layout};
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::llt::factor::LltRegularization;
-use faer::sparse::linalg::cholesky::{factorize_symbolic_cholesky, SymbolicCholesky, SymmetricOrdering};
+use faer::sparse::linalg::amd;
+use faer::sparse::linalg::cholesky::{
+    factorize_symbolic_cholesky, CholeskySymbolicParams, SymbolicCholesky, SymmetricOrdering,
+};
+use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
 use faer::{Conj, Mat, Par, Side};
 use nalgebra::{Vector2, Vector3};
@@ -45,7 +50,10 @@ pub struct SolveParams {
     pub robust: f64,
     /// Most Levenberg–Marquardt iterations.
     pub iterations: usize,
-    /// Stop when an accepted step lowers the cost by less than this fraction.
+    /// Stop when an accepted step lowers the cost by less than this fraction (or the quadratic
+    /// model promises less). 10⁻³: the late steps of the IRLS tail move joints by fractions of a
+    /// millimetre at the median; on a tuning matrix (seed 4242) PCP and MPJPE came out the same as
+    /// at 10⁻⁴ (99.28 vs 99.23 %, 23.3 mm both) with about half the factorisations.
     pub tolerance: f64,
     /// A joint unseen for longer than this (frames) stays missing rather than being invented (the
     /// per-frame baseline's interpolation; the complete solve bridges `max_gap_s` instead).
@@ -84,7 +92,7 @@ impl Default for SolveParams {
             sigma_motion: 1.0,
             robust: 3.0,
             iterations: 50,
-            tolerance: 1e-4,
+            tolerance: 1e-3,
             max_gap: 10,
             complete: true,
             max_gap_s: 1.0,
@@ -142,7 +150,18 @@ fn cauchy(weight: f64, r: f64, c: f64) -> f64 {
 /// after outliers are removed too: observations and anchors touch only the joints' own blocks).
 struct Normal {
     pattern: SymbolicSparseColMat<usize>,
+    /// The symbolic factorisation of P·H·Pᵀ (P the AMD ordering of `pattern`), analysed in that
+    /// order: the values are gathered into it directly (`permuted_slot`), so no factorisation has
+    /// to permute the matrix again.
     symbolic: SymbolicCholesky<usize>,
+    permuted: SymbolicSparseColMat<usize>,
+    /// For each slot of `pattern`'s values, its slot in `permuted`'s (lower triangle) values.
+    permuted_slot: Vec<u32>,
+    /// (forward, inverse) AMD permutation: new index i is the old variable `forward[i]`.
+    forward: Vec<usize>,
+    /// The factor's values and the factorisation's scratch, reused by every step.
+    factor: Vec<f64>,
+    scratch: MemBuffer,
     /// For each prior row, for each entry pair (a, b) with column(a) ≤ column(b): its slot in the values.
     slots: Vec<u32>,
     /// For each joint variable: the slots of its block's upper triangle (xx, xy, xz, yy, yz, zz).
@@ -172,16 +191,7 @@ impl Normal {
                 }
             }
         }
-        pairs.sort_unstable();
-        pairs.dedup();
-        let mut col_ptr = vec![0usize; dim + 1];
-        for &(c, _) in &pairs {
-            col_ptr[c as usize + 1] += 1;
-        }
-        for i in 0..dim {
-            col_ptr[i + 1] += col_ptr[i];
-        }
-        let row_idx: Vec<usize> = pairs.iter().map(|&(_, r)| r as usize).collect();
+        let (col_ptr, row_idx, _) = by_column(dim, &pairs, true);
         let find = |row: usize, col: usize| -> usize {
             let range = col_ptr[col]..col_ptr[col + 1];
             range.start + row_idx[range].binary_search(&row).expect("in the pattern")
@@ -199,11 +209,55 @@ impl Normal {
         }
         let blocks = (0..nv).map(|v| BLOCK.map(|(a, b)| find(3 * v + a, 3 * v + b) as u32)).collect();
         let diagonal = (0..dim).map(|i| find(i, i)).collect();
-        let pattern = SymbolicSparseColMat::new_checked(dim, dim, col_ptr, None, row_idx);
+        let pattern = SymbolicSparseColMat::new_checked(dim, dim, col_ptr.clone(), None, row_idx.clone());
+        // the fill-reducing order (AMD) once; new index i is the old variable forward[i]
+        let (mut forward, mut inverse) = (vec![0usize; dim], vec![0usize; dim]);
+        let mut amd_scratch = MemBuffer::new(amd::order_scratch::<usize>(dim, row_idx.len()));
+        amd::order(&mut forward, &mut inverse, pattern.as_ref(), Default::default(), MemStack::new(&mut amd_scratch))
+            .ok()?;
+        // P·H·Pᵀ: its lower triangle holds the values (the supernodal factorisation's own side, so
+        // nothing is copied), its upper one is what faer analyses an unpermuted pattern as
+        let mut lower = Vec::with_capacity(row_idx.len()); // (column, row)
+        for c in 0..dim {
+            for &r in &row_idx[col_ptr[c]..col_ptr[c + 1]] {
+                let (a, b) = (inverse[r] as u32, inverse[c] as u32);
+                lower.push((a.min(b), a.max(b)));
+            }
+        }
+        let (lower_ptr, lower_rows, permuted_slot) = by_column(dim, &lower, false);
+        let upper: Vec<(u32, u32)> = lower.iter().map(|&(c, r)| (r, c)).collect();
+        let (upper_ptr, upper_rows, _) = by_column(dim, &upper, false);
+        let permuted = SymbolicSparseColMat::new_checked(dim, dim, lower_ptr, None, lower_rows);
+        let upper = SymbolicSparseColMat::new_checked(dim, dim, upper_ptr, None, upper_rows);
+        // supernodal always: faer's own choice for this pattern picks the simplicial kind on some
+        // people, ~1.6× slower here
+        let params = CholeskySymbolicParams {
+            supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SUPERNODAL,
+            ..Default::default()
+        };
         let symbolic =
-            factorize_symbolic_cholesky(pattern.as_ref(), Side::Upper, SymmetricOrdering::Amd, Default::default())
-                .ok()?;
-        Some(Normal { pattern, symbolic, slots, blocks, diagonal, shape: (rows.len(), dim) })
+            factorize_symbolic_cholesky(upper.as_ref(), Side::Upper, SymmetricOrdering::Identity, params).ok()?;
+        let factor = vec![0.0; symbolic.len_val()];
+        // enough for either parallelism the solve may use
+        let scratch = MemBuffer::new(StackReq::any_of(&[Par::Seq, Par::rayon(0)].map(|par| {
+            StackReq::any_of(&[
+                symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
+                symbolic.solve_in_place_scratch::<f64>(1, par),
+            ])
+        })));
+        Some(Normal {
+            pattern,
+            symbolic,
+            permuted,
+            permuted_slot,
+            forward,
+            factor,
+            scratch,
+            slots,
+            blocks,
+            diagonal,
+            shape: (rows.len(), dim),
+        })
     }
 
     /// Adds the prior rows' JᵀJ (upper triangle values) and Jᵀr.
@@ -235,39 +289,77 @@ impl Normal {
 
     /// Solves (H + λD) δ = −g, D = diag(H) (Marquardt's scaling); also returns δᵀDδ. `None` when
     /// the damped matrix is not positive definite.
-    fn solve(&self, h: &[f64], g: &[f64], damping: f64, par: Par) -> Option<(Vec<f64>, f64)> {
-        let mut vals = h.to_vec();
+    fn solve(&mut self, h: &[f64], g: &[f64], damping: f64, par: Par) -> Option<(Vec<f64>, f64)> {
         let scale = self.diagonal.iter().map(|&i| h[i]).fold(0.0, f64::max).max(1e-12);
         // with a floor for variables the rows barely touch
         let d: Vec<f64> = self.diagonal.iter().map(|&i| h[i].max(1e-9 * scale)).collect();
-        for (&i, d) in self.diagonal.iter().zip(&d) {
-            vals[i] += damping * d;
+        let mut vals = vec![0.0; h.len()];
+        for (&to, &x) in self.permuted_slot.iter().zip(h) {
+            vals[to as usize] = x;
         }
-        let mat = SparseColMatRef::new(self.pattern.as_ref(), &vals);
-        let mut factor = vec![0.0; self.symbolic.len_val()];
-        let mut scratch = MemBuffer::new(StackReq::any_of(&[
-            self.symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
-            self.symbolic.solve_in_place_scratch::<f64>(1, par),
-        ]));
-        let stack = MemStack::new(&mut scratch);
+        for (&i, d) in self.diagonal.iter().zip(&d) {
+            vals[self.permuted_slot[i] as usize] += damping * d;
+        }
+        let mat = SparseColMatRef::new(self.permuted.as_ref(), &vals);
+        let stack = MemStack::new(&mut self.scratch);
         let llt = self
             .symbolic
             .factorize_numeric_llt(
-                &mut factor,
+                &mut self.factor,
                 mat,
-                Side::Upper,
+                Side::Lower,
                 LltRegularization::default(),
                 par,
                 stack,
                 Default::default(),
             )
             .ok()?;
-        let mut rhs = Mat::from_fn(g.len(), 1, |i, _| -g[i]);
+        let mut rhs = Mat::from_fn(g.len(), 1, |i, _| -g[self.forward[i]]);
         llt.solve_in_place_with_conj(Conj::No, rhs.as_mut(), par, stack);
-        let delta: Vec<f64> = (0..g.len()).map(|i| rhs[(i, 0)]).collect();
+        let mut delta = vec![0.0; g.len()];
+        for (i, &old) in self.forward.iter().enumerate() {
+            delta[old] = rhs[(i, 0)];
+        }
         let d_delta = delta.iter().zip(&d).map(|(x, d)| d * x * x).sum();
         delta.iter().all(|d| d.is_finite()).then_some((delta, d_delta))
     }
+}
+
+/// A compressed-column pattern from (column, row) pairs: column pointers, rows sorted within each
+/// column (repeats merged when `dedup`), and each pair's position in `row_idx` (without `dedup`).
+/// Columns are bucketed by counting, so only each column's few rows are sorted.
+fn by_column(dim: usize, pairs: &[(u32, u32)], dedup: bool) -> (Vec<usize>, Vec<usize>, Vec<u32>) {
+    let mut start = vec![0usize; dim + 1];
+    for &(c, _) in pairs {
+        start[c as usize + 1] += 1;
+    }
+    for i in 0..dim {
+        start[i + 1] += start[i];
+    }
+    let mut next = start.clone();
+    let mut bucket = vec![(0u32, 0u32); pairs.len()]; // (row, pair index)
+    for (k, &(c, r)) in pairs.iter().enumerate() {
+        bucket[next[c as usize]] = (r, k as u32);
+        next[c as usize] += 1;
+    }
+    let mut col_ptr = vec![0usize; dim + 1];
+    let mut row_idx = Vec::with_capacity(pairs.len());
+    let mut position = vec![0u32; if dedup { 0 } else { pairs.len() }];
+    for c in 0..dim {
+        let column = &mut bucket[start[c]..start[c + 1]];
+        column.sort_unstable();
+        for (i, &(r, k)) in column.iter().enumerate() {
+            if dedup && i > 0 && column[i - 1].0 == r {
+                continue;
+            }
+            if !dedup {
+                position[k as usize] = row_idx.len() as u32;
+            }
+            row_idx.push(r as usize);
+        }
+        col_ptr[c + 1] = row_idx.len();
+    }
+    (col_ptr, row_idx, position)
 }
 
 /// Each limb's median length over the frames where both its ends were triangulated (0.3 m if never).
@@ -330,6 +422,10 @@ pub struct Problem<'a> {
     pub rigid: Vec<(usize, usize, f64, f64)>,
     /// The normal matrix's pattern and symbolic factorisation, kept for the next solve.
     normal: Option<Normal>,
+    /// `vars` by frame (each joint's variable, if any) and the (t, t + 1) pairs of one joint: the
+    /// prior rows are rebuilt at every trial step, and looking them up in `vars` was a tenth of it.
+    by_frame: Vec<Vec<Option<usize>>>,
+    consecutive: Vec<(usize, usize)>,
     /// Threads for the factorisation: sequential when people are solved in parallel already.
     pub parallelism: Par,
 }
@@ -374,8 +470,15 @@ impl<'a> Problem<'a> {
         fps: f64,
     ) -> Problem<'a> {
         let rigid = measured_rigid(layout, init);
+        let mut frames: BTreeMap<i64, Vec<Option<usize>>> = BTreeMap::new();
+        for (&(t, j), &v) in &vars {
+            frames.entry(t).or_insert_with(|| vec![None; layout.joint_count()])[j] = Some(v);
+        }
+        let consecutive = vars.iter().filter_map(|(&(t, j), &v)| vars.get(&(t + 1, j)).map(|&w| (v, w))).collect();
         Problem {
             layout,
+            by_frame: frames.into_values().collect(),
+            consecutive,
             vars,
             x,
             lengths,
@@ -422,28 +525,25 @@ impl<'a> Problem<'a> {
     fn prior_rows_into(&self, p: &SolveParams, rows: &mut Vec<Row>) {
         let spec = self.layout.spec();
         rows.clear();
-        for (&(t, j), &v) in &self.vars {
-            // E_M: constant velocity between consecutive frames (an infinite σ_M turns it off)
-            if let (true, Some(&w)) = (p.sigma_motion.is_finite(), self.vars.get(&(t + 1, j))) {
-                let s = 1.0 / (p.sigma_motion / self.fps);
-                let diff = (self.x[w] - self.x[v]) * s;
-                for k in 0..3 {
-                    rows.push(Row {
-                        joints: [(v, [-s; 3]), (w, [s; 3]), Z, Z],
-                        n_joints: 2,
-                        axis: Some(k),
-                        limb: None,
-                        value: diff[k],
-                    });
-                }
+        // E_M: constant velocity between consecutive frames (an infinite σ_M turns it off)
+        for &(v, w) in self.consecutive.iter().filter(|_| p.sigma_motion.is_finite()) {
+            let s = 1.0 / (p.sigma_motion / self.fps);
+            let diff = (self.x[w] - self.x[v]) * s;
+            for k in 0..3 {
+                rows.push(Row {
+                    joints: [(v, [-s; 3]), (w, [s; 3]), Z, Z],
+                    n_joints: 2,
+                    axis: Some(k),
+                    limb: None,
+                    value: diff[k],
+                });
             }
         }
         // E_L and E_S per frame
-        let frames: std::collections::BTreeSet<i64> = self.vars.keys().map(|k| k.0).collect();
-        for t in frames {
+        for frame in &self.by_frame {
             // two joints of this frame: their variables, the unit vector from b to a and the distance
             let pair = |a: usize, b: usize| -> Option<(usize, usize, Vector3<f64>, f64)> {
-                let (&va, &vb) = (self.vars.get(&(t, a))?, self.vars.get(&(t, b))?);
+                let (va, vb) = (frame[a]?, frame[b]?);
                 let d = self.x[va] - self.x[vb];
                 let n = d.norm().max(1e-9);
                 Some((va, vb, d / n, n))
@@ -609,7 +709,7 @@ impl<'a> Problem<'a> {
         if dim == 0 {
             return history;
         }
-        let Some(normal) = self.normal_for(&rows) else { return history };
+        let Some(mut normal) = self.normal_for(&rows) else { return history };
         let mut damping = 1e-4;
         'outer: for _ in 0..p.iterations {
             let (h, g) = self.linearize(p, &normal, &rows);
