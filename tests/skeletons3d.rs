@@ -163,5 +163,29 @@ fn a_person_seen_by_one_camera_only_gets_no_invented_skeleton() {
     let params = ReconParams::default();
     let init = triangulate_people(&scene, &ids, &params);
     assert!(init.is_empty());
-    assert!(solve_people(&scene, &ids, &init, &params).is_empty());
+    let solved = solve_people(&scene, &ids, &init, &params);
+    assert!(solved.is_empty());
+    // and the stage can say why, per person
+    let why = troupe::recon3d::without_skeletons(&scene, &ids, &solved);
+    let people: BTreeSet<i64> = ids.iter().filter(|r| r.person >= 0).map(|r| r.person).collect();
+    assert_eq!(why.iter().map(|w| w.0).collect::<BTreeSet<_>>(), people);
+    assert!(why.iter().all(|(_, w)| w.starts_with("seen by one camera only (cam01)")), "{why:?}");
+}
+
+#[test]
+fn a_person_no_two_synchronised_cameras_see_is_named_with_why() {
+    let s = solve(45, 3, 3, 60, ReconParams::default());
+    let ids = s.synth.truth_identities();
+    let mut scene = s.scene;
+    assert_eq!(troupe::recon3d::without_skeletons(&scene, &ids, &s.skeletons), vec![]);
+    // two of the three cameras unsynchronised: nobody can be triangulated, and each person is named
+    scene.timeline.offsets[1] = None;
+    scene.timeline.offsets[2] = None;
+    let init = triangulate_people(&scene, &ids, &s.params);
+    let solved = solve_people(&scene, &ids, &init, &s.params);
+    assert!(solved.is_empty());
+    let why = troupe::recon3d::without_skeletons(&scene, &ids, &solved);
+    let people: BTreeSet<i64> = ids.iter().filter(|r| r.person >= 0).map(|r| r.person).collect();
+    assert_eq!(why.iter().map(|w| w.0).collect::<BTreeSet<_>>(), people);
+    assert!(why.iter().all(|(_, w)| w.contains("fewer than two of them synchronised and calibrated")), "{why:?}");
 }

@@ -94,6 +94,35 @@ pub fn triangulate_people(scene: &Scene, ids: &[IdentityRow], p: &ReconParams) -
         .collect()
 }
 
+/// The people of `ids` that got no skeleton, each with why: one camera saw them (no depth), or
+/// fewer than two of the cameras that saw them are synchronised and calibrated, or no two of those
+/// saw them at the same moment.
+pub fn without_skeletons<T>(scene: &Scene, ids: &[IdentityRow], solved: &BTreeMap<i64, T>) -> Vec<(i64, String)> {
+    let mut cams: BTreeMap<i64, std::collections::BTreeSet<usize>> = BTreeMap::new();
+    for r in ids.iter().filter(|r| r.person >= 0 && !solved.contains_key(&r.person)) {
+        cams.entry(r.person).or_default().insert(r.camera);
+    }
+    let name = |c: usize| scene.cameras[c].name.as_str();
+    cams.into_iter()
+        .map(|(person, seen)| {
+            let usable: Vec<usize> = seen
+                .iter()
+                .copied()
+                .filter(|&c| scene.cameras[c].calibrated && scene.timeline.offsets[c].is_some())
+                .collect();
+            let why = if seen.len() == 1 {
+                format!("seen by one camera only ({}), no depth", name(*seen.first().expect("one")))
+            } else if usable.len() < 2 {
+                let names: Vec<&str> = seen.iter().map(|&c| name(c)).collect();
+                format!("seen by {}, fewer than two of them synchronised and calibrated", names.join(", "))
+            } else {
+                "never seen by two synchronised cameras at the same moment".to_string()
+            };
+            (person, why)
+        })
+        .collect()
+}
+
 /// One person's per-frame triangulation from their detections (reference frame → [(camera, camera
 /// frame, detection)]): the frames that two cameras see, each joint by RANSAC over its views.
 fn triangulate_person(
