@@ -99,23 +99,50 @@ impl PairLines {
 /// where the person looks smaller. The symmetric mean carried the far view's pixel noise, magnified
 /// by the size ratio, into the near one — a person close to one camera and far from another never
 /// agreed with themself (a bystander 2 m from one camera and 15 m from the other: ~20 px vs ~5).
-fn consistent(la: &Lines, lb: &Lines, pb: &[Option<nalgebra::Vector2<f64>>], p: &EvidenceParams) -> Option<bool> {
+fn consistent(
+    la: &Lines,
+    lb: &Lines,
+    pb: &[Option<nalgebra::Vector2<f64>>],
+    shared_joints: u64,
+    p: &EvidenceParams,
+) -> Option<bool> {
     let (mut shared, mut good) = (0usize, 0usize);
     let n = la.len().min(lb.len());
-    for j in 0..n {
-        if let (Some((l, ia)), Some((_, ib)), Some(x)) = (la[j], lb[j], pb[j]) {
-            let e = (l.x * x.x + l.y * x.y + l.z).abs();
-            shared += 1;
-            if e * ia.min(ib) < p.tau {
-                good += 1;
+    let limit = (1.0 - p.joint_frac) * n as f64 + 0.5;
+    let mut agree = |j: usize| {
+        let ((l, ia), (_, ib), x) =
+            (la[j].expect("in the mask"), lb[j].expect("in the mask"), pb[j].expect("in the mask"));
+        let e = (l.x * x.x + l.y * x.y + l.z).abs();
+        shared += 1;
+        if e * ia.min(ib) < p.tau {
+            good += 1;
+        }
+        // early out: too many disagreeing joints already
+        (shared - good) as f64 <= limit
+    };
+    if n <= 64 {
+        // only the joints both detections have, in order (the masks spare the branches)
+        let mut m = shared_joints & if n == 64 { u64::MAX } else { (1u64 << n) - 1 };
+        while m != 0 {
+            let j = m.trailing_zeros() as usize;
+            m &= m - 1;
+            if !agree(j) {
+                return Some(false);
             }
-            // early out: too many disagreeing joints already
-            if (shared - good) as f64 > (1.0 - p.joint_frac) * n as f64 + 0.5 {
+        }
+    } else {
+        for j in (0..n).filter(|&j| la[j].is_some() && lb[j].is_some() && pb[j].is_some()) {
+            if !agree(j) {
                 return Some(false);
             }
         }
     }
     (shared >= p.min_joints).then_some(good as f64 >= p.joint_frac * shared as f64)
+}
+
+/// Bit j set when entry j is there (the first 64 entries).
+fn present<T>(v: &[Option<T>]) -> u64 {
+    v.iter().take(64).enumerate().filter(|(_, x)| x.is_some()).fold(0, |m, (j, _)| m | 1 << j)
 }
 
 /// Evidence for camera b running `w` frames after camera a (camera b frame = a frame − w).
@@ -151,17 +178,19 @@ pub fn pair_evidence(
                 (&own_a, &own_b)
             }
         };
+        let b_joints: Vec<u64> = lb.iter().zip(db).map(|(l, x)| present(l) & present(x)).collect();
         for (i, l_a) in la.iter().enumerate() {
             let ta = a.tracklet_of[fa][i];
             if ta == usize::MAX {
                 continue;
             }
+            let a_joints = present(l_a);
             for (j, l_b) in lb.iter().enumerate() {
                 let tb = b.tracklet_of[fb][j];
                 if tb == usize::MAX || p.allowed.is_some_and(|a| !a[ta][tb]) {
                     continue;
                 }
-                match consistent(l_a, l_b, &db[j], p) {
+                match consistent(l_a, l_b, &db[j], a_joints & b_joints[j], p) {
                     Some(true) => {
                         let e = counts.entry((ta, tb)).or_insert((0, 0));
                         e.0 += 1;
@@ -301,13 +330,14 @@ pub(super) mod tests {
         let person = body(Vector3::zeros());
         let (pa, pb) = (seen(&a, &person, 1.5), seen(&b, &person, 5.0));
         let (la, lb) = (lines(&f, &pa), lines(&f.transpose(), &pb));
-        assert_eq!(consistent(&la, &lb, &pb, &p), Some(true));
+        assert_eq!(consistent(&la, &lb, &pb, present(&la) & present(&lb) & present(&pb), &p), Some(true));
         // someone standing 0.7 m beside them, as b sees it, is not them
         let other = seen(&b, &body(Vector3::new(0.5, 0.5, 0.0)), 5.0);
         let lo = lines(&f.transpose(), &other);
-        assert_eq!(consistent(&la, &lo, &other, &p), Some(false));
+        assert_eq!(consistent(&la, &lo, &other, present(&la) & present(&lo) & present(&other), &p), Some(false));
         // and too few shared joints say nothing
         let few: Vec<Option<Vector2<f64>>> = pb.iter().enumerate().map(|(j, x)| x.filter(|_| j < 4)).collect();
-        assert_eq!(consistent(&la, &lines(&f.transpose(), &few), &few, &p), None);
+        let lf = lines(&f.transpose(), &few);
+        assert_eq!(consistent(&la, &lf, &few, present(&la) & present(&lf) & present(&few), &p), None);
     }
 }
