@@ -340,15 +340,17 @@ fn run_reconstruct(
             100.0 * k as f64 / rows.len().max(1) as f64
         };
         let (inferred, single) = (share(0), share(1));
+        let calibrated = synced.cameras.iter().filter(|c| c.calibrated).count();
+        // who got no skeleton and why (without a calibration nobody does, and the summary says so)
         let missing = crate::recon3d::without_skeletons(&synced, ids, &skeletons);
-        let missing = if missing.is_empty() {
+        let missing = if missing.is_empty() || calibrated < 2 {
             String::new()
         } else {
             let listed: Vec<String> = missing.iter().take(4).map(|(p, why)| format!("person {p}: {why}")).collect();
             let more = if missing.len() > 4 { format!("; and {} more", missing.len() - 4) } else { String::new() };
             format!("; without a skeleton — {}{more}", listed.join("; "))
         };
-        let summary = if stats.is_empty() && synced.cameras.iter().filter(|c| c.calibrated).count() < 2 {
+        let summary = if stats.is_empty() && calibrated < 2 {
             "fewer than two calibrated cameras: no skeletons (3D needs a calibration, and calibrating from \
              the people placed fewer than two cameras: selfcal.json says why)"
                 .to_string()
@@ -366,12 +368,7 @@ fn run_reconstruct(
                 if params.reconstruct.baseline_only { "per-frame baseline" } else { "spatiotemporal" }
             )
         };
-        let calibrated = synced.cameras.iter().filter(|c| c.calibrated).count();
-        if calibrated < 2 {
-            summary
-        } else {
-            summary + &missing
-        }
+        summary + &missing
     };
     outputs.keys.insert(stage.name(), key);
     Ok((fresh, summary))

@@ -10,12 +10,13 @@
 //! limb length), so the normal matrix has a fixed sparsity pattern whose symbolic analysis (AMD
 //! ordering) is done once per person and reused by every iteration and by the re-solve after
 //! outliers are removed. The values are gathered straight into the AMD-permuted matrix and the
-//! factor's storage is kept, so a step permutes and allocates nothing. The robust term uses IRLS weights ρ'(r²) (Gauss–Newton for the robust
-//! cost, as Ceres and scipy do without the second-order correction), and steps are accepted on the
-//! true robust cost, evaluated without Jacobians. A factorisation is the expensive part, so the
-//! solve stops when the quadratic model promises less than the tolerance, and a step that
-//! overshoots is first shortened along its own direction (the minimum of the parabola through the
-//! two costs and the slope) before the damping is raised and the matrix factorised again.
+//! factor's storage is kept, so a step permutes and allocates nothing. The robust term uses IRLS
+//! weights ρ'(r²) (Gauss–Newton for the robust cost, as Ceres and scipy do without the
+//! second-order correction), and steps are accepted on the true robust cost, evaluated without
+//! Jacobians. A factorisation is the expensive part, so the solve stops when the quadratic model
+//! promises less than the tolerance, and a step that overshoots is first shortened along its own
+//! direction (the minimum of the parabola through the two costs and the slope) before the damping
+//! is raised and the matrix factorised again.
 
 use super::Track3d;
 use crate::geometry::project_with_jacobian;
