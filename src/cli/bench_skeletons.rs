@@ -47,6 +47,8 @@ pub fn skeletons(
         "solve s"
     );
     let mut rows = Vec::new();
+    // (confidence, error m) of every solved joint matched to a true one, over the whole matrix
+    let mut by_confidence: Vec<(f64, f64)> = Vec::new();
     for i in 0..n {
         let seed = first * 1000 + i as u64;
         let cams = 6 + pick.below(5);
@@ -97,10 +99,13 @@ pub fn skeletons(
             if std::env::var_os("TROUPE_DEBUG").is_some() {
                 support_breakdown(&rows, &truth, &acc);
             }
-            (100.0 * covered as f64 / present.len().max(1) as f64, pcp, mpjpe, bone, seconds)
+            let errors = joint_errors(&rows, &truth, &acc);
+            (100.0 * covered as f64 / present.len().max(1) as f64, pcp, mpjpe, bone, seconds, errors)
         };
-        let (complete, pcp, mpjpe_mm, bone_dev_mm, seconds) = score(&ReconParams::default());
-        let (_, base_pcp, base_mpjpe_mm, _, _) = score(&ReconParams { baseline_only: true, ..ReconParams::default() });
+        let (complete, pcp, mpjpe_mm, bone_dev_mm, seconds, errors) = score(&ReconParams::default());
+        by_confidence.extend(errors);
+        let (_, base_pcp, base_mpjpe_mm, _, _, _) =
+            score(&ReconParams { baseline_only: true, ..ReconParams::default() });
         println!(
             "{seed:>8} {cams:>4} {people:>6} {frames:>6} {occluders:>4} {complete:>8.2}% {pcp:>7.2}% {mpjpe_mm:>9.1} {base_pcp:>8.2}% {base_mpjpe_mm:>10.1} {bone_dev_mm:>9.1} {seconds:>7.2}"
         );
@@ -121,7 +126,61 @@ pub fn skeletons(
     stat("baseline MPJPE (mm)", rows.iter().map(|r| r.base_mpjpe_mm).collect(), false);
     stat("bone-length deviation (mm)", rows.iter().map(|r| r.bone_dev_mm).collect(), false);
     stat("solve (s)", rows.iter().map(|r| r.seconds).collect(), false);
+    confidence_table(&mut by_confidence);
     Ok(())
+}
+
+/// Each solved joint of `rows` whose person was matched to a true one, with the true position.
+fn matched_joints<'r>(
+    rows: &'r [troupe::io::truth_csv::SkeletonRow],
+    truth: &[troupe::io::truth_csv::SkeletonRow],
+    acc: &[troupe::eval::PersonAccuracy],
+) -> Vec<(&'r troupe::io::truth_csv::SkeletonRow, [f64; 3])> {
+    let matched: std::collections::HashMap<i64, i64> = acc.iter().map(|a| (a.person, a.truth)).collect();
+    let at: std::collections::HashMap<(i64, i64, &str), [f64; 3]> =
+        truth.iter().map(|r| ((r.person, r.frame, r.joint.as_str()), r.xyz)).collect();
+    rows.iter().filter_map(|r| Some((r, *at.get(&(*matched.get(&r.person)?, r.frame, r.joint.as_str()))?))).collect()
+}
+
+fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+/// (confidence, error in m) of each matched solved joint.
+fn joint_errors(
+    rows: &[troupe::io::truth_csv::SkeletonRow],
+    truth: &[troupe::io::truth_csv::SkeletonRow],
+    acc: &[troupe::eval::PersonAccuracy],
+) -> Vec<(f64, f64)> {
+    matched_joints(rows, truth, acc).into_iter().filter_map(|(r, x)| Some((r.support?.1, distance(r.xyz, x)))).collect()
+}
+
+/// What the `confidence` column means on this matrix: per band, the joints' median and 90th
+/// percentile error and the share within 5 and 10 cm of the truth.
+fn confidence_table(pairs: &mut [(f64, f64)]) {
+    println!("\nthe confidence column against the error, over the matrix:");
+    println!(
+        "{:>14} {:>9} {:>10} {:>10} {:>8} {:>8}",
+        "confidence", "joints", "median mm", "90 % mm", "≤ 5 cm", "≤ 10 cm"
+    );
+    let bands = [(0.0, 0.1), (0.1, 0.25), (0.25, 0.5), (0.5, 0.75), (0.75, 1.01)];
+    for (lo, hi) in bands {
+        let mut e: Vec<f64> = pairs.iter().filter(|(c, _)| *c >= lo && *c < hi).map(|(_, e)| *e).collect();
+        if e.is_empty() {
+            continue;
+        }
+        e.sort_by(f64::total_cmp);
+        let n = e.len();
+        let within = |d: f64| 100.0 * e.iter().filter(|x| **x <= d).count() as f64 / n as f64;
+        println!(
+            "{:>14} {n:>9} {:>10.1} {:>10.1} {:>7.1}% {:>7.1}%",
+            if hi > 1.0 { format!("[{lo:.2}, 1]") } else { format!("[{lo:.2}, {hi:.2})") },
+            1000.0 * e[n / 2],
+            1000.0 * e[n * 9 / 10],
+            within(0.05),
+            within(0.10)
+        );
+    }
 }
 
 /// (TROUPE_DEBUG) Error of the joints by how many views support them, against the truth person
@@ -131,15 +190,11 @@ fn support_breakdown(
     truth: &[troupe::io::truth_csv::SkeletonRow],
     acc: &[troupe::eval::PersonAccuracy],
 ) {
-    let matched: std::collections::HashMap<i64, i64> = acc.iter().map(|a| (a.person, a.truth)).collect();
-    let at: std::collections::HashMap<(i64, i64, &str), [f64; 3]> =
-        truth.iter().map(|r| ((r.person, r.frame, r.joint.as_str()), r.xyz)).collect();
     let mut by: std::collections::BTreeMap<(u32, String), Vec<f64>> = Default::default();
     let mut dz: std::collections::BTreeMap<(u32, String), Vec<f64>> = Default::default();
-    for r in rows {
-        let (Some(t), Some((v, _))) = (matched.get(&r.person), r.support) else { continue };
-        let Some(x) = at.get(&(*t, r.frame, r.joint.as_str())) else { continue };
-        let e = ((r.xyz[0] - x[0]).powi(2) + (r.xyz[1] - x[1]).powi(2) + (r.xyz[2] - x[2]).powi(2)).sqrt();
+    for (r, x) in matched_joints(rows, truth, acc) {
+        let Some((v, _)) = r.support else { continue };
+        let e = distance(r.xyz, x);
         let part = r.joint.trim_start_matches(['L', 'R']).to_string();
         dz.entry((v.min(2), part.clone())).or_default().push(r.xyz[2] - x[2]);
         by.entry((v.min(2), part)).or_default().push(e);
