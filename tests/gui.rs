@@ -445,7 +445,7 @@ fn the_3d_viewport_draws_every_bone_in_its_persons_colour_and_a_click_selects() 
     let layout = s.scene.layout.unwrap();
     let now = s.view3d.skeletons.as_ref().unwrap().at(s.play.t).to_vec();
     assert_eq!(now.len(), 4, "four people at the playhead");
-    let (bones, joints) = troupe::view3d::skeleton_instances(&now, layout, &|_| [1.0; 4], &[]);
+    let (bones, joints) = troupe::view3d::skeleton_instances(&now, layout, &|_| [1.0; 4], &[], &|_, _| false);
     assert_eq!((s.view3d.drawn.0, s.view3d.drawn.1), (bones.len(), joints.len()));
     assert_eq!(bones.len(), 4 * layout.spec().limbs.len(), "every limb of every person");
     // read the picture back: the people's colours are on screen inside the viewport

@@ -160,7 +160,7 @@ fn viewport_cost() -> anyhow::Result<()> {
         let mut bytes = 0;
         for f in 0..60 {
             let now = sk.at(f as f64);
-            let (bones, joints) = skeleton_instances(now, layout, &colour, &[1]);
+            let (bones, joints) = skeleton_instances(now, layout, &colour, &[1], &|p, j| sk.is_unsure(f as f64, p, j));
             let lines = scene_lines(&scene, 10.0, 0.4, &|_| [1.0; 4]);
             let flat: Vec<f32> =
                 bones.iter().chain(&joints).flat_map(|i| i.model.iter().flatten().copied().chain(i.colour)).collect();

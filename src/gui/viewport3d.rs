@@ -416,15 +416,23 @@ pub fn viewport(ui: &mut egui::Ui, s: &mut Session, wgpu_available: bool) {
     if s.view3d.skeletons.is_none() && s.view3d.load_error.is_none() {
         load_skeletons(s);
     }
-    ui.horizontal(|ui| {
+    ui.horizontal_wrapped(|ui| {
         ui.checkbox(&mut s.view3d.follow, "follow the selected person");
         ui.checkbox(&mut s.view3d.trails, "trails");
         if ui.button("Frame all (A)").clicked() {
             frame_all(s);
         }
         let (b, j, l) = s.view3d.drawn;
-        ui.label(egui::RichText::new(format!("{b} bones · {j} joints · {} lines", l / 2)).weak());
-        ui.label(egui::RichText::new("drag: orbit · right-drag: pan · scroll: zoom · click: select").weak());
+        // each hint whole: on a narrow window the next one goes to a second line
+        let hint = |ui: &mut egui::Ui, text: String| {
+            ui.add(egui::Label::new(egui::RichText::new(text).weak()).wrap_mode(egui::TextWrapMode::Extend))
+        };
+        hint(ui, format!("{b} bones · {j} joints · {} lines", l / 2));
+        hint(ui, "drag: orbit · right-drag: pan · scroll: zoom · click: select".into());
+        hint(ui, "darker: unsure (confidence < 0.5)".into()).on_hover_text(
+            "joints one view or none saw, placed by the priors: within 5 cm of the truth 38–61 % of the time \
+             on synthetic scenes, against 97–99 % for the others (BENCHMARKS.md)",
+        );
     });
     if let Some(e) = &s.view3d.load_error {
         ui.colored_label(egui::Color32::LIGHT_RED, e);
@@ -486,7 +494,9 @@ pub fn viewport(ui: &mut egui::Ui, s: &mut Session, wgpu_available: bool) {
         }
     }
     let colour = |p: i64| linear(person_colour(p));
-    let (bones, joints) = view3d::skeleton_instances(&now, layout, &colour, &s.selection.people);
+    let t = s.play.t;
+    let unsure = |p: i64, j: usize| s.view3d.skeletons.as_ref().is_some_and(|k| k.is_unsure(t, p, j));
+    let (bones, joints) = view3d::skeleton_instances(&now, layout, &colour, &s.selection.people, &unsure);
     let half = s
         .view3d
         .skeletons

@@ -37,18 +37,38 @@ pub type Posed = (i64, Vec<Option<Vec3>>);
 #[derive(Debug, Clone, Default)]
 pub struct Skeletons {
     pub frames: BTreeMap<i64, Vec<Posed>>,
+    /// (frame, person) → per joint: placed with a confidence under [`UNSURE_BELOW`].
+    pub unsure: BTreeMap<(i64, i64), Vec<bool>>,
 }
+
+/// A joint is drawn as unsure below this confidence: on a synthetic matrix the joints at ≥ 0.5
+/// were within 5 cm of the truth 97–99 % of the time, those under it 38–61 % (BENCHMARKS.md, "What
+/// the confidence column means") — mostly joints the priors placed where one view or none saw them.
+pub const UNSURE_BELOW: f64 = 0.5;
+
+/// Unsure joints, and bones with an unsure end, are drawn in the person's colour this much darker.
+pub const UNSURE_SHADE: f32 = 0.35;
 
 impl Skeletons {
     pub fn from_rows(rows: &[SkeletonRow], layout: Layout) -> Skeletons {
         let mut frames: BTreeMap<i64, BTreeMap<i64, Vec<Option<Vec3>>>> = BTreeMap::new();
+        let mut unsure: BTreeMap<(i64, i64), Vec<bool>> = BTreeMap::new();
         let n = layout.joint_count();
         for r in rows {
             let Some(j) = layout.joint_index(&r.joint) else { continue };
             let joints = frames.entry(r.frame).or_default().entry(r.person).or_insert_with(|| vec![None; n]);
             joints[j] = Some(Vec3::new(r.xyz[0] as f32, r.xyz[1] as f32, r.xyz[2] as f32));
+            if r.support.is_some_and(|(_, c)| c < UNSURE_BELOW) {
+                unsure.entry((r.frame, r.person)).or_insert_with(|| vec![false; n])[j] = true;
+            }
         }
-        Skeletons { frames: frames.into_iter().map(|(f, people)| (f, people.into_iter().collect())).collect() }
+        let frames = frames.into_iter().map(|(f, people)| (f, people.into_iter().collect())).collect();
+        Skeletons { frames, unsure }
+    }
+
+    /// Whether `person`'s joint `j` at reference frame `t` was placed with a low confidence.
+    pub fn is_unsure(&self, t: f64, person: i64, j: usize) -> bool {
+        self.unsure.get(&(t.round() as i64, person)).is_some_and(|u| u.get(j).copied().unwrap_or(false))
     }
 
     /// The skeletons at reference frame `t` (the nearest frame within 1).
@@ -102,27 +122,32 @@ pub const BONE_RADIUS: f32 = 0.025;
 pub const JOINT_RADIUS: f32 = 0.04;
 
 /// Bones and joints of the skeletons at `t`. `colour(person)` gives linear RGBA; `highlight` people
-/// are drawn thicker.
+/// are drawn thicker; joints `unsure(person, joint)` says the reconstruction was unsure of, and the
+/// bones touching them, darker ([`UNSURE_SHADE`]).
 pub fn skeleton_instances(
     skeletons: &[Posed],
     layout: Layout,
     colour: &dyn Fn(i64) -> [f32; 4],
     highlight: &[i64],
+    unsure: &dyn Fn(i64, usize) -> bool,
 ) -> (Vec<Instance>, Vec<Instance>) {
     let mut bones = Vec::new();
     let mut joints = Vec::new();
     for (person, js) in skeletons {
         let c = colour(*person);
+        let dark = [c[0] * UNSURE_SHADE, c[1] * UNSURE_SHADE, c[2] * UNSURE_SHADE, c[3]];
+        let shade = |doubtful: bool| if doubtful { dark } else { c };
         let s = if highlight.contains(person) { 1.6 } else { 1.0 };
         for &(a, b) in &layout.spec().limbs {
             let (Some(pa), Some(pb)) = (js.get(a).copied().flatten(), js.get(b).copied().flatten()) else { continue };
             if let Some(m) = bone_matrix(pa, pb, BONE_RADIUS * s) {
-                bones.push(Instance { model: m.to_cols_array_2d(), colour: c });
+                let colour = shade(unsure(*person, a) || unsure(*person, b));
+                bones.push(Instance { model: m.to_cols_array_2d(), colour });
             }
         }
-        for p in js.iter().flatten() {
-            let m = Mat4::from_scale_rotation_translation(Vec3::splat(JOINT_RADIUS * s), Quat::IDENTITY, *p);
-            joints.push(Instance { model: m.to_cols_array_2d(), colour: c });
+        for (j, p) in js.iter().enumerate().filter_map(|(j, p)| Some((j, (*p)?))) {
+            let m = Mat4::from_scale_rotation_translation(Vec3::splat(JOINT_RADIUS * s), Quat::IDENTITY, p);
+            joints.push(Instance { model: m.to_cols_array_2d(), colour: shade(unsure(*person, j)) });
         }
     }
     (bones, joints)

@@ -12,7 +12,7 @@ fn every_limb_with_both_joints_is_one_bone_and_every_joint_one_sphere() {
     // person 7 misses a joint: every limb touching it goes
     people[7].1[1] = None;
     let touching = layout.spec().limbs.iter().filter(|(a, b)| *a == 1 || *b == 1).count();
-    let (bones, joints) = skeleton_instances(&people, layout, &|_| [1.0; 4], &[3]);
+    let (bones, joints) = skeleton_instances(&people, layout, &|_| [1.0; 4], &[3], &|_, _| false);
     assert_eq!(bones.len(), 60 * limbs - touching);
     assert_eq!(joints.len(), 60 * layout.joint_count() - 1);
     // a bone's matrix takes the unit cylinder's ends to the two joints
@@ -103,4 +103,29 @@ fn trails_follow_each_person_over_the_window() {
     let lines = trail_lines(&s, 15.0, 10, &|_| [1.0; 4]);
     assert_eq!(lines.len(), 2 * 10, "11 points over frames 5..=15, 10 segments");
     assert!((lines[0].pos[0] - 0.5).abs() < 1e-5 && (lines.last().unwrap().pos[0] - 1.5).abs() < 1e-5);
+}
+
+#[test]
+fn joints_placed_with_a_low_confidence_and_their_bones_are_drawn_darker() {
+    let layout = Layout::Coco18;
+    let names = layout.spec().joints;
+    let row = |j: usize, confidence: f64| SkeletonRow {
+        person: 4,
+        frame: 10,
+        joint: names[j].to_string(),
+        xyz: [0.1 * j as f64, 0.0, 1.0],
+        support: Some((if confidence < 0.5 { 0 } else { 3 }, confidence)),
+    };
+    // every joint seen well but the first limb's second end, which the priors placed
+    let (a, b) = layout.spec().limbs[0];
+    let rows: Vec<SkeletonRow> = (0..layout.joint_count()).map(|j| row(j, if j == b { 0.2 } else { 0.9 })).collect();
+    let s = Skeletons::from_rows(&rows, layout);
+    assert!(s.is_unsure(10.0, 4, b) && !s.is_unsure(10.0, 4, a) && !s.is_unsure(11.0, 4, b));
+    let unsure = |p: i64, j: usize| s.is_unsure(10.0, p, j);
+    let (bones, joints) = skeleton_instances(s.at(10.0), layout, &|_| [1.0; 4], &[], &unsure);
+    let dark = |i: &Instance| i.colour[0] < 0.5;
+    assert_eq!(joints.iter().filter(|i| dark(i)).count(), 1);
+    let touching = layout.spec().limbs.iter().filter(|(x, y)| *x == b || *y == b).count();
+    assert_eq!(bones.iter().filter(|i| dark(i)).count(), touching);
+    assert!(dark(&bones[0]));
 }
