@@ -61,6 +61,8 @@ impl Normal {
             }
         }
         let (col_ptr, row_idx, _) = by_column(dim, &pairs, true);
+        let pattern = SymbolicSparseColMat::new_checked(dim, dim, col_ptr, None, row_idx);
+        let (col_ptr, row_idx) = (pattern.col_ptr(), pattern.row_idx());
         let find = |row: usize, col: usize| -> usize {
             let range = col_ptr[col]..col_ptr[col + 1];
             range.start + row_idx[range].binary_search(&row).expect("in the pattern")
@@ -78,7 +80,6 @@ impl Normal {
         }
         let blocks = (0..nv).map(|v| BLOCK.map(|(a, b)| find(3 * v + a, 3 * v + b) as u32)).collect();
         let diagonal = (0..dim).map(|i| find(i, i)).collect();
-        let pattern = SymbolicSparseColMat::new_checked(dim, dim, col_ptr.clone(), None, row_idx.clone());
         // the fill-reducing order (AMD) once; new index i is the old variable forward[i]
         let (mut forward, mut inverse) = (vec![0usize; dim], vec![0usize; dim]);
         let mut amd_scratch = MemBuffer::new(amd::order_scratch::<usize>(dim, row_idx.len()));
