@@ -16,9 +16,15 @@ use nalgebra::{Vector2, Vector3};
 /// How imperfect the detector is.
 #[derive(Debug, Clone)]
 pub struct NoiseModel {
-    /// Keypoint noise (px at 960 px width) at 0 m, and its growth per metre of depth.
+    /// Keypoint noise (px at 960 px width) at 0 m, and its growth per metre of depth…
     pub sigma_px: f64,
     pub sigma_per_m: f64,
+    /// …at most this share of the person's height in the image. Noise growing with depth while
+    /// the person shrinks made far people's joints err by 10–15 % of their height (a 33-person
+    /// area, people 25 m from a camera); a real detector's error follows the person's size — real
+    /// OpenPose's median joint error is 0.031 of the person's height (`real-detector-errors.md`),
+    /// i.e. σ ≈ 0.026 of it per axis (median of a 2D error = 1.18 σ).
+    pub max_sigma_of_height: f64,
     /// Chance a visible person is not detected at all.
     pub miss: f64,
     /// Expected spurious detections per frame.
@@ -52,6 +58,7 @@ impl Default for NoiseModel {
         NoiseModel {
             sigma_px: 0.8,
             sigma_per_m: 0.3,
+            max_sigma_of_height: 0.026,
             miss: 0.02,
             spurious: 0.03,
             swap: 0.01,
@@ -352,7 +359,8 @@ pub fn detect_frame(
             };
             let inside = px.x >= 0.0 && px.y >= 0.0 && px.x < cam.width as f64 && px.y < cam.height as f64;
             let hidden = joint_hidden(&capsules, occluders, centre, pi, depth, px, *x);
-            let sigma = (noise.sigma_px + noise.sigma_per_m * depth) * scale;
+            let sigma = ((noise.sigma_px + noise.sigma_per_m * depth) * scale)
+                .min(noise.max_sigma_of_height * height_px.max(10.0));
             if !inside {
                 kps.push(Keypoint::default());
             } else if hidden {
