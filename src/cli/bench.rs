@@ -49,6 +49,12 @@ pub struct BenchArgs {
     /// without it, clusters against people, the joins made and the pairs left for a human.
     #[arg(long, value_name = "N")]
     away: Option<usize>,
+    /// Only multi-view association by geometry over N fresh random calibrated scenes (3–12
+    /// cameras, a quarter hand-held; crowds of 2–8, 9–20 and 21–60 actors in turn, at most
+    /// --people with it; bystanders, occluders): ARI, clusters against people and the assigned
+    /// share, beside the two-view graph; median and worst, overall and per crowd class.
+    #[arg(long, value_name = "N")]
+    association: Option<usize>,
     /// Only the multi-angle cut over N fresh random scenes (6–10 cameras, 8–14 people, occluders;
     /// three people followed in each): how often the chosen camera truly sees and faces the
     /// person, shot lengths, beside the paper's trellis; then the cut on a 10-camera × 10-minute take.
@@ -190,6 +196,9 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
     }
     if let Some(n) = a.review {
         return super::bench_review::review(n, a.seed, noise()?, a.answers, a.fit);
+    }
+    if let Some(n) = a.association {
+        return super::bench_association::association(n, a.seed, noise()?, a.people.unwrap_or(60));
     }
     if let Some(n) = a.away {
         return super::bench_away::away(n, a.seed, noise()?, a.frames.unwrap_or(3600));

@@ -3,6 +3,7 @@
 
 pub mod bench;
 mod bench_appearance;
+mod bench_association;
 mod bench_away;
 mod bench_cut;
 mod bench_gui;
