@@ -108,6 +108,48 @@ fn reach(n: usize, edges: &[(usize, usize)], root: usize) -> Vec<bool> {
     seen
 }
 
+/// Offsets relative to `root` by the routes' votes: each camera where the most routes from the root
+/// — its direct pair and every route through one other camera — agree within `tolerance` (the
+/// mean of those), then each camera again where the most of its pairs to the placed cameras agree.
+/// Wrong pairs scatter; right ones meet.
+fn votes_from(n: usize, root: usize, pairs: &[PairOffset], tolerance: f64) -> Vec<Option<f64>> {
+    // o_b − o_a for every measured pair, both ways
+    let mut d: Vec<Vec<Option<f64>>> = vec![vec![None; n]; n];
+    for p in pairs {
+        d[p.a][p.b] = Some(p.offset);
+        d[p.b][p.a] = Some(-p.offset);
+    }
+    let meeting = |votes: &[f64]| -> Option<f64> {
+        let mut best: (usize, f64) = (0, 0.0);
+        for &v in votes {
+            let near: Vec<f64> = votes.iter().copied().filter(|w| (w - v).abs() <= tolerance).collect();
+            if near.len() > best.0 {
+                best = (near.len(), near.iter().sum::<f64>() / near.len() as f64);
+            }
+        }
+        (best.0 > 0).then_some(best.1)
+    };
+    let mut o: Vec<Option<f64>> = (0..n)
+        .map(|c| {
+            if c == root {
+                return Some(0.0);
+            }
+            let votes: Vec<f64> = std::iter::once(d[root][c])
+                .chain((0..n).filter(|&k| k != root && k != c).map(|k| Some(d[root][k]? + d[k][c]?)))
+                .flatten()
+                .collect();
+            meeting(&votes)
+        })
+        .collect();
+    for c in (0..n).filter(|&c| c != root) {
+        let votes: Vec<f64> = (0..n).filter(|&k| k != c).filter_map(|k| Some(o[k]? + d[k][c]?)).collect();
+        if let Some(v) = meeting(&votes) {
+            o[c] = Some(v);
+        }
+    }
+    o
+}
+
 pub fn solve_offsets(n: usize, pairs: &[PairOffset], tolerance: f64) -> Solved {
     let residual = |o: &[Option<f64>], p: &PairOffset| match (o[p.a], o[p.b]) {
         (Some(x), Some(y)) => (y - x - p.offset).abs(),
@@ -124,6 +166,15 @@ pub fn solve_offsets(n: usize, pairs: &[PairOffset], tolerance: f64) -> Solved {
     };
     let mut best: (f64, Vec<usize>) = (-1.0, Vec::new());
     let total_weight = pairs.iter().map(|p| p.weight).sum::<f64>() + 1.0;
+    let mut consider = |o: &[Option<f64>]| {
+        let inliers: Vec<usize> = (0..pairs.len()).filter(|&e| residual(o, &pairs[e]) <= tolerance).collect();
+        // agreement is counted in pairs (each an independent measurement), their weight only
+        // breaking ties: one heavy pair must not outvote several that agree with each other
+        let support = inliers.len() as f64 + inliers.iter().map(|&e| pairs[e].weight).sum::<f64>() / total_weight;
+        if support > best.0 {
+            best = (support, inliers);
+        }
+    };
     let tries = if pairs.is_empty() { 0 } else { 300 };
     for k in 0..tries {
         let keys: Vec<f64> =
@@ -131,14 +182,13 @@ pub fn solve_offsets(n: usize, pairs: &[PairOffset], tolerance: f64) -> Solved {
         let mut order: Vec<usize> = (0..pairs.len()).collect();
         order.sort_by(|&x, &y| keys[y].total_cmp(&keys[x]));
         let forest = spanning_forest(n, &order, pairs);
-        let o = offsets_of_forest(n, &forest, pairs);
-        let inliers: Vec<usize> = (0..pairs.len()).filter(|&e| residual(&o, &pairs[e]) <= tolerance).collect();
-        // agreement is counted in pairs (each an independent measurement), their weight only
-        // breaking ties: one heavy pair must not outvote several that agree with each other
-        let support = inliers.len() as f64 + inliers.iter().map(|&e| pairs[e].weight).sum::<f64>() / total_weight;
-        if support > best.0 {
-            best = (support, inliers);
-        }
+        consider(&offsets_of_forest(n, &forest, pairs));
+    }
+    // a random tree is all inliers with probability (inlier share)^(cameras − 1): hopeless with
+    // many cameras and half the pairs wrong (a 60-person crowd, 12 cameras). The votes of paths
+    // are not: from each root, every camera where most direct and two-pair routes meet
+    for root in 0..n {
+        consider(&votes_from(n, root, pairs, tolerance));
     }
     // the root: the first camera of the largest group that cycles tie together (2-edge-connected
     // in the inlier graph), else of the best-supported component
@@ -315,6 +365,40 @@ mod tests {
             assert!((s.offsets[c].unwrap() - truth[c]).abs() < 1e-9, "{:?}", s.offsets);
         }
         assert!(!s.inliers.contains(&(0, 3)));
+    }
+
+    /// Twelve cameras, every pair measured, half the pairs wrong by up to 30 frames (a 60-person
+    /// crowd's scans): random spanning trees are almost never all right (0.5¹¹), the routes' votes
+    /// are — every camera placed within a frame.
+    #[test]
+    fn twelve_cameras_with_half_the_pairs_wrong_are_placed_right() {
+        let mut state = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let truth: Vec<f64> = (0..12).map(|_| (60.0 * next() - 30.0).round()).collect();
+        let mut pairs = Vec::new();
+        let mut wrong = 0;
+        for a in 0..12 {
+            for b in (a + 1)..12 {
+                let mut offset = truth[b] - truth[a] + 0.6 * next() - 0.3;
+                if next() < 0.5 {
+                    offset += if next() < 0.5 { -1.0 } else { 1.0 } * (3.0 + 27.0 * next());
+                    wrong += 1;
+                }
+                pairs.push(PairOffset { a, b, offset, weight: 4.0, reliability: 0.5 });
+            }
+        }
+        assert!(wrong >= 25, "{wrong} of 66 pairs wrong");
+        let s = solve_offsets(12, &pairs, 1.0);
+        let root = s.root.unwrap();
+        for c in 0..12 {
+            let (found, want) = (s.offsets[c].unwrap(), truth[c] - truth[root]);
+            assert!((found - want).abs() <= 1.0, "camera {c}: {found:.2} for {want} ({:?})", s.offsets);
+        }
     }
 
     fn pair(a: usize, b: usize, offset: f64) -> PairOffset {
