@@ -158,6 +158,18 @@ pub fn synced(synth: &troupe::synth::SynthScene) -> anyhow::Result<Synced> {
     Ok(Synced { dir, scene, tracklets, sync })
 }
 
+/// The worst error (reference frames) of the offsets sync found against the generator's.
+pub fn sync_error(synth: &troupe::synth::SynthScene, synced: &troupe::scene::Scene) -> f64 {
+    (0..synced.cameras.len())
+        .filter_map(|c| Some((synced.timeline.offsets[c]? - synth.offsets[c] as f64).abs()))
+        .fold(0.0f64, f64::max)
+}
+
+/// How many true people the truth's detections show.
+pub fn people_present(truth: &[troupe::io::truth_csv::IdentityRow]) -> usize {
+    truth.iter().filter(|r| r.person >= 0).map(|r| r.person).collect::<std::collections::HashSet<_>>().len()
+}
+
 fn time<T>(what: &str, f: impl FnOnce() -> T) -> (T, f64) {
     let t = Instant::now();
     let r = f();

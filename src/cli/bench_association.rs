@@ -45,7 +45,8 @@ pub fn association(n: usize, seed: Option<u64>, noise: NoiseModel, max_people: u
         let seed = first * 1000 + i as u64;
         let class = i % CLASSES.len();
         let (_, lo, hi) = CLASSES[class];
-        let hi = hi.min(max_people.max(lo));
+        let hi = hi.min(max_people).max(1);
+        let lo = lo.min(hi);
         let people = lo + pick.below(hi - lo + 1);
         let cams = 3 + pick.below(10);
         let moving = pick.below(4) == 0;
@@ -66,12 +67,9 @@ pub fn association(n: usize, seed: Option<u64>, noise: NoiseModel, max_people: u
         };
         let synth = generate(&p);
         let super::bench::Synced { dir: _dir, scene: synced, tracklets, .. } = super::bench::synced(&synth)?;
-        let sync_err = (0..synced.cameras.len())
-            .filter_map(|c| Some((synced.timeline.offsets[c]? - synth.offsets[c] as f64).abs()))
-            .fold(0.0f64, f64::max);
+        let sync_err = super::bench::sync_error(&synth, &synced);
         let truth = synth.truth_identities();
-        let present =
-            truth.iter().filter(|r| r.person >= 0).map(|r| r.person).collect::<std::collections::HashSet<_>>().len();
+        let present = super::bench::people_present(&truth);
         let job = troupe::job::Job::default();
         let cp = troupe::cluster::ClusterParams::default();
         let t = Instant::now();

@@ -63,12 +63,9 @@ pub fn away(n: usize, seed: Option<u64>, noise: NoiseModel, max_frames: usize) -
         };
         let synth = generate(&p);
         let super::bench::Synced { dir: _dir, scene: synced, tracklets, .. } = super::bench::synced(&synth)?;
-        let sync_err = (0..synced.cameras.len())
-            .filter_map(|c| Some((synced.timeline.offsets[c]? - synth.offsets[c] as f64).abs()))
-            .fold(0.0f64, f64::max);
+        let sync_err = super::bench::sync_error(&synth, &synced);
         let truth = synth.truth_identities();
-        let people_present =
-            truth.iter().filter(|r| r.person >= 0).map(|r| r.person).collect::<std::collections::HashSet<_>>().len();
+        let people_present = super::bench::people_present(&truth);
         let job = troupe::job::Job::default();
         let cp = troupe::cluster::ClusterParams::default();
         let t = Instant::now();
