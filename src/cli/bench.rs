@@ -158,6 +158,36 @@ pub fn synced(synth: &troupe::synth::SynthScene) -> anyhow::Result<Synced> {
     Ok(Synced { dir, scene, tracklets, sync })
 }
 
+/// A generated scene synced and clustered by geometry with the default parameters, as the
+/// association matrices measure it: the synced scene, the truth, the people in it, sync's worst
+/// error, the clustering and its time.
+pub struct GeometryRun {
+    pub synced: Synced,
+    pub truth: Vec<troupe::io::truth_csv::IdentityRow>,
+    pub present: usize,
+    pub sync_err: f64,
+    pub clustering: troupe::cluster::Clustering,
+    pub secs: f64,
+}
+
+pub fn geometry_run(synth: &troupe::synth::SynthScene) -> anyhow::Result<GeometryRun> {
+    let synced = synced(synth)?;
+    let sync_err = sync_error(synth, &synced.scene);
+    let truth = synth.truth_identities();
+    let present = people_present(&truth);
+    let cp = troupe::cluster::ClusterParams::default();
+    let t = Instant::now();
+    let clustering = troupe::cluster::identities_from_geometry(
+        &synced.scene,
+        &synced.tracklets,
+        None,
+        &cp,
+        &Default::default(),
+        &Job::default(),
+    )?;
+    Ok(GeometryRun { synced, truth, present, sync_err, clustering, secs: t.elapsed().as_secs_f64() })
+}
+
 /// The worst error (reference frames) of the offsets sync found against the generator's.
 pub fn sync_error(synth: &troupe::synth::SynthScene, synced: &troupe::scene::Scene) -> f64 {
     (0..synced.cameras.len())

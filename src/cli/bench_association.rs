@@ -7,7 +7,6 @@
 //! `--seed` fixes the first; a scene is remade with `troupe synth S --seed SEED --people P
 //! --bystanders B --cams C --frames F --max-offset 30 --occluders O [--moving]`.
 
-use std::time::Instant;
 use troupe::synth::{generate, NoiseModel, Rng, SynthParams};
 
 struct Row {
@@ -66,19 +65,12 @@ pub fn association(n: usize, seed: Option<u64>, noise: NoiseModel, max_people: u
             ..Default::default()
         };
         let synth = generate(&p);
-        let super::bench::Synced { dir: _dir, scene: synced, tracklets, .. } = super::bench::synced(&synth)?;
-        let sync_err = super::bench::sync_error(&synth, &synced);
-        let truth = synth.truth_identities();
-        let present = super::bench::people_present(&truth);
-        let job = troupe::job::Job::default();
-        let cp = troupe::cluster::ClusterParams::default();
-        let t = Instant::now();
-        let with =
-            troupe::cluster::identities_from_geometry(&synced, &tracklets, None, &cp, &Default::default(), &job)?;
-        let secs = t.elapsed().as_secs_f64();
+        let super::bench::GeometryRun { synced, truth, present, sync_err, clustering: with, secs } =
+            super::bench::geometry_run(&synth)?;
+        let tracklets = &synced.tracklets;
         let a = troupe::eval::association(&truth, &with.rows);
         let by_detection = truth.iter().map(|r| ((r.camera, r.frame, r.detection), r.person)).collect();
-        let t = troupe::eval::tracklet_metrics(&tracklets, &by_detection);
+        let t = troupe::eval::tracklet_metrics(tracklets, &by_detection);
         println!(
             "{seed:>10} {cams:>4} {:>6} {frames:>7} {people:>4}+{bystanders} {occluders:>4} {:>7.4} {:>5} / {:<3} {:>8.1}% {:>7.2}% {:>7.1} {:>9.2} {secs:>7.2}",
             if moving { "yes" } else { "no" },

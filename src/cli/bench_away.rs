@@ -9,7 +9,6 @@
 //! first. A scene is remade with `troupe synth S --seed SEED --people P --bystanders B --cams C
 //! --frames F --max-offset 30 --occluders O --away K`.
 
-use std::time::Instant;
 use troupe::synth::{generate, Absences, NoiseModel, Rng, SynthParams};
 
 struct Row {
@@ -62,29 +61,23 @@ pub fn away(n: usize, seed: Option<u64>, noise: NoiseModel, max_frames: usize) -
             ..Default::default()
         };
         let synth = generate(&p);
-        let super::bench::Synced { dir: _dir, scene: synced, tracklets, .. } = super::bench::synced(&synth)?;
-        let sync_err = super::bench::sync_error(&synth, &synced);
-        let truth = synth.truth_identities();
-        let people_present = super::bench::people_present(&truth);
+        let super::bench::GeometryRun { synced: run, truth, present: people_present, sync_err, clustering: with, secs } =
+            super::bench::geometry_run(&synth)?;
+        let (synced, tracklets) = (&run.scene, &run.tracklets);
         let job = troupe::job::Job::default();
         let cp = troupe::cluster::ClusterParams::default();
-        let t = Instant::now();
-        let with =
-            troupe::cluster::identities_from_geometry(&synced, &tracklets, None, &cp, &Default::default(), &job)?;
-        let secs = t.elapsed().as_secs_f64();
         let off = troupe::cluster::ClusterParams {
             reentry: troupe::cluster::reentry::ReentryParams { max_doubt: 0.0 },
             ..cp.clone()
         };
         let without =
-            troupe::cluster::identities_from_geometry(&synced, &tracklets, None, &off, &Default::default(), &job)?;
+            troupe::cluster::identities_from_geometry(synced, tracklets, None, &off, &Default::default(), &job)?;
         // every link of the best assignment made, however unsure: what a human's answers can add
         let bold = troupe::cluster::ClusterParams {
             reentry: troupe::cluster::reentry::ReentryParams { max_doubt: 0.5 },
             ..cp.clone()
         };
-        let map =
-            troupe::cluster::identities_from_geometry(&synced, &tracklets, None, &bold, &Default::default(), &job)?;
+        let map = troupe::cluster::identities_from_geometry(synced, tracklets, None, &bold, &Default::default(), &job)?;
         let a = troupe::eval::association(&truth, &with.rows);
         let b = troupe::eval::association(&truth, &without.rows);
         let m = troupe::eval::association(&truth, &map.rows);
