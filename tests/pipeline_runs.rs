@@ -329,6 +329,32 @@ mod sync_honesty {
         serde_json::from_slice(&std::fs::read(out.join("sync.json")).unwrap()).unwrap()
     }
 
+    /// One walker, three calibrated cameras, recordings in step (truth: every offset 0). The walker's
+    /// path leaves long stretches where positions agree at many offsets — plateaus, not peaks —
+    /// and sync used to put two cameras 43 frames off. Whatever it reports must be right: a
+    /// camera is placed within a frame of the others, or left unsynchronised with its reason.
+    #[test]
+    fn one_walker_whose_timing_the_footage_does_not_fix_gets_no_made_up_offset() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = SynthParams { seed: 7, people: 1, bystanders: 0, cameras: 3, frames: 150, ..Default::default() };
+        let s = scene(dir.path(), &p);
+        let out = dir.path().join("troupe");
+        run_all(&s, &out, &[Stage::Sync]);
+        let sync = sync_json(&out);
+        let placed: Vec<(String, f64)> =
+            sync["offsets"].as_object().unwrap().iter().filter_map(|(c, o)| Some((c.clone(), o.as_f64()?))).collect();
+        for (c, o) in &placed {
+            for (d, q) in &placed {
+                assert!((o - q).abs() <= 1.0, "{c} at {o}, {d} at {q}: {sync}");
+            }
+        }
+        for c in ["cam01", "cam02", "cam03"] {
+            if sync["offsets"][c].is_null() {
+                assert!(sync["unsynchronised"][c].is_string(), "{c} unsynchronised without a reason: {sync}");
+            }
+        }
+    }
+
     /// An uncalibrated camera whose people are other people (its detections come from another
     /// scene): no made-up offset for it, and the reason in sync.json; the others still align.
     #[test]

@@ -81,8 +81,9 @@ pub struct BenchArgs {
     /// Which scenes of the --sync matrix keep their calibration: both (alternating), yes or no.
     #[arg(long, default_value = "both")]
     calibration: String,
-    /// The --sync matrix's ranges: wide (3–12 cameras, 2–20 people, offsets up to 90 frames) or
-    /// target (the sync issue's: 6–10 cameras, 8–14 people, offsets up to 60 frames).
+    /// The --sync matrix's ranges: wide (3–12 cameras, 2–20 people, offsets up to 90 frames),
+    /// target (the sync issue's: 6–10 cameras, 8–14 people, offsets up to 60 frames) or crowd
+    /// (3–12 cameras, 21–60 people, 0–2 occluders, offsets up to 90 frames).
     #[arg(long, default_value = "wide")]
     sync_range: String,
     /// The first seed of a random matrix (default: from the clock).
@@ -258,7 +259,8 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
         let range = match a.sync_range.as_str() {
             "wide" => super::bench_sync::Range::WIDE,
             "target" => super::bench_sync::Range::TARGET,
-            other => anyhow::bail!("--sync-range {other}: expected wide or target"),
+            "crowd" => super::bench_sync::Range::CROWD,
+            other => anyhow::bail!("--sync-range {other}: expected wide, target or crowd"),
         };
         return super::bench_sync::sync(n, a.seed, noise()?, a.cameras, calibration, range);
     }

@@ -24,12 +24,17 @@ pub struct Range {
     pub cameras: (usize, usize),
     pub people: (usize, usize),
     pub max_offset: usize,
+    /// Large static occluders per scene (drawn only where the most is above 0, so that the other
+    /// ranges keep their scenes).
+    pub occluders: (usize, usize),
 }
 
 impl Range {
-    pub const WIDE: Range = Range { cameras: (3, 12), people: (2, 20), max_offset: 90 };
+    pub const WIDE: Range = Range { cameras: (3, 12), people: (2, 20), max_offset: 90, occluders: (0, 0) };
     /// The sync issue's "numbers to reach" scenes.
-    pub const TARGET: Range = Range { cameras: (6, 10), people: (8, 14), max_offset: 60 };
+    pub const TARGET: Range = Range { cameras: (6, 10), people: (8, 14), max_offset: 60, occluders: (0, 0) };
+    /// Crowds up to the paper's 60 people: there a stranger agrees with almost anyone by chance.
+    pub const CROWD: Range = Range { cameras: (3, 12), people: (21, 60), max_offset: 90, occluders: (0, 2) };
 }
 
 /// `calibration`: `Some(true)` only calibrated scenes, `Some(false)` only uncalibrated, `None` both.
@@ -55,6 +60,7 @@ pub fn sync(
         let mut span = |(lo, hi): (usize, usize)| lo + pick.below(hi - lo + 1);
         let cams = cameras.unwrap_or_else(|| span(range.cameras));
         let people = span(range.people);
+        let occluders = if range.occluders.1 > 0 { span(range.occluders) } else { 0 };
         let bystanders = pick.below(3);
         let max_offset = range.max_offset;
         let p = SynthParams {
@@ -64,6 +70,7 @@ pub fn sync(
             cameras: cams,
             frames: 300,
             max_offset,
+            occluders,
             noise: noise.clone(),
             ..Default::default()
         };

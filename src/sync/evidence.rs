@@ -217,6 +217,17 @@ pub fn pair_evidence(
     counts
 }
 
+/// The strided frames of camera a that have a partner frame in b at offset `w`, both with
+/// detections: the opportunities for agreement that the offset gives. It falls off linearly as the
+/// recordings slide apart, whatever the truth — so chance agreement does too, and in a dense crowd
+/// (where every detection agrees with someone) that makes a hump at offset 0 of the frame indices.
+pub fn frames_compared(a: &CameraView, b: &CameraView, w: i64, stride: usize) -> usize {
+    (0..a.points.len())
+        .step_by(stride.max(1))
+        .filter(|&fa| !a.points[fa].is_empty() && partner_frame(a, b, fa, w).is_some_and(|fb| !b.points[fb].is_empty()))
+        .count()
+}
+
 /// One-to-one tracklet matches from evidence: pairs seen in ≥ `min_frames` compared frames and
 /// consistent in ≥ `frac` of them, taken greedily by consistent count. Returns (ta, tb, consistent).
 pub fn matches(counts: &PairCounts, min_frames: u32, frac: f64) -> Vec<(usize, usize, u32)> {
@@ -247,18 +258,37 @@ pub fn pair_residual(
     truncate: f64,
     given: Option<&Matrix3<f64>>,
 ) -> Option<f64> {
+    let (sum, n) =
+        pair_residuals(a, b, w, pairs, truncate, given).values().fold((0.0, 0), |s, x| (s.0 + x.0, s.1 + x.1));
+    (n > 0).then(|| sum / n as f64)
+}
+
+/// Per tracklet pair (ta, tb): the sum of its keypoints' truncated epipolar distances, and their number.
+pub type PairResiduals = HashMap<(usize, usize), (f64, usize)>;
+
+/// [`pair_residual`]'s parts: per tracklet pair, the sum of its keypoints' truncated epipolar
+/// distances and their number (so that subsets of the people can be scored apart).
+pub fn pair_residuals(
+    a: &CameraView,
+    b: &CameraView,
+    w: i64,
+    pairs: &[(usize, usize)],
+    truncate: f64,
+    given: Option<&Matrix3<f64>>,
+) -> PairResiduals {
     let wanted: std::collections::HashSet<(usize, usize)> = pairs.iter().copied().collect();
     let static_f = given.copied().or_else(|| {
         (!a.camera.is_moving() && !b.camera.is_moving())
             .then(|| fundamental_from_poses(&a.camera.k, a.camera.pose(0), &b.camera.k, b.camera.pose(0)))
     });
-    let (mut sum, mut n) = (0.0f64, 0usize);
+    let mut parts = PairResiduals::new();
     for fa in 0..a.points.len() {
         let Some(fb) = partner_frame(a, b, fa, w) else { continue };
         let mut f = None;
         for (i, pa) in a.points[fa].iter().enumerate() {
             for (j, pb) in b.points[fb].iter().enumerate() {
-                if !wanted.contains(&(a.tracklet_of[fa][i], b.tracklet_of[fb][j])) {
+                let key = (a.tracklet_of[fa][i], b.tracklet_of[fb][j]);
+                if !wanted.contains(&key) {
                     continue;
                 }
                 let f = *f.get_or_insert_with(|| {
@@ -266,16 +296,17 @@ pub fn pair_residual(
                         fundamental_from_poses(&a.camera.k, a.camera.pose(fa), &b.camera.k, b.camera.pose(fb))
                     })
                 });
+                let part = parts.entry(key).or_insert((0.0, 0));
                 for (x, y) in pa.iter().zip(pb) {
                     if let (Some(x), Some(y)) = (x, y) {
-                        sum += crate::geometry::epipolar_distance(&f, *x, *y).min(truncate);
-                        n += 1;
+                        part.0 += crate::geometry::epipolar_distance(&f, *x, *y).min(truncate);
+                        part.1 += 1;
                     }
                 }
             }
         }
     }
-    (n > 0).then(|| sum / n as f64)
+    parts
 }
 
 #[cfg(test)]

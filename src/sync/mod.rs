@@ -83,6 +83,9 @@ pub struct PairReport {
     pub cameras: [String; 2],
     /// o_b − o_a in reference frames, `None` when the pair gave no reliable peak.
     pub offset: Option<f64>,
+    /// Standard error of `offset` (frames), where the scan measured one.
+    #[serde(default)]
+    pub precision: Option<f64>,
     pub score: f64,
     pub runner_up: f64,
     pub used: bool,

@@ -4,11 +4,15 @@
 //! Uncalibrated pairs estimate F jointly with the offset: for each offset hypothesis, F from the
 //! keypoints of candidate tracklet pairs (8-point in RANSAC), scored by how many other pairs it explains.
 
-use super::evidence::{matches, pair_evidence, pair_residual, span_in_a, CameraView, EvidenceParams, PairLines};
+use super::evidence::{
+    frames_compared, matches, pair_evidence, pair_residuals, span_in_a, CameraView, EvidenceParams, PairLines,
+    PairResiduals,
+};
 use super::transfer::PairHypothesis;
 use super::SyncParams;
 use crate::geometry::{ransac_fundamental, sampson_distance};
 use nalgebra::{Matrix3, Vector2};
+use std::collections::HashMap;
 
 #[derive(Debug, Clone)]
 pub struct PairScan {
@@ -22,8 +26,8 @@ pub struct PairScan {
     pub fundamental: Option<Matrix3<f64>>,
     /// The coarse score at each offset searched.
     pub curve: Vec<(i64, f64)>,
-    /// Standard error of the offset in frames, where measured (uncalibrated pairs: from placing
-    /// it again on each half of the people the two cameras share).
+    /// Standard error of the offset in frames, where measured (calibrated pairs: from placing it
+    /// again on each quarter of the matched people; uncalibrated ones: on each half).
     pub precision: Option<f64>,
     /// Uncalibrated pairs: the highest lobes of the curve (the reliable peak first when there is
     /// one), each placed with its F and people — for camera triples to choose among
@@ -36,12 +40,14 @@ const ALTERNATIVES: usize = 3;
 
 /// Baseline-subtracted peak of a score curve and its runner-up outside the peak's lobe; `Ok` when
 /// reliable (index of the peak), `Err` otherwise. Both carry (height, runner-up).
-fn peak(raw: &[(i64, f64)], p: &SyncParams) -> (Result<usize, ()>, f64, f64) {
-    // people standing still agree at every offset: measure what rises above the curve's median
-    let mut sorted: Vec<f64> = raw.iter().map(|x| x.1).collect();
-    sorted.sort_by(f64::total_cmp);
-    let baseline = sorted[sorted.len() / 2];
-    let s: Vec<f64> = raw.iter().map(|x| (x.1 - baseline).max(0.0)).collect();
+///
+/// `opportunity`: per offset, what chance agreement is proportional to (the frames compared there,
+/// [`frames_compared`]); `None` for a flat chance level.
+fn peak(raw: &[(i64, f64)], opportunity: Option<&[f64]>, p: &SyncParams) -> (Result<usize, ()>, f64, f64) {
+    // people standing still agree at every offset, strangers in a crowd by chance: measure what
+    // rises above the curve's median rate of agreement per opportunity
+    let chance = chance_level(raw, opportunity);
+    let s: Vec<f64> = raw.iter().zip(&chance).map(|(x, c)| (x.1 - c).max(0.0)).collect();
     let (best, &s0) = s.iter().enumerate().max_by(|x, y| x.1.total_cmp(y.1)).expect("window is not empty");
     let (mut lo, mut hi) = (best, best);
     while lo > 0 && s[lo - 1] > 0.5 * s0 {
@@ -54,6 +60,22 @@ fn peak(raw: &[(i64, f64)], p: &SyncParams) -> (Result<usize, ()>, f64, f64) {
     let runner = s.iter().enumerate().filter(|(i, _)| *i < lo || *i > hi).map(|(_, v)| *v).fold(0.0, f64::max);
     let ok = s0 >= p.min_score && s0 >= p.peak_ratio * runner;
     (if ok { Ok(best) } else { Err(()) }, s0, runner)
+}
+
+/// Per offset, the agreement expected without a true match: the median rate of agreement per
+/// opportunity times that offset's opportunity (the curve's median where the chance level is flat).
+fn chance_level(raw: &[(i64, f64)], opportunity: Option<&[f64]>) -> Vec<f64> {
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v.get(v.len() / 2).copied().unwrap_or(0.0)
+    };
+    match opportunity {
+        None => vec![median(raw.iter().map(|x| x.1).collect()); raw.len()],
+        Some(n) => {
+            let rate = median(raw.iter().zip(n).filter(|(_, n)| **n > 0.0).map(|(x, n)| x.1 / n).collect());
+            n.iter().map(|n| rate * n).collect()
+        }
+    }
 }
 
 /// The indices of the `count` highest lobes of a curve above its median, highest first (each
@@ -84,7 +106,15 @@ fn lobes(raw: &[(i64, f64)], count: usize) -> Vec<usize> {
     found
 }
 
-/// The fine search: the offset (±6 frames of `w_best`) minimising the matched pairs' residual.
+/// The fine search: the offset (±6 frames of `w_best`) minimising the matched pairs' residual,
+/// and its standard error (frames). `None` when the residual has no minimum inside the search —
+/// its lowest point at an end: the coarse peak was not where the people line up in time (a
+/// plateau of a curve, someone standing or walking along an epipolar plane).
+///
+/// The standard error is measured, not assumed: the offset is placed again from each quarter of
+/// the matched people; each quarter has a quarter of the data, so the spread of those four is
+/// twice the full estimate's. In a dense crowd most matches are strangers and the residual's dip
+/// is shallow: the quarters scatter, and the pair is weighted (and believed) accordingly.
 fn fine(
     a: &CameraView,
     b: &CameraView,
@@ -92,20 +122,50 @@ fn fine(
     ep: &EvidenceParams,
     cache: Option<&PairLines>,
     p: &SyncParams,
-) -> f64 {
+) -> Option<(f64, f64)> {
+    const PARTS: usize = 4;
     let pairs: Vec<(usize, usize)> =
         matches(&pair_evidence(a, b, w_best, ep, cache, false), p.min_pair_frames, p.match_frac)
             .iter()
             .map(|m| (m.0, m.1))
             .collect();
-    let r: Vec<(i64, f64)> = ((w_best - 6)..=(w_best + 6))
-        .filter_map(|w| pair_residual(a, b, w, &pairs, 2.0 * ep.tau, None).map(|r| (w, r)))
-        .collect();
-    match (0..r.len()).min_by(|&x, &y| r[x].1.total_cmp(&r[y].1)) {
-        Some(k) => sub_frame(&r, k),
-        None => w_best as f64,
+    let part_of: HashMap<(usize, usize), usize> = pairs.iter().enumerate().map(|(k, &q)| (q, k % PARTS)).collect();
+    let residuals: Vec<(i64, PairResiduals)> =
+        ((w_best - 6)..=(w_best + 6)).map(|w| (w, pair_residuals(a, b, w, &pairs, 2.0 * ep.tau, None))).collect();
+    let curve = |part: Option<usize>| -> Vec<(i64, f64)> {
+        residuals
+            .iter()
+            .filter_map(|(w, by_pair)| {
+                let (sum, n) = by_pair
+                    .iter()
+                    .filter(|(q, _)| part.is_none_or(|g| part_of[*q] == g))
+                    .fold((0.0, 0), |s, (_, x)| (s.0 + x.0, s.1 + x.1));
+                (n > 0).then(|| (*w, sum / n as f64))
+            })
+            .collect()
+    };
+    let lowest = |r: &[(i64, f64)]| (0..r.len()).min_by(|&x, &y| r[x].1.total_cmp(&r[y].1));
+    let whole = curve(None);
+    let k = lowest(&whole)?;
+    if k == 0 || k + 1 == whole.len() {
+        return None;
     }
+    let offset = sub_frame(&whole, k);
+    let placed: Vec<f64> =
+        (0..PARTS).map(|g| curve(Some(g))).filter_map(|r| lowest(&r).map(|k| sub_frame(&r, k))).collect();
+    let precision = if placed.len() >= 3 {
+        let mean = placed.iter().sum::<f64>() / placed.len() as f64;
+        let var = placed.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (placed.len() - 1) as f64;
+        (0.5 * var.sqrt()).max(MIN_PRECISION)
+    } else {
+        MIN_PRECISION
+    };
+    Some((offset, precision))
 }
+
+/// The least standard error a calibrated pair's offset is given (frames): below a tenth of a frame
+/// the detections' own timing (rounded to frames) is what limits it.
+const MIN_PRECISION: f64 = 0.1;
 
 /// The minimum of a cost sampled at offsets, `k` its lowest sample, to a fraction of a frame: the
 /// vertex of the parabola through it and its neighbours (when both are one frame away).
@@ -149,9 +209,11 @@ pub fn scan_pair(
     let raw: Vec<(i64, f64)> = (centre - 2 * window..=centre + 2 * window)
         .map(|w| (w, score_at(a, b, w, &coarse, cache.as_ref(), p)))
         .collect();
-    let (found, score, runner_up) = peak(&raw, p);
-    let offset = found.ok().map(|best| fine(a, b, raw[best].0, &coarse, cache.as_ref(), p));
-    PairScan { offset, score, runner_up, fundamental: None, curve: raw, precision: None, alternatives: Vec::new() }
+    let opportunity: Vec<f64> = raw.iter().map(|x| frames_compared(a, b, x.0, coarse.stride) as f64).collect();
+    let (found, score, runner_up) = peak(&raw, Some(&opportunity), p);
+    let placed = found.ok().and_then(|best| fine(a, b, raw[best].0, &coarse, cache.as_ref(), p));
+    let (offset, precision) = (placed.map(|x| x.0), placed.map(|x| x.1));
+    PairScan { offset, score, runner_up, fundamental: None, curve: raw, precision, alternatives: Vec::new() }
 }
 
 /// Keypoint correspondences of two tracklets with camera b `w` frames behind, every `stride` frames.
@@ -505,7 +567,7 @@ pub fn scan_pair_uncalibrated(
     let found: Vec<(i64, Hypothesis)> =
         (centre - 2 * window..=centre + 2 * window).step_by(2).map(|w| (w, pair.hypothesis_at(w))).collect();
     let curve: Vec<(i64, f64)> = found.iter().map(|x| (x.0, x.1 .0)).collect();
-    let (peak_at, score, runner_up) = peak(&curve, p);
+    let (peak_at, score, runner_up) = peak(&curve, None, p);
     let settled = |k: usize, reach: i64| {
         let (w, (_, hypothesis)) = &found[k];
         let (f, people) = hypothesis.as_ref()?;
@@ -553,4 +615,39 @@ pub fn hypothesis_near(
     let (f, people) = hypothesis?;
     let h = pair.settle(w, &f, &people, slack + 2)?;
     ((h.offset - predicted).abs() <= slack as f64 + 0.5).then_some(h)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A dense crowd's scan: every detection agrees with some stranger, so the score is a chance
+    /// rate times the frames compared — which fall off linearly as the recordings slide apart,
+    /// peaking at offset 0 of the frame indices whatever the truth — plus the true people's
+    /// agreement, a narrow bump at the true offset (+37 here) that is small beside the chance level.
+    #[test]
+    fn a_crowds_chance_agreement_does_not_make_a_peak_at_offset_zero() {
+        let frames = 200.0;
+        let offsets: Vec<i64> = (-120..=120).collect();
+        let opportunity: Vec<f64> = offsets.iter().map(|&w| (frames - (w as f64).abs()).max(0.0) / 2.0).collect();
+        // a little texture so that the median is not degenerate (deterministic)
+        let texture = |w: i64| 3.0 * ((w as f64 * 1.7).sin() + (w as f64 * 0.61).cos());
+        let curve: Vec<(i64, f64)> = offsets
+            .iter()
+            .zip(&opportunity)
+            .map(|(&w, n)| {
+                (w, 8.0 * n + texture(w) + if (w - 37).abs() <= 2 { 60.0 - 15.0 * (w - 37).abs() as f64 } else { 0.0 })
+            })
+            .collect();
+        let p = SyncParams::default();
+        let (found, _, _) = peak(&curve, Some(&opportunity), &p);
+        assert_eq!(found.map(|k| curve[k].0), Ok(37));
+        // a flat chance level sees the slide's apex as a clear peak: confidently 37 frames off
+        let (flat, _, _) = peak(&curve, None, &p);
+        assert!(flat.is_ok_and(|k| curve[k].0.abs() <= 3), "{flat:?}");
+        // no true people: nothing stands out of the chance level
+        let chance_only: Vec<(i64, f64)> =
+            offsets.iter().zip(&opportunity).map(|(&w, n)| (w, 8.0 * n + texture(w))).collect();
+        assert!(peak(&chance_only, Some(&opportunity), &p).0.is_err());
+    }
 }

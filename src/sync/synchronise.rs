@@ -277,6 +277,7 @@ impl Placement {
             reports.push(PairReport {
                 cameras: [rig.names[a].clone(), rig.names[b].clone()],
                 offset: scan.offset,
+                precision: scan.offset.and(scan.precision),
                 score: scan.score,
                 runner_up: scan.runner_up,
                 used: false,
@@ -380,13 +381,14 @@ impl Placement {
                 .min_by(|&x, &y| (hs[x].offset - at).abs().total_cmp(&(hs[y].offset - at).abs()));
             match near {
                 Some(k) => {
-                    let (f, offset) = (hs[k].f, hs[k].offset);
+                    let (f, offset, precision) = (hs[k].f, hs[k].offset, hs[k].precision);
                     self.estimated_f.insert((a, b), f);
                     let triples = self.verdicts.get(&(a, b, k)).map_or(0, |v| v.triples);
                     if let Some(r) = self.report_mut(rig, a, b) {
                         r.triples = triples;
                         if r.triples > 0 {
                             r.offset = Some(offset);
+                            r.precision = Some(precision);
                         }
                     }
                 }
@@ -696,8 +698,8 @@ fn apply_hand_offsets(
     }
 }
 
-/// Standard error (frames) taken for a calibrated pair's offset: its scan places the peak by a
-/// parabola through a residual that the given F makes sharp (a tenth of a frame is what the
+/// Standard error (frames) taken for a pair's offset where its scan did not measure one (the
+/// calibrated scan measures it from quarters of the matched people; a tenth of a frame is what the
 /// calibrated synthetic scenes reach: BENCHMARKS.md).
 const CALIBRATED_PRECISION: f64 = 0.1;
 
