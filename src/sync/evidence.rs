@@ -246,28 +246,14 @@ pub fn one_to_one<T>(cands: impl IntoIterator<Item = (usize, usize, T)>) -> Vec<
     cands.into_iter().filter(|(a, b, _)| !ua.contains(a) && !ub.contains(b) && ua.insert(*a) && ub.insert(*b)).collect()
 }
 
-/// Mean truncated epipolar distance (px) over the keypoints of the given tracklet pairs, with camera
-/// b `w` frames behind camera a: low where the pairs line up in time. Continuous in the offset, it
-/// places a peak more precisely than counting agreeing frames.
-/// `given`: the F of uncalibrated cameras (estimated); calibrated ones derive theirs.
-pub fn pair_residual(
-    a: &CameraView,
-    b: &CameraView,
-    w: i64,
-    pairs: &[(usize, usize)],
-    truncate: f64,
-    given: Option<&Matrix3<f64>>,
-) -> Option<f64> {
-    let (sum, n) =
-        pair_residuals(a, b, w, pairs, truncate, given).values().fold((0.0, 0), |s, x| (s.0 + x.0, s.1 + x.1));
-    (n > 0).then(|| sum / n as f64)
-}
-
 /// Per tracklet pair (ta, tb): the sum of its keypoints' truncated epipolar distances, and their number.
 pub type PairResiduals = HashMap<(usize, usize), (f64, usize)>;
 
-/// [`pair_residual`]'s parts: per tracklet pair, the sum of its keypoints' truncated epipolar
-/// distances and their number (so that subsets of the people can be scored apart).
+/// Truncated epipolar distances (px) of the keypoints of the given tracklet pairs, with camera b
+/// `w` frames behind camera a, summed per pair (so that subsets of the people can be scored apart):
+/// their mean is low where the pairs line up in time. Continuous in the offset, it places a peak
+/// more precisely than counting agreeing frames.
+/// `given`: the F of uncalibrated cameras (estimated); calibrated ones derive theirs.
 pub fn pair_residuals(
     a: &CameraView,
     b: &CameraView,
