@@ -1,7 +1,7 @@
 //! `troupe bench --sync N`: synchronisation over a fresh random matrix of scenes — calibrated and
 //! not (every other scene loses its calibration, as a user's JSON-only folder would), 3–12 cameras,
 //! 2–20 people and up to two bystanders, unknown offsets up to 3 s, detections that err as OpenPose
-//! does — and, per camera, the reported offset and confidence against the truth. What it answers:
+//! does (or the target range, or crowds of 21–60 with occluders) — and, per camera, the reported offset and confidence against the truth. What it answers:
 //! does the confidence mean what it says? The reliability table bins the cameras by confidence and
 //! gives, per bin, the share within one frame of the truth; a camera reported with confidence
 //! ≥ 0.9 and more than a frame off is the failure that matters, and each one is listed.
