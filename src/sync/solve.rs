@@ -17,6 +17,10 @@ pub struct PairOffset {
     pub weight: f64,
     /// 0..1: how much this pair alone is to be believed (from the clarity of its peak).
     pub reliability: f64,
+    /// How much evidence the offset rests on — calibrated pairs: their peak's consistent frames
+    /// above chance; uncalibrated ones: their weight. Between assignments that equally many pairs
+    /// agree with, the one on more evidence wins.
+    pub evidence: f64,
 }
 
 #[derive(Debug, Clone)]
@@ -166,11 +170,12 @@ pub fn solve_offsets(n: usize, pairs: &[PairOffset], tolerance: f64) -> Solved {
     };
     let mut best: (f64, Vec<usize>) = (-1.0, Vec::new());
     let total_weight = pairs.iter().map(|p| p.weight).sum::<f64>() + 1.0;
+    let total_evidence = pairs.iter().map(|p| p.evidence).sum::<f64>() + 1.0;
     let mut consider = |o: &[Option<f64>]| {
         let inliers: Vec<usize> = (0..pairs.len()).filter(|&e| residual(o, &pairs[e]) <= tolerance).collect();
-        // agreement is counted in pairs (each an independent measurement), their weight only
-        // breaking ties: one heavy pair must not outvote several that agree with each other
-        let support = inliers.len() as f64 + inliers.iter().map(|&e| pairs[e].weight).sum::<f64>() / total_weight;
+        // agreement is counted in pairs (each an independent measurement), their evidence only
+        // breaking ties: one strong pair must not outvote several that agree with each other
+        let support = inliers.len() as f64 + inliers.iter().map(|&e| pairs[e].evidence).sum::<f64>() / total_evidence;
         if support > best.0 {
             best = (support, inliers);
         }
@@ -356,7 +361,14 @@ mod tests {
         let mut pairs = Vec::new();
         for a in 0..4 {
             for b in (a + 1)..4 {
-                pairs.push(PairOffset { a, b, offset: truth[b] - truth[a], weight: 4.0, reliability: 0.5 });
+                pairs.push(PairOffset {
+                    a,
+                    b,
+                    offset: truth[b] - truth[a],
+                    weight: 4.0,
+                    reliability: 0.5,
+                    evidence: 4.0,
+                });
             }
         }
         pairs[2].offset += 25.0; // (0, 3) is wrong
@@ -389,7 +401,7 @@ mod tests {
                     offset += if next() < 0.5 { -1.0 } else { 1.0 } * (3.0 + 27.0 * next());
                     wrong += 1;
                 }
-                pairs.push(PairOffset { a, b, offset, weight: 4.0, reliability: 0.5 });
+                pairs.push(PairOffset { a, b, offset, weight: 4.0, reliability: 0.5, evidence: 4.0 });
             }
         }
         assert!(wrong >= 25, "{wrong} of 66 pairs wrong");
@@ -402,7 +414,7 @@ mod tests {
     }
 
     fn pair(a: usize, b: usize, offset: f64) -> PairOffset {
-        PairOffset { a, b, offset, weight: 100.0, reliability: 0.6 }
+        PairOffset { a, b, offset, weight: 100.0, reliability: 0.6, evidence: 100.0 }
     }
 
     #[test]
@@ -432,7 +444,7 @@ mod tests {
         let truth = [0.0, 20.0, 35.0, -12.0];
         let mut pairs: Vec<PairOffset> =
             [(0, 2), (0, 3), (1, 2), (1, 3), (2, 3)].iter().map(|&(a, b)| pair(a, b, truth[b] - truth[a])).collect();
-        pairs.push(PairOffset { a: 0, b: 1, offset: 60.0, weight: 40.0, reliability: 0.9 });
+        pairs.push(PairOffset { a: 0, b: 1, offset: 60.0, weight: 40.0, reliability: 0.9, evidence: 40.0 });
         let s = solve_offsets(4, &pairs, 1.0);
         for c in 0..4 {
             assert!((s.offsets[c].unwrap() - s.offsets[0].unwrap() - truth[c]).abs() < 1e-9, "{:?}", s.offsets);
@@ -453,7 +465,7 @@ mod tests {
 
     #[test]
     fn an_unconnected_camera_stays_unknown() {
-        let pairs = [PairOffset { a: 0, b: 1, offset: 3.0, weight: 1.0, reliability: 0.5 }];
+        let pairs = [PairOffset { a: 0, b: 1, offset: 3.0, weight: 1.0, reliability: 0.5, evidence: 1.0 }];
         let s = solve_offsets(3, &pairs, 1.0);
         assert_eq!(s.offsets[2], None);
         assert_eq!(s.confidence[2], 0.0);

@@ -272,7 +272,8 @@ impl Placement {
             if let Some(o) = scan.offset {
                 let reliability = (1.0 - scan.runner_up / scan.score).clamp(0.0, 0.95);
                 let weight = 1.0 / scan.precision.unwrap_or(CALIBRATED_PRECISION).powi(2);
-                fixed_estimates.push(PairOffset { a, b, offset: o, weight, reliability });
+                let evidence = if scan.fundamental.is_some() { weight } else { scan.score };
+                fixed_estimates.push(PairOffset { a, b, offset: o, weight, reliability, evidence });
             }
             reports.push(PairReport {
                 cameras: [rig.names[a].clone(), rig.names[b].clone()],
@@ -315,7 +316,8 @@ impl Placement {
         for (&(a, b, k), v) in &verdicts {
             let h = &self.hypotheses[&(a, b)][k];
             let reliability = (1.0 - v.chance).clamp(0.0, 0.95);
-            estimates.push(PairOffset { a, b, offset: h.offset, weight: 1.0 / h.precision.powi(2), reliability });
+            let weight = 1.0 / h.precision.powi(2);
+            estimates.push(PairOffset { a, b, offset: h.offset, weight, reliability, evidence: weight });
         }
         estimates.sort_by(|x, y| (x.a, x.b).cmp(&(y.a, y.b)).then(x.offset.total_cmp(&y.offset)));
         self.verdicts = verdicts;
