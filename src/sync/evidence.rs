@@ -247,7 +247,8 @@ pub fn one_to_one<T>(cands: impl IntoIterator<Item = (usize, usize, T)>) -> Vec<
 }
 
 /// Per tracklet pair (ta, tb): the sum of its keypoints' truncated epipolar distances, and their number.
-pub type PairResiduals = HashMap<(usize, usize), (f64, usize)>;
+/// (Ordered: sums over it must not depend on a hash order — reruns give identical artifacts.)
+pub type PairResiduals = std::collections::BTreeMap<(usize, usize), (f64, usize)>;
 
 /// Truncated epipolar distances (px) of the keypoints of the given tracklet pairs, with camera b
 /// `w` frames behind camera a, summed per pair (so that subsets of the people can be scored apart):
