@@ -203,6 +203,9 @@ pub fn merge(
 /// shorter is evicted); `together(x, y)`: whether two nodes whose spans overlap really have
 /// detections at the same time (a tracker that bridges a gap makes spans overlap that do not);
 /// nodes in `must`/`cannot` are never evicted, and `must` pairs join whatever mutual exclusion says.
+/// `apart`: node pairs that conflict like one camera's two people at once (other evidence says
+/// they are two people) — unlike a human's cannot-link, they can be evicted, the first of the pair
+/// rather than the shorter.
 pub fn merge_evicting(
     spans: &[Span],
     size: &[usize],
@@ -210,6 +213,7 @@ pub fn merge_evicting(
     edges: &HashMap<(usize, usize), f64>,
     must: &[(usize, usize)],
     cannot: &[(usize, usize)],
+    apart: &[(usize, usize)],
 ) -> Vec<usize> {
     use std::collections::HashSet;
     let n = spans.len();
@@ -220,6 +224,12 @@ pub fn merge_evicting(
             node_adj[b].push((a, w));
         }
     }
+    let mut apart_by_evidence: HashMap<usize, Vec<usize>> = HashMap::new();
+    for &(x, y) in apart {
+        apart_by_evidence.entry(x).or_default().push(y);
+        apart_by_evidence.entry(y).or_default().push(x);
+    }
+    let evict_first: HashSet<(usize, usize)> = apart.iter().copied().collect();
     let apart: HashSet<(usize, usize)> = cannot.iter().map(|&(a, b)| (a.min(b), a.max(b))).collect();
     let protected: HashSet<usize> = must.iter().chain(cannot).flat_map(|&(a, b)| [a, b]).collect();
     let mut label: Vec<usize> = (0..n).collect();
@@ -275,7 +285,18 @@ pub fn merge_evicting(
             }
             open[side].push(k);
         }
+        if !apart_by_evidence.is_empty() {
+            let in_b: HashMap<usize, usize> = b.iter().enumerate().map(|(j, &y)| (y, j)).collect();
+            for (i, x) in a.iter().enumerate() {
+                for y in apart_by_evidence.get(x).into_iter().flatten() {
+                    if let Some(&j) = in_b.get(y) {
+                        out.push((i, j));
+                    }
+                }
+            }
+        }
         out.sort_unstable();
+        out.dedup();
         out.into_iter().map(|(i, j)| (a[i], b[j])).collect()
     };
     let weight_to = |x: usize, group: &HashSet<usize>| -> f64 {
@@ -311,13 +332,24 @@ pub fn merge_evicting(
         }
         // the shorter of each conflicting pair goes (never a node a human constrained)
         let mut evict: HashSet<usize> = HashSet::new();
+        // evicted as the first of an `apart` pair: the evidence says it is not this person, so
+        // its ties here are no loss
+        let mut disowned: HashSet<usize> = HashSet::new();
         let mut possible = true;
         for &(x, y) in &clash {
             if evict.contains(&x) || evict.contains(&y) {
                 continue;
             }
             let (px, py) = (protected.contains(&x), protected.contains(&y));
-            let shorter = if size[x] < size[y] || (size[x] == size[y] && x > y) { x } else { y };
+            let shorter = if evict_first.contains(&(x, y)) {
+                x
+            } else if evict_first.contains(&(y, x)) {
+                y
+            } else if size[x] < size[y] || (size[x] == size[y] && x > y) {
+                x
+            } else {
+                y
+            };
             let out = match (px, py) {
                 (true, true) => {
                     possible = false;
@@ -327,6 +359,9 @@ pub fn merge_evicting(
                 (false, true) => x,
                 _ => shorter,
             };
+            if evict_first.contains(&(out, if out == x { y } else { x })) {
+                disowned.insert(out);
+            }
             evict.insert(out);
         }
         let keep = |c: usize| -> HashSet<usize> { members[c].iter().copied().filter(|m| !evict.contains(m)).collect() };
@@ -339,11 +374,13 @@ pub fn merge_evicting(
         let gain: f64 = ka.iter().map(|&x| weight_to(x, &kb)).sum();
         // what the evicted lose: their ties to what stays of their cluster, and to each other
         // (each pair of evicted tracklets of one cluster counted once)
-        let ev: Vec<usize> = evict.iter().copied().collect();
+        let mut ev: Vec<usize> = evict.iter().copied().collect();
+        ev.sort_unstable();
         let evicted_from = |c: usize| -> HashSet<usize> { ev.iter().copied().filter(|&e| label[e] == c).collect() };
         let (ea, eb) = (evicted_from(a), evicted_from(b));
         let lost: f64 = ev
             .iter()
+            .filter(|e| !disowned.contains(e))
             .map(|&e| {
                 let (kept, out) = if label[e] == a { (&ka, &ea) } else { (&kb, &eb) };
                 weight_to(e, kept) + 0.5 * weight_to(e, out)
@@ -438,18 +475,40 @@ mod tests {
         let nested: Vec<Vec<Span>> = spans.iter().map(|s| vec![*s]).collect();
         let blocked = merge(&nested, &e, &[], &[]);
         assert_ne!(blocked[0], blocked[1], "plain merge: the duplicate keeps the halves apart");
-        let l = merge_evicting(&spans, &size, &|_, _| true, &e, &[], &[]);
+        let l = merge_evicting(&spans, &size, &|_, _| true, &e, &[], &[], &[]);
         assert!([1, 2, 3, 5, 6].iter().all(|&k| l[k] == l[0]), "{l:?}");
         assert_ne!(l[4], l[0], "the duplicate is out");
         // not when the evicted tracklet was worth more than the join
         let mut strong = e.clone();
         strong.insert((1, 4), 20.0);
         strong.insert((3, 4), 20.0);
-        let l = merge_evicting(&spans, &size, &|_, _| true, &strong, &[], &[]);
+        let l = merge_evicting(&spans, &size, &|_, _| true, &strong, &[], &[], &[]);
         assert_ne!(l[0], l[1], "{l:?}");
         // nor when a human said the duplicate belongs (it is protected) and nothing else can go
-        let l = merge_evicting(&spans, &size, &|_, _| true, &e, &[(1, 4)], &[(0, 4)]);
+        let l = merge_evicting(&spans, &size, &|_, _| true, &e, &[(1, 4)], &[(0, 4)], &[]);
         assert!(l[0] != l[1] && l[1] == l[4], "{l:?}");
+    }
+
+    #[test]
+    fn a_pair_kept_apart_by_evidence_evicts_its_first_even_when_it_is_the_longer() {
+        // one person in cameras 0 and 1; 2 is camera 2's long tracklet that turned into someone
+        // else halfway (three views said so: it goes, not the short 3 it disagreed with)
+        let spans = [
+            Span { camera: 0, first: 0, last: 100 },
+            Span { camera: 1, first: 0, last: 100 },
+            Span { camera: 2, first: 0, last: 80 },
+            Span { camera: 3, first: 60, last: 100 },
+        ];
+        let size = [100, 100, 80, 40];
+        let mut e = HashMap::new();
+        for (a, b, w) in [(0, 1, 90.0), (0, 2, 50.0), (1, 2, 50.0), (0, 3, 30.0), (1, 3, 30.0), (2, 3, 5.0)] {
+            e.insert((a, b), w);
+        }
+        let plain = merge_evicting(&spans, &size, &|_, _| true, &e, &[], &[], &[]);
+        assert!(plain.iter().all(|&l| l == plain[0]), "without the evidence all four are one: {plain:?}");
+        let l = merge_evicting(&spans, &size, &|_, _| true, &e, &[], &[], &[(2, 3)]);
+        assert!(l[0] == l[1] && l[1] == l[3], "{l:?}");
+        assert_ne!(l[2], l[0], "the tracklet that missed is out: {l:?}");
     }
 
     #[test]

@@ -498,7 +498,7 @@ pub fn cluster_tracklets(
             .map(|&(a, b)| ((a.min(b), a.max(b)), 1.0))
             .collect()
     };
-    let merged = super::merge_evicting(&spans, &looks.count, &together, &edges, &must, known.cannot);
+    let merged = super::merge_evicting(&spans, &looks.count, &together, &edges, &must, known.cannot, &[]);
     for (k, l) in labels.iter_mut().enumerate() {
         if l.is_some() {
             *l = Some(merged[k]);

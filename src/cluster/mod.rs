@@ -3,6 +3,7 @@
 
 mod agglomerative;
 pub mod appearance;
+mod consistency;
 pub mod edits;
 mod graph;
 pub mod kmeans;
@@ -14,6 +15,7 @@ mod trajectory;
 mod wide;
 
 pub use agglomerative::{merge, merge_evicting, Span};
+pub use consistency::ConsistencyParams;
 pub use graph::{multiview_edges, GraphParams, SignedEdges};
 pub use resolve::ResolveParams;
 pub(crate) use trajectory::trajectories;
@@ -59,6 +61,7 @@ pub struct ClusterParams {
     pub graph: GraphParams,
     pub trajectory: TrajectoryParams,
     pub resolve: ResolveParams,
+    pub consistency: ConsistencyParams,
     /// A cluster seen by one camera only needs this many detections to be a person.
     pub min_single_view_detections: usize,
     /// Any cluster needs this many (a second of footage): shorter leftovers no other stage could
@@ -78,6 +81,7 @@ impl Default for ClusterParams {
             graph: GraphParams::default(),
             trajectory: TrajectoryParams::default(),
             resolve: ResolveParams::default(),
+            consistency: ConsistencyParams::default(),
             min_single_view_detections: 60,
             min_detections: 30,
             appearance_joins: false,
@@ -185,7 +189,21 @@ pub fn identities_from_edges(
     // a link across time (a re-entry) breaks what the stages in between assume of a first-pass
     // cluster (one stretch of presence), and a merge of two people one camera sees at once would
     // be undone by mutual exclusion — the human decision stands instead. Cannot-links hold throughout.
-    let first = merge_evicting(&flat, &size, &together, &edges, &[], cannot);
+    let mut first = merge_evicting(&flat, &size, &together, &edges, &[], cannot, &[]);
+    // three views say where a cluster's person is: tracklets far from it are someone else, and
+    // the merge runs again with them kept apart like one camera's two people at once
+    let mut apart: std::collections::BTreeSet<(usize, usize)> = Default::default();
+    let mut judged = consistency::Judged::new();
+    for _ in 0..p.consistency.rounds {
+        job.check()?;
+        let before = apart.len();
+        apart.extend(consistency::foreign_pairs(scene, tracklets, &first, &p.consistency, &mut judged));
+        if apart.len() == before {
+            break;
+        }
+        let pairs: Vec<(usize, usize)> = apart.iter().copied().collect();
+        first = merge_evicting(&flat, &size, &together, &edges, &[], cannot, &pairs);
+    }
     job.check()?;
     // second pass: whole clusters joined by where they are over time
     job.progress(0.8, "joining clusters by trajectory");
