@@ -288,19 +288,7 @@ mod tests {
     /// Two people seen by four synced cameras for 60 frames, and their detections as the tracklets
     /// (camera, person, frames) asked for.
     fn scene_of(wanted: &[(usize, i64, std::ops::Range<usize>)]) -> (tempfile::TempDir, Scene, Vec<Tracklet>) {
-        let dir = tempfile::tempdir().unwrap();
-        let p = crate::synth::SynthParams {
-            seed: 4,
-            people: 2,
-            bystanders: 0,
-            cameras: 4,
-            frames: 60,
-            ..Default::default()
-        };
-        let synth = crate::synth::generate(&p);
-        crate::synth::write_scene(&synth, dir.path()).unwrap();
-        let mut scene = crate::ingest::open_scene(dir.path()).unwrap();
-        scene.timeline.offsets = vec![Some(0.0); 4];
+        let (dir, scene, synth) = crate::cluster::test_scene::two_people_four_cameras();
         let tracklets = wanted
             .iter()
             .enumerate()

@@ -11,6 +11,8 @@ pub mod knn;
 pub mod rcc;
 pub mod reentry;
 mod resolve;
+#[cfg(test)]
+mod test_scene;
 mod trajectory;
 mod wide;
 

@@ -210,19 +210,7 @@ mod tests {
     /// Person 0 seen by four cameras, clustered as two halves (cameras 0–1 and 2–3), the second half
     /// holding an `intruder`-frame stretch of person 1 in camera 0.
     fn split_person(intruder: usize) -> (tempfile::TempDir, Scene, Vec<Vec<Member>>, Vec<Span>) {
-        let dir = tempfile::tempdir().unwrap();
-        let p = crate::synth::SynthParams {
-            seed: 4,
-            people: 2,
-            bystanders: 0,
-            cameras: 4,
-            frames: 60,
-            ..Default::default()
-        };
-        let synth = crate::synth::generate(&p);
-        crate::synth::write_scene(&synth, dir.path()).unwrap();
-        let mut scene = crate::ingest::open_scene(dir.path()).unwrap();
-        scene.timeline.offsets = vec![Some(0.0); 4];
+        let (dir, scene, synth) = crate::cluster::test_scene::two_people_four_cameras();
         let of = |person: i64, c: usize, frames: std::ops::Range<usize>| -> Vec<Member> {
             frames.filter_map(|f| synth.truth[c][f].iter().position(|&q| q == person).map(|d| (c, f, d))).collect()
         };
