@@ -9,7 +9,7 @@ mod mot;
 pub mod pixels;
 pub mod pyramid;
 
-pub use link::{link_camera, LinkParams};
+pub use link::{is_duplicate, link_camera, LinkParams};
 pub use mot::mot_lines;
 pub use pixels::{camera_votes, votes_and_descriptors, PixelParams, Vote};
 
