@@ -271,10 +271,58 @@ pub fn identities_from_edges(
     let described = descriptors.filter(|d| !d.index.is_empty());
     let reentries = reentry::join_reentries(scene, tracklets, described, &mut labels, &vetoed, &p.reentry);
     job.check()?;
+    duplicates_follow_their_twin(scene, tracklets, &mut labels, &protected);
     apply_links(&mut labels, &human);
     let rows = identities_from_labels(scene, tracklets, labels, &human, p);
     job.progress(1.0, "done");
     Ok(Clustering { rows, reentries })
+}
+
+/// A detector's duplicate of a body is a tracklet of one detection (the tracker keeps it out of its
+/// twin's tracklet, see `track2d::LinkParams::duplicate`); alone it is too small to be anyone, so
+/// one that no stage joined to others takes the person of its twin. Tracklets under a human's
+/// constraint stay as they are.
+fn duplicates_follow_their_twin(
+    scene: &Scene,
+    tracklets: &[Tracklet],
+    labels: &mut [Option<usize>],
+    protected: &std::collections::HashSet<usize>,
+) {
+    use std::collections::HashMap;
+    let link = crate::track2d::LinkParams::default();
+    // detections per label
+    let mut size: HashMap<usize, usize> = HashMap::new();
+    for (t, l) in tracklets.iter().zip(labels.iter()) {
+        if let Some(l) = l {
+            *size.entry(*l).or_default() += t.members.len();
+        }
+    }
+    let mut owner: HashMap<(usize, usize, usize), usize> = HashMap::new();
+    for (k, t) in tracklets.iter().enumerate() {
+        for &(f, d) in &t.members {
+            owner.insert((t.camera, f, d), k);
+        }
+    }
+    let alone: Vec<usize> = (0..tracklets.len())
+        .filter(|&k| {
+            tracklets[k].members.len() == 1
+                && !protected.contains(&k)
+                && labels[k].is_some_and(|l| size.get(&l) == Some(&1))
+        })
+        .collect();
+    for k in alone {
+        let (c, (f, d)) = (tracklets[k].camera, tracklets[k].members[0]);
+        let frame = scene.poses[c].at(f);
+        let Some(me) = frame.get(d) else { continue };
+        let twin = frame.iter().enumerate().find_map(|(e, other)| {
+            let l = labels[*owner.get(&(c, f, e))?]?;
+            (e != d && size.get(&l).is_some_and(|&n| n > 1) && crate::track2d::is_duplicate(me, other, &link))
+                .then_some(l)
+        });
+        if let Some(l) = twin {
+            labels[k] = Some(l);
+        }
+    }
 }
 
 /// A human's links over the automatic labels: an assigned tracklet moves alone into its person;
@@ -458,4 +506,51 @@ pub fn identities_from_kmeans(
         }
     }
     rows
+}
+
+#[cfg(test)]
+mod twin_tests {
+    use super::*;
+
+    /// A camera of the two-person scene with a detector's duplicate of person 0 at frame 10 (a
+    /// partial skeleton 2 px off): the duplicate's tracklet of one detection takes person 0's label;
+    /// a lone detection of person 1, no one's duplicate, keeps its own; so does a protected one.
+    #[test]
+    fn a_duplicate_left_alone_joins_its_twin() {
+        let (_d, mut scene, synth) = test_scene::two_people_four_cameras();
+        let seen = |c: usize, person: i64| -> Vec<(usize, usize)> {
+            (0..60).filter_map(|f| Some((f, synth.truth[c][f].iter().position(|&q| q == person)?))).collect()
+        };
+        // the camera that sees both people most
+        let c = (0..4).max_by_key(|&c| seen(c, 0).len().min(seen(c, 1).len())).unwrap();
+        let (zero, one) = (seen(c, 0), seen(c, 1));
+        assert!(zero.len() > 20 && one.len() > 20, "camera {c} sees both");
+        let (at, of_zero) = zero[10];
+        let frame = &mut scene.poses[c].frames[at];
+        let mut twin = frame[of_zero].clone();
+        twin.index = frame.len();
+        for (j, k) in twin.keypoints.iter_mut().enumerate() {
+            if j % 3 == 0 {
+                *k = crate::scene::Keypoint::default();
+            } else {
+                k.x += 2.0;
+            }
+        }
+        let dup = twin.index;
+        frame.push(twin);
+        let track = |id: usize, members: Vec<(usize, usize)>| Tracklet { camera: c, id, members };
+        let lone = one[one.len() / 2];
+        let tracklets = vec![
+            track(0, zero.clone()),
+            track(1, one.iter().copied().filter(|&m| m != lone).collect()),
+            track(2, vec![(at, dup)]),
+            track(3, vec![lone]),
+        ];
+        let mut labels = vec![Some(0), Some(1), Some(2), Some(3)];
+        duplicates_follow_their_twin(&scene, &tracklets, &mut labels, &Default::default());
+        assert_eq!(labels, vec![Some(0), Some(1), Some(0), Some(3)]);
+        let mut labels = vec![Some(0), Some(1), Some(2), Some(3)];
+        duplicates_follow_their_twin(&scene, &tracklets, &mut labels, &[2].into_iter().collect());
+        assert_eq!(labels[2], Some(2), "a human's constraint holds");
+    }
 }
