@@ -303,6 +303,11 @@ pub fn merge_evicting(
         node_adj[x].iter().filter(|(o, _)| group.contains(o)).map(|(_, w)| w).sum()
     };
     let mut forbidden: HashSet<(usize, usize)> = HashSet::new();
+    // times each node was evicted: an evicted node is a new cluster, which no forbidden pair
+    // covers, so two clusters could take it from each other for ever (an `apart` eviction costs
+    // nothing); a node is evicted at most this often, and a merge that would evict it again is not made
+    const MAX_EVICTIONS: u8 = 2;
+    let mut evicted_times: Vec<u8> = vec![0; n];
     let mut queue = Candidates::new(&adj);
     let join = |a: usize,
                 b: usize,
@@ -364,6 +369,10 @@ pub fn merge_evicting(
             }
             evict.insert(out);
         }
+        if !possible || evict.iter().any(|&e| evicted_times[e] >= MAX_EVICTIONS) {
+            forbidden.insert((a, b));
+            continue;
+        }
         let keep = |c: usize| -> HashSet<usize> { members[c].iter().copied().filter(|m| !evict.contains(m)).collect() };
         let (ka, kb) = (keep(a), keep(b));
         let still = possible && {
@@ -391,6 +400,7 @@ pub fn merge_evicting(
             continue;
         }
         for &e in &ev {
+            evicted_times[e] += 1;
             let c = label[e];
             members[c].retain(|&m| m != e);
             label[e] = members.len();
