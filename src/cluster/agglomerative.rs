@@ -439,6 +439,11 @@ pub fn merge_evicting(
 mod tests {
     use super::*;
 
+    /// Signed edges from (a, b, weight) triples.
+    fn edges(list: &[(usize, usize, f64)]) -> HashMap<(usize, usize), f64> {
+        list.iter().map(|&(a, b, w)| ((a, b), w)).collect()
+    }
+
     #[test]
     fn merges_positive_keeps_exclusion() {
         // 0 and 1 are one camera at the same time: never together, even though both like 2
@@ -448,11 +453,7 @@ mod tests {
             Span { camera: 1, first: 0, last: 15 },
             Span { camera: 2, first: 0, last: 15 },
         ];
-        let mut e = HashMap::new();
-        e.insert((0, 2), 10.0);
-        e.insert((1, 2), 4.0);
-        e.insert((2, 3), 6.0);
-        e.insert((1, 3), -20.0);
+        let e = edges(&[(0, 2, 10.0), (1, 2, 4.0), (2, 3, 6.0), (1, 3, -20.0)]);
         let spans: Vec<Vec<Span>> = spans.iter().map(|s| vec![*s]).collect();
         let l = merge(&spans, &e, &[], &[]);
         assert_eq!(l[0], l[2]);
@@ -475,10 +476,7 @@ mod tests {
             Span { camera: 2, first: 101, last: 200 },
         ];
         let size = [100, 100, 100, 100, 6, 100, 100];
-        let mut e = HashMap::new();
-        for (a, b, w) in [(0, 2, 5.0), (1, 3, 5.0), (1, 4, 2.0), (3, 4, 2.0), (2, 5, 3.5), (3, 6, 3.5)] {
-            e.insert((a, b), w);
-        }
+        let mut e = edges(&[(0, 2, 5.0), (1, 3, 5.0), (1, 4, 2.0), (3, 4, 2.0), (2, 5, 3.5), (3, 6, 3.5)]);
         for pair in [(0, 3), (1, 2), (3, 5), (5, 6), (2, 6)] {
             e.insert(pair, 1.5);
         }
@@ -510,10 +508,7 @@ mod tests {
             Span { camera: 3, first: 60, last: 100 },
         ];
         let size = [100, 100, 80, 40];
-        let mut e = HashMap::new();
-        for (a, b, w) in [(0, 1, 90.0), (0, 2, 50.0), (1, 2, 50.0), (0, 3, 30.0), (1, 3, 30.0), (2, 3, 5.0)] {
-            e.insert((a, b), w);
-        }
+        let e = edges(&[(0, 1, 90.0), (0, 2, 50.0), (1, 2, 50.0), (0, 3, 30.0), (1, 3, 30.0), (2, 3, 5.0)]);
         let plain = merge_evicting(&spans, &size, &|_, _| true, &e, &[], &[], &[]);
         assert!(plain.iter().all(|&l| l == plain[0]), "without the evidence all four are one: {plain:?}");
         let l = merge_evicting(&spans, &size, &|_, _| true, &e, &[], &[], &[(2, 3)]);

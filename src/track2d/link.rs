@@ -134,24 +134,38 @@ pub fn link_camera(
     p: &LinkParams,
     votes: Option<&[Vec<[Vote; 3]>]>,
 ) -> Vec<Tracklet> {
-    let (first, mut costs) = link_with_gate(camera, track, p, votes, p.gate);
+    // the duplicates of each frame, found once for both passes (few: a list of pairs, both ways)
+    let twins: Vec<Vec<(usize, usize)>> = track
+        .frames
+        .iter()
+        .map(|dets| {
+            let n = dets.len();
+            (0..n)
+                .flat_map(|j| (0..n).map(move |k| (j, k)))
+                .filter(|&(j, k)| j != k && is_duplicate(&dets[j], &dets[k], p))
+                .collect()
+        })
+        .collect();
+    let (first, mut costs) = link_with_gate(camera, track, p, votes, &twins, p.gate);
     if costs.len() < MIN_LINKS_MEASURED {
         return first;
     }
     costs.sort_by(f64::total_cmp);
     let measured = costs[((p.own_share * costs.len() as f64) as usize).min(costs.len() - 1)];
-    link_with_gate(camera, track, p, votes, measured.min(p.gate)).0
+    link_with_gate(camera, track, p, votes, &twins, measured.min(p.gate)).0
 }
 
 /// Links a camera needs before its own gate is measured (a 1 % tail of fewer is a handful).
 const MIN_LINKS_MEASURED: usize = 300;
 
-/// [`link_camera`] with a given gate; also returns the motion cost of each link made.
+/// [`link_camera`] with a given gate (`twins[f]`: frame f's duplicate pairs); also returns the
+/// motion cost of each link made.
 fn link_with_gate(
     camera: usize,
     track: &PoseTrack,
     p: &LinkParams,
     votes: Option<&[Vec<[Vote; 3]>]>,
+    twins: &[Vec<(usize, usize)>],
     gate: f64,
 ) -> (Vec<Tracklet>, Vec<f64>) {
     let mut made: Vec<f64> = Vec::new();
@@ -173,9 +187,7 @@ fn link_with_gate(
                 })
             })
             .collect();
-        let twin: Vec<Vec<bool>> = (0..dets.len())
-            .map(|j| (0..dets.len()).map(|k| k != j && is_duplicate(&dets[j], &dets[k], p)).collect())
-            .collect();
+        let twin = |j: usize, k: usize| twins[f].contains(&(j, k));
         let costs: Vec<Vec<Option<(f64, f64)>>> = active
             .iter()
             .map(|a| dets.iter().map(|d| motion_cost(a, d, f - a.last_frame, p.min_shared_joints)).collect())
@@ -202,7 +214,7 @@ fn link_with_gate(
             let row_second = costs[i]
                 .iter()
                 .enumerate()
-                .filter(|(k, _)| *k != j && !twin[j][*k])
+                .filter(|(k, _)| *k != j && !twin(j, *k))
                 .filter_map(|(_, c)| c.map(|c| c.0))
                 .fold(f64::INFINITY, f64::min);
             let col_second = costs
@@ -273,7 +285,7 @@ fn link_with_gate(
             // joints starts) is a tracklet of its own that ends at once: left open, it would rival
             // its twin's next link
             let evidence = |k: usize| (dets[k].keypoints.iter().map(|q| q.c as f64).sum::<f64>(), std::cmp::Reverse(k));
-            if (0..dets.len()).any(|k| twin[j][k] && (followed[k] || (!taken[k] && evidence(k) > evidence(j)))) {
+            if (0..dets.len()).any(|k| twin(j, k) && (followed[k] || (!taken[k] && evidence(k) > evidence(j)))) {
                 taken[j] = true;
                 done.push(Tracklet { camera, id: next_id, members: vec![(f, d.index)] });
                 next_id += 1;
@@ -439,7 +451,8 @@ mod tests {
         // the walker is one tracklet across all eight missed frames
         assert_eq!(tracklets.iter().map(|t| t.members.len()).max(), Some(392));
         // with the configured gate alone the stranger is taken
-        let first = link_with_gate(0, &track, &LinkParams::default(), None, LinkParams::default().gate).0;
+        let no_twins = vec![Vec::new(); track.frames.len()];
+        let first = link_with_gate(0, &track, &LinkParams::default(), None, &no_twins, LinkParams::default().gate).0;
         assert!(first.iter().any(|t| t.members.len() > 1 && t.members.iter().any(|m| stranger.contains(m))));
     }
 
