@@ -303,7 +303,8 @@ fn run_reconstruct(
             if params.reconstruct.baseline_only { "per-frame refinement" } else { "spatiotemporal solve" },
         );
         let t_tri = started.elapsed().as_secs_f64();
-        let skeletons = crate::recon3d::solve_people(&synced, ids, &init, &params.reconstruct);
+        let skeletons =
+            crate::recon3d::solve_people_with(&synced, ids, &init, &params.reconstruct, &job.part(0.3, 0.95))?;
         let t_solve = started.elapsed().as_secs_f64();
         job.check()?;
         let rows = crate::recon3d::skeleton_rows(&skeletons, layout);

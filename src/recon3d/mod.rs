@@ -239,59 +239,200 @@ pub fn person_stats(scene: &Scene, ids: &[IdentityRow], person: i64, track: &Tra
 /// with `baseline_only`, the per-frame baseline refinement ([`solve::SolveParams::per_frame`]).
 /// Complete (the default): every joint of every frame of each person's presence; observations the
 /// solve cannot explain are removed and their joints re-solved from the priors. The baseline drops
-/// such joints instead.
+/// such joints instead. Long presences are solved in overlapping windows (`SolveParams::window_s`).
 pub fn solve_people(
     scene: &Scene,
     ids: &[IdentityRow],
     init: &BTreeMap<i64, Track3d>,
     p: &ReconParams,
 ) -> BTreeMap<i64, Skeleton> {
+    solve_people_with(scene, ids, init, p, &crate::job::Job::default()).expect("a job nobody can cancel")
+}
+
+/// [`solve_people`] reporting each solved window to `job` and stopping between windows when it is
+/// cancelled.
+pub fn solve_people_with(
+    scene: &Scene,
+    ids: &[IdentityRow],
+    init: &BTreeMap<i64, Track3d>,
+    p: &ReconParams,
+    job: &crate::job::Job,
+) -> Result<BTreeMap<i64, Skeleton>, crate::job::Cancelled> {
     use rayon::prelude::*;
-    let people: Vec<(&i64, &Track3d)> = init.iter().collect();
-    // as many people as threads: one person per thread, each factorisation sequential (nesting
-    // them measured ~7 % slower on 4 people over 2 threads)
-    let inner = if people.len() >= rayon::current_num_threads() { faer::Par::Seq } else { faer::Par::rayon(0) };
-    let p = &if p.baseline_only { ReconParams { solve: p.solve.per_frame(), ..p.clone() } } else { p.clone() };
     let fps = scene.timeline.reference_fps;
-    people
+    // each person's detections by reference frame, sorted, found once for all their windows
+    let mut mine: HashMap<i64, Vec<(i64, &IdentityRow)>> = HashMap::new();
+    for r in ids.iter().filter(|r| init.contains_key(&r.person)) {
+        if let Some(t) = reference_frame(scene, r.camera, r.frame) {
+            mine.entry(r.person).or_default().push((t, r));
+        }
+    }
+    for v in mine.values_mut() {
+        v.sort_by_key(|(t, r)| (*t, r.camera, r.frame, r.detection));
+    }
+    let p = &if p.baseline_only { ReconParams { solve: p.solve.per_frame(), ..p.clone() } } else { p.clone() };
+    let (len, overlap) = ((p.solve.window_s * fps).round() as i64, (p.solve.overlap_s * fps).round() as i64);
+    // the work: (person, window) — windows of different people and of one person are independent
+    let jobs: Vec<(i64, (i64, i64))> = init
+        .keys()
+        .filter_map(|person| {
+            let v = mine.get(person)?;
+            let (first, last) = (v.first()?.0, v.last()?.0);
+            Some(windows(first, last, len, overlap).into_iter().map(move |w| (*person, w)))
+        })
+        .flatten()
+        .collect();
+    // as many jobs as threads: one per thread, each factorisation sequential (nesting them
+    // measured ~7 % slower on 4 people over 2 threads)
+    let inner = if jobs.len() >= rayon::current_num_threads() { faer::Par::Seq } else { faer::Par::rayon(0) };
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let solved: Vec<Option<(i64, (i64, i64), Skeleton)>> = jobs
         .par_iter()
-        .filter_map(|(person, track)| {
-            let t0 = std::time::Instant::now();
-            let (mut prob, mut seen) = person_problem(scene, ids, **person, track, p)?;
-            prob.parallelism = inner;
-            let t1 = t0.elapsed().as_secs_f64();
-            let first = prob.solve(&p.solve).len() - 1;
-            let t2 = t0.elapsed().as_secs_f64();
-            let inlier = p.ransac_px;
-            let skeleton = if p.solve.complete {
-                let removed = reject_far_observations(&mut prob, &mut seen);
-                let second = if removed > 0 { prob.solve(&p.solve).len() - 1 } else { 0 };
-                if std::env::var_os("TROUPE_DEBUG").is_some() {
-                    eprintln!(
-                        "person {person}: {} joints, {} observations; setup {t1:.3} s, {first} steps {:.3} s, {removed} removed, {second} steps {:.3} s",
-                        prob.x.len(),
-                        prob.observations.len(),
-                        t2 - t1,
-                        t0.elapsed().as_secs_f64() - t2
-                    );
-                }
-                joint_support(&prob, &seen, inlier, fps)
-            } else {
-                let mut s = joint_support(&prob, &seen, inlier, fps);
-                drop_far_joints(&mut s.track, &prob.observations, &seen);
-                s.support.retain(|t, _| s.track.contains_key(t));
-                for (t, v) in s.support.iter_mut() {
-                    for (j, x) in v.iter_mut().enumerate() {
-                        if s.track[t][j].is_none() {
-                            *x = None;
-                        }
-                    }
-                }
-                s
-            };
-            (!skeleton.track.is_empty()).then_some((**person, skeleton))
+        .map(|&(person, (lo, hi))| {
+            job.check()?;
+            let v = &mine[&person];
+            let rows = &v[v.partition_point(|(t, _)| *t < lo)..v.partition_point(|(t, _)| *t <= hi)];
+            let part: Track3d = init[&person].range(lo..=hi).map(|(t, x)| (*t, x.clone())).collect();
+            let skeleton = solve_window(scene, rows, person, &part, p, inner, fps);
+            let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+            job.progress(n as f64 / jobs.len() as f64, "spatiotemporal solve");
+            Ok(skeleton.map(|s| (person, (lo, hi), s)))
+        })
+        .collect::<Result<_, crate::job::Cancelled>>()?;
+    let mut by_person: BTreeMap<i64, Vec<((i64, i64), Skeleton)>> = BTreeMap::new();
+    for (person, w, s) in solved.into_iter().flatten() {
+        by_person.entry(person).or_default().push((w, s));
+    }
+    Ok(by_person
+        .into_iter()
+        .filter_map(|(person, parts)| {
+            let s = stitch(parts);
+            (!s.track.is_empty()).then_some((person, s))
+        })
+        .collect())
+}
+
+/// The windows (first, last frame, inclusive) that cover `first..=last`: one when it is no longer
+/// than `len`, else as few as cover it with consecutive ones sharing `overlap` frames, all of one
+/// length (no short last window with too little to measure the limbs by).
+fn windows(first: i64, last: i64, len: i64, overlap: i64) -> Vec<(i64, i64)> {
+    let span = last - first + 1;
+    let overlap = overlap.max(0);
+    if span <= len || len <= overlap {
+        return vec![(first, last)];
+    }
+    let n = (span - overlap + (len - overlap) - 1) / (len - overlap);
+    // n windows of length w with n − 1 overlaps cover n·w − (n − 1)·overlap ≥ span
+    let w = (span + (n - 1) * overlap + n - 1) / n;
+    (0..n)
+        .map(|k| {
+            let lo = first + k * (w - overlap);
+            (lo, (lo + w - 1).min(last))
         })
         .collect()
+}
+
+/// One window of one person's presence solved: `rows` are their detections in it (reference frame,
+/// row), `track` the per-frame triangulation there.
+fn solve_window(
+    scene: &Scene,
+    rows: &[(i64, &IdentityRow)],
+    person: i64,
+    track: &Track3d,
+    p: &ReconParams,
+    parallelism: faer::Par,
+    fps: f64,
+) -> Option<Skeleton> {
+    let t0 = std::time::Instant::now();
+    let (mut prob, mut seen) = window_problem(scene, rows, track, p)?;
+    prob.parallelism = parallelism;
+    let t1 = t0.elapsed().as_secs_f64();
+    let first = prob.solve(&p.solve).len() - 1;
+    let t2 = t0.elapsed().as_secs_f64();
+    let inlier = p.ransac_px;
+    let skeleton = if p.solve.complete {
+        let removed = reject_far_observations(&mut prob, &mut seen);
+        let second = if removed > 0 { prob.solve(&p.solve).len() - 1 } else { 0 };
+        if std::env::var_os("TROUPE_DEBUG").is_some() {
+            eprintln!(
+                "person {person}: {} joints, {} observations; setup {t1:.3} s, {first} steps {:.3} s, {removed} removed, {second} steps {:.3} s",
+                prob.x.len(),
+                prob.observations.len(),
+                t2 - t1,
+                t0.elapsed().as_secs_f64() - t2
+            );
+        }
+        joint_support(&prob, &seen, inlier, fps)
+    } else {
+        let mut s = joint_support(&prob, &seen, inlier, fps);
+        drop_far_joints(&mut s.track, &prob.observations, &seen);
+        s.support.retain(|t, _| s.track.contains_key(t));
+        for (t, v) in s.support.iter_mut() {
+            for (j, x) in v.iter_mut().enumerate() {
+                if s.track[t][j].is_none() {
+                    *x = None;
+                }
+            }
+        }
+        s
+    };
+    (!skeleton.track.is_empty()).then_some(skeleton)
+}
+
+/// One person's skeleton from the solutions of their windows (sorted, consecutive ones sharing
+/// frames): where two overlap, each joint cross-faded linearly from the earlier to the later
+/// (no step at the seam), its support from the nearer; the limb lengths are the windows' mean
+/// weighted by their frames.
+fn stitch(mut parts: Vec<((i64, i64), Skeleton)>) -> Skeleton {
+    if parts.len() == 1 {
+        return parts.pop().expect("one").1;
+    }
+    parts.sort_by_key(|(w, _)| *w);
+    let mut out = Skeleton::default();
+    let frames: f64 = parts.iter().map(|(_, s)| s.track.len() as f64).sum();
+    let nl = parts.iter().map(|(_, s)| s.lengths.len()).max().unwrap_or(0);
+    out.lengths = (0..nl)
+        .map(|q| {
+            parts.iter().map(|(_, s)| s.lengths.get(q).copied().unwrap_or(0.0) * s.track.len() as f64).sum::<f64>()
+                / frames.max(1.0)
+        })
+        .collect();
+    for (k, (_, s)) in parts.iter().enumerate() {
+        // the shared frames with the next window, if any
+        let next = parts.get(k + 1).map(|((lo, _), n)| (*lo, n));
+        let prev = k.checked_sub(1).map(|i| &parts[i].1);
+        for (&t, joints) in &s.track {
+            if prev.is_some_and(|p| p.track.contains_key(&t)) {
+                continue; // the earlier window wrote this frame (and blended it)
+            }
+            let support = s.support.get(&t).cloned().unwrap_or_else(|| vec![None; joints.len()]);
+            let later =
+                next.filter(|(lo, _)| t >= *lo).and_then(|(lo, n)| Some((lo, n.track.get(&t)?, n.support.get(&t))));
+            let (x, sup) = match later {
+                None => (joints.clone(), support),
+                Some((lo, other, other_support)) => {
+                    let hi = s.track.keys().next_back().copied().unwrap_or(t).max(t);
+                    let f = (t - lo + 1) as f64 / (hi - lo + 2) as f64;
+                    let x = joints
+                        .iter()
+                        .zip(other)
+                        .map(|(a, b)| match (a, b) {
+                            (Some(a), Some(b)) => Some(a + (b - a) * f),
+                            (a, b) => a.or(*b),
+                        })
+                        .collect();
+                    let sup = match (f < 0.5, other_support) {
+                        (false, Some(o)) => o.clone(),
+                        _ => support,
+                    };
+                    (x, sup)
+                }
+            };
+            out.track.insert(t, x);
+            out.support.insert(t, sup);
+        }
+    }
+    out
 }
 
 /// One person's problem: variables from the per-frame track (complete: every joint of every frame
@@ -304,13 +445,24 @@ pub fn person_problem<'a>(
     track: &Track3d,
     p: &ReconParams,
 ) -> Option<(solve::Problem<'a>, Vec<(i64, usize)>)> {
-    let layout = scene.layout?;
-    let fps = scene.timeline.reference_fps;
     let mine: Vec<(i64, &IdentityRow)> = ids
         .iter()
         .filter(|r| r.person == person)
         .filter_map(|r| Some((reference_frame(scene, r.camera, r.frame)?, r)))
         .collect();
+    window_problem(scene, &mine, track, p)
+}
+
+/// [`person_problem`] from the person's detections (reference frame, row) — of their whole
+/// presence or of one window of it.
+fn window_problem<'a>(
+    scene: &'a Scene,
+    mine: &[(i64, &IdentityRow)],
+    track: &Track3d,
+    p: &ReconParams,
+) -> Option<(solve::Problem<'a>, Vec<(i64, usize)>)> {
+    let layout = scene.layout?;
+    let fps = scene.timeline.reference_fps;
     let mut prob = if p.solve.complete {
         let mut present: Vec<i64> = mine.iter().map(|(t, _)| *t).collect();
         present.sort_unstable();
@@ -328,7 +480,7 @@ pub fn person_problem<'a>(
         solve::Problem::new(layout, track, fps, p.solve.max_gap)
     };
     let mut seen: Vec<(i64, usize)> = Vec::new();
-    for (t, r) in mine {
+    for &(t, r) in mine {
         let Some(det) = scene.poses[r.camera].at(r.frame).get(r.detection) else { continue };
         for (j, k) in det.keypoints.iter().enumerate().take(layout.joint_count()) {
             if let (true, Some(&var)) = (k.visible() && k.c >= p.min_confidence, prob.vars.get(&(t, j))) {
@@ -579,6 +731,7 @@ pub fn tracks_from_rows(rows: &[SkeletonRow], layout: Layout) -> BTreeMap<i64, T
 
 #[cfg(test)]
 mod tests {
+    use super::solve::SolveParams;
     use super::*;
 
     fn scene_with_truth(people: usize, frames: usize) -> (tempfile::TempDir, Scene, Vec<IdentityRow>) {
@@ -590,6 +743,63 @@ mod tests {
         s.timeline.offsets = synth.offsets.iter().map(|o| Some(*o as f64)).collect();
         let ids = synth.truth_identities();
         (dir, s, ids)
+    }
+
+    #[test]
+    fn windows_cover_a_presence_with_equal_windows_sharing_the_overlap() {
+        assert_eq!(windows(10, 500, 1800, 120), vec![(10, 500)], "short: one window");
+        for (first, last) in [(0, 9_999), (7, 54_006), (100, 1_920), (0, 1_800)] {
+            let w = windows(first, last, 1800, 120);
+            assert!(w.len() >= 2, "{first}..{last}: {w:?}");
+            assert_eq!((w[0].0, w[w.len() - 1].1), (first, last), "{w:?}");
+            let len = w[0].1 - w[0].0 + 1;
+            assert!(len <= 1800, "{w:?}");
+            for p in w.windows(2) {
+                assert_eq!(p[0].1 - p[1].0 + 1, 120, "consecutive windows share the overlap: {w:?}");
+                assert_eq!(p[0].1 - p[0].0 + 1, len, "one length: {w:?}");
+            }
+            // the last may be clipped, but never to less than half a window
+            let tail = w[w.len() - 1].1 - w[w.len() - 1].0 + 1;
+            assert!(2 * tail >= len, "{w:?}");
+        }
+    }
+
+    #[test]
+    fn a_presence_solved_in_windows_is_the_whole_solve_without_a_seam() {
+        let (_dir, scene, ids) = scene_with_truth(1, 240);
+        let whole = ReconParams::default();
+        // 3 s windows sharing 1.5 s: four windows over 8 s
+        let windowed = ReconParams {
+            solve: SolveParams { window_s: 3.0, overlap_s: 1.5, ..whole.solve.clone() },
+            ..whole.clone()
+        };
+        let init = triangulate_people(&scene, &ids, &whole);
+        let a = &solve_people(&scene, &ids, &init, &whole)[&0];
+        let b = &solve_people(&scene, &ids, &init, &windowed)[&0];
+        assert_eq!(a.track.keys().collect::<Vec<_>>(), b.track.keys().collect::<Vec<_>>(), "every frame, once");
+        assert_eq!(b.support.len(), b.track.len());
+        let mut apart: Vec<f64> = Vec::new();
+        for (t, joints) in &a.track {
+            for (x, y) in joints.iter().zip(&b.track[t]) {
+                apart.push((x.expect("complete") - y.expect("complete")).norm());
+            }
+        }
+        apart.sort_by(f64::total_cmp);
+        let (median, p99) = (apart[apart.len() / 2], apart[apart.len() * 99 / 100]);
+        // a seam off by one frame would move a walking person's joints by ~5 cm in a tenth of
+        // the frames (the overlaps)
+        assert!(median < 0.002 && p99 < 0.01, "windowed vs whole solve: median {median:.4} m, p99 {p99:.4} m apart");
+        let step = |s: &Skeleton| -> f64 {
+            let ts: Vec<&i64> = s.track.keys().collect();
+            ts.windows(2)
+                .flat_map(|w| s.track[w[0]].iter().zip(&s.track[w[1]]).map(|(x, y)| (x.unwrap() - y.unwrap()).norm()))
+                .fold(0.0, f64::max)
+        };
+        assert!(step(b) < step(a) + 0.01, "no jump at a seam: {:.3} vs {:.3} m", step(b), step(a));
+        assert_eq!(a.lengths.len(), b.lengths.len());
+        for (x, y) in a.lengths.iter().zip(&b.lengths) {
+            assert!((x - y).abs() < 0.005, "limb lengths {x:.4} vs {y:.4}");
+        }
     }
 
     #[test]

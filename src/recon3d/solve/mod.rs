@@ -70,6 +70,13 @@ pub struct SolveParams {
     /// prior that keeps such a joint where its neighbours in time and in the body put it, along the
     /// directions that the rays and the other terms leave free).
     pub sigma_prior: f64,
+    /// A person present longer than this (s) is solved in windows of about this length, each
+    /// sharing `overlap_s` with the next, the two solutions cross-faded there: one system over an
+    /// hour would hold millions of unknowns (and their factor) at once, while E's terms reach only
+    /// the next frame and the person's limb lengths, which a minute measures as well as an hour.
+    pub window_s: f64,
+    /// Longer than `max_gap_s`, so that every gap that is bridged lies whole inside one window.
+    pub overlap_s: f64,
 }
 
 impl SolveParams {
@@ -100,6 +107,8 @@ impl Default for SolveParams {
             complete: true,
             max_gap_s: 1.0,
             sigma_prior: 0.3,
+            window_s: 60.0,
+            overlap_s: 4.0,
         }
     }
 }
