@@ -104,6 +104,48 @@ fn synchronised_scene_estimates_zero_and_reruns_are_cached() {
     assert_eq!(cached, vec![true, true, false]);
 }
 
+/// A take longer than the sync's scan budget is compared in windows spread over it — and still
+/// placed within a frame, saying so in `sync.json`.
+#[test]
+fn a_long_take_is_synchronised_from_windows_spread_over_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = SynthParams { seed: 23, people: 6, cameras: 4, frames: 600, max_offset: 30, ..Default::default() };
+    let s = scene(dir.path(), &p);
+    let out = dir.path().join("troupe");
+    let mut params = Params::default();
+    // 20 s of footage, 8 s of it compared: four windows of 2 s
+    params.sync.scan_s = 8.0;
+    let (tx, rx) = channel();
+    run(&s, &out, &[Stage::Sync], &params, &tx, Arc::new(AtomicBool::new(false))).unwrap();
+    drop(tx);
+    drop(rx);
+    let report = troupe::eval::evaluate(&s, &out).unwrap();
+    let sync = report.sync.as_ref().unwrap();
+    assert!(sync.unknown.is_empty() && sync.max_error <= 1.0, "sync {sync:?}");
+    let json: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("sync.json")).unwrap()).unwrap();
+    let said = json["messages"].as_array().unwrap().iter().any(|m| m.as_str().unwrap().contains("4 windows of 2 s"));
+    assert!(said, "the windows are reported: {}", json["messages"]);
+    // the windows: centred on the take's four quarters (2.5, 7.5, 12.5, 17.5 s), 2 s each
+    let windows = troupe::sync::scan_windows(600.0, 30.0, 8.0).unwrap();
+    assert_eq!(windows.len(), 4);
+    assert!((windows[0].0 - 45.0).abs() < 1e-9 && (windows[0].1 - 105.0).abs() < 1e-9, "{windows:?}");
+    assert!((windows[3].1 - 555.0).abs() < 1e-9, "{windows:?}");
+    // and only they were compared: every tracklet matched has frames in one
+    let mut spans: std::collections::HashMap<(String, u64), (f64, f64)> = Default::default();
+    for line in std::fs::read_to_string(out.join("tracklets.csv")).unwrap().lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        let frame: f64 = f[2].parse().unwrap();
+        let e = spans.entry((f[0].to_string(), f[1].parse().unwrap())).or_insert((frame, frame));
+        *e = (e.0.min(frame), e.1.max(frame));
+    }
+    let matches = json["matches"].as_array().unwrap();
+    assert!(matches.len() >= 6, "{} matches", matches.len());
+    for m in matches {
+        let (lo, hi) = spans[&(m["camera_a"].as_str().unwrap().to_string(), m["tracklet_a"].as_u64().unwrap())];
+        assert!(windows.iter().any(|w| lo < w.1 && hi >= w.0), "a match outside the windows: {m} spans {lo}..{hi}");
+    }
+}
+
 #[test]
 fn cancelling_keeps_finished_artifacts() {
     let dir = tempfile::tempdir().unwrap();

@@ -53,11 +53,25 @@ pub fn sampson_distance(f: &Matrix3<f64>, xa: Vector2<f64>, xb: Vector2<f64>) ->
 pub type UndistortedTrack = Vec<Vec<Vec<Option<Vector2<f64>>>>>;
 
 pub fn undistort_track(cam: &Camera, track: &PoseTrack, min_conf: f32) -> UndistortedTrack {
+    undistort_frames(cam, track, min_conf, |_| true)
+}
+
+/// [`undistort_track`] of the frames `keep` keeps; the others are left without detections.
+pub fn undistort_frames(
+    cam: &Camera,
+    track: &PoseTrack,
+    min_conf: f32,
+    keep: impl Fn(usize) -> bool,
+) -> UndistortedTrack {
     let k = &cam.k;
     track
         .frames
         .iter()
-        .map(|dets| {
+        .enumerate()
+        .map(|(f, dets)| {
+            if !keep(f) {
+                return Vec::new();
+            }
             dets.iter()
                 .map(|d| {
                     d.keypoints

@@ -43,6 +43,11 @@ pub struct SyncParams {
     pub peak_ratio: f64,
     /// Minimum score (consistent frames of matched tracklets) of a usable pair.
     pub min_score: f64,
+    /// The most footage (s) the offset evidence compares: a longer take is compared in
+    /// [`SCAN_WINDOWS`] windows spread evenly over it, which fix the offsets as the whole take
+    /// does (minutes of people agreeing at one offset) while the stage's time stays flat in the
+    /// take's length — every pair's scan compares every frame at every offset tried.
+    pub scan_s: f64,
     /// Offsets set by hand (the edit log's `offset` edits): camera → (reference, o_camera −
     /// o_reference, or `None` for "not synchronised"). They override what the footage says.
     #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
@@ -62,6 +67,7 @@ impl Default for SyncParams {
             match_frac: 0.6,
             peak_ratio: 1.5,
             min_score: 12.0,
+            scan_s: 240.0,
             hand: Default::default(),
         }
     }
@@ -151,6 +157,28 @@ impl SyncResult {
         }
         out
     }
+}
+
+/// How many windows a take longer than [`SyncParams::scan_s`] is compared in.
+pub const SCAN_WINDOWS: usize = 4;
+
+/// The reference frames the offset evidence compares, `[lo, hi)`: `None` (all) for a take of at
+/// most `scan_s`, else [`SCAN_WINDOWS`] equal windows totalling `scan_s`, centred on equal parts of
+/// the take (`frames` long, in reference frames).
+pub fn scan_windows(frames: f64, fps: f64, scan_s: f64) -> Option<Vec<(f64, f64)>> {
+    let budget = scan_s * fps;
+    if frames <= budget || budget <= 0.0 {
+        return None;
+    }
+    let (k, len) = (SCAN_WINDOWS as f64, budget / SCAN_WINDOWS as f64);
+    Some(
+        (0..SCAN_WINDOWS)
+            .map(|i| {
+                let centre = (i as f64 + 0.5) * frames / k;
+                (centre - 0.5 * len, centre + 0.5 * len)
+            })
+            .collect(),
+    )
 }
 
 /// Looser agreement thresholds tried, in order, when the default one leaves cameras unaligned:

@@ -10,7 +10,7 @@ use super::scan::{hypothesis_near, scan_pair, scan_pair_uncalibrated, PairScan};
 use super::solve::{self, solve_offsets, PairOffset};
 use super::transfer::{self, verify_triples, PairHypothesis, TransferCounts, Verdict};
 use super::{duplicated_cameras, span_of, PairReport, SyncParams, SyncResult, TrackletMatch};
-use crate::geometry::{undistort_track, UndistortedTrack};
+use crate::geometry::{undistort_frames, UndistortedTrack};
 use crate::io::truth_csv::Tracklet;
 use crate::job::{Cancelled, Job};
 use crate::scene::Scene;
@@ -28,9 +28,18 @@ pub fn synchronise(
     p: &SyncParams,
     job: &Job,
 ) -> Result<SyncResult, Cancelled> {
-    let tracks = Tracks::new(scene, tracklets);
+    let tracks = Tracks::new(scene, tracklets, p.scan_s);
     let rig = Rig::new(scene, p, &tracks, descriptors);
     let mut messages = rig.unusable_cameras();
+    if let Some(w) = &tracks.windows {
+        let fps = scene.timeline.reference_fps;
+        let len = w.first().map_or(0.0, |(lo, hi)| (hi - lo) / fps);
+        messages.push(format!(
+            "a long take: offsets from {} windows of {len:.0} s spread over it (starting at {}), not every frame",
+            w.len(),
+            w.iter().map(|(lo, _)| format!("{:.0} s", lo / fps)).collect::<Vec<_>>().join(", ")
+        ));
+    }
     let scans = scan_pairs(&rig, job)?;
     job.check()?;
     let mut placement = Placement::from_scans(&rig, scans);
@@ -63,22 +72,42 @@ pub fn synchronise(
 
 /// Each camera's tracklets, undistorted keypoints, `[frame][detection]` → tracklet index and
 /// tracklet spans: what the [`CameraView`]s borrow.
+/// On a long take only the frames of the scan windows keep their detections (the rest look empty
+/// to every step, so nothing is computed or held for them).
 struct Tracks<'s> {
     per_cam: Vec<Vec<&'s Tracklet>>,
     points: Vec<UndistortedTrack>,
     index: Vec<Vec<Vec<usize>>>,
     spans: Vec<Vec<(usize, usize)>>,
+    /// The reference frames compared, when not all (`super::scan_windows`).
+    windows: Option<Vec<(f64, f64)>>,
 }
 
 impl<'s> Tracks<'s> {
-    fn new(scene: &Scene, tracklets: &'s [Tracklet]) -> Tracks<'s> {
+    fn new(scene: &Scene, tracklets: &'s [Tracklet], scan_s: f64) -> Tracks<'s> {
         let n = scene.cameras.len();
         let per_cam: Vec<Vec<&Tracklet>> =
             (0..n).map(|c| tracklets.iter().filter(|t| t.camera == c).collect()).collect();
-        let points = (0..n).into_par_iter().map(|c| undistort_track(&scene.cameras[c], &scene.poses[c], 0.3)).collect();
-        let index = (0..n).map(|c| tracklet_index(scene, c, &per_cam[c])).collect();
+        let fps = scene.timeline.reference_fps;
+        let rate = |c: usize| scene.timeline.fps[c] / fps;
+        let take = (0..n).map(|c| scene.poses[c].frames.len() as f64 / rate(c)).fold(0.0, f64::max);
+        let windows = super::scan_windows(take, fps, scan_s);
+        let kept = |c: usize, f: usize| {
+            windows.as_ref().is_none_or(|w| w.iter().any(|(lo, hi)| (lo * rate(c)..hi * rate(c)).contains(&(f as f64))))
+        };
+        let points: Vec<UndistortedTrack> = (0..n)
+            .into_par_iter()
+            .map(|c| undistort_frames(&scene.cameras[c], &scene.poses[c], 0.3, |f| kept(c, f)))
+            .collect();
+        let index = (0..n)
+            .map(|c| {
+                let mut idx = tracklet_index(scene, c, &per_cam[c]);
+                idx.iter_mut().enumerate().filter(|(f, _)| !kept(c, *f)).for_each(|(_, d)| *d = Vec::new());
+                idx
+            })
+            .collect();
         let spans = per_cam.iter().map(|ts| ts.iter().map(|t| span_of(t)).collect()).collect();
-        Tracks { per_cam, points, index, spans }
+        Tracks { per_cam, points, index, spans, windows }
     }
 }
 
