@@ -72,6 +72,10 @@ fn lines(f: &Matrix3<f64>, pts: &[Option<nalgebra::Vector2<f64>>]) -> Lines {
 pub struct PairLines {
     a_in_b: Vec<Vec<Lines>>,
     b_in_a: Vec<Vec<Lines>>,
+    /// Which joints each detection has (`present` of its lines), per frame: the scan asks at
+    /// every offset, and building them there was a quarter of the sync stage.
+    a_joints: Vec<Vec<u64>>,
+    b_joints: Vec<Vec<u64>>,
 }
 
 impl PairLines {
@@ -87,10 +91,11 @@ impl PairLines {
     /// Lines under a given F (estimated from keypoints for uncalibrated cameras).
     pub fn with_fundamental(a: &CameraView, b: &CameraView, f: &Matrix3<f64>) -> PairLines {
         let ft = f.transpose();
-        PairLines {
-            a_in_b: a.points.iter().map(|dets| dets.iter().map(|p| lines(f, p)).collect()).collect(),
-            b_in_a: b.points.iter().map(|dets| dets.iter().map(|p| lines(&ft, p)).collect()).collect(),
-        }
+        let a_in_b: Vec<Vec<Lines>> = a.points.iter().map(|dets| dets.iter().map(|p| lines(f, p)).collect()).collect();
+        let b_in_a: Vec<Vec<Lines>> =
+            b.points.iter().map(|dets| dets.iter().map(|p| lines(&ft, p)).collect()).collect();
+        let joints = |l: &[Vec<Lines>]| l.iter().map(|dets| dets.iter().map(|x| present(x)).collect()).collect();
+        PairLines { a_joints: joints(&a_in_b), b_joints: joints(&b_in_a), a_in_b, b_in_a }
     }
 }
 
@@ -162,35 +167,38 @@ pub fn pair_evidence(
     let stride = p.stride.max(1);
     // lines of moving cameras, recomputed per frame pair
     let (mut own_a, mut own_b): (Vec<Lines>, Vec<Lines>);
+    let (mut own_aj, mut own_bj): (Vec<u64>, Vec<u64>);
     for fa in (0..a.points.len()).step_by(stride) {
         let Some(fb) = partner_frame(a, b, fa, w) else { continue };
         let (da, db) = (&a.points[fa], &b.points[fb]);
         if da.is_empty() || db.is_empty() {
             continue;
         }
-        let (la, lb): (&[Lines], &[Lines]) = match cache {
-            Some(c) => (&c.a_in_b[fa], &c.b_in_a[fb]),
+        // the lines and, per detection, which joints it has (a line exactly where a keypoint is)
+        let (la, lb, aj, bj): (&[Lines], &[Lines], &[u64], &[u64]) = match cache {
+            Some(c) => (&c.a_in_b[fa], &c.b_in_a[fb], &c.a_joints[fa], &c.b_joints[fb]),
             None => {
                 let f = fundamental_from_poses(&a.camera.k, a.camera.pose(fa), &b.camera.k, b.camera.pose(fb));
                 let ft = f.transpose();
                 own_a = da.iter().map(|pts| lines(&f, pts)).collect();
                 own_b = db.iter().map(|pts| lines(&ft, pts)).collect();
-                (&own_a, &own_b)
+                own_aj = own_a.iter().map(|l| present(l)).collect();
+                own_bj = own_b.iter().map(|l| present(l)).collect();
+                (&own_a, &own_b, &own_aj, &own_bj)
             }
         };
-        let b_joints: Vec<u64> = lb.iter().zip(db).map(|(l, x)| present(l) & present(x)).collect();
         for (i, l_a) in la.iter().enumerate() {
             let ta = a.tracklet_of[fa][i];
             if ta == usize::MAX {
                 continue;
             }
-            let a_joints = present(l_a);
+            let a_joints = aj[i];
             for (j, l_b) in lb.iter().enumerate() {
                 let tb = b.tracklet_of[fb][j];
                 if tb == usize::MAX || p.allowed.is_some_and(|a| !a[ta][tb]) {
                     continue;
                 }
-                match consistent(l_a, l_b, &db[j], a_joints & b_joints[j], p) {
+                match consistent(l_a, l_b, &db[j], a_joints & bj[j], p) {
                     Some(true) => {
                         let e = counts.entry((ta, tb)).or_insert((0, 0));
                         e.0 += 1;
