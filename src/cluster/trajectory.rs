@@ -200,20 +200,44 @@ pub fn join_by_trajectory(
     unlike: &(dyn Fn(usize, usize) -> bool + Sync),
     p: &TrajectoryParams,
 ) -> Vec<usize> {
+    use rayon::prelude::*;
     let traj = trajectories(scene, clusters);
     let fps = scene.timeline.reference_fps;
-    let mut edges: HashMap<(usize, usize), f64> = HashMap::new();
-    let n = clusters.len();
-    for a in 0..n {
-        for b in (a + 1)..n {
+    let weights: Vec<((usize, usize), f64)> = candidate_pairs(&traj, appearance.is_some(), p, fps)
+        .par_iter()
+        .filter_map(|&(a, b)| {
             let similar = appearance.and_then(|ap| Some(cosine(ap[a].as_ref()?, ap[b].as_ref()?)));
-            let Some(w) = pair_weight(&traj[a], &traj[b], similar, &|| unlike(a, b), p, fps) else { continue };
-            if w != 0.0 {
-                edges.insert((a, b), w);
+            let w = pair_weight(&traj[a], &traj[b], similar, &|| unlike(a, b), p, fps)?;
+            (w != 0.0).then_some(((a, b), w))
+        })
+        .collect();
+    let edges: HashMap<(usize, usize), f64> = weights.into_iter().collect();
+    merge(spans, &edges, &[], cannot)
+}
+
+/// The cluster pairs (a < b) that [`pair_weight`] can say something of: present at once, or one
+/// starting within the longest bridge of the other's end — found by a sweep over their starts
+/// rather than by trying every pair (an hour of footage has thousands of clusters, almost all of
+/// them minutes apart).
+fn candidate_pairs(traj: &[Trajectory], appearance: bool, p: &TrajectoryParams, fps: f64) -> Vec<(usize, usize)> {
+    let spans: Vec<Option<(i64, i64)>> =
+        traj.iter().map(|t| Some((*t.first_key_value()?.0, *t.last_key_value()?.0))).collect();
+    let bridge = if appearance { p.max_gap_s.max(p.appearance_gap_s) } else { p.max_gap_s };
+    let reach = (bridge * fps).ceil() as i64 + 1;
+    let mut order: Vec<(i64, i64, usize)> =
+        spans.iter().enumerate().filter_map(|(i, s)| s.map(|(lo, hi)| (lo, hi, i))).collect();
+    order.sort_unstable();
+    let mut pairs = Vec::new();
+    for (k, &(_, hi, a)) in order.iter().enumerate() {
+        for &(lo, _, b) in &order[k + 1..] {
+            if lo > hi + reach {
+                break;
             }
+            pairs.push((a.min(b), a.max(b)));
         }
     }
-    merge(spans, &edges, &[], cannot)
+    pairs.sort_unstable();
+    pairs
 }
 
 type Trajectory = BTreeMap<i64, Vector2<f64>>;
@@ -231,7 +255,13 @@ fn pair_weight(
 ) -> Option<f64> {
     let (&a0, &a1) = (a.first_key_value()?.0, a.last_key_value()?.0);
     let (&b0, &b1) = (b.first_key_value()?.0, b.last_key_value()?.0);
-    let shared: Vec<f64> = a.iter().filter_map(|(t, x)| b.get(t).map(|y| (x - y).norm())).collect();
+    // the frames both have, looked up over the overlap only (`range` panics on an empty one)
+    let (lo, hi) = (a0.max(b0), a1.min(b1));
+    let shared: Vec<f64> = if lo <= hi {
+        a.range(lo..=hi).filter_map(|(t, x)| b.get(t).map(|y| (x - y).norm())).collect()
+    } else {
+        Vec::new()
+    };
     // the earlier-starting one hands over when it also ends first, overlapping the other briefly
     let (first, later, end, start, later_end) =
         if (a0, a1) <= (b0, b1) { (a, b, a1, b0, b1) } else { (b, a, b1, a0, a1) };
