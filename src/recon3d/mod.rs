@@ -273,7 +273,7 @@ pub fn solve_people_with(
     let p = &if p.baseline_only { ReconParams { solve: p.solve.per_frame(), ..p.clone() } } else { p.clone() };
     let (len, overlap) = ((p.solve.window_s * fps).round() as i64, (p.solve.overlap_s * fps).round() as i64);
     // the work: (person, window) — windows of different people and of one person are independent
-    let jobs: Vec<(i64, (i64, i64))> = init
+    let jobs: Vec<(i64, Window)> = init
         .keys()
         .filter_map(|person| {
             let v = mine.get(person)?;
@@ -286,7 +286,7 @@ pub fn solve_people_with(
     // measured ~7 % slower on 4 people over 2 threads)
     let inner = if jobs.len() >= rayon::current_num_threads() { faer::Par::Seq } else { faer::Par::rayon(0) };
     let done = std::sync::atomic::AtomicUsize::new(0);
-    let solved: Vec<Option<(i64, (i64, i64), Skeleton)>> = jobs
+    let solved: Vec<Option<(i64, Window, Skeleton)>> = jobs
         .par_iter()
         .map(|&(person, (lo, hi))| {
             job.check()?;
@@ -299,7 +299,7 @@ pub fn solve_people_with(
             Ok(skeleton.map(|s| (person, (lo, hi), s)))
         })
         .collect::<Result<_, crate::job::Cancelled>>()?;
-    let mut by_person: BTreeMap<i64, Vec<((i64, i64), Skeleton)>> = BTreeMap::new();
+    let mut by_person: BTreeMap<i64, Vec<(Window, Skeleton)>> = BTreeMap::new();
     for (person, w, s) in solved.into_iter().flatten() {
         by_person.entry(person).or_default().push((w, s));
     }
@@ -312,10 +312,13 @@ pub fn solve_people_with(
         .collect())
 }
 
+/// A window of a presence: first and last reference frame, inclusive.
+type Window = (i64, i64);
+
 /// The windows (first, last frame, inclusive) that cover `first..=last`: one when it is no longer
 /// than `len`, else as few as cover it with consecutive ones sharing `overlap` frames, all of one
 /// length (no short last window with too little to measure the limbs by).
-fn windows(first: i64, last: i64, len: i64, overlap: i64) -> Vec<(i64, i64)> {
+fn windows(first: i64, last: i64, len: i64, overlap: i64) -> Vec<Window> {
     let span = last - first + 1;
     let overlap = overlap.max(0);
     if span <= len || len <= overlap {
@@ -383,7 +386,7 @@ fn solve_window(
 /// frames): where two overlap, each joint cross-faded linearly from the earlier to the later
 /// (no step at the seam), its support from the nearer; the limb lengths are the windows' mean
 /// weighted by their frames.
-fn stitch(mut parts: Vec<((i64, i64), Skeleton)>) -> Skeleton {
+fn stitch(mut parts: Vec<(Window, Skeleton)>) -> Skeleton {
     if parts.len() == 1 {
         return parts.pop().expect("one").1;
     }
