@@ -212,11 +212,16 @@ fn runs_of(frames: &mut Vec<i64>) -> Vec<(i64, i64)> {
     runs
 }
 
+/// Frames two presences share: both are sorted disjoint runs, walked side by side (every pair of
+/// runs was compared before — on a long take, clusters of hundreds of runs, thousands of pairs).
 fn shared_frames(a: &[(i64, i64)], b: &[(i64, i64)]) -> i64 {
-    let mut n = 0;
-    for x in a {
-        for y in b {
-            n += (x.1.min(y.1) - x.0.max(y.0) + 1).max(0);
+    let (mut i, mut j, mut n) = (0, 0, 0);
+    while let (Some(x), Some(y)) = (a.get(i), b.get(j)) {
+        n += (x.1.min(y.1) - x.0.max(y.0) + 1).max(0);
+        if x.1 < y.1 {
+            i += 1;
+        } else {
+            j += 1;
         }
     }
     n
@@ -316,7 +321,11 @@ fn measure(bodies: &[Body], fps: f64) -> Models {
     let n = bodies.len();
     let apart: Vec<(usize, usize)> = (0..n)
         .flat_map(|a| ((a + 1)..n).map(move |b| (a, b)))
-        .filter(|&(a, b)| shared_frames(&bodies[a].runs, &bodies[b].runs) as f64 >= fps)
+        .filter(|&(a, b)| {
+            let (x, y) = (&bodies[a].runs, &bodies[b].runs);
+            let apart_in_time = x.is_empty() || y.is_empty() || x[x.len() - 1].1 < y[0].0 || y[y.len() - 1].1 < x[0].0;
+            !apart_in_time && shared_frames(x, y) as f64 >= fps
+        })
         .collect();
     // shape: the systematic floor per bone from the halves' disagreement beyond their errors
     let split: Vec<(Shape, Shape)> = bodies
@@ -709,6 +718,13 @@ mod tests {
         let a = runs_of(&mut vec![5, 1, 2, 3, 7, 8]);
         assert_eq!(a, vec![(1, 3), (5, 5), (7, 8)]);
         assert_eq!(shared_frames(&a, &[(2, 7)]), 4);
+        let b = runs_of(&mut vec![0, 1, 3, 4, 5, 8, 9, 10]);
+        assert_eq!(b, vec![(0, 1), (3, 5), (8, 10)]);
+        // (1,3)∩(0,1) = 1, (1,3)∩(3,5) = 1, (5,5)∩(3,5) = 1, (7,8)∩(8,10) = 1
+        assert_eq!(shared_frames(&a, &b), 4);
+        assert_eq!(shared_frames(&b, &a), 4);
+        assert_eq!(shared_frames(&a, &[]), 0);
+        assert_eq!(shared_frames(&[(0, 100)], &b), 8);
     }
 
     #[test]
