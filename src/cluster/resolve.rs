@@ -76,20 +76,19 @@ pub fn join_blocked(
     let pos = |l: usize| ids.binary_search(&l).expect("a label");
     let min_shared = (p.min_shared_s * scene.timeline.reference_fps).round() as usize;
     // candidate joins, the longest shared stretch first
-    let mut pairs: Vec<(usize, usize, usize)> = Vec::new();
-    for a in 0..ids.len() {
-        for b in a + 1..ids.len() {
-            let d: Vec<f64> = traj[a].iter().filter_map(|(t, x)| traj[b].get(t).map(|y| (x - y).norm())).collect();
+    // (only clusters present at once share frames: a sweep finds them, not every pair)
+    use rayon::prelude::*;
+    let mut pairs: Vec<(usize, usize, usize)> = super::trajectory::pairs_within(&traj, 0)
+        .into_par_iter()
+        .filter_map(|(a, b)| {
+            let mut d = super::trajectory::shared_distances(&traj[a], &traj[b]);
             if d.len() < min_shared.max(3) {
-                continue;
+                return None;
             }
-            let mut s = d.clone();
-            s.sort_by(f64::total_cmp);
-            if s[s.len() / 2] < p.together {
-                pairs.push((d.len(), a, b));
-            }
-        }
-    }
+            d.sort_by(f64::total_cmp);
+            (d[d.len() / 2] < p.together).then_some((d.len(), a, b))
+        })
+        .collect();
     pairs.sort_by(|x, y| y.0.cmp(&x.0).then((x.1, x.2).cmp(&(y.1, y.2))));
     let human_apart: HashSet<(usize, usize)> =
         cannot.iter().filter_map(|&(a, b)| Some((pos(labels[a]?), pos(labels[b]?)))).collect();

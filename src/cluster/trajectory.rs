@@ -220,10 +220,15 @@ pub fn join_by_trajectory(
 /// rather than by trying every pair (an hour of footage has thousands of clusters, almost all of
 /// them minutes apart).
 fn candidate_pairs(traj: &[Trajectory], appearance: bool, p: &TrajectoryParams, fps: f64) -> Vec<(usize, usize)> {
+    let bridge = if appearance { p.max_gap_s.max(p.appearance_gap_s) } else { p.max_gap_s };
+    pairs_within(traj, (bridge * fps).ceil() as i64 + 1)
+}
+
+/// The trajectory pairs (a < b, sorted) that overlap in time or whose gap is at most `reach`
+/// frames, by a sweep over their starts.
+pub(super) fn pairs_within(traj: &[Trajectory], reach: i64) -> Vec<(usize, usize)> {
     let spans: Vec<Option<(i64, i64)>> =
         traj.iter().map(|t| Some((*t.first_key_value()?.0, *t.last_key_value()?.0))).collect();
-    let bridge = if appearance { p.max_gap_s.max(p.appearance_gap_s) } else { p.max_gap_s };
-    let reach = (bridge * fps).ceil() as i64 + 1;
     let mut order: Vec<(i64, i64, usize)> =
         spans.iter().enumerate().filter_map(|(i, s)| s.map(|(lo, hi)| (lo, hi, i))).collect();
     order.sort_unstable();
@@ -240,7 +245,21 @@ fn candidate_pairs(traj: &[Trajectory], appearance: bool, p: &TrajectoryParams, 
     pairs
 }
 
-type Trajectory = BTreeMap<i64, Vector2<f64>>;
+pub(super) type Trajectory = BTreeMap<i64, Vector2<f64>>;
+
+/// How far apart two trajectories are in each frame both have, looked up over their overlap only.
+pub(super) fn shared_distances(a: &Trajectory, b: &Trajectory) -> Vec<f64> {
+    let (Some((&a0, _)), Some((&a1, _)), Some((&b0, _)), Some((&b1, _))) =
+        (a.first_key_value(), a.last_key_value(), b.first_key_value(), b.last_key_value())
+    else {
+        return Vec::new();
+    };
+    let (lo, hi) = (a0.max(b0), a1.min(b1));
+    if lo > hi {
+        return Vec::new(); // (`range` panics on an empty one)
+    }
+    a.range(lo..=hi).filter_map(|(t, x)| b.get(t).map(|y| (x - y).norm())).collect()
+}
 
 /// The evidence that two clusters are one person, from their trajectories: together at the same
 /// time (+), apart at the same time (−), or one handing over to the other — it ends where the
@@ -255,13 +274,7 @@ fn pair_weight(
 ) -> Option<f64> {
     let (&a0, &a1) = (a.first_key_value()?.0, a.last_key_value()?.0);
     let (&b0, &b1) = (b.first_key_value()?.0, b.last_key_value()?.0);
-    // the frames both have, looked up over the overlap only (`range` panics on an empty one)
-    let (lo, hi) = (a0.max(b0), a1.min(b1));
-    let shared: Vec<f64> = if lo <= hi {
-        a.range(lo..=hi).filter_map(|(t, x)| b.get(t).map(|y| (x - y).norm())).collect()
-    } else {
-        Vec::new()
-    };
+    let shared = shared_distances(a, b);
     // the earlier-starting one hands over when it also ends first, overlapping the other briefly
     let (first, later, end, start, later_end) =
         if (a0, a1) <= (b0, b1) { (a, b, a1, b0, b1) } else { (b, a, b1, a0, a1) };
