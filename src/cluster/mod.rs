@@ -249,8 +249,17 @@ pub fn identities_from_edges(
     let tracklet_members: Vec<Vec<trajectory::Member>> =
         tracklets.iter().map(|t| t.members.iter().map(|&(f, d)| (t.camera, f, d)).collect()).collect();
     let flat_spans: Vec<Span> = spans.iter().map(|s| s[0]).collect();
-    resolve::join_blocked(scene, &mut labels, &flat_spans, &tracklet_members, &protected, cannot, &p.resolve);
-    resolve::absorb_fragments(scene, &mut labels, &flat_spans, &tracklet_members, &protected, cannot, &p.resolve);
+    resolve::join_blocked(
+        scene,
+        &mut labels,
+        &flat_spans,
+        &tracklet_members,
+        resolve::Decided { protected: &protected, cannot },
+        &p.trajectory,
+        &p.resolve,
+    );
+    let decided = resolve::Decided { protected: &protected, cannot };
+    resolve::absorb_fragments(scene, &mut labels, &flat_spans, &tracklet_members, decided, &p.resolve);
     job.check()?;
     if let Some(d) = descriptors.filter(|d| p.appearance_joins && !d.index.is_empty()) {
         job.progress(0.9, "joining clusters by appearance");

@@ -12,10 +12,6 @@ use std::collections::HashSet;
 
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct ResolveParams {
-    /// Same place (m): the median ground distance over the shared frames.
-    pub together: f64,
-    /// Shared frames needed (s).
-    pub min_shared_s: f64,
     /// The evicted tracklets may hold at most this share of the smaller cluster's detections.
     pub max_evicted: f64,
     /// A cluster with fewer detections is a fragment: it joins the person it walks with, if any.
@@ -26,8 +22,16 @@ pub struct ResolveParams {
 
 impl Default for ResolveParams {
     fn default() -> Self {
-        ResolveParams { together: 0.3, min_shared_s: 1.0, max_evicted: 0.1, fragment: 60, fragment_together: 0.5 }
+        ResolveParams { max_evicted: 0.1, fragment: 60, fragment_together: 0.5 }
     }
+}
+
+/// What a human decided, which these joins respect: `protected` tracklets (under a human
+/// constraint) are never evicted or moved, `cannot` tracklet pairs never end up together.
+#[derive(Clone, Copy)]
+pub struct Decided<'a> {
+    pub protected: &'a HashSet<usize>,
+    pub cannot: &'a [(usize, usize)],
 }
 
 /// The clusters of a labelling: their labels (sorted), tracklets, detections and ground trajectories.
@@ -61,35 +65,27 @@ fn overlaps(a: &Span, b: &Span) -> bool {
 }
 
 /// `labels[k]`: tracklet k's cluster (None: spurious/unassigned); `span`/`size` per tracklet;
-/// `members(cluster)` via `tracklet_members`; `protected` tracklets (human constraints) are never
-/// evicted and `cannot` cluster pairs never joined. Rewrites `labels`.
+/// `members(cluster)` via `tracklet_members`; `human`'s protected tracklets are never evicted
+/// and its cannot-links never joined; `together`: the trajectory join's parameters, whose
+/// evidence of two clusters standing in one place picks the candidates. Rewrites `labels`.
 pub fn join_blocked(
     scene: &Scene,
     labels: &mut [Option<usize>],
     spans: &[Span],
     tracklet_members: &[Vec<Member>],
-    protected: &HashSet<usize>,
-    cannot: &[(usize, usize)],
+    human: Decided,
+    together: &super::TrajectoryParams,
     p: &ResolveParams,
 ) -> usize {
+    let Decided { protected, cannot } = human;
     let Clusters { ids, tracks, traj, .. } = Clusters::of(scene, labels, tracklet_members);
     let pos = |l: usize| ids.binary_search(&l).expect("a label");
-    let min_shared = (p.min_shared_s * scene.timeline.reference_fps).round() as usize;
-    // candidate joins, the longest shared stretch first
-    // (only clusters present at once share frames: a sweep finds them, not every pair)
-    use rayon::prelude::*;
-    let mut pairs: Vec<(usize, usize, usize)> = super::trajectory::pairs_within(&traj, 0)
-        .into_par_iter()
-        .filter_map(|(a, b)| {
-            let mut d = super::trajectory::shared_distances(&traj[a], &traj[b]);
-            if d.len() < min_shared.max(3) {
-                return None;
-            }
-            d.sort_by(f64::total_cmp);
-            (d[d.len() / 2] < p.together).then_some((d.len(), a, b))
-        })
-        .collect();
-    pairs.sort_by(|x, y| y.0.cmp(&x.0).then((x.1, x.2).cmp(&(y.1, y.2))));
+    // candidate joins: the ones the trajectory join makes for standing in the same place at the
+    // same time, strongest (the longest together) first
+    let fps = scene.timeline.reference_fps;
+    let mut pairs: Vec<(f64, usize, usize)> =
+        super::trajectory::together_pairs(&traj, together, fps).into_iter().map(|((a, b), w)| (w, a, b)).collect();
+    pairs.sort_by(|x, y| y.0.total_cmp(&x.0).then((x.1, x.2).cmp(&(y.1, y.2))));
     let human_apart: HashSet<(usize, usize)> =
         cannot.iter().filter_map(|&(a, b)| Some((pos(labels[a]?), pos(labels[b]?)))).collect();
     let mut group: Vec<usize> = (0..ids.len()).collect(); // union-find over the clusters
@@ -156,10 +152,10 @@ pub fn absorb_fragments(
     labels: &mut [Option<usize>],
     spans: &[Span],
     tracklet_members: &[Vec<Member>],
-    protected: &HashSet<usize>,
-    cannot: &[(usize, usize)],
+    human: Decided,
     p: &ResolveParams,
 ) -> usize {
+    let Decided { protected, cannot } = human;
     let Clusters { ids, tracks, members, traj } = Clusters::of(scene, labels, tracklet_members);
     let pos = |l: usize| ids.binary_search(&l).expect("a label");
     let apart: HashSet<(usize, usize)> = cannot
@@ -205,6 +201,7 @@ pub fn absorb_fragments(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::cluster::TrajectoryParams as TP;
 
     /// Person 0 seen by four cameras, clustered as two halves (cameras 0–1 and 2–3), the second half
     /// holding an `intruder`-frame stretch of person 1 in camera 0.
@@ -226,7 +223,15 @@ mod tests {
         let (_d, scene, members, spans) = split_person(5);
         assert!(members.iter().all(|m| m.len() >= 5), "every tracklet has detections");
         let mut labels = vec![Some(0), Some(0), Some(1), Some(1), Some(1)];
-        let n = join_blocked(&scene, &mut labels, &spans, &members, &HashSet::new(), &[], &ResolveParams::default());
+        let n = join_blocked(
+            &scene,
+            &mut labels,
+            &spans,
+            &members,
+            Decided { protected: &HashSet::new(), cannot: &[] },
+            &TP::default(),
+            &ResolveParams::default(),
+        );
         assert_eq!(n, 1);
         assert!(labels[..4].iter().all(|l| *l == labels[0] && l.is_some()), "{labels:?}");
         assert!(
@@ -235,20 +240,77 @@ mod tests {
         );
     }
 
+    /// The two halves stand together for half a second only — one ends as the other begins, the
+    /// stray tracklet in between — and are joined all the same: the trajectory join's own
+    /// evidence, not a minimum stretch.
+    #[test]
+    fn a_join_blocked_over_a_short_stretch_together_is_made() {
+        let (_d, scene, synth) = crate::cluster::test_scene::two_people_four_cameras();
+        let of = |person: i64, c: usize, frames: std::ops::Range<usize>| -> Vec<Member> {
+            frames.filter_map(|f| synth.truth[c][f].iter().position(|&q| q == person).map(|d| (c, f, d))).collect()
+        };
+        // the stranger: person 1 in camera 0 or 1 while both halves are there
+        let stray = (0..2).map(|c| of(1, c, 25..40)).max_by_key(|m| m.len()).unwrap();
+        let mut members: Vec<Vec<Member>> =
+            vec![of(0, 0, 0..40), of(0, 1, 0..40), of(0, 2, 25..60), of(0, 3, 25..60), stray];
+        assert!(members.iter().all(|m| m.len() >= 3), "every tracklet has detections");
+        members[4].truncate(4);
+        let spans: Vec<Span> =
+            members.iter().map(|m| Span { camera: m[0].0, first: m[0].1, last: m.last().unwrap().1 }).collect();
+        assert!(spans[..2].iter().any(|s| s.overlaps(&spans[4])), "the stray tracklet blocks the join");
+        let mut labels = vec![Some(0), Some(0), Some(1), Some(1), Some(1)];
+        let n = join_blocked(
+            &scene,
+            &mut labels,
+            &spans,
+            &members,
+            Decided { protected: &HashSet::new(), cannot: &[] },
+            &TP::default(),
+            &ResolveParams::default(),
+        );
+        assert_eq!(n, 1, "{labels:?}");
+        assert!(labels[..4].iter().all(|l| *l == labels[0]), "{labels:?}");
+        assert_ne!(labels[4], labels[0], "the stray tracklet is left out");
+    }
+
     #[test]
     fn a_large_conflict_or_a_human_decision_keeps_them_apart() {
         let (_d, scene, members, spans) = split_person(15);
         let mut labels = vec![Some(0), Some(0), Some(1), Some(1), Some(1)];
         let before = labels.clone();
-        join_blocked(&scene, &mut labels, &spans, &members, &HashSet::new(), &[], &ResolveParams::default());
+        join_blocked(
+            &scene,
+            &mut labels,
+            &spans,
+            &members,
+            Decided { protected: &HashSet::new(), cannot: &[] },
+            &TP::default(),
+            &ResolveParams::default(),
+        );
         assert_eq!(labels, before, "15 stray detections (> 10 % of the smaller half) are too many to evict");
         let (_d, scene, members, spans) = split_person(5);
         let mut labels = vec![Some(0), Some(0), Some(1), Some(1), Some(1)];
         let protected: HashSet<usize> = [4].into();
-        join_blocked(&scene, &mut labels, &spans, &members, &protected, &[], &ResolveParams::default());
+        join_blocked(
+            &scene,
+            &mut labels,
+            &spans,
+            &members,
+            Decided { protected: &protected, cannot: &[] },
+            &TP::default(),
+            &ResolveParams::default(),
+        );
         assert_eq!(labels, before, "a tracklet a human placed is never evicted");
         let mut labels = before.clone();
-        join_blocked(&scene, &mut labels, &spans, &members, &HashSet::new(), &[(0, 2)], &ResolveParams::default());
+        join_blocked(
+            &scene,
+            &mut labels,
+            &spans,
+            &members,
+            Decided { protected: &HashSet::new(), cannot: &[(0, 2)] },
+            &TP::default(),
+            &ResolveParams::default(),
+        );
         assert_eq!(labels, before, "a human cannot-link holds");
     }
 
@@ -262,12 +324,25 @@ mod tests {
         let spans: Vec<Span> =
             members.iter().map(|m| Span { camera: m[0].0, first: m[0].1, last: m.last().unwrap().1 }).collect();
         let mut labels = vec![Some(5), Some(1), Some(1), Some(1), Some(7)];
-        let n =
-            absorb_fragments(&scene, &mut labels, &spans, &members, &HashSet::new(), &[], &ResolveParams::default());
+        let n = absorb_fragments(
+            &scene,
+            &mut labels,
+            &spans,
+            &members,
+            Decided { protected: &HashSet::new(), cannot: &[] },
+            &ResolveParams::default(),
+        );
         assert_eq!(n, 1, "{labels:?}");
         assert_eq!(labels, vec![Some(1), Some(1), Some(1), Some(1), Some(7)], "person 1's stretch stays apart");
         let mut labels = vec![Some(5), Some(1), Some(1), Some(1), Some(7)];
-        absorb_fragments(&scene, &mut labels, &spans, &members, &[0].into(), &[], &ResolveParams::default());
+        absorb_fragments(
+            &scene,
+            &mut labels,
+            &spans,
+            &members,
+            Decided { protected: &[0].into(), cannot: &[] },
+            &ResolveParams::default(),
+        );
         assert_eq!(labels[0], Some(5), "a human's tracklet stays where it was put");
     }
 }

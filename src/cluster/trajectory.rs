@@ -167,20 +167,55 @@ pub(crate) fn trajectories(scene: &Scene, clusters: &[Vec<Member>]) -> Vec<BTree
             Vector2::new(x.x, x.y)
         })
     };
+    // the hips from the views that agree: all of them, else all but one (a stray tracklet — a
+    // tracker's swap, a ghost — in a cluster must not drag its person's place towards someone
+    // else's)
+    let hips_of = |ms: &[Member]| -> Option<Vector2<f64>> {
+        let at = |ms: &[Member]| -> Option<Vector2<f64>> {
+            let multi: Vec<Vector3<f64>> = hips.iter().filter_map(|&j| tri(ms, j)).collect();
+            (!multi.is_empty()).then(|| {
+                let x = multi.iter().sum::<Vector3<f64>>() / multi.len() as f64;
+                Vector2::new(x.x, x.y)
+            })
+        };
+        if ms.len() < 2 {
+            return None;
+        }
+        at(ms).or_else(|| {
+            if ms.len() < 3 {
+                return None;
+            }
+            // only when exactly one view's leaving makes the rest agree: two rays always meet
+            // somewhere, so of three views two wrong ones can agree as well as two right ones
+            let mut agreeing = (0..ms.len()).filter_map(|out| {
+                let rest: Vec<Member> = ms.iter().enumerate().filter(|(k, _)| *k != out).map(|(_, m)| *m).collect();
+                at(&rest)
+            });
+            let first = agreeing.next();
+            if agreeing.next().is_some() {
+                None
+            } else {
+                first
+            }
+        })
+    };
     by_frame
         .iter()
         .map(|m| {
             m.iter()
                 .filter_map(|(t, ms)| {
-                    let multi: Vec<Vector3<f64>> =
-                        if ms.len() >= 2 { hips.iter().filter_map(|&j| tri(ms, j)).collect() } else { vec![] };
-                    let p = if !multi.is_empty() {
-                        let x = multi.iter().sum::<Vector3<f64>>() / multi.len() as f64;
-                        Some(Vector2::new(x.x, x.y))
-                    } else {
+                    let p = hips_of(ms).or_else(|| {
+                        // single-view ground points: their median, robust to one that is someone else
                         let g: Vec<Vector2<f64>> = ms.iter().filter_map(on_ground).collect();
-                        (!g.is_empty()).then(|| g.iter().sum::<Vector2<f64>>() / g.len() as f64)
-                    };
+                        match g.len() {
+                            0 => None,
+                            1 | 2 => Some(g.iter().sum::<Vector2<f64>>() / g.len() as f64),
+                            _ => Some(Vector2::new(
+                                median(g.iter().map(|p| p.x).collect()),
+                                median(g.iter().map(|p| p.y).collect()),
+                            )),
+                        }
+                    });
                     p.map(|p| (*t, p))
                 })
                 .collect()
@@ -213,6 +248,20 @@ pub fn join_by_trajectory(
         .collect();
     let edges: HashMap<(usize, usize), f64> = weights.into_iter().collect();
     merge(spans, &edges, &[], cannot)
+}
+
+/// The pairs of trajectories present at once that [`join_by_trajectory`] would join for standing
+/// in the same place (no handovers), with their weights: what it joins when mutual exclusion
+/// lets it.
+pub(super) fn together_pairs(traj: &[Trajectory], p: &TrajectoryParams, fps: f64) -> Vec<((usize, usize), f64)> {
+    use rayon::prelude::*;
+    pairs_within(traj, 0)
+        .into_par_iter()
+        .filter_map(|(a, b)| {
+            let w = pair_weight(&traj[a], &traj[b], None, &|| true, p, fps)?;
+            (w > 0.0).then_some(((a, b), w))
+        })
+        .collect()
 }
 
 /// The cluster pairs (a < b) that [`pair_weight`] can say something of: present at once, or one
@@ -406,6 +455,35 @@ mod tests {
                 (t, from + v * (t - t0) as f64 + jitter + wild)
             })
             .collect()
+    }
+
+    /// A cluster of one person whose tracklet in a fourth camera is someone else (a tracker's
+    /// swap): where its own views agree, it stays where they put the person instead of being
+    /// pulled towards the stranger.
+    #[test]
+    fn a_stray_view_does_not_move_a_cluster() {
+        let (_d, scene, synth) = crate::cluster::test_scene::two_people_four_cameras();
+        let of = |person: i64, c: usize| -> Vec<Member> {
+            (0..60).filter_map(|f| Some((c, f, synth.truth[c][f].iter().position(|&q| q == person)?))).collect()
+        };
+        let clean: Vec<Member> = (0..3).flat_map(|c| of(0, c)).collect();
+        let stranger = of(1, 3);
+        let mut stray = clean.clone();
+        stray.extend(stranger.iter().copied());
+        let other: Vec<Member> = (0..3).flat_map(|c| of(1, c)).collect();
+        let t = trajectories(&scene, &[clean.clone(), stray, other]);
+        // frames where the person's three views see them, the stranger's view is there too and the
+        // stranger stands metres away (nearer, two people's rays can agree)
+        let views = |f: usize| clean.iter().filter(|m| m.1 == f).count();
+        let far = |f: i64| t[2].get(&f).is_some_and(|o| (o - t[0][&f]).norm() > 1.5);
+        let frames: Vec<i64> =
+            stranger.iter().map(|m| m.1).filter(|&f| views(f) == 3).map(|f| f as i64).filter(|&f| far(f)).collect();
+        assert!(frames.len() >= 10, "{} frames to compare", frames.len());
+        for f in frames {
+            let (a, b) = (t[0][&f], t[1][&f]);
+            // (the stranger, metres away, moved the mean of the four views' ground points by ~¼ of that)
+            assert!((a - b).norm() < 0.25, "frame {f}: {a:?} moved to {b:?}");
+        }
     }
 
     #[test]
