@@ -209,20 +209,46 @@ pub fn identities_from_edges(
     job.check()?;
     // second pass: whole clusters joined by where they are over time
     job.progress(0.8, "joining clusters by trajectory");
-    let mut ids: Vec<usize> = first.clone();
-    ids.sort();
-    ids.dedup();
-    let pos = |l: usize| ids.binary_search(&l).expect("a label");
-    let mut members: Vec<Vec<trajectory::Member>> = vec![Vec::new(); ids.len()];
-    let mut cspans: Vec<Vec<Span>> = vec![Vec::new(); ids.len()];
-    for (k, t) in tracklets.iter().enumerate() {
-        if spurious.contains(&k) {
-            continue;
+    let of_clusters = |first: &[usize]| {
+        let mut ids: Vec<usize> = first.to_vec();
+        ids.sort();
+        ids.dedup();
+        let mut members: Vec<Vec<trajectory::Member>> = vec![Vec::new(); ids.len()];
+        let mut cspans: Vec<Vec<Span>> = vec![Vec::new(); ids.len()];
+        for (k, t) in tracklets.iter().enumerate() {
+            if spurious.contains(&k) {
+                continue;
+            }
+            let i = ids.binary_search(&first[k]).expect("a label");
+            members[i].extend(t.members.iter().map(|&(f, d)| (t.camera, f, d)));
+            cspans[i].extend(spans[k].iter().copied());
         }
-        let i = pos(first[k]);
-        members[i].extend(t.members.iter().map(|&(f, d)| (t.camera, f, d)));
-        cspans[i].extend(spans[k].iter().copied());
+        let names: Vec<usize> = (0..members.len()).collect();
+        let judge = reentry::Judge::new(scene, &members, &names, None);
+        (ids, members, cspans, judge)
+    };
+    let (mut ids, mut members, mut cspans, mut judge) = of_clusters(&first);
+    // a cluster whose body changes part-way is two people that a tracker's swap chained together
+    // (its tracklet agreed with one person's views, then with another's): split where it changes,
+    // each tracklet going with the side most of it is on
+    let swaps = judge.swap_times(p.reentry.max_doubt);
+    if swaps.iter().any(Option::is_some) {
+        let mut fresh = first.iter().max().map_or(0, |m| m + 1);
+        let mut later: std::collections::HashMap<usize, usize> = Default::default();
+        for (k, t) in tracklets.iter().enumerate() {
+            let i = ids.binary_search(&first[k]).expect("a label");
+            let Some(at) = swaps[i] else { continue };
+            let (c, f) = (t.camera, t.members[t.members.len() / 2].0);
+            if scene.timeline.reference_frame(c, f as f64).is_some_and(|r| r.round() as i64 >= at) {
+                first[k] = *later.entry(i).or_insert_with(|| {
+                    fresh += 1;
+                    fresh - 1
+                });
+            }
+        }
+        (ids, members, cspans, judge) = of_clusters(&first);
     }
+    let pos = |l: usize| ids.binary_search(&l).expect("a label");
     let ccannot: Vec<(usize, usize)> = cannot.iter().map(|&(a, b)| (pos(first[a]), pos(first[b]))).collect();
     // each cluster's mean appearance, where descriptors exist
     let appearance: Option<Vec<Option<Vec<f32>>>> = descriptors.filter(|d| !d.index.is_empty()).map(|d| {
@@ -236,10 +262,10 @@ pub fn identities_from_edges(
             .collect()
     });
     // bodies that say two people keep a leaver and an arrival nearby apart
-    let names: Vec<usize> = (0..members.len()).collect();
-    let judge = reentry::Judge::new(scene, &members, &names, None);
     let unlike = |a: usize, b: usize| judge.shape_llr(a, b).is_some_and(|l| l < 0.0);
     let joined = join_by_trajectory(scene, &members, &cspans, &ccannot, appearance.as_deref(), &unlike, &p.trajectory);
+    // and the joins that made one person of two bodies undone
+    let joined = judge.split_swaps(&joined, p.reentry.max_doubt);
     let mut labels: Vec<Option<usize>> =
         first.iter().enumerate().map(|(k, &l)| (!spurious.contains(&k)).then(|| joined[pos(l)])).collect();
     job.check()?;

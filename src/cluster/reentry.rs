@@ -554,6 +554,103 @@ impl Judge {
     }
 }
 
+impl Judge {
+    /// Where each cluster's body turns into someone else's (a reference frame; None: it does not):
+    /// the shapes before and after are compared at moments 10 s apart (or a sixtieth of the
+    /// presence, if longer), and the most different pair is taken when the chance that both are
+    /// one person is under `max_doubt` (the bound a join across a gap must meet), then the moment
+    /// refined to half a second within a step of it. (No correction for the many moments tried:
+    /// the shape model's ratio is bounded — far tails say "unlikely", not "impossible" — and one
+    /// would make no split possible: on a 10-minute take a swap 119 standard errors apart has a
+    /// ratio of −3.0, the clusters that are one person +1.2 or more.)
+    pub fn swap_times(&self, max_doubt: f64) -> Vec<Option<i64>> {
+        let Some(model) = self.models.shape.as_ref() else { return vec![None; self.bodies.len()] };
+        let fps = self.fps;
+        self.bodies
+            .par_iter()
+            .map(|b| {
+                let b = b.as_ref()?;
+                let (lo, hi) = (b.runs[0].0, b.runs[b.runs.len() - 1].1);
+                let step = ((10.0 * fps) as i64).max((hi - lo) / 60).max(1);
+                let distance = |t: i64| shape_distance(&shape(b, lo, t - 1), &shape(b, t, hi), &self.models.floor);
+                let coarse: Vec<(f64, i64)> = (1..)
+                    .map(|k| lo + k * step)
+                    .take_while(|&t| t <= hi - step)
+                    .filter_map(|t| Some((distance(t)?, t)))
+                    .collect();
+                let &(d, t) = coarse.iter().max_by(|x, y| x.0.total_cmp(&y.0).then(y.1.cmp(&x.1)))?;
+                let one_person = 1.0 / (1.0 + model.llr(d).exp().recip());
+                if one_person > max_doubt {
+                    return None;
+                }
+                let half = ((fps / 2.0) as usize).max(1);
+                (t - step + 1..t + step)
+                    .step_by(half)
+                    .filter(|&u| u > lo && u <= hi)
+                    .filter_map(|u| Some((distance(u)?, u)))
+                    .max_by(|x, y| x.0.total_cmp(&y.0).then(y.1.cmp(&x.1)))
+                    .map(|(_, u)| u)
+            })
+            .collect()
+    }
+
+    /// The trajectory join's people (`labels[i]`: the person of cluster i) split where body shape
+    /// says that the earlier and the later part are two people — a handover to the wrong body at
+    /// a crossing, which nothing later undoes and which carries one person's identity on as
+    /// someone else's for the rest of the take. Each person's clusters in order of start; of the
+    /// splits into an earlier and a later part, the one whose shapes differ most is made when the
+    /// chance that both parts are one person is under `max_doubt`, and the parts are looked at
+    /// again.
+    pub fn split_swaps(&self, labels: &[usize], max_doubt: f64) -> Vec<usize> {
+        let mut out = labels.to_vec();
+        let Some(model) = self.models.shape.as_ref() else { return out };
+        let body = |i: usize| self.bodies[i].as_ref().expect("a body");
+        let mut groups: BTreeMap<usize, Vec<usize>> = BTreeMap::new();
+        for (i, &l) in labels.iter().enumerate() {
+            if self.bodies[i].is_some() {
+                groups.entry(l).or_default().push(i);
+            }
+        }
+        let shape_of = |g: &[usize]| -> Shape {
+            (0..BONES.len())
+                .map(|k| {
+                    estimate(&g.iter().flat_map(|&i| body(i).lengths[k].iter().map(|x| x.1)).collect::<Vec<f64>>())
+                })
+                .collect()
+        };
+        let mut fresh = labels.iter().max().map_or(0, |m| m + 1);
+        let mut work: Vec<Vec<usize>> = groups.into_values().filter(|g| g.len() >= 2).collect();
+        while let Some(mut g) = work.pop() {
+            if g.len() < 2 {
+                continue;
+            }
+            g.sort_by_key(|&i| (body(i).runs[0].0, i));
+            let splits: Vec<(f64, usize)> = (1..g.len())
+                .into_par_iter()
+                .filter_map(|at| {
+                    let d = shape_distance(&shape_of(&g[..at]), &shape_of(&g[at..]), &self.models.floor)?;
+                    Some((model.llr(d), at))
+                })
+                .collect();
+            let Some(&(llr, at)) = splits.iter().min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1))) else {
+                continue;
+            };
+            let one_person = 1.0 / (1.0 + (-llr).exp());
+            if one_person > max_doubt {
+                continue;
+            }
+            for &i in &g[at..] {
+                out[i] = fresh;
+            }
+            fresh += 1;
+            work.push(g[at..].to_vec());
+            g.truncate(at);
+            work.push(g);
+        }
+        out
+    }
+}
+
 /// Joins clusters (`labels`, per tracklet) that are one person seen before and after a gap.
 /// `vetoed`: label pairs never joined (geometry's evidence against them, a human's cannot-link).
 pub fn join_reentries(
@@ -737,6 +834,80 @@ mod tests {
         // a systematic floor shrinks it
         assert!(shape_distance(&a, &b, &[0.01; 4]).unwrap() < 0.7);
         assert!(shape_distance(&a[..2], &b[..2], &[0.0; 2]).is_none());
+    }
+
+    /// Two people seen by four cameras, each in two halves: joined the wrong way round (each
+    /// person's first half handed over to the other's second half), body shape splits both joins
+    /// apart again; joined rightly, nothing is split.
+    #[test]
+    fn a_handover_to_another_body_is_split_and_a_right_one_is_not() {
+        let (_d, scene, synth) = crate::cluster::test_scene::two_people_four_cameras();
+        let truth = &synth.truth;
+        let of = |person: i64, frames: std::ops::Range<usize>| -> Vec<Member> {
+            let mut m = Vec::new();
+            for c in 0..4 {
+                for f in frames.clone() {
+                    if let Some(d) = truth[c][f].iter().position(|&q| q == person) {
+                        m.push((c, f, d));
+                    }
+                }
+            }
+            m
+        };
+        // clusters: 0 = person 0 early, 1 = person 1 late, 2 = person 0 late, 3 = person 1 early
+        let members = vec![of(0, 0..30), of(1, 30..60), of(0, 30..60), of(1, 0..30)];
+        let judge = Judge::new(&scene, &members, &[0, 1, 2, 3], None);
+        assert!(judge.models.shape.is_some(), "a shape model measured on the scene");
+        let swapped = judge.split_swaps(&[0, 0, 1, 1], 0.1);
+        assert_ne!(swapped[0], swapped[1], "{swapped:?}");
+        assert_ne!(swapped[2], swapped[3], "{swapped:?}");
+        assert_eq!(judge.split_swaps(&[0, 1, 0, 1], 0.1), vec![0, 1, 0, 1], "one person each: left as it is");
+    }
+
+    /// A 30-s take of two people: one cluster holds person 0 for its first half and person 1 for
+    /// its second (a tracker's swap chained them), eight others are one person each; the body
+    /// changes where the swap is, and nowhere in the others.
+    #[test]
+    fn a_body_that_turns_into_another_is_found_where_it_does() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = crate::synth::SynthParams {
+            seed: 4,
+            people: 2,
+            bystanders: 0,
+            cameras: 4,
+            frames: 900,
+            ..Default::default()
+        };
+        let synth = crate::synth::generate(&p);
+        crate::synth::write_scene(&synth, dir.path()).unwrap();
+        let mut scene = crate::ingest::open_scene(dir.path()).unwrap();
+        scene.timeline.offsets = vec![Some(0.0); 4];
+        let truth = &synth.truth;
+        let of = |person: i64, cams: [usize; 2], frames: std::ops::Range<usize>| -> Vec<Member> {
+            let mut m = Vec::new();
+            for c in cams {
+                for f in frames.clone() {
+                    if let Some(d) = truth[c][f].iter().position(|&q| q == person) {
+                        m.push((c, f, d));
+                    }
+                }
+            }
+            m
+        };
+        let mut members: Vec<Vec<Member>> = Vec::new();
+        for cams in [[0, 1], [2, 3], [0, 2], [1, 3]] {
+            members.push(of(0, cams, 0..900));
+            members.push(of(1, cams, 0..900));
+        }
+        let mut swapped = of(0, [0, 3], 0..450);
+        swapped.extend(of(1, [0, 3], 450..900));
+        members.push(swapped);
+        let names: Vec<usize> = (0..members.len()).collect();
+        let judge = Judge::new(&scene, &members, &names, None);
+        let times = judge.swap_times(0.1);
+        assert!(times[..8].iter().all(Option::is_none), "{times:?}");
+        let at = times[8].expect("the swap is found");
+        assert!((at - 450).abs() <= 30, "found at {at}");
     }
 
     #[test]
