@@ -218,20 +218,25 @@ mod tests {
         (dir, scene, members, spans)
     }
 
+    /// `join_blocked` with the default parameters; `protected` and `cannot` as a human left them.
+    fn blocked(
+        scene: &Scene,
+        labels: &mut [Option<usize>],
+        members: &[Vec<Member>],
+        spans: &[Span],
+        protected: &HashSet<usize>,
+        cannot: &[(usize, usize)],
+    ) -> usize {
+        let human = Decided { protected, cannot };
+        join_blocked(scene, labels, spans, members, human, &TP::default(), &ResolveParams::default())
+    }
+
     #[test]
     fn a_join_blocked_by_a_short_stray_tracklet_is_made_without_it() {
         let (_d, scene, members, spans) = split_person(5);
         assert!(members.iter().all(|m| m.len() >= 5), "every tracklet has detections");
         let mut labels = vec![Some(0), Some(0), Some(1), Some(1), Some(1)];
-        let n = join_blocked(
-            &scene,
-            &mut labels,
-            &spans,
-            &members,
-            Decided { protected: &HashSet::new(), cannot: &[] },
-            &TP::default(),
-            &ResolveParams::default(),
-        );
+        let n = blocked(&scene, &mut labels, &members, &spans, &HashSet::new(), &[]);
         assert_eq!(n, 1);
         assert!(labels[..4].iter().all(|l| *l == labels[0] && l.is_some()), "{labels:?}");
         assert!(
@@ -259,15 +264,7 @@ mod tests {
             members.iter().map(|m| Span { camera: m[0].0, first: m[0].1, last: m.last().unwrap().1 }).collect();
         assert!(spans[..2].iter().any(|s| s.overlaps(&spans[4])), "the stray tracklet blocks the join");
         let mut labels = vec![Some(0), Some(0), Some(1), Some(1), Some(1)];
-        let n = join_blocked(
-            &scene,
-            &mut labels,
-            &spans,
-            &members,
-            Decided { protected: &HashSet::new(), cannot: &[] },
-            &TP::default(),
-            &ResolveParams::default(),
-        );
+        let n = blocked(&scene, &mut labels, &members, &spans, &HashSet::new(), &[]);
         assert_eq!(n, 1, "{labels:?}");
         assert!(labels[..4].iter().all(|l| *l == labels[0]), "{labels:?}");
         assert_ne!(labels[4], labels[0], "the stray tracklet is left out");
@@ -278,39 +275,15 @@ mod tests {
         let (_d, scene, members, spans) = split_person(15);
         let mut labels = vec![Some(0), Some(0), Some(1), Some(1), Some(1)];
         let before = labels.clone();
-        join_blocked(
-            &scene,
-            &mut labels,
-            &spans,
-            &members,
-            Decided { protected: &HashSet::new(), cannot: &[] },
-            &TP::default(),
-            &ResolveParams::default(),
-        );
+        blocked(&scene, &mut labels, &members, &spans, &HashSet::new(), &[]);
         assert_eq!(labels, before, "15 stray detections (> 10 % of the smaller half) are too many to evict");
         let (_d, scene, members, spans) = split_person(5);
         let mut labels = vec![Some(0), Some(0), Some(1), Some(1), Some(1)];
         let protected: HashSet<usize> = [4].into();
-        join_blocked(
-            &scene,
-            &mut labels,
-            &spans,
-            &members,
-            Decided { protected: &protected, cannot: &[] },
-            &TP::default(),
-            &ResolveParams::default(),
-        );
+        blocked(&scene, &mut labels, &members, &spans, &protected, &[]);
         assert_eq!(labels, before, "a tracklet a human placed is never evicted");
         let mut labels = before.clone();
-        join_blocked(
-            &scene,
-            &mut labels,
-            &spans,
-            &members,
-            Decided { protected: &HashSet::new(), cannot: &[(0, 2)] },
-            &TP::default(),
-            &ResolveParams::default(),
-        );
+        blocked(&scene, &mut labels, &members, &spans, &HashSet::new(), &[(0, 2)]);
         assert_eq!(labels, before, "a human cannot-link holds");
     }
 
