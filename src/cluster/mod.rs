@@ -275,16 +275,8 @@ pub fn identities_from_edges(
     let tracklet_members: Vec<Vec<trajectory::Member>> =
         tracklets.iter().map(|t| t.members.iter().map(|&(f, d)| (t.camera, f, d)).collect()).collect();
     let flat_spans: Vec<Span> = spans.iter().map(|s| s[0]).collect();
-    resolve::join_blocked(
-        scene,
-        &mut labels,
-        &flat_spans,
-        &tracklet_members,
-        resolve::Decided { protected: &protected, cannot },
-        &p.trajectory,
-        &p.resolve,
-    );
     let decided = resolve::Decided { protected: &protected, cannot };
+    resolve::join_blocked(scene, &mut labels, &flat_spans, &tracklet_members, decided, &p.trajectory, &p.resolve);
     resolve::absorb_fragments(scene, &mut labels, &flat_spans, &tracklet_members, decided, &p.resolve);
     job.check()?;
     if let Some(d) = descriptors.filter(|d| p.appearance_joins && !d.index.is_empty()) {

@@ -552,9 +552,7 @@ impl Judge {
         let d = shape_distance(&x.whole_shape, &y.whole_shape, &self.models.floor)?;
         Some(self.models.shape.as_ref()?.llr(d))
     }
-}
 
-impl Judge {
     /// Where each cluster's body turns into someone else's (a reference frame; None: it does not):
     /// the shapes before and after are compared at moments 10 s apart (or a sixtieth of the
     /// presence, if longer), and the most different pair is taken when the chance that both are
@@ -809,6 +807,7 @@ pub fn join_reentries(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::cluster::test_scene::seen;
 
     #[test]
     fn runs_and_shared_frames() {
@@ -842,18 +841,7 @@ mod tests {
     #[test]
     fn a_handover_to_another_body_is_split_and_a_right_one_is_not() {
         let (_d, scene, synth) = crate::cluster::test_scene::two_people_four_cameras();
-        let truth = &synth.truth;
-        let of = |person: i64, frames: std::ops::Range<usize>| -> Vec<Member> {
-            let mut m = Vec::new();
-            for c in 0..4 {
-                for f in frames.clone() {
-                    if let Some(d) = truth[c][f].iter().position(|&q| q == person) {
-                        m.push((c, f, d));
-                    }
-                }
-            }
-            m
-        };
+        let of = |person: i64, frames: std::ops::Range<usize>| seen(&synth, person, &[0, 1, 2, 3], frames);
         // clusters: 0 = person 0 early, 1 = person 1 late, 2 = person 0 late, 3 = person 1 early
         let members = vec![of(0, 0..30), of(1, 30..60), of(0, 30..60), of(1, 0..30)];
         let judge = Judge::new(&scene, &members, &[0, 1, 2, 3], None);
@@ -869,31 +857,8 @@ mod tests {
     /// changes where the swap is, and nowhere in the others.
     #[test]
     fn a_body_that_turns_into_another_is_found_where_it_does() {
-        let dir = tempfile::tempdir().unwrap();
-        let p = crate::synth::SynthParams {
-            seed: 4,
-            people: 2,
-            bystanders: 0,
-            cameras: 4,
-            frames: 900,
-            ..Default::default()
-        };
-        let synth = crate::synth::generate(&p);
-        crate::synth::write_scene(&synth, dir.path()).unwrap();
-        let mut scene = crate::ingest::open_scene(dir.path()).unwrap();
-        scene.timeline.offsets = vec![Some(0.0); 4];
-        let truth = &synth.truth;
-        let of = |person: i64, cams: [usize; 2], frames: std::ops::Range<usize>| -> Vec<Member> {
-            let mut m = Vec::new();
-            for c in cams {
-                for f in frames.clone() {
-                    if let Some(d) = truth[c][f].iter().position(|&q| q == person) {
-                        m.push((c, f, d));
-                    }
-                }
-            }
-            m
-        };
+        let (_d, scene, synth) = crate::cluster::test_scene::two_people_four_cameras_for(900);
+        let of = |person: i64, cams: [usize; 2], frames: std::ops::Range<usize>| seen(&synth, person, &cams, frames);
         let mut members: Vec<Vec<Member>> = Vec::new();
         for cams in [[0, 1], [2, 3], [0, 2], [1, 3]] {
             members.push(of(0, cams, 0..900));
