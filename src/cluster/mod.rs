@@ -276,7 +276,26 @@ pub fn identities_from_edges(
         tracklets.iter().map(|t| t.members.iter().map(|&(f, d)| (t.camera, f, d)).collect()).collect();
     let flat_spans: Vec<Span> = spans.iter().map(|s| s[0]).collect();
     let decided = resolve::Decided { protected: &protected, cannot };
-    resolve::join_blocked(scene, &mut labels, &flat_spans, &tracklet_members, decided, &p.trajectory, &p.resolve);
+    // — never two that body shape says are two people: a swap split where the two stood
+    // together would be undone
+    let bodies_of = |ts: &[usize]| -> Vec<usize> {
+        let mut v: Vec<usize> = ts.iter().map(|&k| pos(first[k])).collect();
+        v.sort_unstable();
+        v.dedup();
+        v
+    };
+    let unlike_groups =
+        |a: &[usize], b: &[usize]| judge.groups_shape_llr(&bodies_of(a), &bodies_of(b)).is_some_and(|l| l < 0.0);
+    resolve::join_blocked(
+        scene,
+        &mut labels,
+        &flat_spans,
+        &tracklet_members,
+        decided,
+        &unlike_groups,
+        &p.trajectory,
+        &p.resolve,
+    );
     resolve::absorb_fragments(scene, &mut labels, &flat_spans, &tracklet_members, decided, &p.resolve);
     job.check()?;
     if let Some(d) = descriptors.filter(|d| p.appearance_joins && !d.index.is_empty()) {

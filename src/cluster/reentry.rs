@@ -553,6 +553,21 @@ impl Judge {
         Some(self.models.shape.as_ref()?.llr(d))
     }
 
+    /// The shape of the bodies of clusters `g` taken as one.
+    fn group_shape(&self, g: &[usize]) -> Shape {
+        let bodies: Vec<&Body> = g.iter().filter_map(|&i| self.bodies[i].as_ref()).collect();
+        (0..BONES.len())
+            .map(|k| estimate(&bodies.iter().flat_map(|b| b.lengths[k].iter().map(|x| x.1)).collect::<Vec<f64>>()))
+            .collect()
+    }
+
+    /// The body-shape ratio one person : two of the clusters `a` taken as one and the clusters `b`
+    /// taken as one (None as for `shape_llr`).
+    pub fn groups_shape_llr(&self, a: &[usize], b: &[usize]) -> Option<f64> {
+        let d = shape_distance(&self.group_shape(a), &self.group_shape(b), &self.models.floor)?;
+        Some(self.models.shape.as_ref()?.llr(d))
+    }
+
     /// Where each cluster's body turns into someone else's (a reference frame; None: it does not):
     /// the shapes before and after are compared at moments 10 s apart (or a sixtieth of the
     /// presence, if longer), and the most different pair is taken when the chance that both are
@@ -578,6 +593,12 @@ impl Judge {
                     .collect();
                 let &(d, t) = coarse.iter().max_by(|x, y| x.0.total_cmp(&y.0).then(y.1.cmp(&x.1)))?;
                 let one_person = 1.0 / (1.0 + model.llr(d).exp().recip());
+                if std::env::var_os("TROUPE_DEBUG").is_some() && one_person <= max_doubt {
+                    eprintln!(
+                        "reentry: swap in {:?} ({} dets, {lo}..{hi}) at {t}: {d:.1} SE, P(one) {one_person:.3}",
+                        b.labels, b.detections
+                    );
+                }
                 if one_person > max_doubt {
                     return None;
                 }
@@ -609,13 +630,7 @@ impl Judge {
                 groups.entry(l).or_default().push(i);
             }
         }
-        let shape_of = |g: &[usize]| -> Shape {
-            (0..BONES.len())
-                .map(|k| {
-                    estimate(&g.iter().flat_map(|&i| body(i).lengths[k].iter().map(|x| x.1)).collect::<Vec<f64>>())
-                })
-                .collect()
-        };
+        let shape_of = |g: &[usize]| self.group_shape(g);
         let mut fresh = labels.iter().max().map_or(0, |m| m + 1);
         let mut work: Vec<Vec<usize>> = groups.into_values().filter(|g| g.len() >= 2).collect();
         while let Some(mut g) = work.pop() {
@@ -636,6 +651,10 @@ impl Judge {
             let one_person = 1.0 / (1.0 + (-llr).exp());
             if one_person > max_doubt {
                 continue;
+            }
+            if std::env::var_os("TROUPE_DEBUG").is_some() {
+                let names = |s: &[usize]| s.iter().map(|&i| body(i).labels[0]).collect::<Vec<_>>();
+                eprintln!("reentry: split {:?} | {:?}: P(one) {one_person:.3}", names(&g[..at]), names(&g[at..]));
             }
             for &i in &g[at..] {
                 out[i] = fresh;
@@ -873,6 +892,29 @@ mod tests {
         assert!(times[..8].iter().all(Option::is_none), "{times:?}");
         let at = times[8].expect("the swap is found");
         assert!((at - 450).abs() <= 30, "found at {at}");
+    }
+
+    /// Groups of clusters compared as wholes (what `resolve::join_blocked` asks before a join): one
+    /// person's earlier and later clusters are one body, two people's groups are two.
+    #[test]
+    fn groups_of_clusters_are_one_body_or_two() {
+        let (_d, scene, synth) = crate::cluster::test_scene::two_people_four_cameras_for(900);
+        let mut members: Vec<Vec<Member>> = Vec::new();
+        for cams in [[0, 1], [2, 3]] {
+            for frames in [0..300, 300..600, 600..900] {
+                members.push(seen(&synth, 0, &cams, frames.clone()));
+                members.push(seen(&synth, 1, &cams, frames));
+            }
+        }
+        let names: Vec<usize> = (0..members.len()).collect();
+        let judge = Judge::new(&scene, &members, &names, None);
+        // person 0's clusters are the even ones: cameras 0–1 then 2–3, each over three stretches
+        let same = judge.groups_shape_llr(&[0, 2], &[4]).expect("both seen by two cameras");
+        assert!(same > 0.0, "one person, earlier and later: {same}");
+        let two = judge.groups_shape_llr(&[0, 2, 4], &[1, 3, 5]).expect("both seen by two cameras");
+        assert!(two < 0.0, "two people: {two}");
+        let two_later = judge.groups_shape_llr(&[0, 2], &[5]).expect("both seen by two cameras");
+        assert!(two_later < 0.0, "two people, one after the other: {two_later}");
     }
 
     #[test]

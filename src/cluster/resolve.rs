@@ -67,13 +67,17 @@ fn overlaps(a: &Span, b: &Span) -> bool {
 /// `labels[k]`: tracklet k's cluster (None: spurious/unassigned); `span`/`size` per tracklet;
 /// `members(cluster)` via `tracklet_members`; `human`'s protected tracklets are never evicted
 /// and its cannot-links never joined; `together`: the trajectory join's parameters, whose
-/// evidence of two clusters standing in one place picks the candidates. Rewrites `labels`.
+/// evidence of two clusters standing in one place picks the candidates; `unlike(a, b)`: the
+/// tracklets `a` and `b` are two bodies (their shapes say two people: a swap split at a crossing
+/// where the two stood together, which joined here would be undone). Rewrites `labels`.
+#[allow(clippy::too_many_arguments)]
 pub fn join_blocked(
     scene: &Scene,
     labels: &mut [Option<usize>],
     spans: &[Span],
     tracklet_members: &[Vec<Member>],
     human: Decided,
+    unlike: &dyn Fn(&[usize], &[usize]) -> bool,
     together: &super::TrajectoryParams,
     p: &ResolveParams,
 ) -> usize {
@@ -111,6 +115,9 @@ pub fn join_blocked(
                 .collect()
         };
         let (ta, tb) = (in_group(ra), in_group(rb));
+        if unlike(&ta, &tb) {
+            continue;
+        }
         let size = |ts: &[usize]| ts.iter().map(|&k| tracklet_members[k].len()).sum::<usize>();
         let mut evict: HashSet<usize> = HashSet::new();
         for &x in &ta {
@@ -227,8 +234,21 @@ mod tests {
         protected: &HashSet<usize>,
         cannot: &[(usize, usize)],
     ) -> usize {
+        blocked_unless(scene, labels, members, spans, protected, cannot, &|_, _| false)
+    }
+
+    /// The same, with what body shape says of two groups of tracklets.
+    fn blocked_unless(
+        scene: &Scene,
+        labels: &mut [Option<usize>],
+        members: &[Vec<Member>],
+        spans: &[Span],
+        protected: &HashSet<usize>,
+        cannot: &[(usize, usize)],
+        unlike: &dyn Fn(&[usize], &[usize]) -> bool,
+    ) -> usize {
         let human = Decided { protected, cannot };
-        join_blocked(scene, labels, spans, members, human, &TP::default(), &ResolveParams::default())
+        join_blocked(scene, labels, spans, members, human, unlike, &TP::default(), &ResolveParams::default())
     }
 
     #[test]
@@ -264,10 +284,17 @@ mod tests {
             members.iter().map(|m| Span { camera: m[0].0, first: m[0].1, last: m.last().unwrap().1 }).collect();
         assert!(spans[..2].iter().any(|s| s.overlaps(&spans[4])), "the stray tracklet blocks the join");
         let mut labels = vec![Some(0), Some(0), Some(1), Some(1), Some(1)];
+        let before = labels.clone();
         let n = blocked(&scene, &mut labels, &members, &spans, &HashSet::new(), &[]);
         assert_eq!(n, 1, "{labels:?}");
         assert!(labels[..4].iter().all(|l| *l == labels[0]), "{labels:?}");
         assert_ne!(labels[4], labels[0], "the stray tracklet is left out");
+        // the same halves when their bodies say two people (a swap split where two stood
+        // together): left apart, the stray tracklet where it was
+        let mut labels = before.clone();
+        let unlike = |a: &[usize], b: &[usize]| a.contains(&0) != b.contains(&0);
+        let n = blocked_unless(&scene, &mut labels, &members, &spans, &HashSet::new(), &[], &unlike);
+        assert_eq!((n, &labels), (0, &before));
     }
 
     #[test]
