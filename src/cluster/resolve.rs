@@ -225,20 +225,9 @@ mod tests {
         (dir, scene, members, spans)
     }
 
-    /// `join_blocked` with the default parameters; `protected` and `cannot` as a human left them.
+    /// `join_blocked` with the default parameters; `protected` and `cannot` as a human left them,
+    /// `unlike` what body shape says of two groups of tracklets.
     fn blocked(
-        scene: &Scene,
-        labels: &mut [Option<usize>],
-        members: &[Vec<Member>],
-        spans: &[Span],
-        protected: &HashSet<usize>,
-        cannot: &[(usize, usize)],
-    ) -> usize {
-        blocked_unless(scene, labels, members, spans, protected, cannot, &|_, _| false)
-    }
-
-    /// The same, with what body shape says of two groups of tracklets.
-    fn blocked_unless(
         scene: &Scene,
         labels: &mut [Option<usize>],
         members: &[Vec<Member>],
@@ -256,7 +245,7 @@ mod tests {
         let (_d, scene, members, spans) = split_person(5);
         assert!(members.iter().all(|m| m.len() >= 5), "every tracklet has detections");
         let mut labels = vec![Some(0), Some(0), Some(1), Some(1), Some(1)];
-        let n = blocked(&scene, &mut labels, &members, &spans, &HashSet::new(), &[]);
+        let n = blocked(&scene, &mut labels, &members, &spans, &HashSet::new(), &[], &|_, _| false);
         assert_eq!(n, 1);
         assert!(labels[..4].iter().all(|l| *l == labels[0] && l.is_some()), "{labels:?}");
         assert!(
@@ -285,7 +274,7 @@ mod tests {
         assert!(spans[..2].iter().any(|s| s.overlaps(&spans[4])), "the stray tracklet blocks the join");
         let mut labels = vec![Some(0), Some(0), Some(1), Some(1), Some(1)];
         let before = labels.clone();
-        let n = blocked(&scene, &mut labels, &members, &spans, &HashSet::new(), &[]);
+        let n = blocked(&scene, &mut labels, &members, &spans, &HashSet::new(), &[], &|_, _| false);
         assert_eq!(n, 1, "{labels:?}");
         assert!(labels[..4].iter().all(|l| *l == labels[0]), "{labels:?}");
         assert_ne!(labels[4], labels[0], "the stray tracklet is left out");
@@ -293,7 +282,7 @@ mod tests {
         // together): left apart, the stray tracklet where it was
         let mut labels = before.clone();
         let unlike = |a: &[usize], b: &[usize]| a.contains(&0) != b.contains(&0);
-        let n = blocked_unless(&scene, &mut labels, &members, &spans, &HashSet::new(), &[], &unlike);
+        let n = blocked(&scene, &mut labels, &members, &spans, &HashSet::new(), &[], &unlike);
         assert_eq!((n, &labels), (0, &before));
     }
 
@@ -302,15 +291,15 @@ mod tests {
         let (_d, scene, members, spans) = split_person(15);
         let mut labels = vec![Some(0), Some(0), Some(1), Some(1), Some(1)];
         let before = labels.clone();
-        blocked(&scene, &mut labels, &members, &spans, &HashSet::new(), &[]);
+        blocked(&scene, &mut labels, &members, &spans, &HashSet::new(), &[], &|_, _| false);
         assert_eq!(labels, before, "15 stray detections (> 10 % of the smaller half) are too many to evict");
         let (_d, scene, members, spans) = split_person(5);
         let mut labels = vec![Some(0), Some(0), Some(1), Some(1), Some(1)];
         let protected: HashSet<usize> = [4].into();
-        blocked(&scene, &mut labels, &members, &spans, &protected, &[]);
+        blocked(&scene, &mut labels, &members, &spans, &protected, &[], &|_, _| false);
         assert_eq!(labels, before, "a tracklet a human placed is never evicted");
         let mut labels = before.clone();
-        blocked(&scene, &mut labels, &members, &spans, &HashSet::new(), &[(0, 2)]);
+        blocked(&scene, &mut labels, &members, &spans, &HashSet::new(), &[(0, 2)], &|_, _| false);
         assert_eq!(labels, before, "a human cannot-link holds");
     }
 

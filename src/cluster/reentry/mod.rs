@@ -18,12 +18,14 @@
 use super::appearance::{LinkModel, LIMIT};
 use super::trajectory::{median, trajectories, Member};
 use crate::descriptor::Descriptors;
-use crate::geometry::{project_pose, triangulate_dlt, View};
 use crate::io::truth_csv::Tracklet;
-use crate::scene::{Layout, Scene};
-use nalgebra::{Vector2, Vector3};
+use crate::scene::Scene;
+use nalgebra::Vector2;
 use rayon::prelude::*;
 use std::collections::{BTreeMap, HashMap, HashSet};
+
+mod shape;
+use shape::{bone_lengths, estimate, shape_distance, Estimate, Shape, BONES};
 
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct ReentryParams {
@@ -83,32 +85,6 @@ impl Report {
     }
 }
 
-/// Bones whose lengths make up a body's shape; left and right pooled (swaps do not matter). Only
-/// rigid ones: neck to hips shortens as the hips drop in a run or the back bends.
-const BONES: [&[(&str, &str)]; 6] = [
-    &[("LShoulder", "RShoulder")],
-    &[("LHip", "RHip")],
-    &[("LShoulder", "LElbow"), ("RShoulder", "RElbow")],
-    &[("LElbow", "LWrist"), ("RElbow", "RWrist")],
-    &[("LHip", "LKnee"), ("RHip", "RKnee")],
-    &[("LKnee", "LAnkle"), ("RKnee", "RAnkle")],
-];
-
-/// A joint of the layout, or the middle of the hips where the layout has no MidHip.
-#[derive(Clone, Copy)]
-enum Point {
-    Joint(usize),
-    Middle(usize, usize),
-}
-
-fn point(layout: Layout, name: &str) -> Option<Point> {
-    match (layout.joint_index(name), name) {
-        (Some(j), _) => Some(Point::Joint(j)),
-        (None, "MidHip") => Some(Point::Middle(layout.joint_index("LHip")?, layout.joint_index("RHip")?)),
-        _ => None,
-    }
-}
-
 /// A cluster's body: when it is present, its bone lengths frame by frame, its look, its path.
 #[derive(Clone)]
 struct Body {
@@ -134,27 +110,6 @@ impl Body {
     }
 }
 
-/// One estimate per bone.
-type Shape = Vec<Option<Estimate>>;
-
-/// A robust location and its standard error.
-#[derive(Clone, Copy)]
-struct Estimate {
-    value: f64,
-    se: f64,
-}
-
-/// Median and its standard error (1.2533 σ/√n, σ from the median absolute deviation) of at least
-/// five samples.
-fn estimate(samples: &[f64]) -> Option<Estimate> {
-    if samples.len() < 5 {
-        return None;
-    }
-    let m = median(samples.to_vec());
-    let sigma = 1.4826 * median(samples.iter().map(|x| (x - m).abs()).collect());
-    Some(Estimate { value: m, se: 1.2533 * sigma.max(1e-4) / (samples.len() as f64).sqrt() })
-}
-
 /// A body's shape: one estimate per bone (from the samples in frames `lo..=hi`).
 fn shape(b: &Body, lo: i64, hi: i64) -> Vec<Option<Estimate>> {
     b.lengths
@@ -164,21 +119,6 @@ fn shape(b: &Body, lo: i64, hi: i64) -> Vec<Option<Estimate>> {
             estimate(&v)
         })
         .collect()
-}
-
-/// How far apart two shapes are in standard errors (`floor²` added per bone: the systematic part
-/// the samples do not show): the root mean square over the bones both have, at least three.
-fn shape_distance(a: &[Option<Estimate>], b: &[Option<Estimate>], floor: &[f64]) -> Option<f64> {
-    let z2: Vec<f64> = a
-        .iter()
-        .zip(b)
-        .zip(floor)
-        .filter_map(|((x, y), f)| {
-            let (x, y) = (x.as_ref()?, y.as_ref()?);
-            Some((x.value - y.value).powi(2) / (x.se.powi(2) + y.se.powi(2) + f * f))
-        })
-        .collect();
-    (z2.len() >= 3).then(|| (z2.iter().sum::<f64>() / z2.len() as f64).sqrt())
 }
 
 fn unit_mean<'a>(rows: impl Iterator<Item = &'a Vec<f32>>) -> Option<Vec<f32>> {
@@ -225,73 +165,6 @@ fn shared_frames(a: &[(i64, i64)], b: &[(i64, i64)]) -> i64 {
         }
     }
     n
-}
-
-/// Triangulated bone lengths of one cluster, frame by frame (a joint needs two cameras whose rays
-/// it reprojects onto within 25 px at 960 wide; a wrongly paired detection does not).
-fn bone_lengths(scene: &Scene, members: &[Member]) -> Vec<Vec<(i64, f64)>> {
-    let Some(layout) = scene.layout else { return vec![Vec::new(); BONES.len()] };
-    let mut by_frame: BTreeMap<i64, Vec<Member>> = BTreeMap::new();
-    for &(c, f, d) in members {
-        if let Some(t) = scene.timeline.reference_frame(c, f as f64) {
-            by_frame.entry(t.round() as i64).or_default().push((c, f, d));
-        }
-    }
-    let bones: Vec<Vec<(Point, Point)>> = BONES
-        .iter()
-        .map(|sides| sides.iter().filter_map(|(a, b)| Some((point(layout, a)?, point(layout, b)?))).collect())
-        .collect();
-    let mut out = vec![Vec::new(); BONES.len()];
-    for (&t, ms) in &by_frame {
-        let mut cams: Vec<usize> = ms.iter().map(|m| m.0).collect();
-        cams.sort_unstable();
-        cams.dedup();
-        if cams.len() < 2 {
-            continue;
-        }
-        let mut cache: HashMap<usize, Option<Vector3<f64>>> = HashMap::new();
-        let mut joint = |j: usize| -> Option<Vector3<f64>> {
-            *cache.entry(j).or_insert_with(|| {
-                // one view per camera: its most confident detection of the joint
-                let mut best: HashMap<usize, View> = HashMap::new();
-                for &(c, f, d) in ms {
-                    let Some(k) = scene.poses[c].at(f).get(d).and_then(|det| det.keypoints.get(j)) else {
-                        continue;
-                    };
-                    if !(k.visible() && k.c > 0.3) {
-                        continue;
-                    }
-                    let v = View {
-                        camera: &scene.cameras[c],
-                        pose: scene.cameras[c].pose(f),
-                        pixel: Vector2::new(k.x as f64, k.y as f64),
-                        weight: k.c as f64,
-                    };
-                    if best.get(&c).is_none_or(|b| b.weight < v.weight) {
-                        best.insert(c, v);
-                    }
-                }
-                let views: Vec<View> = best.into_values().collect();
-                let x = triangulate_dlt(&views)?;
-                let ok = views.iter().all(|v| {
-                    let tol = 25.0 * v.camera.width as f64 / 960.0;
-                    project_pose(v.camera, v.pose, x).is_some_and(|p| (p - v.pixel).norm() < tol)
-                });
-                ok.then_some(x)
-            })
-        };
-        let mut at = |p: Point| match p {
-            Point::Joint(j) => joint(j),
-            Point::Middle(a, b) => Some(0.5 * (joint(a)? + joint(b)?)),
-        };
-        for (k, sides) in bones.iter().enumerate() {
-            let ls: Vec<f64> = sides.iter().filter_map(|&(a, b)| Some((at(a)? - at(b)?).norm())).collect();
-            if !ls.is_empty() {
-                out[k].push((t, ls.iter().sum::<f64>() / ls.len() as f64));
-            }
-        }
-    }
-    out
 }
 
 /// The scene's measured models: how one person's and two people's pairs differ.
@@ -824,124 +697,4 @@ pub fn join_reentries(
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::cluster::test_scene::seen;
-
-    #[test]
-    fn runs_and_shared_frames() {
-        let a = runs_of(&mut vec![5, 1, 2, 3, 7, 8]);
-        assert_eq!(a, vec![(1, 3), (5, 5), (7, 8)]);
-        assert_eq!(shared_frames(&a, &[(2, 7)]), 4);
-        let b = runs_of(&mut vec![0, 1, 3, 4, 5, 8, 9, 10]);
-        assert_eq!(b, vec![(0, 1), (3, 5), (8, 10)]);
-        // (1,3)∩(0,1) = 1, (1,3)∩(3,5) = 1, (5,5)∩(3,5) = 1, (7,8)∩(8,10) = 1
-        assert_eq!(shared_frames(&a, &b), 4);
-        assert_eq!(shared_frames(&b, &a), 4);
-        assert_eq!(shared_frames(&a, &[]), 0);
-        assert_eq!(shared_frames(&[(0, 100)], &b), 8);
-    }
-
-    #[test]
-    fn a_shape_distance_is_in_standard_errors_and_needs_three_bones() {
-        let e = |v: f64| Some(Estimate { value: v, se: 0.003 });
-        let a = vec![e(0.40), e(0.45), e(0.30), None];
-        let b = vec![e(0.40), e(0.45), e(0.30 + 0.003 * 2f64.sqrt() * 3.0), e(0.1)];
-        let d = shape_distance(&a, &b, &[0.0; 4]).unwrap();
-        assert!((d - 3f64.sqrt()).abs() < 1e-9, "{d}");
-        // a systematic floor shrinks it
-        assert!(shape_distance(&a, &b, &[0.01; 4]).unwrap() < 0.7);
-        assert!(shape_distance(&a[..2], &b[..2], &[0.0; 2]).is_none());
-    }
-
-    /// Two people seen by four cameras, each in two halves: joined the wrong way round (each
-    /// person's first half handed over to the other's second half), body shape splits both joins
-    /// apart again; joined rightly, nothing is split.
-    #[test]
-    fn a_handover_to_another_body_is_split_and_a_right_one_is_not() {
-        let (_d, scene, synth) = crate::cluster::test_scene::two_people_four_cameras();
-        let of = |person: i64, frames: std::ops::Range<usize>| seen(&synth, person, &[0, 1, 2, 3], frames);
-        // clusters: 0 = person 0 early, 1 = person 1 late, 2 = person 0 late, 3 = person 1 early
-        let members = vec![of(0, 0..30), of(1, 30..60), of(0, 30..60), of(1, 0..30)];
-        let judge = Judge::new(&scene, &members, &[0, 1, 2, 3], None);
-        assert!(judge.models.shape.is_some(), "a shape model measured on the scene");
-        let swapped = judge.split_swaps(&[0, 0, 1, 1], 0.1);
-        assert_ne!(swapped[0], swapped[1], "{swapped:?}");
-        assert_ne!(swapped[2], swapped[3], "{swapped:?}");
-        assert_eq!(judge.split_swaps(&[0, 1, 0, 1], 0.1), vec![0, 1, 0, 1], "one person each: left as it is");
-    }
-
-    /// A 30-s take of two people: one cluster holds person 0 for its first half and person 1 for
-    /// its second (a tracker's swap chained them), eight others are one person each; the body
-    /// changes where the swap is, and nowhere in the others.
-    #[test]
-    fn a_body_that_turns_into_another_is_found_where_it_does() {
-        let (_d, scene, synth) = crate::cluster::test_scene::two_people_four_cameras_for(900);
-        let of = |person: i64, cams: [usize; 2], frames: std::ops::Range<usize>| seen(&synth, person, &cams, frames);
-        let mut members: Vec<Vec<Member>> = Vec::new();
-        for cams in [[0, 1], [2, 3], [0, 2], [1, 3]] {
-            members.push(of(0, cams, 0..900));
-            members.push(of(1, cams, 0..900));
-        }
-        let mut swapped = of(0, [0, 3], 0..450);
-        swapped.extend(of(1, [0, 3], 450..900));
-        members.push(swapped);
-        let names: Vec<usize> = (0..members.len()).collect();
-        let judge = Judge::new(&scene, &members, &names, None);
-        let times = judge.swap_times(0.1);
-        assert!(times[..8].iter().all(Option::is_none), "{times:?}");
-        let at = times[8].expect("the swap is found");
-        assert!((at - 450).abs() <= 30, "found at {at}");
-    }
-
-    /// Groups of clusters compared as wholes (what `resolve::join_blocked` asks before a join): one
-    /// person's earlier and later clusters are one body, two people's groups are two.
-    #[test]
-    fn groups_of_clusters_are_one_body_or_two() {
-        let (_d, scene, synth) = crate::cluster::test_scene::two_people_four_cameras_for(900);
-        let mut members: Vec<Vec<Member>> = Vec::new();
-        for cams in [[0, 1], [2, 3]] {
-            for frames in [0..300, 300..600, 600..900] {
-                members.push(seen(&synth, 0, &cams, frames.clone()));
-                members.push(seen(&synth, 1, &cams, frames));
-            }
-        }
-        let names: Vec<usize> = (0..members.len()).collect();
-        let judge = Judge::new(&scene, &members, &names, None);
-        // person 0's clusters are the even ones: cameras 0–1 then 2–3, each over three stretches
-        let same = judge.groups_shape_llr(&[0, 2], &[4]).expect("both seen by two cameras");
-        assert!(same > 0.0, "one person, earlier and later: {same}");
-        let two = judge.groups_shape_llr(&[0, 2, 4], &[1, 3, 5]).expect("both seen by two cameras");
-        assert!(two < 0.0, "two people: {two}");
-        let two_later = judge.groups_shape_llr(&[0, 2], &[5]).expect("both seen by two cameras");
-        assert!(two_later < 0.0, "two people, one after the other: {two_later}");
-    }
-
-    #[test]
-    fn links_are_chosen_together_not_best_first() {
-        // two leavers (rows) and two arrivals (columns): best-first takes 4.42 and is left with
-        // 0.82; together, 1.82 + 4.19 is the better pair of links
-        let w = vec![vec![0.0, 0.0, 4.42, 1.82], vec![0.0, 0.0, 4.19, 0.82], vec![0.0; 4], vec![0.0; 4]];
-        let mut l = links(&w);
-        l.sort();
-        assert_eq!(l, vec![(0, 3), (1, 2)]);
-        // no link where nothing says one person
-        assert!(links(&[vec![0.0, 0.0], vec![0.0, 0.0]]).is_empty());
-        assert!(links(&[]).is_empty());
-    }
-
-    #[test]
-    fn the_halves_split_a_presence_with_gaps_in_two() {
-        let b = Body {
-            labels: vec![0],
-            detections: 0,
-            runs: vec![(0, 9), (20, 29)],
-            lengths: vec![Vec::new(); BONES.len()],
-            look: Vec::new(),
-            path: BTreeMap::new(),
-            whole_shape: Vec::new(),
-            mean_look: None,
-        };
-        assert_eq!(halves(&b), (0, 20, 29));
-    }
-}
+mod tests;

@@ -1,0 +1,119 @@
+use super::*;
+use crate::cluster::test_scene::seen;
+
+#[test]
+fn runs_and_shared_frames() {
+    let a = runs_of(&mut vec![5, 1, 2, 3, 7, 8]);
+    assert_eq!(a, vec![(1, 3), (5, 5), (7, 8)]);
+    assert_eq!(shared_frames(&a, &[(2, 7)]), 4);
+    let b = runs_of(&mut vec![0, 1, 3, 4, 5, 8, 9, 10]);
+    assert_eq!(b, vec![(0, 1), (3, 5), (8, 10)]);
+    // (1,3)∩(0,1) = 1, (1,3)∩(3,5) = 1, (5,5)∩(3,5) = 1, (7,8)∩(8,10) = 1
+    assert_eq!(shared_frames(&a, &b), 4);
+    assert_eq!(shared_frames(&b, &a), 4);
+    assert_eq!(shared_frames(&a, &[]), 0);
+    assert_eq!(shared_frames(&[(0, 100)], &b), 8);
+}
+
+#[test]
+fn a_shape_distance_is_in_standard_errors_and_needs_three_bones() {
+    let e = |v: f64| Some(Estimate { value: v, se: 0.003 });
+    let a = vec![e(0.40), e(0.45), e(0.30), None];
+    let b = vec![e(0.40), e(0.45), e(0.30 + 0.003 * 2f64.sqrt() * 3.0), e(0.1)];
+    let d = shape_distance(&a, &b, &[0.0; 4]).unwrap();
+    assert!((d - 3f64.sqrt()).abs() < 1e-9, "{d}");
+    // a systematic floor shrinks it
+    assert!(shape_distance(&a, &b, &[0.01; 4]).unwrap() < 0.7);
+    assert!(shape_distance(&a[..2], &b[..2], &[0.0; 2]).is_none());
+}
+
+/// Two people seen by four cameras, each in two halves: joined the wrong way round (each
+/// person's first half handed over to the other's second half), body shape splits both joins
+/// apart again; joined rightly, nothing is split.
+#[test]
+fn a_handover_to_another_body_is_split_and_a_right_one_is_not() {
+    let (_d, scene, synth) = crate::cluster::test_scene::two_people_four_cameras();
+    let of = |person: i64, frames: std::ops::Range<usize>| seen(&synth, person, &[0, 1, 2, 3], frames);
+    // clusters: 0 = person 0 early, 1 = person 1 late, 2 = person 0 late, 3 = person 1 early
+    let members = vec![of(0, 0..30), of(1, 30..60), of(0, 30..60), of(1, 0..30)];
+    let judge = Judge::new(&scene, &members, &[0, 1, 2, 3], None);
+    assert!(judge.models.shape.is_some(), "a shape model measured on the scene");
+    let swapped = judge.split_swaps(&[0, 0, 1, 1], 0.1);
+    assert_ne!(swapped[0], swapped[1], "{swapped:?}");
+    assert_ne!(swapped[2], swapped[3], "{swapped:?}");
+    assert_eq!(judge.split_swaps(&[0, 1, 0, 1], 0.1), vec![0, 1, 0, 1], "one person each: left as it is");
+}
+
+/// A 30-s take of two people: one cluster holds person 0 for its first half and person 1 for
+/// its second (a tracker's swap chained them), eight others are one person each; the body
+/// changes where the swap is, and nowhere in the others.
+#[test]
+fn a_body_that_turns_into_another_is_found_where_it_does() {
+    let (_d, scene, synth) = crate::cluster::test_scene::two_people_four_cameras_for(900);
+    let of = |person: i64, cams: [usize; 2], frames: std::ops::Range<usize>| seen(&synth, person, &cams, frames);
+    let mut members: Vec<Vec<Member>> = Vec::new();
+    for cams in [[0, 1], [2, 3], [0, 2], [1, 3]] {
+        members.push(of(0, cams, 0..900));
+        members.push(of(1, cams, 0..900));
+    }
+    let mut swapped = of(0, [0, 3], 0..450);
+    swapped.extend(of(1, [0, 3], 450..900));
+    members.push(swapped);
+    let names: Vec<usize> = (0..members.len()).collect();
+    let judge = Judge::new(&scene, &members, &names, None);
+    let times = judge.swap_times(0.1);
+    assert!(times[..8].iter().all(Option::is_none), "{times:?}");
+    let at = times[8].expect("the swap is found");
+    assert!((at - 450).abs() <= 30, "found at {at}");
+}
+
+/// Groups of clusters compared as wholes (what `resolve::join_blocked` asks before a join): one
+/// person's earlier and later clusters are one body, two people's groups are two.
+#[test]
+fn groups_of_clusters_are_one_body_or_two() {
+    let (_d, scene, synth) = crate::cluster::test_scene::two_people_four_cameras_for(900);
+    let mut members: Vec<Vec<Member>> = Vec::new();
+    for cams in [[0, 1], [2, 3]] {
+        for frames in [0..300, 300..600, 600..900] {
+            members.push(seen(&synth, 0, &cams, frames.clone()));
+            members.push(seen(&synth, 1, &cams, frames));
+        }
+    }
+    let names: Vec<usize> = (0..members.len()).collect();
+    let judge = Judge::new(&scene, &members, &names, None);
+    // person 0's clusters are the even ones: cameras 0–1 then 2–3, each over three stretches
+    let same = judge.groups_shape_llr(&[0, 2], &[4]).expect("both seen by two cameras");
+    assert!(same > 0.0, "one person, earlier and later: {same}");
+    let two = judge.groups_shape_llr(&[0, 2, 4], &[1, 3, 5]).expect("both seen by two cameras");
+    assert!(two < 0.0, "two people: {two}");
+    let two_later = judge.groups_shape_llr(&[0, 2], &[5]).expect("both seen by two cameras");
+    assert!(two_later < 0.0, "two people, one after the other: {two_later}");
+}
+
+#[test]
+fn links_are_chosen_together_not_best_first() {
+    // two leavers (rows) and two arrivals (columns): best-first takes 4.42 and is left with
+    // 0.82; together, 1.82 + 4.19 is the better pair of links
+    let w = vec![vec![0.0, 0.0, 4.42, 1.82], vec![0.0, 0.0, 4.19, 0.82], vec![0.0; 4], vec![0.0; 4]];
+    let mut l = links(&w);
+    l.sort();
+    assert_eq!(l, vec![(0, 3), (1, 2)]);
+    // no link where nothing says one person
+    assert!(links(&[vec![0.0, 0.0], vec![0.0, 0.0]]).is_empty());
+    assert!(links(&[]).is_empty());
+}
+
+#[test]
+fn the_halves_split_a_presence_with_gaps_in_two() {
+    let b = Body {
+        labels: vec![0],
+        detections: 0,
+        runs: vec![(0, 9), (20, 29)],
+        lengths: vec![Vec::new(); BONES.len()],
+        look: Vec::new(),
+        path: BTreeMap::new(),
+        whole_shape: Vec::new(),
+        mean_look: None,
+    };
+    assert_eq!(halves(&b), (0, 20, 29));
+}
