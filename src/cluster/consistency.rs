@@ -97,6 +97,96 @@ fn moments(scene: &Scene, tracklets: &[Tracklet], labels: &[usize]) -> BTreeMap<
     moments
 }
 
+fn key(seen: &[Seen]) -> MomentKey {
+    seen.iter().map(|s| (s.tracklet, s.frame, s.detection)).collect()
+}
+
+/// The moments of clustering `labels`, each one seen by ≥ 3 cameras judged into `judged` (those
+/// not judged before); None without a layout.
+fn judge(
+    scene: &Scene,
+    tracklets: &[Tracklet],
+    labels: &[usize],
+    p: &ConsistencyParams,
+    judged: &mut Judged,
+) -> Option<BTreeMap<(usize, i64), Vec<Seen>>> {
+    let torso = torso_joints(scene)?;
+    let moments = moments(scene, tracklets, labels);
+    let judged_now: Vec<(MomentKey, Vec<(usize, bool)>)> = moments
+        .par_iter()
+        .filter(|(_, seen)| seen.iter().map(|s| s.camera).collect::<BTreeSet<_>>().len() >= 3)
+        .filter(|(_, seen)| !judged.contains_key(&key(seen)))
+        .map(|(_, seen)| (key(seen), judge_moment(scene, &torso, seen, p)))
+        .collect();
+    judged.extend(judged_now);
+    Some(moments)
+}
+
+/// Each tracklet's verdicts in clustering `labels`: (reference frame, whether it fitted the point
+/// its cluster's other views fixed there), in time order.
+pub(crate) fn tracklet_verdicts(
+    scene: &Scene,
+    tracklets: &[Tracklet],
+    labels: &[usize],
+    p: &ConsistencyParams,
+    judged: &mut Judged,
+) -> Vec<Vec<(i64, bool)>> {
+    let mut out = vec![Vec::new(); tracklets.len()];
+    let Some(moments) = judge(scene, tracklets, labels, p, judged) else { return out };
+    for (&(_, t), seen) in &moments {
+        for &(k, ok) in judged.get(&key(seen)).into_iter().flatten() {
+            out[k].push((t, ok));
+        }
+    }
+    for v in &mut out {
+        v.sort_unstable();
+    }
+    out
+}
+
+/// Where a tracklet changed person (a tracker's swap at a crossing): its verdicts (time order)
+/// fit its cluster's point and then miss it, or the other way round. One rate of fitting against
+/// two — before and after the best split — compared by their likelihoods with BIC's penalty for the
+/// two extra parameters (the split's place and the second rate), `2 ln n`: a detector's odd bad
+/// frame does not split a tracklet, a run of misses that starts and lasts does. The part that
+/// misses must miss more often than it fits, in at least `min_frames` moments. Returns the first
+/// reference frame where the second part begins: halfway between the moments either side of the
+/// split.
+pub(crate) fn swap_point(verdicts: &[(i64, bool)], min_frames: usize) -> Option<i64> {
+    let n = verdicts.len();
+    if n < 2 * min_frames {
+        return None;
+    }
+    // log-likelihood of k fits in m moments at their own rate
+    let ll = |k: usize, m: usize| -> f64 {
+        let term = |x: usize| if x == 0 { 0.0 } else { x as f64 * (x as f64 / m as f64).ln() };
+        term(k) + term(m - k)
+    };
+    let total = verdicts.iter().filter(|v| v.1).count();
+    let mut before = 0;
+    let mut best: Option<(f64, usize)> = None;
+    for s in 1..n {
+        before += verdicts[s - 1].1 as usize;
+        // a split between two moments of the same frame is no split
+        if verdicts[s].0 == verdicts[s - 1].0 {
+            continue;
+        }
+        let (m1, m2) = (s, n - s);
+        let (k1, k2) = (before, total - before);
+        let misses = |k: usize, m: usize| m - k >= min_frames && 2 * k < m;
+        let fits = |k: usize, m: usize| 2 * k > m;
+        if !((fits(k1, m1) && misses(k2, m2)) || (misses(k1, m1) && fits(k2, m2))) {
+            continue;
+        }
+        let gain = ll(k1, m1) + ll(k2, m2) - ll(total, n);
+        if best.is_none_or(|(g, _)| gain > g) {
+            best = Some((gain, s));
+        }
+    }
+    let (gain, s) = best?;
+    (2.0 * gain > 2.0 * (n as f64).ln()).then_some((verdicts[s - 1].0 + verdicts[s].0 + 1).div_euclid(2))
+}
+
 /// Tracklet pairs of one first-pass cluster that three views say are two people: in at least
 /// `min_frames` moments one of them was far from the point the other helped fix, and that happened
 /// more often than both fitted one point. Each pair is (the one that missed, the one that fixed
@@ -110,16 +200,7 @@ pub(crate) fn foreign_pairs(
     p: &ConsistencyParams,
     judged: &mut Judged,
 ) -> Vec<(usize, usize)> {
-    let Some(torso) = torso_joints(scene) else { return Vec::new() };
-    let moments = moments(scene, tracklets, labels);
-    let key = |seen: &[Seen]| -> MomentKey { seen.iter().map(|s| (s.tracklet, s.frame, s.detection)).collect() };
-    let judged_now: Vec<(MomentKey, Vec<(usize, bool)>)> = moments
-        .par_iter()
-        .filter(|(_, seen)| seen.iter().map(|s| s.camera).collect::<BTreeSet<_>>().len() >= 3)
-        .filter(|(_, seen)| !judged.contains_key(&key(seen)))
-        .map(|(_, seen)| (key(seen), judge_moment(scene, &torso, seen, p)))
-        .collect();
-    judged.extend(judged_now);
+    let Some(moments) = judge(scene, tracklets, labels, p, judged) else { return Vec::new() };
     let judged: Vec<&Vec<(usize, bool)>> = moments.values().filter_map(|seen| judged.get(&key(seen))).collect();
     // per tracklet pair: moments both fitted the point, and (directed) moments the first missed
     // the point the second helped fix
@@ -319,6 +400,40 @@ mod tests {
         );
         // the right clustering: nothing to say
         assert!(foreign_pairs(&scene, &tracklets, &[0, 0, 0, 1, 0], &p, &mut Judged::new()).is_empty());
+    }
+
+    #[test]
+    fn a_run_of_misses_that_starts_and_lasts_is_a_change_of_person_and_scattered_misses_are_not() {
+        let seq = |s: &str| -> Vec<(i64, bool)> { s.chars().enumerate().map(|(t, c)| (t as i64, c == '+')).collect() };
+        // fits, then misses from moment 30 on: split halfway between moments 29 and 30
+        let swap = "+".repeat(30) + &"-".repeat(12);
+        assert_eq!(swap_point(&seq(&swap), 3), Some(30));
+        // the other way round: a tracklet that joined its person late
+        assert_eq!(swap_point(&seq(&("-".repeat(8) + &"+".repeat(40))), 3), Some(8));
+        // a miss every fifth moment: a detector's bad frames, not someone else
+        assert_eq!(swap_point(&seq(&"++++-".repeat(10)), 3), None);
+        // always missing (a ghost: mutual exclusion's and the foreign pairs' to handle), or too few misses
+        assert_eq!(swap_point(&seq(&"-".repeat(40)), 3), None);
+        assert_eq!(swap_point(&seq(&("+".repeat(40) + "--")), 3), None);
+    }
+
+    #[test]
+    fn a_tracklet_that_changes_person_part_way_is_found_where_it_does() {
+        // camera 0's tracklet follows person 0, then (a tracker's swap at frame 30) person 1; the
+        // cluster is person 0 in cameras 1–3 throughout
+        let (_d, scene, mut tracklets) =
+            scene_of(&[(0, 0, 0..30), (1, 0, 0..60), (2, 0, 0..60), (3, 0, 0..60), (0, 1, 30..60)]);
+        let later = tracklets.pop().unwrap().members;
+        tracklets[0].members.extend(later);
+        let verdicts =
+            tracklet_verdicts(&scene, &tracklets, &[0; 4], &ConsistencyParams::default(), &mut Judged::new());
+        let at = swap_point(&verdicts[0], 3).expect("the swap is found");
+        // camera 0 sees person 1 from frame 44 on (1–1.4 m away, so it misses from 45): the split
+        // falls after person 0's last detection and by the first miss
+        assert!((30..=45).contains(&at), "between frames 30 and 45, not {at}");
+        for v in &verdicts[1..] {
+            assert_eq!(swap_point(v, 3), None, "the views of one person throughout are whole");
+        }
     }
 
     #[test]

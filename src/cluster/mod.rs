@@ -139,6 +139,38 @@ impl Human {
     }
 }
 
+impl Human {
+    /// The tracklets a human decision names (left as the tracker made them).
+    fn constrained(&self) -> std::collections::HashSet<usize> {
+        let pairs = self.must.iter().chain(&self.assign).chain(&self.cannot);
+        pairs
+            .flat_map(|&(a, b)| [a, b])
+            .chain(self.spurious.iter().copied())
+            .chain(self.locked.iter().flat_map(|(_, g)| g.iter().copied()))
+            .collect()
+    }
+}
+
+/// The tracklets with each of `cuts` (tracklet, reference frame) split in two there: the earlier
+/// part keeps its place in the list, the later one is appended. Both keep the tracker's id — what
+/// `tracklets.csv` and a human's edits name — so a later decision about either names the tracklet
+/// the annotator sees. (Indices of the tracklets before the split are unchanged: the human
+/// constraints resolved against them still hold.)
+fn split_tracklets(scene: &Scene, tracklets: &[Tracklet], cuts: &[(usize, i64)]) -> Vec<Tracklet> {
+    let mut out = tracklets.to_vec();
+    for &(k, at) in cuts {
+        let t = &tracklets[k];
+        let later = |f: usize| scene.timeline.reference_frame(t.camera, f as f64).is_some_and(|r| r >= at as f64 - 0.5);
+        let (b, a): (Vec<_>, Vec<_>) = t.members.iter().partition(|m| later(m.0));
+        if a.is_empty() || b.is_empty() {
+            continue;
+        }
+        out[k].members = a;
+        out.push(Tracklet { camera: t.camera, id: t.id, members: b });
+    }
+    out
+}
+
 /// What clustering by geometry decided: who each detection is, and the joins across gaps (made, and
 /// left for a human).
 pub struct Clustering {
@@ -174,8 +206,24 @@ pub fn identities_from_edges(
     human: &edits::Constraints,
     job: &Job,
 ) -> Result<Clustering, Cancelled> {
-    use std::collections::HashSet;
     let human = Human::resolve(scene, tracklets, human);
+    cluster_by_geometry(scene, tracklets, edges, descriptors, p, &human, true, job)
+}
+
+/// `identities_from_edges` once the human edits are resolved; `may_split`: tracklets that changed
+/// person part-way may be split (once: the split tracklets are clustered again from the start).
+#[allow(clippy::too_many_arguments)]
+fn cluster_by_geometry(
+    scene: &Scene,
+    tracklets: &[Tracklet],
+    edges: &SignedEdges,
+    descriptors: Option<&crate::descriptor::Descriptors>,
+    p: &ClusterParams,
+    human: &Human,
+    may_split: bool,
+    job: &Job,
+) -> Result<Clustering, Cancelled> {
+    use std::collections::HashSet;
     let (must, cannot, spurious) = (&human.must, &human.cannot, &human.spurious);
     let mut edges = edges.clone();
     edges.retain(|(a, b), _| !spurious.contains(a) && !spurious.contains(b));
@@ -194,6 +242,7 @@ pub fn identities_from_edges(
     let mut first = merge_evicting(&flat, &size, &together, &edges, &[], cannot, &[]);
     // three views say where a cluster's person is: tracklets far from it are someone else, and
     // the merge runs again with them kept apart like one camera's two people at once
+    let initial = first.clone();
     let mut apart: std::collections::BTreeSet<(usize, usize)> = Default::default();
     let mut judged = consistency::Judged::new();
     for _ in 0..p.consistency.rounds {
@@ -207,6 +256,32 @@ pub fn identities_from_edges(
         first = merge_evicting(&flat, &size, &together, &edges, &[], cannot, &pairs);
     }
     job.check()?;
+    // a tracklet that fits its cluster's three-view point and then misses it (or the other way
+    // round) followed one person, then another: a tracker's swap at a crossing. Kept whole, its
+    // second part blocks its first person's join with their own later part (one camera would see
+    // them twice) and drags its second person's place; split, each part goes with its own person.
+    // (Judged in the clusters the check ended with, else in those it began with: the check takes
+    // a tracklet that missed out of its cluster, and alone it is judged against nothing.)
+    if may_split {
+        let verdicts = consistency::tracklet_verdicts(scene, tracklets, &first, &p.consistency, &mut judged);
+        let before = consistency::tracklet_verdicts(scene, tracklets, &initial, &p.consistency, &mut judged);
+        let decided = human.constrained();
+        let swap = |v: &[(i64, bool)]| consistency::swap_point(v, p.consistency.min_frames);
+        let cuts: Vec<(usize, i64)> = (0..tracklets.len())
+            .filter(|k| !decided.contains(k))
+            .filter_map(|k| Some((k, swap(&verdicts[k]).or_else(|| swap(&before[k]))?)))
+            .collect();
+        if std::env::var_os("TROUPE_DEBUG").is_some() {
+            eprintln!("cluster: {} tracklets split at a change of person", cuts.len());
+        }
+        if !cuts.is_empty() {
+            let split = split_tracklets(scene, tracklets, &cuts);
+            job.progress(0.5, "multi-view evidence of the split tracklets");
+            let edges = multiview_edges(scene, &split, &p.graph);
+            job.check()?;
+            return cluster_by_geometry(scene, &split, &edges, descriptors, p, human, false, job);
+        }
+    }
     // second pass: whole clusters joined by where they are over time
     job.progress(0.8, "joining clusters by trajectory");
     let of_clusters = |first: &[usize]| {
@@ -318,8 +393,8 @@ pub fn identities_from_edges(
     let reentries = reentry::join_reentries(scene, tracklets, described, &mut labels, &vetoed, &p.reentry);
     job.check()?;
     duplicates_follow_their_twin(scene, tracklets, &mut labels, &protected);
-    apply_links(&mut labels, &human);
-    let rows = identities_from_labels(scene, tracklets, labels, &human, p);
+    apply_links(&mut labels, human);
+    let rows = identities_from_labels(scene, tracklets, labels, human, p);
     job.progress(1.0, "done");
     Ok(Clustering { rows, reentries })
 }
@@ -598,5 +673,51 @@ mod twin_tests {
         let mut labels = vec![Some(0), Some(1), Some(2), Some(3)];
         duplicates_follow_their_twin(&scene, &tracklets, &mut labels, &[2].into_iter().collect());
         assert_eq!(labels[2], Some(2), "a human's constraint holds");
+    }
+}
+
+#[cfg(test)]
+mod swap_tests {
+    use super::*;
+
+    /// Camera 1's tracker swaps the two people at frame 45 (each of its tracklets follows one, then
+    /// the other); cameras 0, 2 and 3 follow each throughout. The swapped tracklets are split where
+    /// their person changes and every detection ends up with its own person.
+    #[test]
+    fn tracklets_a_tracker_swapped_are_split_and_each_part_goes_with_its_person() {
+        let (_d, scene, synth) = test_scene::two_people_four_cameras();
+        let of = |c: usize, person: i64, frames: std::ops::Range<usize>| -> Vec<(usize, usize)> {
+            frames.filter_map(|f| Some((f, synth.truth[c][f].iter().position(|&q| q == person)?))).collect()
+        };
+        let mut tracklets: Vec<Tracklet> = Vec::new();
+        for (p, q) in [(0, 1), (1, 0)] {
+            let members = [of(1, p, 0..45), of(1, q, 45..60)].concat();
+            tracklets.push(Tracklet { camera: 1, id: tracklets.len(), members });
+        }
+        for c in [0, 2, 3] {
+            for p in 0..2 {
+                tracklets.push(Tracklet { camera: c, id: tracklets.len(), members: of(c, p, 0..60) });
+            }
+        }
+        let sizes: Vec<usize> = tracklets.iter().map(|t| t.members.len()).collect();
+        assert!(sizes[..2].iter().all(|&n| n >= 55) && sizes.iter().all(|&n| n >= 10), "{sizes:?}");
+        let job = Job::default();
+        let out =
+            identities_from_geometry(&scene, &tracklets, None, &ClusterParams::default(), &Default::default(), &job)
+                .unwrap();
+        // one label per true person, different ones for the two
+        let mut label: std::collections::HashMap<i64, i64> = Default::default();
+        let given: std::collections::HashSet<(usize, usize, usize)> =
+            tracklets.iter().flat_map(|t| t.members.iter().map(|&(f, d)| (t.camera, f, d))).collect();
+        for r in out.rows.iter().filter(|r| given.contains(&(r.camera, r.frame, r.detection))) {
+            let truth = synth.truth[r.camera][r.frame][r.detection];
+            // (camera 0's short view of person 1 may stay unassigned; the swapped camera's may not)
+            assert!(r.person >= 0 || r.camera == 0, "camera {} frame {} assigned", r.camera, r.frame);
+            if r.person >= 0 {
+                assert_eq!(*label.entry(truth).or_insert(r.person), r.person, "camera {} frame {}", r.camera, r.frame);
+            }
+        }
+        assert_eq!(label.len(), 2);
+        assert_ne!(label[&0], label[&1]);
     }
 }

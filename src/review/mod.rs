@@ -57,6 +57,13 @@ pub struct Review {
     base: Vec<i64>,
     /// The clustering's person for detections in no tracklet.
     base_loose: HashMap<(usize, usize, usize), i64>,
+    /// Detections the clustering gave another person than most of their tracklet's (the part of a
+    /// tracklet it split at a tracker's swap): theirs while no edit has moved the tracklet, and
+    /// then whoever that person's tracklets are now (`split_to`).
+    base_split: HashMap<(usize, usize, usize), i64>,
+    /// Each person of the clustering: who most of their tracklets are after the edits (as of the
+    /// last rebuild).
+    split_to: HashMap<i64, i64>,
     by_ref: HashMap<(usize, usize), usize>,
     by_detection: HashMap<(usize, usize, usize), usize>,
     log_path: Option<PathBuf>,
@@ -98,6 +105,8 @@ impl Review {
             counts,
             base: Vec::new(),
             base_loose: HashMap::new(),
+            base_split: HashMap::new(),
+            split_to: HashMap::new(),
             by_ref,
             by_detection,
             log_path,
@@ -126,6 +135,13 @@ impl Review {
             .iter()
             .map(|v| v.iter().max_by(|a, b| a.1.cmp(b.1).then(b.0.cmp(a.0))).map_or(-1, |(p, _)| *p))
             .collect();
+        self.base_split = identities
+            .iter()
+            .filter_map(|r| {
+                let k = *self.by_detection.get(&(r.camera, r.frame, r.detection))?;
+                (r.person != self.base[k]).then_some(((r.camera, r.frame, r.detection), r.person))
+            })
+            .collect();
         self.rebuild();
     }
 
@@ -137,6 +153,14 @@ impl Review {
             by_ref.get(&(c, r.tracklet)).copied()
         };
         self.state = replay::replay(&self.base, &self.log, &self.cameras, &find);
+        let mut now: HashMap<i64, BTreeMap<i64, usize>> = HashMap::new();
+        for (&b, &p) in self.base.iter().zip(&self.state.tracklet_person) {
+            *now.entry(b).or_default().entry(p).or_default() += 1;
+        }
+        self.split_to = now
+            .into_iter()
+            .filter_map(|(b, v)| Some((b, *v.iter().max_by(|x, y| x.1.cmp(y.1).then(y.0.cmp(x.0)))?.0)))
+            .collect();
         // the offsets set by hand, over sync's (a reference without an offset counts as the origin)
         self.timeline.offsets = self.synced_offsets.clone();
         self.hand = crate::cluster::edits::hand_offsets(&self.log);
@@ -214,6 +238,12 @@ impl Review {
             return -1;
         }
         match self.tracklet_of(camera, frame, detection) {
+            Some(k) if self.state.tracklet_person[k] == self.base[k] => {
+                match self.base_split.get(&(camera, frame, detection)) {
+                    Some(p) => self.split_to.get(p).copied().unwrap_or(*p),
+                    None => self.base[k],
+                }
+            }
             Some(k) => self.state.tracklet_person[k],
             None => self.base_loose.get(&(camera, frame, detection)).copied().unwrap_or(-1),
         }
@@ -258,6 +288,22 @@ impl Review {
             }
         }
         for (&(c, _, _), &p) in &self.base_loose {
+            if let Some(e) = by_id.get_mut(&p) {
+                e.detections += 1;
+                e.cameras.insert(c);
+            }
+        }
+        // a split tracklet's part counts for the person it went to
+        for &(c, f, d) in self.base_split.keys() {
+            let Some(k) = self.tracklet_of(c, f, d) else { continue };
+            let now = self.state.tracklet_person[k];
+            let p = self.person_of(c, f, d);
+            if p == now || self.state.spurious_detections.contains(&(c, f, d)) {
+                continue;
+            }
+            if let Some(e) = by_id.get_mut(&now) {
+                e.detections -= 1;
+            }
             if let Some(e) = by_id.get_mut(&p) {
                 e.detections += 1;
                 e.cameras.insert(c);

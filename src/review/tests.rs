@@ -208,3 +208,37 @@ fn a_camera_nudged_by_hand_moves_on_the_timeline_and_stays_moved_when_reopened()
     r.undo().unwrap();
     assert_eq!(r.timeline.offsets[0], Some(0.0), "undo gives sync's offset back");
 }
+
+/// The clustering split a tracklet (a tracker's swap): its later part is another person. The
+/// review shows each detection as the clustering said, counts it for that person, and after an
+/// edit that merges that person into a third, the part follows them.
+#[test]
+fn a_tracklet_the_clustering_split_shows_each_part_as_its_person() {
+    let (dir, scene, tracklets, truth) = fixture();
+    // tracklet 0's last three detections clustered as person 2 (whose it is not: a made-up split)
+    let t = &tracklets[0];
+    let owner = truth
+        .iter()
+        .find(|r| (r.camera, r.frame, r.detection) == (t.camera, t.members[0].0, t.members[0].1))
+        .unwrap()
+        .person;
+    let other = (0..3).find(|&p| p != owner).unwrap();
+    let moved: Vec<(usize, usize)> = t.members[t.members.len() - 3..].to_vec();
+    let ids: Vec<IdentityRow> = truth
+        .iter()
+        .map(|r| {
+            let in_part = r.camera == t.camera && moved.contains(&(r.frame, r.detection));
+            IdentityRow { person: if in_part { other } else { r.person }, ..*r }
+        })
+        .collect();
+    let mut r = open(&scene, &tracklets, &ids, dir.path());
+    assert_eq!(r.identities(), ids, "each detection as the clustering said");
+    let count = |r: &Review, p: i64| r.people().iter().find(|x| x.id == p).map_or(0, |x| x.detections);
+    let of = |p: i64| ids.iter().filter(|x| x.person == p).count();
+    assert_eq!((count(&r, owner), count(&r, other)), (of(owner), of(other)));
+    let third = (0..3).find(|&p| p != owner && p != other).unwrap();
+    r.merge(third, other).unwrap();
+    let (c, (f, d)) = (t.camera, moved[0]);
+    assert_eq!(r.person_of(c, f, d), third, "the split part follows its person into the merge");
+    assert_eq!(r.person_of(c, t.members[0].0, t.members[0].1), owner, "the rest of the tracklet stays");
+}
