@@ -311,17 +311,13 @@ fn evidence(a: &Body, b: &Body, m: &Models, fps: f64) -> Evidence {
         .appearance
         .as_ref()
         .and_then(|model| Some(model.llr(cosine_distance(a.mean_look.as_ref()?, b.mean_look.as_ref()?))));
-    // one after the other (not interleaved): could the first have walked to where the later began?
-    let plausible = if gap.0 < gap.1 {
-        match (m.walk_bound, end_point(&first.path, false, fps), end_point(&later.path, true, fps)) {
-            (Some(v), Some((t0, p0)), Some((t1, p1))) => {
-                // a metre for the ends' own uncertainty
-                (p1 - p0).norm() <= v * (t1 - t0).max(1) as f64 / fps + 1.0
-            }
-            _ => true,
+    // could the first have walked to where the later began (or, overlapping, been there)?
+    let plausible = match (m.walk_bound, end_point(&first.path, false, fps), end_point(&later.path, true, fps)) {
+        (Some(v), Some((t0, p0)), Some((t1, p1))) => {
+            // a metre for the ends' own uncertainty
+            (p1 - p0).norm() <= v * (t1 - t0).abs().max(1) as f64 / fps + 1.0
         }
-    } else {
-        true
+        _ => true,
     };
     let llr = if plausible { shape.unwrap_or(0.0) + appearance.unwrap_or(0.0) } else { -LIMIT };
     Evidence { llr, shape, appearance, plausible, gap }
@@ -606,8 +602,17 @@ pub fn join_reentries(
         let mut scored: HashMap<(usize, usize), Evidence> = HashMap::new();
         let ends: Vec<(i64, i64)> =
             (0..m).map(|i| (body(i).runs[0].0, body(i).runs[body(i).runs.len() - 1].1)).collect();
+        // (or overlapping it by less than the second that makes two clusters two people in the
+        // models: a handover where one camera's tracker swapped the two people for a moment — the
+        // detections the two then both claim are taken out below)
+        let after = |i: usize, j: usize| {
+            ends[i].1 < ends[j].0
+                || (ends[i].0 < ends[j].0
+                    && ends[i].1 < ends[j].1
+                    && (shared_frames(&body(i).runs, &body(j).runs) as f64) < fps)
+        };
         let pairs: Vec<(usize, usize)> =
-            (0..m).flat_map(|i| (0..m).map(move |j| (i, j))).filter(|&(i, j)| ends[i].1 < ends[j].0).collect();
+            (0..m).flat_map(|i| (0..m).map(move |j| (i, j))).filter(|&(i, j)| after(i, j)).collect();
         let evidence_of: Vec<Option<Evidence>> = pairs
             .par_iter()
             .map(|&(i, j)| (!vetoed_pair(body(i), body(j))).then(|| evidence(body(i), body(j), &models, fps)))
@@ -688,12 +693,49 @@ pub fn join_reentries(
             to.insert(l, b.labels[0]);
         }
     }
+    let before = labels.to_vec();
     for l in labels.iter_mut().flatten() {
         if let Some(&t) = to.get(l) {
             *l = t;
         }
     }
+    evict_claimed_twice(tracklets, &before, labels);
     report
+}
+
+/// After joins over an overlap: where the two sides each had a tracklet in one camera at the same
+/// time, one person would be seen twice — the shorter is someone else's (the stretch a tracker's
+/// swap gave the wrong person) and becomes a cluster of its own. (`before`: the labels before the
+/// joins; tracklets that shared a label then are left as they were.)
+fn evict_claimed_twice(tracklets: &[Tracklet], before: &[Option<usize>], labels: &mut [Option<usize>]) {
+    let mut by_person: BTreeMap<(usize, usize), Vec<usize>> = BTreeMap::new();
+    for (k, l) in labels.iter().enumerate() {
+        if let Some(l) = l {
+            by_person.entry((*l, tracklets[k].camera)).or_default().push(k);
+        }
+    }
+    let span = |k: usize| (tracklets[k].members[0].0, tracklets[k].members[tracklets[k].members.len() - 1].0);
+    let mut out: Vec<usize> = Vec::new();
+    for ks in by_person.values_mut() {
+        ks.sort_by_key(|&k| span(k));
+        for (i, &a) in ks.iter().enumerate() {
+            for &b in &ks[i + 1..] {
+                if span(b).0 > span(a).1 {
+                    break;
+                }
+                if before[a] != before[b] {
+                    let shorter = if tracklets[a].members.len() < tracklets[b].members.len() { a } else { b };
+                    out.push(shorter);
+                }
+            }
+        }
+    }
+    out.sort_unstable();
+    out.dedup();
+    let first_free = labels.iter().flatten().max().map_or(0, |m| m + 1);
+    for (fresh, k) in (first_free..).zip(out) {
+        labels[k] = Some(fresh);
+    }
 }
 
 #[cfg(test)]

@@ -117,3 +117,59 @@ fn the_halves_split_a_presence_with_gaps_in_two() {
     };
     assert_eq!(halves(&b), (0, 20, 29));
 }
+
+/// A 30-s take: person 0's first cluster has cameras 1–3 until frame 440 and camera 0 until 470,
+/// the second has cameras 1–3 from 450 and camera 0 from 470 (they share 20 frames, under the
+/// second that makes two clusters two people); person 1 is seen throughout. The two clusters of
+/// person 0 are joined, with all their tracklets (no camera saw them twice); person 1 stays apart.
+#[test]
+fn clusters_of_one_person_that_overlap_for_a_moment_are_joined() {
+    let (_d, scene, synth) = crate::cluster::test_scene::two_people_four_cameras_for(900);
+    let tracklet = |c: usize, person: i64, frames: std::ops::Range<usize>| Tracklet {
+        camera: c,
+        id: 0,
+        members: seen(&synth, person, &[c], frames).into_iter().map(|(_, f, d)| (f, d)).collect(),
+    };
+    let mut tracklets = Vec::new();
+    let mut labels = Vec::new();
+    for c in 0..4 {
+        tracklets.push(tracklet(c, 0, 0..if c == 0 { 470 } else { 440 }));
+        labels.push(Some(0));
+        tracklets.push(tracklet(c, 0, if c == 0 { 470..900 } else { 450..900 }));
+        labels.push(Some(1));
+        tracklets.push(tracklet(c, 1, 0..900));
+        labels.push(Some(2));
+    }
+    tracklets.retain(|t| !t.members.is_empty());
+    labels.truncate(tracklets.len());
+    assert_eq!(tracklets.len(), 12, "every camera sees both people");
+    let report = join_reentries(&scene, &tracklets, None, &mut labels, &HashSet::new(), &ReentryParams::default());
+    assert_eq!(labels[0], labels[1], "{:?}", report.decisions);
+    assert!(labels.chunks(3).all(|l| l[0] == l[1] && l[1] != l[2]), "{labels:?}");
+}
+
+/// After joins over an overlap, of two tracklets of one camera at once the shorter leaves the
+/// person, unless the two were one cluster before the joins.
+#[test]
+fn a_tracklet_two_joined_clusters_both_claim_in_one_camera_is_taken_out() {
+    let t = |camera: usize, frames: std::ops::Range<usize>| Tracklet {
+        camera,
+        id: 0,
+        members: frames.map(|f| (f, 0)).collect(),
+    };
+    let tracklets = vec![t(0, 0..100), t(0, 90..120), t(1, 95..200), t(0, 130..200), t(0, 110..115)];
+    let before = vec![Some(0), Some(0), Some(1), Some(1), Some(0)];
+    let mut labels = vec![Some(5); 5];
+    evict_claimed_twice(&tracklets, &before, &mut labels);
+    // tracklet 1 (camera 0, one cluster with 0 and 4 before) overlaps 0 and 4 but not 3: it stays;
+    // nothing of cluster 1 overlaps in one camera either
+    assert_eq!(labels, vec![Some(5); 5]);
+    let before = vec![Some(0), Some(1), Some(1), Some(1), Some(0)];
+    evict_claimed_twice(&tracklets, &before, &mut labels);
+    // now 1 (30 detections) is the other cluster's against 0 (100) and 4 (5): 1 and 4 are the shorter
+    assert_eq!(labels[0], Some(5));
+    assert_ne!(labels[1], Some(5));
+    assert_ne!(labels[4], Some(5));
+    assert_ne!(labels[1], labels[4], "each a cluster of its own");
+    assert_eq!(&labels[2..4], &[Some(5), Some(5)]);
+}
