@@ -207,11 +207,13 @@ pub fn identities_from_edges(
     job: &Job,
 ) -> Result<Clustering, Cancelled> {
     let human = Human::resolve(scene, tracklets, human);
-    cluster_by_geometry(scene, tracklets, edges, descriptors, p, &human, true, job)
+    cluster_by_geometry(scene, tracklets, edges, descriptors, p, &human, (consistency::Judged::new(), true), job)
 }
 
-/// `identities_from_edges` once the human edits are resolved; `may_split`: tracklets that changed
-/// person part-way may be split (once: the split tracklets are clustered again from the start).
+/// `identities_from_edges` once the human edits are resolved. `(judged, may_split)`: the
+/// three-view check's verdicts so far, and whether tracklets that changed person part-way may be
+/// split (once: the split tracklets are clustered again from the start, reusing the verdicts of
+/// the moments the split left as they were).
 #[allow(clippy::too_many_arguments)]
 fn cluster_by_geometry(
     scene: &Scene,
@@ -220,7 +222,7 @@ fn cluster_by_geometry(
     descriptors: Option<&crate::descriptor::Descriptors>,
     p: &ClusterParams,
     human: &Human,
-    may_split: bool,
+    (mut judged, may_split): (consistency::Judged, bool),
     job: &Job,
 ) -> Result<Clustering, Cancelled> {
     use std::collections::HashSet;
@@ -244,7 +246,6 @@ fn cluster_by_geometry(
     // the merge runs again with them kept apart like one camera's two people at once
     let initial = first.clone();
     let mut apart: std::collections::BTreeSet<(usize, usize)> = Default::default();
-    let mut judged = consistency::Judged::new();
     for _ in 0..p.consistency.rounds {
         job.check()?;
         let before = apart.len();
@@ -279,7 +280,7 @@ fn cluster_by_geometry(
             job.progress(0.5, "multi-view evidence of the split tracklets");
             let edges = multiview_edges(scene, &split, &p.graph);
             job.check()?;
-            return cluster_by_geometry(scene, &split, &edges, descriptors, p, human, false, job);
+            return cluster_by_geometry(scene, &split, &edges, descriptors, p, human, (judged, false), job);
         }
     }
     // second pass: whole clusters joined by where they are over time

@@ -51,7 +51,8 @@ pub struct Decision {
     /// The longest tracklet of each side: what a human's must-link or cannot-link would name.
     pub a_tracklet: Option<super::edits::TrackletRef>,
     pub b_tracklet: Option<super::edits::TrackletRef>,
-    /// Reference frames: the end of the earlier one's presence and the start of the later one's.
+    /// Reference frames: the end of the earlier one's presence and the start of the later one's
+    /// (the end after the start where the two overlap, by under a second, at a handover).
     pub gap: (i64, i64),
     /// Summed log-likelihood ratio one person : two, and each cue's share (None: no evidence).
     pub llr: f64,
