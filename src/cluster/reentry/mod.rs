@@ -715,13 +715,14 @@ fn evict_claimed_twice(tracklets: &[Tracklet], before: &[Option<usize>], labels:
             by_person.entry((*l, tracklets[k].camera)).or_default().push(k);
         }
     }
-    let span = |k: usize| (tracklets[k].members[0].0, tracklets[k].members[tracklets[k].members.len() - 1].0);
+    let span = |k: usize| super::Span::of(&tracklets[k]);
     let mut out: Vec<usize> = Vec::new();
     for ks in by_person.values_mut() {
-        ks.sort_by_key(|&k| span(k));
+        ks.sort_by_key(|&k| (span(k).first, span(k).last));
         for (i, &a) in ks.iter().enumerate() {
             for &b in &ks[i + 1..] {
-                if span(b).0 > span(a).1 {
+                // (one camera, sorted by start: the first that starts after a's end, and all later ones, miss it)
+                if span(b).first > span(a).last {
                     break;
                 }
                 if before[a] != before[b] {
