@@ -360,12 +360,18 @@ fn run_reconstruct(
         } else {
             format!(
                 "{} people, {} joint positions ({inferred:.1} % inferred, {single:.1} % from one view); \
-                     bone-length deviation {:.2} cm, symmetry deviation {:.2} cm, reprojection {:.1} px ({})",
+                     bone-length deviation {:.2} cm, symmetry deviation {:.2} cm, median reprojection {:.1} px ({})",
                 stats.len(),
                 rows.len(),
                 100.0 * stats.iter().map(|s| s.bone_length_deviation).sum::<f64>() / n,
                 100.0 * stats.iter().map(|s| s.symmetry_deviation).sum::<f64>() / n,
-                stats.iter().map(|s| s.mean_reprojection_px).sum::<f64>() / n,
+                // the median person's median: one joint placed by the priors near a camera's centre
+                // projects thousands of pixels away, and a mean of such makes nonsense (1e18 px)
+                {
+                    let mut m: Vec<f64> = stats.iter().map(|s| s.median_reprojection_px).collect();
+                    m.sort_by(f64::total_cmp);
+                    m[m.len() / 2]
+                },
                 if params.reconstruct.baseline_only { "per-frame baseline" } else { "spatiotemporal" }
             )
         };
