@@ -122,6 +122,28 @@ fn shape(b: &Body, lo: i64, hi: i64) -> Vec<Option<Estimate>> {
         .collect()
 }
 
+/// The standard error of the random-effects pool of estimates (DerSimonian & Laird's moment
+/// estimate of the variance between them; 0 for fewer than two).
+fn random_effects_se(parts: &[Estimate]) -> f64 {
+    if parts.len() < 2 {
+        return 0.0;
+    }
+    let w: Vec<f64> = parts.iter().map(|e| e.se.powi(-2)).collect();
+    let sw: f64 = w.iter().sum();
+    let mean = parts.iter().zip(&w).map(|(e, w)| w * e.value).sum::<f64>() / sw;
+    let q: f64 = parts.iter().zip(&w).map(|(e, w)| w * (e.value - mean).powi(2)).sum();
+    let c = sw - w.iter().map(|w| w * w).sum::<f64>() / sw;
+    let between = ((q - (parts.len() - 1) as f64) / c).max(0.0);
+    parts.iter().map(|e| 1.0 / (e.se.powi(2) + between)).sum::<f64>().recip().sqrt()
+}
+
+/// A shape in millimetres with its standard errors, for `TROUPE_DEBUG`.
+fn shape_text(s: &[Option<Estimate>]) -> String {
+    let v: Vec<String> =
+        s.iter().map(|e| e.map_or("-".into(), |e| format!("{:.0}±{:.1}", e.value * 1000.0, e.se * 1000.0))).collect();
+    v.join(" ")
+}
+
 fn unit_mean<'a>(rows: impl Iterator<Item = &'a Vec<f32>>) -> Option<Vec<f32>> {
     let mut sum: Vec<f64> = Vec::new();
     let mut n = 0;
@@ -240,11 +262,7 @@ fn measure(bodies: &[Body], fps: f64) -> Models {
         eprintln!("reentry: floor {:?}", floor.iter().map(|f| (f * 1000.0).round()).collect::<Vec<_>>());
         eprintln!("reentry: same shape {}  different {}", q(&same), q(&different));
         for (b, w) in bodies.iter().zip(&whole) {
-            let v: Vec<String> = w
-                .iter()
-                .map(|e| e.map_or("-".into(), |e| format!("{:.0}±{:.1}", e.value * 1000.0, e.se * 1000.0)))
-                .collect();
-            eprintln!("reentry: body {:?} {} dets: {}", b.labels, b.detections, v.join(" "));
+            eprintln!("reentry: body {:?} {} dets: {}", b.labels, b.detections, shape_text(w));
         }
     }
     // appearance: the halves' mean looks against simultaneous clusters'
@@ -423,11 +441,21 @@ impl Judge {
         Some(self.models.shape.as_ref()?.llr(d))
     }
 
-    /// The shape of the bodies of clusters `g` taken as one.
+    /// The shape of the bodies of clusters `g` taken as one: per bone, the median of all their
+    /// samples, with a standard error that also counts how much the clusters' own estimates
+    /// differ beyond their errors (a random-effects pool, DerSimonian & Laird 1986: each cluster
+    /// is one person seen by another set of cameras from other distances, and a fragment of
+    /// someone else shifts its cluster, not a sample — the samples' error alone would shrink
+    /// with every cluster added and make a chain of ten clusters of one person look like two).
     fn group_shape(&self, g: &[usize]) -> Shape {
         let bodies: Vec<&Body> = g.iter().filter_map(|&i| self.bodies[i].as_ref()).collect();
         (0..BONES.len())
-            .map(|k| estimate(&bodies.iter().flat_map(|b| b.lengths[k].iter().map(|x| x.1)).collect::<Vec<f64>>()))
+            .map(|k| {
+                let pooled =
+                    estimate(&bodies.iter().flat_map(|b| b.lengths[k].iter().map(|x| x.1)).collect::<Vec<f64>>())?;
+                let parts: Vec<Estimate> = bodies.iter().filter_map(|b| b.whole_shape[k]).collect();
+                Some(Estimate { se: pooled.se.max(random_effects_se(&parts)), ..pooled })
+            })
             .collect()
     }
 
@@ -524,7 +552,13 @@ impl Judge {
             }
             if std::env::var_os("TROUPE_DEBUG").is_some() {
                 let names = |s: &[usize]| s.iter().map(|&i| body(i).labels[0]).collect::<Vec<_>>();
-                eprintln!("reentry: split {:?} | {:?}: P(one) {one_person:.3}", names(&g[..at]), names(&g[at..]));
+                eprintln!(
+                    "reentry: split {:?} | {:?}: P(one) {one_person:.3}; {} | {}",
+                    names(&g[..at]),
+                    names(&g[at..]),
+                    shape_text(&shape_of(&g[..at])),
+                    shape_text(&shape_of(&g[at..]))
+                );
             }
             for &i in &g[at..] {
                 out[i] = fresh;

@@ -27,6 +27,20 @@ fn a_shape_distance_is_in_standard_errors_and_needs_three_bones() {
     assert!(shape_distance(&a[..2], &b[..2], &[0.0; 2]).is_none());
 }
 
+/// A pool of clusters' estimates that disagree beyond their errors has the error of their spread,
+/// not the (much smaller) error of all their samples; estimates that agree keep theirs.
+#[test]
+fn the_pooled_error_counts_the_clusters_disagreement() {
+    let e = |value: f64, se: f64| Estimate { value, se };
+    let agree = [e(0.300, 0.001), e(0.3005, 0.001), e(0.2995, 0.001), e(0.300, 0.001)];
+    let pooled = 0.001 / 2.0;
+    assert!((random_effects_se(&agree) - pooled).abs() < 1e-6, "{}", random_effects_se(&agree));
+    let disagree = [e(0.290, 0.001), e(0.310, 0.001), e(0.295, 0.001), e(0.305, 0.001)];
+    let spread = random_effects_se(&disagree);
+    assert!(spread > 0.004 && spread < 0.008, "about sd/√k = 0.0091/2: {spread}");
+    assert_eq!(random_effects_se(&agree[..1]), 0.0, "one estimate: nothing to pool");
+}
+
 /// Two people seen by four cameras, each in two halves: joined the wrong way round (each
 /// person's first half handed over to the other's second half), body shape splits both joins
 /// apart again; joined rightly, nothing is split.
