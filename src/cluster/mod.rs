@@ -14,6 +14,8 @@ mod resolve;
 #[cfg(test)]
 mod test_scene;
 mod trajectory;
+/// The median the clustering uses (of an even count, the mean of the middle two), for other stages' summaries.
+pub(crate) use trajectory::median;
 mod wide;
 
 pub use agglomerative::{merge, merge_evicting, Span};

@@ -392,7 +392,7 @@ fn handover_weight(
 }
 
 /// The median (of an even count, the mean of the middle two).
-pub(super) fn median(mut v: Vec<f64>) -> f64 {
+pub(crate) fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     let n = v.len();
     if n % 2 == 1 {

@@ -367,11 +367,7 @@ fn run_reconstruct(
                 100.0 * stats.iter().map(|s| s.symmetry_deviation).sum::<f64>() / n,
                 // the median person's median: one joint placed by the priors near a camera's centre
                 // projects thousands of pixels away, and a mean of such makes nonsense (1e18 px)
-                {
-                    let mut m: Vec<f64> = stats.iter().map(|s| s.median_reprojection_px).collect();
-                    m.sort_by(f64::total_cmp);
-                    m[m.len() / 2]
-                },
+                crate::cluster::median(stats.iter().map(|s| s.median_reprojection_px).collect()),
                 if params.reconstruct.baseline_only { "per-frame baseline" } else { "spatiotemporal" }
             )
         };
