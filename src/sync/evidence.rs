@@ -165,6 +165,41 @@ pub fn pair_evidence(
 ) -> PairCounts {
     let mut counts = PairCounts::new();
     let stride = p.stride.max(1);
+    visit_pairs(a, b, w, p, cache, |_, ta, _, tb, verdict| match verdict {
+        true => {
+            let e = counts.entry((ta, tb)).or_insert((0, 0));
+            e.0 += 1;
+            e.1 += 1;
+        }
+        false if all_pairs => counts.entry((ta, tb)).or_insert((0, 0)).0 += 1,
+        false => {}
+    });
+    if !all_pairs {
+        // compared = the strided frames of a in which both tracklets exist
+        for ((ta, tb), e) in counts.iter_mut() {
+            let (a0, a1) = a.spans[*ta];
+            let (b0, b1) = span_in_a(a, b, *tb, w);
+            let lo = (a0 as i64).max(b0.ceil() as i64);
+            let hi = (a1 as i64).min(b1.floor() as i64);
+            let s = stride as i64;
+            let n = if hi < lo { 0 } else { (hi.div_euclid(s) - (lo + s - 1).div_euclid(s) + 1).max(0) };
+            e.0 = (n as u32).max(e.1);
+        }
+    }
+    counts
+}
+
+/// Every compared detection pair of tracklets (strided frames of a, their partner frames of b):
+/// `visit((fa, i), ta, (fb, j), tb, consistent)`.
+pub fn visit_pairs(
+    a: &CameraView,
+    b: &CameraView,
+    w: i64,
+    p: &EvidenceParams,
+    cache: Option<&PairLines>,
+    mut visit: impl FnMut((usize, usize), usize, (usize, usize), usize, bool),
+) {
+    let stride = p.stride.max(1);
     // lines of moving cameras, recomputed per frame pair
     let (mut own_a, mut own_b): (Vec<Lines>, Vec<Lines>);
     let (mut own_aj, mut own_bj): (Vec<u64>, Vec<u64>);
@@ -198,31 +233,12 @@ pub fn pair_evidence(
                 if tb == usize::MAX || p.allowed.is_some_and(|a| !a[ta][tb]) {
                     continue;
                 }
-                match consistent(l_a, l_b, &db[j], a_joints & bj[j], p) {
-                    Some(true) => {
-                        let e = counts.entry((ta, tb)).or_insert((0, 0));
-                        e.0 += 1;
-                        e.1 += 1;
-                    }
-                    Some(false) if all_pairs => counts.entry((ta, tb)).or_insert((0, 0)).0 += 1,
-                    _ => {}
+                if let Some(verdict) = consistent(l_a, l_b, &db[j], a_joints & bj[j], p) {
+                    visit((fa, i), ta, (fb, j), tb, verdict);
                 }
             }
         }
     }
-    if !all_pairs {
-        // compared = the strided frames of a in which both tracklets exist
-        for ((ta, tb), e) in counts.iter_mut() {
-            let (a0, a1) = a.spans[*ta];
-            let (b0, b1) = span_in_a(a, b, *tb, w);
-            let lo = (a0 as i64).max(b0.ceil() as i64);
-            let hi = (a1 as i64).min(b1.floor() as i64);
-            let s = stride as i64;
-            let n = if hi < lo { 0 } else { (hi.div_euclid(s) - (lo + s - 1).div_euclid(s) + 1).max(0) };
-            e.0 = (n as u32).max(e.1);
-        }
-    }
-    counts
 }
 
 /// The strided frames of camera a that have a partner frame in b at offset `w`, both with

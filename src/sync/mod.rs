@@ -12,7 +12,9 @@ mod synchronise;
 mod transfer;
 
 pub use duplicates::duplicated_cameras;
-pub use evidence::{matches, pair_evidence, pair_residuals, CameraView, EvidenceParams, PairCounts, PairLines};
+pub use evidence::{
+    matches, pair_evidence, pair_residuals, visit_pairs, CameraView, EvidenceParams, PairCounts, PairLines,
+};
 pub use scan::{hypothesis_near, scan_pair, scan_pair_uncalibrated, PairScan};
 pub use solve::{solve_offsets, PairOffset};
 pub use synchronise::synchronise;
