@@ -50,16 +50,16 @@ pub(crate) type MomentKey = Vec<(usize, usize, usize)>;
 
 /// One detection of a cluster at one moment: its tracklet and where it is.
 #[derive(Clone, Copy)]
-struct Seen {
-    tracklet: usize,
-    camera: usize,
-    frame: usize,
-    detection: usize,
+pub(crate) struct Seen {
+    pub(crate) tracklet: usize,
+    pub(crate) camera: usize,
+    pub(crate) frame: usize,
+    pub(crate) detection: usize,
 }
 
 /// Each torso joint of the scene's layout with its mirror image (a detector's left/right swap,
 /// frequent from behind, is the same person); None without a layout.
-fn torso_joints(scene: &Scene) -> Option<Vec<(usize, usize)>> {
+pub(crate) fn torso_joints(scene: &Scene) -> Option<Vec<(usize, usize)>> {
     let layout = scene.layout?;
     Some(
         [
@@ -255,7 +255,7 @@ fn judge_moment(scene: &Scene, torso: &[(usize, usize)], seen: &[Seen], p: &Cons
 const HYPOTHESIS_VIEWS: usize = 6;
 
 /// Where a cluster's person is at one moment: torso joints (joint, its mirror, position).
-type Torso = Vec<(usize, usize, Vector3<f64>)>;
+pub(crate) type Torso = Vec<(usize, usize, Vector3<f64>)>;
 
 struct Placed {
     /// Each detection of the moment: fits the point, or not (None: too little of it to say).
@@ -284,7 +284,7 @@ const MIN_CONFIDENCE: f32 = 0.4;
 /// The median reprojection error of a detection against torso joints (the nearer of each joint
 /// and its mirror: a left/right swap is the same person), as a share of the detection's size in
 /// the image; None when it shows fewer than `min_joints` of them.
-fn relative_error(scene: &Scene, s: &Seen, xs: &Torso, min_joints: usize) -> Option<f64> {
+pub(crate) fn relative_error(scene: &Scene, s: &Seen, xs: &Torso, min_joints: usize) -> Option<f64> {
     let size = size(scene, s)?;
     let cam = &scene.cameras[s.camera];
     let mut e: Vec<f64> = xs
@@ -305,16 +305,35 @@ fn relative_error(scene: &Scene, s: &Seen, xs: &Torso, min_joints: usize) -> Opt
     Some(e[e.len() / 2] / size.max(1.0))
 }
 
-/// The pair of the moment's detections (two cameras) whose torso the most other views confirm
-/// (ties: the smaller error); the pair must fit its own point (two views that disagree
-/// epipolarly do not). None when no pair places one.
-fn place(scene: &Scene, torso: &[(usize, usize)], seen: &[Seen], p: &ConsistencyParams) -> Option<Placed> {
+/// The torso joints two detections of two cameras triangulate to, when they give at least
+/// `min_joints` of them.
+pub(crate) fn pair_torso(
+    scene: &Scene,
+    torso: &[(usize, usize)],
+    a: &Seen,
+    b: &Seen,
+    min_joints: usize,
+) -> Option<Torso> {
     let view = |s: &Seen, px: Vector2<f64>| View {
         camera: &scene.cameras[s.camera],
         pose: scene.cameras[s.camera].pose(s.frame),
         pixel: px,
         weight: 1.0,
     };
+    let xs: Torso = torso
+        .iter()
+        .filter_map(|&(j, m)| {
+            let (pa, pb) = (keypoint(scene, a, j)?, keypoint(scene, b, j)?);
+            Some((j, m, triangulate_dlt(&[view(a, pa), view(b, pb)])?))
+        })
+        .collect();
+    (xs.len() >= min_joints).then_some(xs)
+}
+
+/// The pair of the moment's detections (two cameras) whose torso the most other views confirm
+/// (ties: the smaller error); the pair must fit its own point (two views that disagree
+/// epipolarly do not). None when no pair places one.
+fn place(scene: &Scene, torso: &[(usize, usize)], seen: &[Seen], p: &ConsistencyParams) -> Option<Placed> {
     let n = seen.len();
     // hypotheses from the pairs of the largest views (the best-resolved; all pairs of a dozen
     // views cost 66 triangulations a moment for little more)
@@ -329,16 +348,7 @@ fn place(scene: &Scene, torso: &[(usize, usize)], seen: &[Seen], p: &Consistency
             if seen[a].camera == seen[b].camera {
                 continue;
             }
-            let xs: Torso = torso
-                .iter()
-                .filter_map(|&(j, m)| {
-                    let (pa, pb) = (keypoint(scene, &seen[a], j)?, keypoint(scene, &seen[b], j)?);
-                    Some((j, m, triangulate_dlt(&[view(&seen[a], pa), view(&seen[b], pb)])?))
-                })
-                .collect();
-            if xs.len() < p.min_joints {
-                continue;
-            }
+            let Some(xs) = pair_torso(scene, torso, &seen[a], &seen[b], p.min_joints) else { continue };
             let mut verdict: Vec<Option<bool>> = vec![None; n];
             let mut support = 0;
             let mut total = 0.0;
