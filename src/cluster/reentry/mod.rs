@@ -25,7 +25,7 @@ use rayon::prelude::*;
 use std::collections::{BTreeMap, HashMap, HashSet};
 
 mod shape;
-use shape::{bone_lengths, estimate, shape_distance, Estimate, Shape, BONES};
+use shape::{bone_lengths, estimate, population_spread, precision_llr, shape_distance, Estimate, Shape, BONES};
 
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct ReentryParams {
@@ -194,6 +194,8 @@ fn shared_frames(a: &[(i64, i64)], b: &[(i64, i64)]) -> i64 {
 struct Models {
     shape: Option<LinkModel>,
     floor: Vec<f64>,
+    /// How much people differ in each bone (`population_spread`).
+    spread: Vec<Option<f64>>,
     appearance: Option<LinkModel>,
     walk_bound: Option<f64>,
 }
@@ -261,6 +263,10 @@ fn measure(bodies: &[Body], fps: f64) -> Models {
         };
         eprintln!("reentry: floor {:?}", floor.iter().map(|f| (f * 1000.0).round()).collect::<Vec<_>>());
         eprintln!("reentry: same shape {}  different {}", q(&same), q(&different));
+        eprintln!(
+            "reentry: spread {:?}",
+            population_spread(&whole).iter().map(|f| f.map(|f| (f * 1000.0).round())).collect::<Vec<_>>()
+        );
         for (b, w) in bodies.iter().zip(&whole) {
             eprintln!("reentry: body {:?} {} dets: {}", b.labels, b.detections, shape_text(w));
         }
@@ -291,7 +297,18 @@ fn measure(bodies: &[Body], fps: f64) -> Models {
     }
     speeds.sort_by(f64::total_cmp);
     let walk_bound = (speeds.len() >= 20).then(|| speeds[(speeds.len() * 99 / 100).min(speeds.len() - 1)]);
-    Models { shape, floor, appearance, walk_bound }
+    let spread = population_spread(&whole);
+    Models { shape, floor, spread, appearance, walk_bound }
+}
+
+impl Models {
+    /// The body-shape ratio one person : two of two shapes: the scene's measured model of their
+    /// distance, but never more than the shapes' precision allows (`precision_llr`).
+    fn join_llr(&self, a: &[Option<Estimate>], b: &[Option<Estimate>]) -> Option<f64> {
+        let measured = self.shape.as_ref()?.llr(shape_distance(a, b, &self.floor)?);
+        let allowed = precision_llr(a, b, &self.floor, &self.spread).unwrap_or(measured);
+        Some(measured.min(allowed).max(-LIMIT))
+    }
 }
 
 /// The evidence that two bodies never present at once are one person.
@@ -322,10 +339,7 @@ fn end_point(path: &BTreeMap<i64, Vector2<f64>>, first: bool, fps: f64) -> Optio
 fn evidence(a: &Body, b: &Body, m: &Models, fps: f64) -> Evidence {
     let (first, later) = if a.runs[0].0 <= b.runs[0].0 { (a, b) } else { (b, a) };
     let gap = (first.runs[first.runs.len() - 1].1, later.runs[0].0);
-    let shape = m.shape.as_ref().and_then(|model| {
-        let d = shape_distance(&a.whole_shape, &b.whole_shape, &m.floor)?;
-        Some(model.llr(d))
-    });
+    let shape = m.join_llr(&a.whole_shape, &b.whole_shape);
     let appearance = m
         .appearance
         .as_ref()
@@ -437,8 +451,7 @@ impl Judge {
     /// model, or too little of either body seen by two cameras).
     pub fn shape_llr(&self, a: usize, b: usize) -> Option<f64> {
         let (x, y) = (self.bodies[a].as_ref()?, self.bodies[b].as_ref()?);
-        let d = shape_distance(&x.whole_shape, &y.whole_shape, &self.models.floor)?;
-        Some(self.models.shape.as_ref()?.llr(d))
+        self.models.join_llr(&x.whole_shape, &y.whole_shape)
     }
 
     /// The shape of the bodies of clusters `g` taken as one: per bone, the median of all their
@@ -462,8 +475,7 @@ impl Judge {
     /// The body-shape ratio one person : two of the clusters `a` taken as one and the clusters `b`
     /// taken as one (None as for `shape_llr`).
     pub fn groups_shape_llr(&self, a: &[usize], b: &[usize]) -> Option<f64> {
-        let d = shape_distance(&self.group_shape(a), &self.group_shape(b), &self.models.floor)?;
-        Some(self.models.shape.as_ref()?.llr(d))
+        self.models.join_llr(&self.group_shape(a), &self.group_shape(b))
     }
 
     /// Where each cluster's body turns into someone else's (a reference frame; None: it does not):

@@ -135,3 +135,52 @@ pub(super) fn bone_lengths(scene: &Scene, members: &[Member]) -> Vec<Vec<(i64, f
     }
     out
 }
+
+/// How much people differ in each bone: the spread of the bodies' estimates beyond their own
+/// errors (1.4826 × the median absolute deviation, squared, less the median squared standard
+/// error; robust to the few mixed-up clusters among them). None where fewer than five bodies have
+/// it: too few to say how people differ.
+pub(super) fn population_spread(shapes: &[&Shape]) -> Vec<Option<f64>> {
+    (0..BONES.len())
+        .map(|k| {
+            let est: Vec<Estimate> = shapes.iter().filter_map(|s| s.get(k).copied().flatten()).collect();
+            if est.len() < 5 {
+                return None;
+            }
+            let values: Vec<f64> = est.iter().map(|e| e.value).collect();
+            let m = median(values.clone());
+            let sd = 1.4826 * median(values.iter().map(|v| (v - m).abs()).collect());
+            let se2 = median(est.iter().map(|e| e.se * e.se).collect());
+            Some((sd * sd - se2).max(0.0).sqrt())
+        })
+        .collect()
+}
+
+/// The body-shape log-likelihood ratio one person : two that the precision of the two shapes
+/// allows, under Gaussian bones (per bone, the difference has the variance s² = both standard
+/// errors² + `floor`² if one person, s² + 2τ² if two people drawn from a population of spread τ):
+/// Σ ½ ln((s² + 2τ²)/s²) − ½ d² (1/s² − 1/(s² + 2τ²)). Two precise shapes can carry a lot of
+/// evidence, a shape measured to a few centimetres hardly any — however close its value: the
+/// distance in standard errors alone makes a body seen for two seconds agree with everyone, and
+/// a 70-detection mixed-up cluster became everybody's runner-up across the gaps. Only bones whose
+/// spread is measured count; None with fewer than three.
+pub(super) fn precision_llr(
+    a: &[Option<Estimate>],
+    b: &[Option<Estimate>],
+    floor: &[f64],
+    spread: &[Option<f64>],
+) -> Option<f64> {
+    let terms: Vec<f64> = a
+        .iter()
+        .zip(b)
+        .zip(floor.iter().zip(spread))
+        .filter_map(|((x, y), (f, t))| {
+            let (x, y, t) = (x.as_ref()?, y.as_ref()?, t.as_ref()?);
+            let s2 = x.se.powi(2) + y.se.powi(2) + f * f;
+            let d2 = (x.value - y.value).powi(2);
+            let apart = s2 + 2.0 * t * t;
+            Some(0.5 * (apart / s2).ln() - 0.5 * d2 * (1.0 / s2 - 1.0 / apart))
+        })
+        .collect();
+    (terms.len() >= 3).then(|| terms.iter().sum())
+}

@@ -27,6 +27,62 @@ fn a_shape_distance_is_in_standard_errors_and_needs_three_bones() {
     assert!(shape_distance(&a[..2], &b[..2], &[0.0; 2]).is_none());
 }
 
+/// A shape's evidence is bounded by how well it was measured: the same values measured to a
+/// millimetre say "one person" strongly, measured to ten centimetres hardly at all, and precise
+/// values far apart say "two people".
+#[test]
+fn the_evidence_of_two_shapes_is_bounded_by_their_precision() {
+    let spread = [Some(0.025); 6];
+    let floor = [0.0; 6];
+    let shape = |se: f64, shift: f64| -> Vec<Option<Estimate>> {
+        [0.37, 0.21, 0.33, 0.30, 0.46, 0.46].iter().map(|&v| Some(Estimate { value: v + shift, se })).collect()
+    };
+    let precise = precision_llr(&shape(0.001, 0.0), &shape(0.001, 0.0), &floor, &spread).unwrap();
+    let rough = precision_llr(&shape(0.1, 0.0), &shape(0.1, 0.0), &floor, &spread).unwrap();
+    assert!(precise > 10.0, "{precise}");
+    assert!((0.0..0.5).contains(&rough), "{rough}");
+    // a little rougher is a little less
+    let middling = precision_llr(&shape(0.005, 0.0), &shape(0.005, 0.0), &floor, &spread).unwrap();
+    assert!(rough < middling && middling < precise, "{rough} {middling} {precise}");
+    // precise bones 4 standard errors apart each: two people
+    let apart = precision_llr(&shape(0.001, 0.0), &shape(0.001, 0.004 * 2f64.sqrt()), &floor, &spread).unwrap();
+    assert!(apart < -10.0, "{apart}");
+    // everyone alike (no spread): shape cannot tell anyone apart
+    let alike = precision_llr(&shape(0.001, 0.0), &shape(0.001, 0.0), &floor, &[Some(0.0); 6]).unwrap();
+    assert!(alike.abs() < 1e-9, "{alike}");
+    // fewer than three bones in common: no verdict
+    let few: Vec<Option<Estimate>> = shape(0.001, 0.0).into_iter().take(2).collect();
+    assert!(precision_llr(&few, &shape(0.001, 0.0), &floor, &spread).is_none());
+    // nor where people's spread is not measured (too few bodies)
+    let unmeasured = [None, None, None, None, Some(0.025), Some(0.025)];
+    assert!(precision_llr(&shape(0.001, 0.0), &shape(0.001, 0.0), &floor, &unmeasured).is_none());
+}
+
+/// People's spread per bone is measured from the bodies' estimates beyond their errors, and a
+/// few mixed-up bodies do not inflate it.
+#[test]
+fn the_population_spread_is_measured_beyond_the_errors() {
+    let mut rng = crate::synth::Rng::new(11);
+    let mut shapes: Vec<Shape> = (0..200)
+        .map(|_| (0..BONES.len()).map(|_| Some(Estimate { value: 0.4 + 0.02 * rng.normal(), se: 0.01 })).collect())
+        .collect();
+    // (measured with their error: a value 0.01 off on average)
+    for s in &mut shapes {
+        for e in s.iter_mut().flatten() {
+            e.value += 0.01 * rng.normal();
+        }
+    }
+    // ten wild ones
+    shapes.extend((0..10).map(|k| vec![Some(Estimate { value: 2.0 + k as f64, se: 0.01 }); BONES.len()]));
+    let refs: Vec<&Shape> = shapes.iter().collect();
+    for t in population_spread(&refs) {
+        let t = t.expect("200 bodies measure it");
+        assert!((t - 0.02).abs() < 0.004, "{t}");
+    }
+    // four bodies do not
+    assert!(population_spread(&refs[..4]).iter().all(Option::is_none));
+}
+
 /// A pool of clusters' estimates that disagree beyond their errors has the error of their spread,
 /// not the (much smaller) error of all their samples; estimates that agree keep theirs.
 #[test]
