@@ -1,8 +1,10 @@
 //! The signed tracklet graph of a synced scene: for every pair of tracklets in two cameras that
 //! co-occur, the frames where their keypoints agree with the epipolar geometry count for, the
 //! frames where they disagree count against (two people can line up for a moment; one person
-//! cannot disagree with itself for long).
+//! cannot disagree with itself for long). Where three or more calibrated cameras can confirm a
+//! point, agreement that each moment's multi-view matching (`matching`) undoes counts against.
 
+use super::matching::{det, Det};
 use crate::geometry::{undistort_track, UndistortedTrack};
 use crate::io::truth_csv::Tracklet;
 use crate::scene::Scene;
@@ -73,26 +75,72 @@ pub fn multiview_edges(scene: &Scene, tracklets: &[Tracklet], p: &GraphParams) -
         .collect();
     // (an uncalibrated camera without footage has no known size: its pixels are taken at 960 wide)
     let width = |c: usize| if scene.cameras[c].width > 0 { scene.cameras[c].width as f64 } else { 960.0 };
-    let parts: Vec<Vec<((usize, usize), f64)>> = pairs
+    // three calibrated views fix a point where two fix only a line: with three or more, two
+    // calibrated views' agreeing detections that each moment's multi-view matching (`matching`)
+    // gives to two different people count as a disagreement
+    let calibrated: Vec<usize> =
+        (0..n).filter(|&c| scene.cameras[c].calibrated && scene.timeline.offsets[c].is_some()).collect();
+    // (every joint with its mirror image: a left/right swap is the same person)
+    let body = scene.layout.map(|l| {
+        let spec = l.spec();
+        let mirror =
+            |j: usize| spec.mirror_joints.iter().find_map(|&(a, b)| (a == j).then_some(b).or((b == j).then_some(a)));
+        (0..l.joint_count()).map(|j| (j, mirror(j).unwrap_or(j))).collect::<Vec<_>>()
+    });
+    #[allow(clippy::type_complexity)]
+    let parts: Vec<(Vec<((usize, usize), f64)>, Vec<(Det, Det)>)> = pairs
         .par_iter()
         .map(|&(a, b)| {
             let w = (scene.timeline.offsets[b].unwrap() - scene.timeline.offsets[a].unwrap()).round() as i64;
             let tau = p.tau_px * width(a).max(width(b)) / 960.0;
             let ep =
                 EvidenceParams { tau, min_joints: p.min_joints, joint_frac: p.joint_frac, stride: 1, allowed: None };
+            let corroborate =
+                calibrated.len() >= 3 && body.is_some() && scene.cameras[a].calibrated && scene.cameras[b].calibrated;
             let estimated =
                 match (scene.cameras[a].calibrated && scene.cameras[b].calibrated, p.fundamental.get(&(a, b))) {
                     (false, Some(f)) => Some(PairLines::with_fundamental(&views[a], &views[b], f)),
                     _ => None,
                 };
-            pair_evidence(&views[a], &views[b], w, &ep, estimated.as_ref(), true)
+            if corroborate {
+                // the agreeing detection pairs are also for the moments' matching to judge
+                let mut agreeing = Vec::new();
+                let mut counts: HashMap<(usize, usize), (u32, u32)> = HashMap::new();
+                crate::sync::visit_pairs(&views[a], &views[b], w, &ep, None, |(fa, i), ta, (fb, j), tb, ok| {
+                    let e = counts.entry((ta.min(tb), ta.max(tb))).or_default();
+                    e.0 += 1;
+                    if ok {
+                        e.1 += 1;
+                        agreeing.push((det(a, fa, i), det(b, fb, j)));
+                    }
+                });
+                let part = counts
+                    .into_iter()
+                    .map(|(k, (seen, agree))| (k, agree as f64 - p.disagree_weight * (seen - agree) as f64))
+                    .collect();
+                return (part, agreeing);
+            }
+            let part = pair_evidence(&views[a], &views[b], w, &ep, estimated.as_ref(), true)
                 .into_iter()
                 .map(|((ta, tb), (seen, agree))| {
                     let (lo, hi) = (ta.min(tb), ta.max(tb));
                     ((lo, hi), agree as f64 - p.disagree_weight * (seen - agree) as f64)
                 })
-                .collect()
+                .collect();
+            (part, Vec::new())
         })
         .collect();
-    parts.into_iter().flatten().collect()
+    let mut edges: SignedEdges = HashMap::new();
+    let mut agreeing = Vec::new();
+    for (part, agree) in parts {
+        edges.extend(part);
+        agreeing.extend(agree);
+    }
+    if let Some(body) = body.filter(|_| !agreeing.is_empty()) {
+        let apart = super::matching::apart(scene, &body, &index, agreeing, 1.0 + p.disagree_weight);
+        for (k, w) in apart {
+            *edges.entry(k).or_default() += w;
+        }
+    }
+    edges
 }

@@ -8,6 +8,7 @@ pub mod edits;
 mod graph;
 pub mod kmeans;
 pub mod knn;
+mod matching;
 pub mod rcc;
 pub mod reentry;
 mod resolve;
