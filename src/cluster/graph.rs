@@ -8,7 +8,7 @@ use super::matching::{det, Det};
 use crate::geometry::{undistort_track, UndistortedTrack};
 use crate::io::truth_csv::Tracklet;
 use crate::scene::Scene;
-use crate::sync::{pair_evidence, CameraView, EvidenceParams, PairLines};
+use crate::sync::{pair_evidence, CameraView, EvidenceParams, PairCounts, PairLines};
 use rayon::prelude::*;
 use std::collections::HashMap;
 
@@ -102,32 +102,30 @@ pub fn multiview_edges(scene: &Scene, tracklets: &[Tracklet], p: &GraphParams) -
                     (false, Some(f)) => Some(PairLines::with_fundamental(&views[a], &views[b], f)),
                     _ => None,
                 };
-            if corroborate {
+            let mut agreeing = Vec::new();
+            let counts = if corroborate {
                 // the agreeing detection pairs are also for the moments' matching to judge
-                let mut agreeing = Vec::new();
-                let mut counts: HashMap<(usize, usize), (u32, u32)> = HashMap::new();
+                let mut counts = PairCounts::new();
                 crate::sync::visit_pairs(&views[a], &views[b], w, &ep, None, |(fa, i), ta, (fb, j), tb, ok| {
-                    let e = counts.entry((ta.min(tb), ta.max(tb))).or_default();
+                    let e = counts.entry((ta, tb)).or_default();
                     e.0 += 1;
                     if ok {
                         e.1 += 1;
                         agreeing.push((det(a, fa, i), det(b, fb, j)));
                     }
                 });
-                let part = counts
-                    .into_iter()
-                    .map(|(k, (seen, agree))| (k, agree as f64 - p.disagree_weight * (seen - agree) as f64))
-                    .collect();
-                return (part, agreeing);
-            }
-            let part = pair_evidence(&views[a], &views[b], w, &ep, estimated.as_ref(), true)
+                counts
+            } else {
+                pair_evidence(&views[a], &views[b], w, &ep, estimated.as_ref(), true)
+            };
+            let part = counts
                 .into_iter()
                 .map(|((ta, tb), (seen, agree))| {
                     let (lo, hi) = (ta.min(tb), ta.max(tb));
                     ((lo, hi), agree as f64 - p.disagree_weight * (seen - agree) as f64)
                 })
                 .collect();
-            (part, Vec::new())
+            (part, agreeing)
         })
         .collect();
     let mut edges: SignedEdges = HashMap::new();
